@@ -1,0 +1,209 @@
+"""Partitioned dynamics of an underactuated arm (paper Eqs. (1)-(5)).
+
+The equation of motion (1) is ``M(q) q'' + h(q, q') = H tau`` with
+``h = C(q, q') q' + g_grav(q) - tau_passive(q, q')``. A constant nonsingular ``T`` with
+``T H = [H_a; 0]`` (Eq. (4)) splits it into
+
+* ``f = M_a q'' + h_a - H_a tau = 0`` (Eq. (2), the rows that carry the motors) and
+* ``g = M_u q'' + h_u = 0`` (Eq. (3), the unactuated rows: a second-order constraint),
+
+and the torque that realises a motion is ``tau = H_a^+ (M_a q'' + h_a)`` (Eq. (5)). With
+one motor per actuated joint, ``T`` is a permutation (actuated rows first) and ``H_a = I``.
+For a general constant ``H`` of rank r, ``T`` is orthogonal (from the SVD of ``H``), ``H_a``
+has r rows, and the pseudo-inverse gives the least-norm torque (redundant actuation).
+
+Mass matrix by CRBA, ``h`` by RNEA, their derivatives by Pinocchio's analytical
+``computeRNEADerivatives``; the TCP position, Jacobian and the classical acceleration
+drift ``Jdot q'`` by forward kinematics.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from .robot import Robot
+
+RANK_TOL = 1e-10
+"""Relative singular-value threshold for the rank of H."""
+
+
+@dataclass(frozen=True)
+class Linearisation:
+    """Inverse dynamics ``ID(x) = M q'' + h`` and its Jacobians at one state.
+
+    Attributes:
+        id_value: ``M q'' + h`` at the state [N m], shape (f,).
+        d_dq: d ID / d q (tangent space), shape (f, f).
+        d_dv: d ID / d q', shape (f, f).
+        mass: d ID / d q'' = M(q), shape (f, f).
+    """
+
+    id_value: np.ndarray
+    d_dq: np.ndarray
+    d_dv: np.ndarray
+    mass: np.ndarray
+
+
+class PartitionedDynamics:
+    """Eqs. (1)-(5) of the paper for one :class:`Robot`, with its own Pinocchio workspace.
+
+    Args:
+        robot: The robot; its ``H`` defines the partition.
+    """
+
+    def __init__(self, robot: Robot):
+        self.robot = robot
+        self.model = robot.model
+        self.data = robot.model.createData()
+        self.T, self.n_actuated_rows = _transformation(robot.H)
+        self.T_a = self.T[: self.n_actuated_rows]
+        self.T_u = self.T[self.n_actuated_rows :]
+        self.H_a = self.T_a @ robot.H
+        self.H_a_pinv = np.linalg.pinv(self.H_a)
+        self.torque_map = self.H_a_pinv @ self.T_a
+        """``H_a^+ T_a``: maps ``M q'' + h`` to the torque of Eq. (5), shape (m, f)."""
+        self._dK, self._dC = robot.passive_torque_derivatives()
+        self._tcp = robot.tcp_frame_id
+
+    # -- sizes -------------------------------------------------------------------------
+    @property
+    def nv(self) -> int:
+        """Degrees of freedom f."""
+        return self.model.nv
+
+    @property
+    def n_inputs(self) -> int:
+        """Number of inputs m (columns of H)."""
+        return self.robot.H.shape[1]
+
+    @property
+    def n_constraints(self) -> int:
+        """Number of unactuated rows f - rank(H) (size of g and of mu)."""
+        return self.T_u.shape[0]
+
+    # -- Eq. (1) -------------------------------------------------------------------------
+    def mass_matrix(self, q: np.ndarray) -> np.ndarray:
+        """M(q) by CRBA [kg m^2], shape (f, f), symmetric."""
+        M = pin.crba(self.model, self.data, q)
+        return np.triu(M) + np.triu(M, 1).T
+
+    def nonlinear_terms(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """h(q, q') = C q' + g_grav - tau_passive [N m], shape (f,)."""
+        return pin.nonLinearEffects(self.model, self.data, q, v) - self.robot.passive_torque(q, v)
+
+    def inverse_dynamics(self, q: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray:
+        """M q'' + h, the generalised force the actuators must supply: H tau [N m]."""
+        return pin.rnea(self.model, self.data, q, v, a) - self.robot.passive_torque(q, v)
+
+    def forward_dynamics(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> np.ndarray:
+        """q'' from Eq. (1) by ABA with the passive torque [rad/s^2], shape (f,)."""
+        generalised = self.robot.H @ tau + self.robot.passive_torque(q, v)
+        return pin.aba(self.model, self.data, q, v, generalised)
+
+    # -- Eqs. (2)-(5) ----------------------------------------------------------------------
+    def blocks(self, q: np.ndarray, v: np.ndarray) -> dict[str, np.ndarray]:
+        """The partitioned blocks ``M_a, M_u, h_a, h_u, H_a`` of Eqs. (2)-(3)."""
+        M = self.mass_matrix(q)
+        h = self.nonlinear_terms(q, v)
+        return {
+            "M_a": self.T_a @ M,
+            "M_u": self.T_u @ M,
+            "h_a": self.T_a @ h,
+            "h_u": self.T_u @ h,
+            "H_a": self.H_a,
+        }
+
+    def torque(self, q: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray:
+        """Actuator torque realising (q, q', q''), Eq. (5) [N m], shape (m,)."""
+        return self.torque_map @ self.inverse_dynamics(q, v, a)
+
+    def constraint(self, q: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray:
+        """g = M_u q'' + h_u, Eq. (3) [N m], shape (f - m,); zero on realisable motions."""
+        return self.T_u @ self.inverse_dynamics(q, v, a)
+
+    def linearise(self, q: np.ndarray, v: np.ndarray, a: np.ndarray) -> Linearisation:
+        """ID(x) = M q'' + h and its analytical Jacobians (for Eqs. (20)-(21)).
+
+        Uses ``computeRNEADerivatives`` plus the spring-damper derivatives.
+        """
+        dq, dv, M = pin.computeRNEADerivatives(self.model, self.data, q, v, a)
+        tau = self.data.tau.copy() - self.robot.passive_torque(q, v)
+        M = np.triu(M) + np.triu(M, 1).T
+        return Linearisation(tau, dq - self._dK, dv - self._dC, M)
+
+    # -- TCP ----------------------------------------------------------------------------
+    def tcp_position(self, q: np.ndarray) -> np.ndarray:
+        """r(q): TCP position in the world frame [m], shape (3,)."""
+        pin.forwardKinematics(self.model, self.data, q)
+        return pin.updateFramePlacement(self.model, self.data, self._tcp).translation.copy()
+
+    def tcp_jacobian(self, q: np.ndarray) -> np.ndarray:
+        """dr/dq: translational TCP Jacobian in world axes [m/rad], shape (3, f)."""
+        J = pin.computeFrameJacobian(
+            self.model, self.data, q, self._tcp, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+        )
+        return J[:3].copy()
+
+    def tcp_kinematics(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(r(q), dr/dq) with one kinematics pass."""
+        J = self.tcp_jacobian(q)
+        return self.data.oMf[self._tcp].translation.copy(), J
+
+    def tcp_acceleration_drift(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """Jdot(q, q') q', the classical TCP acceleration at q'' = 0 [m/s^2], shape (3,)."""
+        pin.forwardKinematics(self.model, self.data, q, v, np.zeros(self.model.nv))
+        acc = pin.getFrameClassicalAcceleration(
+            self.model, self.data, self._tcp, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+        )
+        return acc.linear.copy()
+
+    def frame_position(self, q: np.ndarray, frame_id: int) -> np.ndarray:
+        """Origin of any frame in the world [m], shape (3,)."""
+        pin.forwardKinematics(self.model, self.data, q)
+        return pin.updateFramePlacement(self.model, self.data, frame_id).translation.copy()
+
+    def frame_kinematics(
+        self, q: np.ndarray, v: np.ndarray, frame_id: int
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(position, translational Jacobian, classical drift Jdot q') of a frame."""
+        pin.forwardKinematics(self.model, self.data, q, v, np.zeros(self.model.nv))
+        pin.updateFramePlacements(self.model, self.data)
+        acc = pin.getFrameClassicalAcceleration(
+            self.model, self.data, frame_id, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+        ).linear.copy()
+        pin.computeJointJacobians(self.model, self.data, q)
+        J = pin.getFrameJacobian(
+            self.model, self.data, frame_id, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+        )[:3].copy()
+        return self.data.oMf[frame_id].translation.copy(), J, acc
+
+    def kinetic_energy(self, q: np.ndarray, v: np.ndarray) -> float:
+        """Kinetic energy [J]."""
+        return float(0.5 * v @ self.mass_matrix(q) @ v)
+
+    def potential_energy(self, q: np.ndarray) -> float:
+        """Gravity plus spring potential energy [J]."""
+        gravity = float(pin.computePotentialEnergy(self.model, self.data, q))
+        deflection = pin.difference(self.model, self.robot.neutral(), q)
+        return gravity + float(0.5 * deflection @ (-self._dK) @ deflection)
+
+
+def _transformation(H: np.ndarray) -> tuple[np.ndarray, int]:
+    """T of Eq. (4) and the rank of H.
+
+    Selection matrices (each column a unit vector) give a permutation; otherwise the left
+    singular vectors of H give an orthogonal T.
+    """
+    f, m = H.shape
+    is_unit = np.isclose(np.abs(H), 1.0) | (H == 0)
+    columns_are_units = bool(np.all(is_unit) and np.all(np.count_nonzero(H, axis=0) == 1))
+    rows = np.flatnonzero(np.any(H != 0, axis=1))
+    if columns_are_units and rows.size == m:
+        others = np.setdiff1d(np.arange(f), rows)
+        return np.eye(f)[np.concatenate([rows, others])], m
+    U, s, _ = np.linalg.svd(H)
+    rank = int(np.sum(s > RANK_TOL * max(s[0], 1.0)))
+    return U.T, rank

@@ -1,0 +1,171 @@
+"""The toolkit's exceptions: one root, specific subclasses that carry context.
+
+Every error the toolkit raises on purpose derives from :class:`PredictiveControlError`.
+Each one says what is wrong, where (file, element, joint, time) and how to fix it; the
+command line maps each class to a one-line message and its own exit code
+(:attr:`PredictiveControlError.exit_code`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+
+
+class PredictiveControlError(Exception):
+    """Root of all errors raised by predictive-control.
+
+    Args:
+        message: What is wrong and how to fix it.
+        hint: An optional suggestion appended to the message.
+    """
+
+    exit_code = 2
+
+    def __init__(self, message: str, hint: str | None = None):
+        self.message = message
+        self.hint = hint
+        super().__init__(message if hint is None else f"{message} ({hint})")
+
+
+class ModelError(PredictiveControlError):
+    """A robot description (URDF, passive joints, TCP frame) is invalid."""
+
+    exit_code = 3
+
+    def __init__(
+        self,
+        message: str,
+        *,
+        file: str | None = None,
+        element: str | None = None,
+        hint: str | None = None,
+    ):
+        self.file = file
+        self.element = element
+        where = ": ".join(p for p in (file, element) if p)
+        super().__init__(f"{where}: {message}" if where else message, hint)
+
+
+class URDFError(ModelError):
+    """A URDF file cannot be read or violates the passive-joint convention."""
+
+
+class PassiveJointError(ModelError):
+    """A passive-joint specification is invalid (unknown joint, bad numbers)."""
+
+    def __init__(
+        self,
+        message: str,
+        *,
+        joint: str | None = None,
+        file: str | None = None,
+        hint: str | None = None,
+    ):
+        self.joint = joint
+        super().__init__(
+            message, file=file, element=f"joint '{joint}'" if joint else None, hint=hint
+        )
+
+
+class FrameNotFoundError(ModelError):
+    """The requested TCP frame does not exist; lists the frames that do."""
+
+    def __init__(self, frame: str, available: Iterable[str], *, file: str | None = None):
+        self.frame = frame
+        self.available = list(available)
+        shown = ", ".join(self.available[:40])
+        more = "" if len(self.available) <= 40 else f", ... ({len(self.available)} in all)"
+        super().__init__(
+            f"no frame named '{frame}'",
+            file=file,
+            hint=f"frames that exist: {shown}{more}; pass one of them as the TCP frame",
+        )
+
+
+class ActuationError(ModelError):
+    """The actuation cannot be controlled (e.g. every joint is passive)."""
+
+
+class PathError(PredictiveControlError):
+    """A reference path (CSV file or shape parameters) is invalid."""
+
+    exit_code = 4
+
+    def __init__(
+        self,
+        message: str,
+        *,
+        file: str | None = None,
+        row: int | None = None,
+        column: str | None = None,
+        hint: str | None = None,
+    ):
+        self.file = file
+        self.row = row
+        self.column = column
+        parts = [p for p in (file, f"row {row}" if row is not None else None) if p]
+        if column is not None:
+            parts.append(f"column '{column}'")
+        where = ", ".join(parts)
+        super().__init__(f"{where}: {message}" if where else message, hint)
+
+
+class SettingsError(PredictiveControlError):
+    """A controller or simulation setting is out of range."""
+
+    exit_code = 5
+
+    def __init__(self, name: str, value: object, requirement: str):
+        self.name = name
+        self.value = value
+        super().__init__(f"setting {name}={value!r} is invalid: {requirement}")
+
+
+class NumericalError(PredictiveControlError):
+    """A linear-algebra step of the controller failed (singular matrix, resonance)."""
+
+    exit_code = 6
+
+    def __init__(self, message: str, *, time_s: float | None = None, hint: str | None = None):
+        self.time_s = time_s
+        where = f"at t = {time_s:.4f} s: " if time_s is not None else ""
+        super().__init__(where + message, hint)
+
+
+class SylvesterResonanceError(NumericalError):
+    """Eq. (43) has no solution for this basis (mathematical resonance)."""
+
+
+class SingularSystemError(NumericalError):
+    """A_z,ho (Eq. (36)) or A_bc (Eq. (48)) is singular."""
+
+
+class SimulationDiverged(PredictiveControlError):
+    """The closed loop left the documented bounds; the partial result is kept.
+
+    Attributes:
+        time_s: Simulation time at which divergence was detected [s].
+        reason: Which bound was violated.
+        result: The partial :class:`~predictive_control.result.SimulationResult`.
+    """
+
+    exit_code = 7
+
+    def __init__(self, reason: str, time_s: float, result: object = None, hint: str | None = None):
+        self.reason = reason
+        self.time_s = time_s
+        self.result = result
+        super().__init__(f"simulation diverged at t = {time_s:.3f} s: {reason}", hint)
+
+
+class OutputExistsError(PredictiveControlError):
+    """An output directory already holds results and overwriting was not asked for."""
+
+    exit_code = 8
+
+    def __init__(self, path: str):
+        self.path = path
+        super().__init__(
+            f"{path}: output directory already holds results",
+            "pass --overwrite to replace them or choose another --out",
+        )
