@@ -172,9 +172,7 @@ def read_passive_joints(root: Element, file: str = "<string>") -> dict[str, Pass
     for element in root.iter(tag):
         owner = _owner_joint(root, element)
         if owner is None:
-            raise PassiveJointError(
-                "<pc:passive> must be a child of a <joint> element", file=file
-            )
+            raise PassiveJointError("<pc:passive> must be a child of a <joint> element", file=file)
         name = owner.get("name", "")
         info = joints[name]
         if info.type not in MOVABLE_JOINT_TYPES:

@@ -287,4 +287,3 @@ def resolve_joint_passive(robot: Robot, name: str) -> PassiveJoint | None:
 
 
 __all__ = ["Robot", "load_robot"]
-

@@ -55,7 +55,8 @@ def erd_robots() -> dict[str, Path]:
     share = erd_share_dir()
     if share is None:
         return {}
-    found = {p.stem: p for p in sorted((share / "example-robot-data" / "robots").glob("*/urdf/*.urdf"))}
+    files = sorted((share / "example-robot-data" / "robots").glob("*/urdf/*.urdf"))
+    found = {p.stem: p for p in files}
     for alias, stem in ERD_ALIASES.items():
         if stem in found:
             found.setdefault(alias, found[stem])

@@ -1,0 +1,253 @@
+r"""The linear Euler-Lagrange system of one interval (paper Eqs. (32)-(40), (14)-(17), (45)-(47)).
+
+Derivation (the paper omits Eqs. (40) and (47); written out here so it can be checked).
+With E and g linear in (y, y', y'') (Eqs. (26)-(27), notation of
+:class:`~predictive_control.linearisation.LinearisedProblem`; a = alpha, b = beta,
+c = gamma) the Lagrangian of Eq. (11) is L = E^T E + mu^T g, and
+
+    dL/dy   = 2 c_E^T E + c_g^T mu,   dL/dy' = 2 b_E^T E + b_g^T mu,
+    dL/dy'' = 2 a_E^T E + a_g^T mu.
+
+Eq. (12), dL/dy - (dL/dy')' + (dL/dy'')'' = 0, with E' = a_E y''' + b_E y'' + c_E y' +
+P_E D phi and E'' = a_E y'''' + b_E y''' + c_E y'' + P_E D^2 phi (Eqs. (28)-(29)), is
+
+    2 a_E^T a_E y'''' + a_g^T mu''
+    + 2 (a_E^T b_E - b_E^T a_E) y''' - b_g^T mu'
+    + 2 (a_E^T c_E - b_E^T b_E + c_E^T a_E) y'' + c_g^T mu
+    + 2 (c_E^T b_E - b_E^T c_E) y' + 2 c_E^T c_E y
+    = -2 (c_E^T P_E - b_E^T P_E D + a_E^T P_E D^2) phi                     (Eq. (32))
+
+and the twice differentiated constraint g'' = 0 (Eq. (33)) is
+
+    a_g y'''' + b_g y''' + c_g y'' = -P_g D^2 phi.
+
+With z_ho = [y''''; mu''] and z = [y'''; mu'; y''; mu; y'; y] (Eqs. (34)-(35)) this is
+A_ho z_ho + A_z z = P phi (Eq. (36)) with
+
+    A_ho = [[2 a_E^T a_E, a_g^T], [a_g, 0]],
+    A_z  = [[2(a_E^T b_E - b_E^T a_E), -b_g^T, 2(a_E^T c_E - b_E^T b_E + c_E^T a_E), c_g^T,
+             2(c_E^T b_E - b_E^T c_E), 2 c_E^T c_E],
+            [b_g, 0, c_g, 0, 0, 0]],
+    P    = [[-2(c_E^T P_E - b_E^T P_E D + a_E^T P_E D^2)], [-P_g D^2]].
+
+A_ho is a KKT matrix: nonsingular when a_g (= M_u) has full row rank and a_E is injective
+on the null space of a_g, which holds for any M > 0 and W > 0. The first-order form
+z' = A_fof z + P_fof phi (Eq. (38)) has A_fof of Eq. (39) and
+
+    P_fof = [A_ho^{-1} P; 0]                                                (Eq. (40))
+
+(the lower 4f - 2m + ... rows, i.e. the derivatives of y''', mu', y'', y', are pure
+copies of entries of z and carry no phi term).
+
+Boundary conditions (Eq. (47)). At s = 0: y = y_s (Eq. (15)), y' = q'_s (Eq. (14)).
+At s = L, with the "momenta" of the first variation
+
+    p1 = dL/dy''                 = 2 a_E^T E + a_g^T mu,
+    p0 = dL/dy' - (dL/dy'')'    = 2 b_E^T E + b_g^T mu - 2 a_E^T E' - a_g^T mu',
+
+the transversality conditions are p1 = 0 (Eq. (16)) and p0 = 0 (Eq. (17)), and because
+g = 0 was differentiated twice, g = 0 (Eq. (45)) and g' = 0 (Eq. (46)) at t* = t_e.
+Each of these quantities is affine in the state: ``value = R z + C phi`` with the row
+blocks returned by :meth:`EulerLagrangeSystem.boundary_rows`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg as sla
+
+from .errors import SingularSystemError
+from .linearisation import LinearisedProblem
+
+KKT_RCOND_MIN = 1e-13
+"""Reciprocal condition number below which A_ho (Eq. (36)) counts as singular."""
+
+
+@dataclass(frozen=True)
+class StateLayout:
+    """Index slices of z = [y'''; mu'; y''; mu; y'; y] (Eq. (35)) for f DoF, p constraints."""
+
+    f: int
+    p: int
+
+    @property
+    def size(self) -> int:
+        """dim z = 4f + 2p = 6f - 2m."""
+        return 4 * self.f + 2 * self.p
+
+    @property
+    def y3(self) -> slice:
+        return slice(0, self.f)
+
+    @property
+    def mu1(self) -> slice:
+        return slice(self.f, self.f + self.p)
+
+    @property
+    def y2(self) -> slice:
+        return slice(self.f + self.p, 2 * self.f + self.p)
+
+    @property
+    def mu(self) -> slice:
+        return slice(2 * self.f + self.p, 2 * self.f + 2 * self.p)
+
+    @property
+    def y1(self) -> slice:
+        return slice(2 * self.f + 2 * self.p, 3 * self.f + 2 * self.p)
+
+    @property
+    def y0(self) -> slice:
+        return slice(3 * self.f + 2 * self.p, 4 * self.f + 2 * self.p)
+
+
+@dataclass(frozen=True)
+class BoundaryRows:
+    """Affine maps ``value = R z + C phi`` of the boundary quantities (Eq. (47))."""
+
+    R: dict[str, np.ndarray]
+    C: dict[str, np.ndarray]
+
+
+class EulerLagrangeSystem:
+    """Eqs. (32)-(40) for one linearised interval, and its boundary rows.
+
+    Args:
+        problem: The linearised E and g of the interval.
+        time_s: Section time for error messages [s].
+    """
+
+    def __init__(self, problem: LinearisedProblem, time_s: float | None = None):
+        self.problem = problem
+        pb = problem
+        f, p = pb.f, pb.p
+        self.layout = lay = StateLayout(f, p)
+        aE, bE, cE, PE = pb.alpha_E, pb.beta_E, pb.gamma_E, pb.P_E
+        ag, bg, cg, Pg = pb.alpha_g, pb.beta_g, pb.gamma_g, pb.P_g
+        D = pb.basis.D
+        nz = lay.size
+
+        A_ho = np.zeros((f + p, f + p))
+        A_ho[:f, :f] = 2 * aE.T @ aE
+        A_ho[:f, f:] = ag.T
+        A_ho[f:, :f] = ag
+        A_z = np.zeros((f + p, nz))
+        A_z[:f, lay.y3] = 2 * (aE.T @ bE - bE.T @ aE)
+        A_z[:f, lay.mu1] = -bg.T
+        A_z[:f, lay.y2] = 2 * (aE.T @ cE - bE.T @ bE + cE.T @ aE)
+        A_z[:f, lay.mu] = cg.T
+        A_z[:f, lay.y1] = 2 * (cE.T @ bE - bE.T @ cE)
+        A_z[:f, lay.y0] = 2 * cE.T @ cE
+        A_z[f:, lay.y3] = bg
+        A_z[f:, lay.y2] = cg
+        P = np.zeros((f + p, D.shape[0]))
+        P[:f] = -2 * (cE.T @ PE - bE.T @ PE @ D + aE.T @ PE @ D @ D)
+        P[f:] = -Pg @ D @ D
+        self.A_ho, self.A_z, self.P = A_ho, A_z, P
+
+        try:
+            lu = sla.lu_factor(A_ho, check_finite=True)
+        except (ValueError, np.linalg.LinAlgError) as exc:
+            raise SingularSystemError(f"A_z,ho is not finite ({exc})", time_s=time_s) from None
+        rcond = _rcond(A_ho, lu)
+        if not rcond > KKT_RCOND_MIN:
+            raise SingularSystemError(
+                f"A_z,ho (Eq. (36)) is singular (rcond {rcond:.2e})",
+                time_s=time_s,
+                hint="check that M_u has full row rank and that w_tau > 0",
+            )
+        top = sla.lu_solve(lu, np.hstack([-A_z, P]))
+        A = np.zeros((nz, nz))
+        A[: f + p] = top[:, :nz]
+        # Lower rows of Eq. (39): (y''')' <- y''', (mu')' <- mu', (y'')' <- y'', y' <- y'.
+        A[f + p : 2 * f + p, lay.y3] = np.eye(f)
+        A[2 * f + p : 2 * f + 2 * p, lay.mu1] = np.eye(p)
+        A[2 * f + 2 * p : 3 * f + 2 * p, lay.y2] = np.eye(f)
+        A[3 * f + 2 * p :, lay.y1] = np.eye(f)
+        P_fof = np.zeros((nz, D.shape[0]))
+        P_fof[: f + p] = top[:, nz:]
+        self.A_fof, self.P_fof = A, P_fof
+
+    def augmented(self) -> np.ndarray:
+        """[[A_fof, P_fof], [0, D]]: w = [z; phi] obeys w' = (this) w (Van Loan)."""
+        nz, n = self.P_fof.shape
+        out = np.zeros((nz + n, nz + n))
+        out[:nz, :nz] = self.A_fof
+        out[:nz, nz:] = self.P_fof
+        out[nz:, nz:] = self.problem.basis.D
+        return out
+
+    def boundary_rows(self) -> BoundaryRows:
+        """Row blocks of y, y', p1, p0, g, g' as affine functions of (z, phi)."""
+        pb, lay = self.problem, self.layout
+        aE, bE, cE, PE = pb.alpha_E, pb.beta_E, pb.gamma_E, pb.P_E
+        ag, bg, cg, Pg = pb.alpha_g, pb.beta_g, pb.gamma_g, pb.P_g
+        D = pb.basis.D
+        f, p, nz, n = lay.f, lay.p, lay.size, D.shape[0]
+        nE = aE.shape[0]
+
+        def rows(k: int) -> np.ndarray:
+            return np.zeros((k, nz))
+
+        E_z = np.zeros((nE, nz))  # E = E_z z + P_E phi
+        E_z[:, lay.y2], E_z[:, lay.y1], E_z[:, lay.y0] = aE, bE, cE
+        dE_z = np.zeros((nE, nz))  # E' = dE_z z + P_E D phi
+        dE_z[:, lay.y3], dE_z[:, lay.y2], dE_z[:, lay.y1] = aE, bE, cE
+        g_z, dg_z = rows(p), rows(p)
+        g_z[:, lay.y2], g_z[:, lay.y1], g_z[:, lay.y0] = ag, bg, cg
+        dg_z[:, lay.y3], dg_z[:, lay.y2], dg_z[:, lay.y1] = ag, bg, cg
+
+        y_z, dy_z = rows(f), rows(f)
+        y_z[:, lay.y0] = np.eye(f)
+        dy_z[:, lay.y1] = np.eye(f)
+        p1_z = 2 * aE.T @ E_z
+        p1_z[:, lay.mu] += ag.T
+        p0_z = 2 * bE.T @ E_z - 2 * aE.T @ dE_z
+        p0_z[:, lay.mu] += bg.T
+        p0_z[:, lay.mu1] -= ag.T
+        R = {"y": y_z, "dy": dy_z, "p1": p1_z, "p0": p0_z, "g": g_z, "dg": dg_z}
+        zero = np.zeros((f, n))
+        C = {
+            "y": zero,
+            "dy": zero,
+            "p1": 2 * aE.T @ PE,
+            "p0": 2 * bE.T @ PE - 2 * aE.T @ PE @ D,
+            "g": Pg,
+            "dg": Pg @ D,
+        }
+        return BoundaryRows(R, C)
+
+    def error_vector(self, z: np.ndarray, phi: np.ndarray) -> np.ndarray:
+        """E of Eq. (26) at a state z, shape (nE,) or (N, nE) for stacked z, phi."""
+        pb, lay = self.problem, self.layout
+        z2 = np.atleast_2d(z)
+        E = (
+            z2[:, lay.y2] @ pb.alpha_E.T
+            + z2[:, lay.y1] @ pb.beta_E.T
+            + z2[:, lay.y0] @ pb.gamma_E.T
+            + np.atleast_2d(phi) @ pb.P_E.T
+        )
+        return E[0] if np.ndim(z) == 1 else E
+
+    def constraint(self, z: np.ndarray, phi: np.ndarray) -> np.ndarray:
+        """g of Eq. (27) at a state z."""
+        pb, lay = self.problem, self.layout
+        z2 = np.atleast_2d(z)
+        g = (
+            z2[:, lay.y2] @ pb.alpha_g.T
+            + z2[:, lay.y1] @ pb.beta_g.T
+            + z2[:, lay.y0] @ pb.gamma_g.T
+            + np.atleast_2d(phi) @ pb.P_g.T
+        )
+        return g[0] if np.ndim(z) == 1 else g
+
+
+def _rcond(A: np.ndarray, lu: tuple[np.ndarray, np.ndarray]) -> float:
+    """Reciprocal 1-norm condition estimate of A from its LU factors (LAPACK gecon)."""
+    gecon = sla.get_lapack_funcs("gecon", (lu[0],))
+    anorm = np.linalg.norm(A, 1)
+    if anorm == 0:
+        return 0.0
+    rcond, _ = gecon(lu[0], anorm, norm="1")
+    return float(rcond)

@@ -1,0 +1,309 @@
+"""Property-based tests of the input readers (URDF, passive-joint specs, waypoint CSV).
+
+Valid inputs round-trip exactly; random or mutated inputs either load or raise one of the
+toolkit's own errors (a :class:`PredictiveControlError` subclass), never anything else.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from predictive_control.errors import (
+    ActuationError,
+    PassiveJointError,
+    PathError,
+    PredictiveControlError,
+)
+from predictive_control.passive_joints import (
+    PassiveJoint,
+    parse_passive_spec,
+    parse_urdf_xml,
+    read_passive_joints,
+)
+from predictive_control.path_files import read_path_csv
+from predictive_control.robot import load_robot
+
+PLANAR_3DOF = Path(__file__).resolve().parent.parent / "robots" / "planar_3dof.urdf"
+BASE = PLANAR_3DOF.read_text(encoding="utf-8")
+JOINTS = ("A1", "A2", "A3")
+
+# Without A3's dynamics and passive lines: no joint of the template is passive.
+PLAIN = BASE.replace('    <dynamics damping="2" friction="0.0"/>\n', "").replace(
+    '    <pc:passive stiffness="10" rest_position="0.0"/>\n', ""
+)
+assert "pc:passive" not in PLAIN and "<dynamics" not in PLAIN
+
+FUZZ = settings(
+    max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
+"""Budget per property: the whole file runs in well under 30 s."""
+
+finite_non_negative = st.floats(min_value=0.0, max_value=1e9, allow_nan=False)
+finite = st.floats(min_value=-1e3, max_value=1e3, allow_nan=False)
+
+
+@pytest.fixture(scope="module")
+def fuzz_dir(tmp_path_factory) -> Path:
+    """One directory for the files written by the properties (overwritten per example)."""
+    return tmp_path_factory.mktemp("fuzz")
+
+
+def _urdf_with_passive(passive: dict[str, PassiveJoint]) -> str:
+    """The planar_3dof URDF with exactly ``passive`` marked in the file (numbers by repr)."""
+    text = PLAIN
+    for name, pj in passive.items():
+        block = re.search(rf'<joint name="{name}".*?</joint>', text, re.S).group(0)
+        extra = (
+            f'  <dynamics damping="{pj.damping!r}"/>\n'
+            f'    <pc:passive stiffness="{pj.stiffness!r}" '
+            f'rest_position="{pj.rest_position!r}"/>\n  </joint>'
+        )
+        text = text.replace(block, block.replace("</joint>", extra))
+    return text
+
+
+@st.composite
+def passive_sets(draw, max_size: int = 3) -> dict[str, PassiveJoint]:
+    names = draw(st.lists(st.sampled_from(JOINTS), unique=True, max_size=max_size))
+    return {
+        n: PassiveJoint(n, draw(finite_non_negative), draw(finite_non_negative), draw(finite))
+        for n in sorted(names)
+    }
+
+
+# --- (a) passive joints written into the URDF come back unchanged ---------------------
+
+
+@FUZZ
+@given(passive=passive_sets())
+def test_passive_joints_round_trip_through_parser(passive):
+    """read_passive_joints returns exactly the k, c, q_rest written into the file."""
+    root = parse_urdf_xml(_urdf_with_passive(passive))
+    assert read_passive_joints(root) == passive
+
+
+@FUZZ
+@given(passive=passive_sets(max_size=2))
+def test_passive_joints_round_trip_through_load_robot(fuzz_dir, passive):
+    """load_robot keeps the file's k, c, q_rest and makes the other joints actuated."""
+    file = fuzz_dir / "a.urdf"
+    file.write_text(_urdf_with_passive(passive), encoding="utf-8")
+    robot = load_robot(file, load_visuals=False)
+    assert robot.passive_joints == tuple(passive[n] for n in sorted(passive))
+    passive_idx = [JOINTS.index(n) for n in sorted(passive)]
+    assert robot.passive_v.tolist() == passive_idx
+    assert robot.H.shape == (3, 3 - len(passive))
+    # The torque at q = q_rest + 1, v = 1 shows k and c per joint: -k - c (0 if actuated).
+    q = robot.neutral() + 1.0
+    expected = np.zeros(3)
+    for n, pj in passive.items():
+        expected[JOINTS.index(n)] = -pj.stiffness - pj.damping
+    np.testing.assert_allclose(robot.passive_torque(q, np.ones(3)), expected, rtol=1e-12)
+
+
+@FUZZ
+@given(passive=passive_sets(max_size=3).filter(lambda p: len(p) == 3))
+def test_all_passive_in_file_is_actuation_error(fuzz_dir, passive):
+    """Any numbers with every joint passive raise ActuationError, never load."""
+    file = fuzz_dir / "all.urdf"
+    file.write_text(_urdf_with_passive(passive), encoding="utf-8")
+    with pytest.raises(ActuationError):
+        load_robot(file, load_visuals=False)
+
+
+# --- (b) passive-joint specifications round-trip ----------------------------------------
+
+joint_names = st.text(
+    alphabet=st.characters(blacklist_characters=":", blacklist_categories=("Cs",)),
+    min_size=1,
+    max_size=12,
+).filter(lambda s: not any(ch.isspace() for ch in s))
+blanks = st.sampled_from(["", " ", "  ", "\t"])
+
+
+@FUZZ
+@given(
+    name=joint_names,
+    k=finite_non_negative,
+    c=finite_non_negative,
+    q_rest=st.none() | finite,
+    pad=st.lists(blanks, min_size=8, max_size=8),
+)
+def test_passive_spec_round_trips(name, k, c, q_rest, pad):
+    """JOINT:K:C[:Q_REST] written with repr (and blanks around fields) parses back exactly."""
+    fields = [repr(k), repr(c)] + ([] if q_rest is None else [repr(q_rest)])
+    body = ":".join(f"{pad[2 * i]}{f}{pad[2 * i + 1]}" for i, f in enumerate(fields))
+    spec = f"{pad[6]}{name}{pad[7]}:{body}"
+    expected = PassiveJoint(name, k, c, 0.0 if q_rest is None else q_rest)
+    assert parse_passive_spec(spec) == expected
+
+
+@FUZZ
+@given(spec=st.text(max_size=40))
+def test_random_passive_spec_is_valid_or_passive_joint_error(spec):
+    """Any text given as --passive parses to a valid PassiveJoint or raises PassiveJointError."""
+    try:
+        pj = parse_passive_spec(spec)
+    except PassiveJointError:
+        return
+    assert pj.stiffness >= 0 and pj.damping >= 0 and math.isfinite(pj.rest_position)
+
+
+# --- (c) random and mutated URDF text ---------------------------------------------------
+
+ATTRIBUTE = re.compile(r'="([^"]*)"')
+odd_values = st.sampled_from(
+    ["", "nan", "inf", "-1", "1e999", "abc", "0 0", "1 2 3 4", "-0", "fixed", "floating",
+     "continuous", "prismatic", "planar", "A1", "A3", "tcp", "package://x/y.stl", "&amp;"]
+)
+
+
+@st.composite
+def mutated_urdf(draw) -> str:
+    """planar_3dof (with a passive A3) after 1-4 random edits."""
+    text = BASE
+    for _ in range(draw(st.integers(1, 4))):
+        kind = draw(st.sampled_from(["insert", "delete", "attribute", "attribute"]))
+        if kind == "insert":
+            at = draw(st.integers(0, len(text)))
+            piece = draw(st.text(max_size=6) | st.sampled_from(["<", ">", '"', "</joint>"]))
+            text = text[:at] + piece + text[at:]
+        elif kind == "delete":
+            at = draw(st.integers(0, len(text)))
+            text = text[:at] + text[at + draw(st.integers(1, 40)) :]
+        else:
+            spans = [m.span(1) for m in ATTRIBUTE.finditer(text)]
+            if not spans:
+                continue
+            start, end = draw(st.sampled_from(spans))
+            value = draw(odd_values | st.text(max_size=8) | st.floats().map(repr))
+            text = text[:start] + value + text[end:]
+    return text
+
+
+def _parse_or_toolkit_error(text: str) -> None:
+    try:
+        read_passive_joints(parse_urdf_xml(text, "fuzz.urdf"), "fuzz.urdf")
+    except PredictiveControlError:
+        pass
+
+
+@FUZZ
+@given(text=st.text(max_size=200) | st.text(alphabet="<>/=\"' robtjin:pcasve", max_size=200))
+def test_random_text_parses_or_raises_toolkit_error(text):
+    """Random text given to parse_urdf_xml + read_passive_joints raises only toolkit errors."""
+    _parse_or_toolkit_error(text)
+
+
+@FUZZ
+@given(text=mutated_urdf())
+def test_mutated_urdf_parses_or_raises_toolkit_error(text):
+    """A mutated URDF given to parse_urdf_xml + read_passive_joints raises only toolkit errors."""
+    _parse_or_toolkit_error(text)
+
+
+@settings(FUZZ, max_examples=100)
+@given(text=mutated_urdf())
+def test_mutated_urdf_loads_or_raises_toolkit_error(fuzz_dir, text):
+    """load_robot on a mutated URDF file returns a Robot or raises a toolkit error."""
+    file = fuzz_dir / "c.urdf"
+    file.write_text(text, encoding="utf-8")
+    try:
+        robot = load_robot(file)
+    except PredictiveControlError:
+        return
+    assert robot.n_actuators >= 1
+    assert robot.H.shape == (robot.nv, robot.n_actuators)
+
+
+# --- (d) waypoint CSV files ------------------------------------------------------------
+
+header_names = st.sampled_from(["t", "x", "y", "z", "T", " x ", "w", "", "1.0", "time"])
+cells = (
+    st.floats(allow_nan=True, allow_infinity=True).map(repr)
+    | st.integers(-5, 5).map(str)
+    | st.sampled_from(["", " ", "nan", "inf", "-inf", "abc", "1e999", "0x1", "1_0", '"2"'])
+    | st.text(alphabet=st.characters(blacklist_characters=',"\r\n#'), max_size=6)
+)
+
+
+def _expected_valid(header: list[str], rows: list[list[str]]) -> bool:
+    """Slow, obvious reference of the file rules (cells have no comma, quote or newline)."""
+    names = [h.strip().lower() for h in header]
+    if sorted(names) not in (sorted("txy"), sorted("txyz")) or len(rows) < 2:
+        return False
+    times = []
+    for row in rows:
+        if len(row) != len(names):
+            return False
+        try:
+            values = [float(c) for c in row]
+        except ValueError:
+            return False
+        if not all(math.isfinite(v) for v in values):
+            return False
+        times.append(values[names.index("t")])
+    return all(b > a for a, b in zip(times, times[1:], strict=False))
+
+
+@st.composite
+def csv_tables(draw) -> tuple[list[str], list[list[str]]]:
+    if draw(st.booleans()):
+        header = draw(st.permutations(draw(st.sampled_from([list("txy"), list("txyz")]))))
+    else:
+        header = draw(st.lists(header_names, min_size=1, max_size=5))
+    width = len(header)
+    n_rows = draw(st.integers(0, 5))
+    rows = []
+    for i in range(n_rows):
+        if draw(st.integers(0, 3)) == 0:  # sometimes a random row
+            rows.append(draw(st.lists(cells, min_size=1, max_size=6)))
+        else:  # mostly a plausible row: increasing time, numbers
+            row = [draw(st.floats(-10, 10).map(repr)) for _ in range(width)]
+            if "t" in header:
+                row[header.index("t")] = repr(float(i))
+            rows.append(row)
+    return header, rows
+
+
+@FUZZ
+@given(table=csv_tables(), comment=st.booleans())
+def test_csv_tables_match_reference_rules(fuzz_dir, table, comment):
+    """read_path_csv accepts a table iff the reference rules do; otherwise raises PathError."""
+    header, rows = table
+    lines = [",".join(header)] + [",".join(r) for r in rows]
+    if comment:
+        lines.insert(1, "# a comment")
+    text = "\n".join(lines).strip("\n")
+    file = fuzz_dir / "d.csv"
+    file.write_text(text + "\n", encoding="utf-8")
+    header_line_blank = header == [""] or all(not h.strip() for h in header)
+    valid = _expected_valid(header, rows) and not header_line_blank
+    if valid:
+        path = read_path_csv(file)
+        assert path.times_s.size == len(rows)
+        assert np.all(np.diff(path.times_s) > 0)
+    else:
+        with pytest.raises(PathError) as info:
+            read_path_csv(file)
+        assert str(file) in str(info.value)
+
+
+@FUZZ
+@given(data=st.binary(max_size=200) | st.text(max_size=200).map(str.encode))
+def test_random_csv_bytes_load_or_raise_path_error(fuzz_dir, data):
+    """Any bytes as a waypoint file give a WaypointPath or raise PathError, nothing else."""
+    file = fuzz_dir / "raw.csv"
+    file.write_bytes(data)
+    try:
+        path = read_path_csv(file)
+    except PathError:
+        return
+    assert path.times_s.size >= 2

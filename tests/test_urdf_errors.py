@@ -1,0 +1,390 @@
+"""Bad robot descriptions: each raises the toolkit's own error, saying where and how to fix.
+
+The bad URDFs are made from ``robots/planar_3dof.urdf`` (joints A1, A2 actuated, A3 passive
+with k = 10 N m/rad, c = 2 N m s/rad) by string edits and written into ``tmp_path``.
+"""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from predictive_control import robot as robot_module
+from predictive_control.errors import (
+    ActuationError,
+    FrameNotFoundError,
+    ModelError,
+    PassiveJointError,
+    URDFError,
+)
+from predictive_control.passive_joints import (
+    PassiveJoint,
+    parse_passive_spec,
+    parse_urdf_xml,
+    read_passive_joints,
+)
+from predictive_control.robot import load_robot
+
+PLANAR_3DOF = Path(__file__).resolve().parent.parent / "robots" / "planar_3dof.urdf"
+BASE = PLANAR_3DOF.read_text(encoding="utf-8")
+A3_PASSIVE = '<pc:passive stiffness="10" rest_position="0.0"/>'
+A3_DYNAMICS = '<dynamics damping="2" friction="0.0"/>'
+MOVABLE = "A1, A2, A3"
+
+
+def _edit(text: str, old: str, new: str) -> str:
+    """Replace the one occurrence of ``old`` (fails loudly if the template changed)."""
+    assert text.count(old) == 1, f"template edit target not unique: {old!r}"
+    return text.replace(old, new)
+
+
+def _joint_block(text: str, joint: str) -> str:
+    match = re.search(rf'<joint name="{joint}".*?</joint>', text, re.S)
+    assert match is not None, f"joint {joint} not in template"
+    return match.group(0)
+
+
+def _add_to_joint(text: str, joint: str, xml: str) -> str:
+    """Insert ``xml`` as the last child of joint ``joint``."""
+    block = _joint_block(text, joint)
+    return _edit(text, block, block.replace("</joint>", f"  {xml}\n  </joint>"))
+
+
+def _set_joint_type(text: str, joint: str, joint_type: str) -> str:
+    block = _joint_block(text, joint)
+    return _edit(text, block, re.sub(r'type="\w+"', f'type="{joint_type}"', block, count=1))
+
+
+def _write(tmp_path: Path, text: str, name: str = "robot.urdf") -> Path:
+    file = tmp_path / name
+    file.write_text(text, encoding="utf-8")
+    return file
+
+
+def _load_error(tmp_path: Path, text: str, error: type[Exception], **kwargs) -> Exception:
+    file = _write(tmp_path, text)
+    with pytest.raises(error) as info:
+        load_robot(file, **kwargs)
+    assert str(file) in str(info.value), "the message must name the file"
+    return info.value
+
+
+# --- the file --------------------------------------------------------------------------
+
+
+def test_missing_file_is_urdf_error(tmp_path):
+    """A URDF path that does not exist raises URDFError naming it and saying 'not found'."""
+    file = tmp_path / "absent.urdf"
+    with pytest.raises(URDFError, match="file not found") as info:
+        load_robot(file)
+    assert str(file) in str(info.value)
+
+
+def test_not_xml_is_urdf_error(tmp_path):
+    """Text that is not XML raises URDFError saying it is not well-formed."""
+    err = _load_error(tmp_path, "robot: planar\njoints: [A1, A2]\n<robot", URDFError)
+    assert "not well-formed XML" in str(err)
+
+
+def test_truncated_urdf_is_urdf_error(tmp_path):
+    """A URDF cut off in the middle raises URDFError, not a parser exception."""
+    err = _load_error(tmp_path, BASE[: len(BASE) // 2], URDFError)
+    assert "not well-formed XML" in str(err)
+
+
+def test_xml_that_is_not_urdf_is_urdf_error(tmp_path):
+    """XML whose root is not <robot> raises URDFError naming the root it found."""
+    text = '<?xml version="1.0"?>\n<sdf version="1.6"><model name="arm"/></sdf>\n'
+    err = _load_error(tmp_path, text, URDFError)
+    assert "<sdf>" in str(err) and "<robot" in str(err)
+
+
+def test_binary_file_is_urdf_error(tmp_path):
+    """A file that is not UTF-8 text raises URDFError asking for text."""
+    file = tmp_path / "robot.urdf"
+    file.write_bytes(b"\x89PNG\r\n\x1a\n\xff\xfe\x00")
+    with pytest.raises(URDFError, match="UTF-8"):
+        load_robot(file)
+
+
+# --- DTDs and entities ----------------------------------------------------------------
+
+BILLION_LAUGHS = (
+    '<?xml version="1.0"?>\n<!DOCTYPE robot [\n  <!ENTITY lol "lol">\n'
+    + "".join(
+        f'  <!ENTITY lol{i} "{("&lol" + (str(i - 1) if i > 1 else "") + ";") * 10}">\n'
+        for i in range(1, 10)
+    )
+    + ']>\n<robot name="&lol9;"><link name="base"/></robot>\n'
+)
+
+
+def _external_entity_urdfs(secret: Path) -> dict[str, str]:
+    uri = secret.as_uri()
+    head = '<?xml version="1.0"?>\n'
+    return {
+        "general entity": head
+        + f'<!DOCTYPE robot [<!ENTITY x SYSTEM "{uri}">]>\n<robot name="&x;"/>\n',
+        "parameter entity": head + f'<!DOCTYPE robot [<!ENTITY % x SYSTEM "{uri}"> %x;]>\n'
+        "<robot/>\n",
+        "external DTD": head + f'<!DOCTYPE robot SYSTEM "{uri}">\n<robot/>\n',
+        "passwd": head
+        + '<!DOCTYPE robot [<!ENTITY x SYSTEM "file:///etc/passwd">]>\n<robot name="&x;"/>\n',
+    }
+
+
+def _assert_dtd_refusal(err: Exception) -> None:
+    message = str(err).lower()
+    assert "dtd" in message and "entit" in message
+
+
+def test_billion_laughs_is_refused_by_parser():
+    """parse_urdf_xml refuses nested entity definitions (billion laughs) as a DTD."""
+    with pytest.raises(URDFError) as info:
+        parse_urdf_xml(BILLION_LAUGHS, "laughs.urdf")
+    _assert_dtd_refusal(info.value)
+    assert "laughs.urdf" in str(info.value)
+
+
+def test_billion_laughs_never_reaches_pinocchio(tmp_path, monkeypatch):
+    """load_robot refuses billion laughs before Pinocchio's own XML parser sees the text."""
+
+    def must_not_be_called(*args, **kwargs):
+        raise AssertionError("the text reached pin.buildModelFromXML")
+
+    monkeypatch.setattr(robot_module.pin, "buildModelFromXML", must_not_be_called)
+    err = _load_error(tmp_path, BILLION_LAUGHS, URDFError)
+    _assert_dtd_refusal(err)
+
+
+@pytest.mark.parametrize("kind", ["general entity", "parameter entity", "external DTD", "passwd"])
+def test_external_entity_is_refused_without_reading(tmp_path, monkeypatch, kind):
+    """An external entity or DTD raises URDFError; the referenced file's content never shows."""
+    secret = tmp_path / "secret.txt"
+    secret.write_text("TOP-SECRET-CONTENT-4711", encoding="utf-8")
+    text = _external_entity_urdfs(secret)[kind]
+
+    def must_not_be_called(*args, **kwargs):
+        raise AssertionError("the text reached pin.buildModelFromXML")
+
+    monkeypatch.setattr(robot_module.pin, "buildModelFromXML", must_not_be_called)
+    err = _load_error(tmp_path, text, URDFError)
+    _assert_dtd_refusal(err)
+    assert "TOP-SECRET" not in str(err)
+    assert "root:" not in str(err)
+    with pytest.raises(URDFError) as info:
+        parse_urdf_xml(text, "x.urdf")
+    assert "TOP-SECRET" not in str(info.value)
+
+
+# --- passive joints in the file --------------------------------------------------------
+
+
+def test_passive_on_fixed_joint_in_file(tmp_path):
+    """<pc:passive> on a fixed joint raises PassiveJointError naming joint and type."""
+    text = _add_to_joint(BASE, "tip_joint", '<pc:passive stiffness="1"/>')
+    err = _load_error(tmp_path, text, PassiveJointError)
+    assert err.joint == "tip_joint"
+    assert "'tip_joint'" in str(err) and "'fixed'" in str(err)
+    assert "revolute, continuous and prismatic" in str(err)
+
+
+def test_passive_on_floating_joint_in_file(tmp_path):
+    """<pc:passive> on a floating joint raises PassiveJointError naming joint and type."""
+    text = _add_to_joint(_set_joint_type(BASE, "A1", "floating"), "A1", "<pc:passive/>")
+    err = _load_error(tmp_path, text, PassiveJointError)
+    assert err.joint == "A1"
+    assert "'floating'" in str(err)
+
+
+def test_passive_on_continuous_joint_without_axis(tmp_path):
+    """<pc:passive> on a continuous joint without <axis> raises PassiveJointError asking for one."""
+    text = _set_joint_type(BASE, "A3", "continuous")
+    block = _joint_block(text, "A3")
+    text = _edit(text, block, _edit(block, '<axis xyz="0 0 1"/>', ""))
+    err = _load_error(tmp_path, text, PassiveJointError)
+    assert err.joint == "A3"
+    assert "continuous joint without <axis>" in str(err)
+
+
+def test_passive_outside_joint_in_file(tmp_path):
+    """<pc:passive> that is not a child of a <joint> raises PassiveJointError saying where."""
+    text = _edit(BASE, '<link name="tcp"/>', '<link name="tcp"><pc:passive/></link>')
+    err = _load_error(tmp_path, text, PassiveJointError)
+    assert "child of a <joint>" in str(err)
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "field"),
+    [
+        (A3_PASSIVE, '<pc:passive stiffness="-1" rest_position="0.0"/>', "stiffness"),
+        (A3_PASSIVE, '<pc:passive stiffness="nan" rest_position="0.0"/>', "stiffness"),
+        (A3_PASSIVE, '<pc:passive stiffness="inf" rest_position="0.0"/>', "stiffness"),
+        (A3_PASSIVE, '<pc:passive stiffness="ten" rest_position="0.0"/>', "stiffness"),
+        (A3_PASSIVE, '<pc:passive stiffness="10" rest_position="nan"/>', "rest_position"),
+        (A3_PASSIVE, '<pc:passive stiffness="10" rest_position="-inf"/>', "rest_position"),
+        (A3_DYNAMICS, '<dynamics damping="-2" friction="0.0"/>', "damping"),
+        (A3_DYNAMICS, '<dynamics damping="nan" friction="0.0"/>', "damping"),
+        (A3_DYNAMICS, '<dynamics damping="inf" friction="0.0"/>', "damping"),
+        (A3_DYNAMICS, '<dynamics damping="two" friction="0.0"/>', "damping"),
+    ],
+)
+def test_bad_passive_numbers_in_file(tmp_path, old, new, field):
+    """Negative, NaN, infinite or non-numeric k, c or q_rest in the file name joint and field."""
+    err = _load_error(tmp_path, _edit(BASE, old, new), PassiveJointError)
+    assert err.joint == "A3"
+    assert "joint 'A3'" in str(err)
+    assert field in str(err)
+
+
+# --- passive joints given as arguments -------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "source", [PassiveJoint("elbow", 1.0, 1.0), parse_passive_spec("elbow:1:1")]
+)
+def test_passive_argument_on_unknown_joint(source):
+    """A passive joint given for an unknown name raises PassiveJointError listing the joints."""
+    with pytest.raises(PassiveJointError) as info:
+        load_robot(PLANAR_3DOF, passive=[source])
+    assert info.value.joint == "elbow"
+    assert "no such movable joint" in str(info.value)
+    assert f"movable joints: {MOVABLE}" in str(info.value)
+
+
+def test_passive_argument_on_fixed_joint():
+    """A passive joint given for a fixed joint raises PassiveJointError listing movable ones."""
+    with pytest.raises(PassiveJointError) as info:
+        load_robot(PLANAR_3DOF, passive=[parse_passive_spec("tip_joint:1:1")])
+    assert info.value.joint == "tip_joint"
+    assert f"movable joints: {MOVABLE}" in str(info.value)
+
+
+def test_passive_argument_on_floating_joint(tmp_path):
+    """A passive joint given for a floating (6-DoF) joint raises PassiveJointError."""
+    text = _set_joint_type(BASE, "A1", "floating")
+    err = _load_error(tmp_path, text, PassiveJointError, passive=[PassiveJoint("A1", 1.0)])
+    assert err.joint == "A1"
+    assert "1-DoF" in str(err)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "field"),
+    [
+        ({"stiffness": -1.0}, "stiffness"),
+        ({"stiffness": float("nan")}, "stiffness"),
+        ({"stiffness": float("inf")}, "stiffness"),
+        ({"damping": -0.5}, "damping"),
+        ({"damping": float("nan")}, "damping"),
+        ({"damping": float("-inf")}, "damping"),
+        ({"rest_position": float("nan")}, "rest_position"),
+        ({"stiffness": "10"}, "stiffness"),
+    ],
+)
+def test_bad_passive_joint_argument(kwargs, field):
+    """PassiveJoint refuses negative or non-finite numbers, naming the joint and the field."""
+    with pytest.raises(PassiveJointError) as info:
+        PassiveJoint("A3", **kwargs)
+    assert info.value.joint == "A3"
+    assert field in str(info.value)
+
+
+@pytest.mark.parametrize(
+    ("spec", "needle"),
+    [
+        ("A3:-1:2", "stiffness"),
+        ("A3:nan:2", "stiffness"),
+        ("A3:1:inf", "damping"),
+        ("A3:1:-2", "damping"),
+        ("A3:1:2:nan", "rest_position"),
+        ("A3:1e999:2", "stiffness"),
+    ],
+)
+def test_bad_numbers_in_passive_spec(spec, needle):
+    """parse_passive_spec refuses negative or non-finite numbers, naming joint and field."""
+    with pytest.raises(PassiveJointError) as info:
+        parse_passive_spec(spec)
+    assert info.value.joint == "A3"
+    assert needle in str(info.value)
+
+
+@pytest.mark.parametrize(
+    ("spec", "needle"),
+    [
+        ("A3", "JOINT:K:C"),
+        ("A3:1", "JOINT:K:C"),
+        ("A3:1:2:3:4", "JOINT:K:C"),
+        (":1:2", "JOINT:K:C"),
+        ("", "JOINT:K:C"),
+        ("A3:x:2", "'x'"),
+        ("A3:1:", "''"),
+    ],
+)
+def test_malformed_passive_spec(spec, needle):
+    """A malformed --passive text raises PassiveJointError quoting it and showing the form."""
+    with pytest.raises(PassiveJointError) as info:
+        parse_passive_spec(spec)
+    assert needle in str(info.value)
+    assert repr(spec) in str(info.value)
+
+
+# --- frames, meshes, actuation ---------------------------------------------------------
+
+
+def test_unknown_tcp_frame_lists_frames():
+    """An unknown TCP frame raises FrameNotFoundError listing the frames that exist."""
+    with pytest.raises(FrameNotFoundError) as info:
+        load_robot(PLANAR_3DOF, tcp_frame="gripper")
+    err = info.value
+    assert err.frame == "gripper"
+    assert {"tcp", "tip", "link3", "A3"} <= set(err.available)
+    assert "'gripper'" in str(err) and "tcp" in str(err)
+    assert isinstance(err, ModelError)
+
+
+def test_missing_mesh_keeps_model_and_says_why(tmp_path):
+    """A mesh that cannot be found leaves the model loaded, visual_model None and a note."""
+    text = _edit(
+        BASE,
+        '<geometry><sphere radius="0.05"/></geometry>',
+        '<geometry><mesh filename="package://nowhere/x.stl"/></geometry>',
+    )
+    robot = load_robot(_write(tmp_path, text))
+    assert robot.nv == 3
+    assert robot.visual_model is None
+    assert "could not be loaded" in robot.visual_note
+    assert "nowhere/x.stl" in robot.visual_note
+
+
+def test_every_joint_passive_in_file_is_actuation_error(tmp_path):
+    """A URDF whose every joint carries <pc:passive> raises ActuationError 'nothing to control'."""
+    text = _add_to_joint(_add_to_joint(BASE, "A1", "<pc:passive/>"), "A2", "<pc:passive/>")
+    err = _load_error(tmp_path, text, ActuationError)
+    assert "nothing to control" in str(err)
+
+
+def test_every_joint_passive_by_argument_is_actuation_error():
+    """Making the remaining joints passive by argument raises ActuationError."""
+    passive = [parse_passive_spec("A1:1:1"), parse_passive_spec("A2:1:1")]
+    with pytest.raises(ActuationError, match="nothing to control"):
+        load_robot(PLANAR_3DOF, passive=passive)
+
+
+def test_no_passive_joint_gives_identity_distribution(tmp_path):
+    """Without <pc:passive> every joint has a motor: H = I, no passive torque."""
+    text = _edit(BASE, A3_PASSIVE, "")
+    robot = load_robot(_write(tmp_path, text))
+    np.testing.assert_array_equal(robot.H, np.eye(3))
+    assert robot.passive_v.size == 0
+    assert robot.passive_joints == ()
+    q, v = np.array([0.3, -0.2, 0.5]), np.array([1.0, 2.0, -1.0])
+    np.testing.assert_array_equal(robot.passive_torque(q, v), np.zeros(3))
+
+
+def test_template_passive_joint_is_read():
+    """The unedited template has exactly A3 passive with k = 10, c = 2, q_rest = 0."""
+    root = parse_urdf_xml(BASE, str(PLANAR_3DOF))
+    assert read_passive_joints(root) == {"A3": PassiveJoint("A3", 10.0, 2.0, 0.0)}
