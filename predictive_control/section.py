@@ -76,7 +76,11 @@ class _Homogeneous:
     def matrix(self, s: float) -> np.ndarray:
         """Z(s), shape (nz, nz)."""
         if self.V1 is None:
-            return sla.expm(s * self.A)
+            return np.eye(self.A.shape[0]) if s == 0 else sla.expm(s * self.A)
+        if s == 0:
+            return np.hstack([self.V1, self.V2 @ sla.expm(-self.length * self.S2)])
+        if s == self.length:
+            return np.hstack([self.V1 @ sla.expm(s * self.S1), self.V2])
         return np.hstack(
             [self.V1 @ sla.expm(s * self.S1), self.V2 @ sla.expm((s - self.length) * self.S2)]
         )
@@ -113,6 +117,7 @@ class SectionSolution:
         A_bc: np.ndarray,
         b_bc: np.ndarray,
         sylvester_residual: float,
+        z0: np.ndarray,
     ):
         self.system = system
         self.length = homogeneous.length
@@ -122,7 +127,7 @@ class SectionSolution:
         self.start = start
         self.A_bc, self.b_bc = A_bc, b_bc
         self.sylvester_residual = sylvester_residual
-        self._z0 = self.state(0.0)
+        self._z0 = z0
         self._aug = system.augmented()
         self._powers: dict[float, list[np.ndarray]] = {}
 
@@ -229,9 +234,8 @@ class _FittedParticular:
     def forcing_fof(self, s: float) -> np.ndarray:
         return self.system.P_fof @ self.system.problem.basis.values(s)
 
-    def boundary_forcing(self, s: float) -> dict[str, np.ndarray]:
+    def boundary_forcing(self, s: float, rows) -> dict[str, np.ndarray]:
         phi = self.system.problem.basis.values(s)
-        rows = self.system.boundary_rows()
         return {k: C @ phi for k, C in rows.C.items()}
 
 
@@ -272,7 +276,7 @@ class _IntegratedParticular:
     def value(self, s: float) -> np.ndarray:
         return self._sol.sol(s)
 
-    def boundary_forcing(self, s: float) -> dict[str, np.ndarray]:
+    def boundary_forcing(self, s: float, rows=None) -> dict[str, np.ndarray]:
         pb = self.system.problem
         E, dE, _, g, dg, _ = self._forcing(s)
         zf = np.zeros(self._f)
@@ -323,7 +327,7 @@ def solve_section(
     R = rows.R
     Z0, ZL = hom.matrix(0.0), hom.matrix(length)
     zp0, zpL = part.value(0.0), part.value(length)
-    off = part.boundary_forcing(length)
+    off = part.boundary_forcing(length, rows)
     blocks_A = [R["y"] @ Z0, R["dy"] @ Z0]
     blocks_b = [start.y - R["y"] @ zp0, start.v - R["dy"] @ zp0]
     for key in ("p1", "p0", "g", "dg"):
@@ -331,7 +335,8 @@ def solve_section(
         blocks_b.append(-(R[key] @ zpL + off[key]))
     A_bc, b_bc = np.vstack(blocks_A), np.concatenate(blocks_b)
     c = solve_equilibrated(A_bc, b_bc, "A_bc (Eq. (48))", time_s)
-    return SectionSolution(system, hom, c, part, start, A_bc, b_bc, part.residual)
+    z0 = Z0 @ c + zp0
+    return SectionSolution(system, hom, c, part, start, A_bc, b_bc, part.residual, z0)
 
 
 def solve_equilibrated(A: np.ndarray, b: np.ndarray, name: str, time_s: float | None) -> np.ndarray:

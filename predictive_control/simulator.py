@@ -22,6 +22,7 @@ from typing import Protocol
 
 import numpy as np
 import pinocchio as pin
+from threadpoolctl import threadpool_limits
 
 from .dynamics import PartitionedDynamics
 from .errors import PredictiveControlError, SettingsError
@@ -138,6 +139,7 @@ def simulate(
     TAU = np.full((n_steps + 1, m), np.nan)
     TCP = np.full((n_steps + 1, 3), np.nan)
     euclidean = nq == nv
+    desired_all = np.asarray(trajectory.position(T)).reshape(n_steps + 1, len(axes))
 
     def advance(q_: np.ndarray, dq: np.ndarray) -> np.ndarray:
         return q_ + dq if euclidean else pin.integrate(model, q_, dq)
@@ -151,6 +153,7 @@ def simulate(
     status, reason, diverged_at = "ok", "", None
     k_done = -1
     wall0 = time.perf_counter()
+    limits = threadpool_limits(limits=1)  # tiny matrices: threads only add latency
     try:
         controller.reset(0.0, q, v)
         for k in range(n_steps + 1):
@@ -166,7 +169,7 @@ def simulate(
             Q[k], V[k], A[k], TAU[k] = q, v, a, tau
             TCP[k] = dynamics.tcp_position(q)
             k_done = k
-            _check(bounds, v, tau, TCP[k, axes] - trajectory.position(t), q)
+            _check(bounds, v, tau, TCP[k, axes] - desired_all[k], q)
             if k == n_steps:
                 break
             if progress is not None and k % 100 == 0:
@@ -188,11 +191,12 @@ def simulate(
         status, reason, diverged_at = "diverged", str(exc), float(T[max(k_done, 0)])
     except KeyboardInterrupt:
         status, reason = "interrupted", "interrupted by the user (Ctrl-C)"
+    finally:
+        limits.restore_original_limits()
     wall = time.perf_counter() - wall0
 
     n = k_done + 1
     Tn = T[:n]
-    desired = trajectory.position(Tn) if n else np.zeros((0, len(axes)))
     result = SimulationResult(
         t=Tn,
         q=Q[:n],
@@ -200,7 +204,7 @@ def simulate(
         a=A[:n],
         tau=TAU[:n],
         tcp=TCP[:n],
-        desired=np.asarray(desired).reshape(n, len(axes)),
+        desired=desired_all[:n],
         output=TCP[:n][:, axes],
         section_t=np.asarray(controller.section_times, dtype=float),
         t_opt=np.asarray(controller.solve_times, dtype=float),

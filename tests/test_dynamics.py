@@ -38,17 +38,19 @@ orders of magnitude for the round-off of the recursive algorithms, while any mod
 FD_EPS = 1e-6
 """Step of the first-order central differences [rad, rad/s, rad/s^2]."""
 
-FD_RTOL = 1e-7
+FD_RTOL = 1e-6
 """Analytical vs central-difference first derivatives, relative to max(1, largest entry).
-Truncation error ~ eps^2 |f'''| ~ 1e-12 and round-off ~ 1e-16 |f| / eps ~ 1e-9 (|f| ~ 1e2
-for the UR5 under gravity); 1e-7 leaves a factor ~100, a wrong term is >= 1e-3."""
+Truncation error ~ eps^2 |f'''| ~ 1e-12 and round-off ~ 1e-16 |f| / eps ~ 1e-8 (|f| ~ 1e2
+for the UR5 under gravity; observed <= 7e-9); 1e-6 leaves a factor > 100, while a missing
+spring or damper derivative is an error of k or c, i.e. >= 1e-1 relative."""
 
 FD2_EPS = 1e-4
 """Time step of the second difference r(q - v e) - 2 r(q) + r(q + v e) [s]."""
 
 FD2_RTOL = 1e-6
 """Classical drift vs second difference, relative to max(1, |drift|). Truncation
-e^2 |r''''| / 12 ~ 1e-8 |v|^4 |r| and round-off 4e-16 |r| / e^2 ~ 4e-8; 1e-6 covers both."""
+e^2 |r''''| / 12 ~ 1e-8 |v|^4 |r| and round-off 4e-16 |r| / e^2 ~ 4e-8 (observed <= 5e-8);
+1e-6 covers both, while the spatial instead of the classical acceleration is off by ~0.3."""
 
 ROUND_TRIP_RTOL = 1e-9
 """ABA followed by RNEA/Eq. (5) vs the torque put in, relative to max(1, |tau|): the loss is
@@ -70,6 +72,9 @@ higher-order terms and the quadrature."""
 
 # -- robots under test ---------------------------------------------------------------------
 UR5_PASSIVE = (PassiveJoint("elbow_joint", 50.0, 1.5),)
+PENDULUM_PASSIVE = (PassiveJoint("joint2", 5.0, 0.3, 0.4),)
+"""A spring with rest position 0.4 rad on a continuous joint (nq = 2 > nv = 1 for it), to
+exercise the tangent-space (pin.integrate / pin.difference) paths under gravity."""
 H_GENERAL_3DOF = np.array([[1.0, 0.5], [0.2, 1.0], [0.3, -0.4]])
 """Coupled drive of all three joints by two motors (full column rank, not a selection)."""
 H_REDUNDANT_3DOF = np.array([[1.0, 0.0, 1.0], [0.0, 1.0, 1.0], [0.0, 0.0, 0.0]])
@@ -84,8 +89,9 @@ ROBOTS: dict[str, tuple[str, dict]] = {
     "planar_3dof_general_H": ("planar_3dof", {"actuation_matrix": H_GENERAL_3DOF}),
     "planar_3dof_redundant_H": ("planar_3dof", {"actuation_matrix": H_REDUNDANT_3DOF}),
     "planar_4dof_general_H": ("planar_4dof", {"actuation_matrix": H_GENERAL_4DOF}),
+    "pendulum_continuous_passive": ("double_pendulum_continuous", {"passive": PENDULUM_PASSIVE}),
 }
-SELECTION = ["planar_3dof", "planar_4dof", "ur5_passive_elbow"]
+SELECTION = ["planar_3dof", "planar_4dof", "ur5_passive_elbow", "pendulum_continuous_passive"]
 GENERAL = ["planar_3dof_general_H", "planar_4dof_general_H"]
 REDUNDANT = ["planar_3dof_redundant_H"]
 REFERENCES: dict[str, PlanarChainReference] = {
@@ -245,7 +251,7 @@ def test_energy_balance_error_is_fourth_order_in_the_step():
 
 
 # -- c. analytical derivatives vs finite differences ----------------------------------------
-FD_ROBOTS = ["planar_3dof", "planar_4dof", "ur5_passive_elbow"]
+FD_ROBOTS = ["planar_3dof", "planar_4dof", "ur5_passive_elbow", "pendulum_continuous_passive"]
 
 
 @pytest.mark.parametrize("key", FD_ROBOTS)
@@ -297,7 +303,9 @@ def test_tcp_jacobian_matches_finite_differences(key):
     dyn = dynamics_of(key)
     model = dyn.model
     for q, _, _ in random_states(dyn):
-        fd = central_difference(dyn.tcp_position, q, lambda x, dx: pin.integrate(model, x, dx), dyn.nv)
+        fd = central_difference(
+            dyn.tcp_position, q, lambda x, dx: pin.integrate(model, x, dx), dyn.nv
+        )
         assert_close(dyn.tcp_jacobian(q), fd, FD_RTOL, f"TCP Jacobian at q={q}")
         r, J = dyn.tcp_kinematics(q)
         assert_close(r, dyn.tcp_position(q), ORTHO_TOL, "tcp_kinematics position")

@@ -159,32 +159,59 @@ def test_random_passive_spec_is_valid_or_passive_joint_error(spec):
 # --- (c) random and mutated URDF text ---------------------------------------------------
 
 ATTRIBUTE = re.compile(r'="([^"]*)"')
+ELEMENT = re.compile(r"<(\w+)[^<>]*/>|<(\w+)[^<>]*>.*?</\2>", re.S)
+JOINT_END = re.compile(r"</joint>")
 odd_values = st.sampled_from(
     ["", "nan", "inf", "-1", "1e999", "abc", "0 0", "1 2 3 4", "-0", "fixed", "floating",
      "continuous", "prismatic", "planar", "A1", "A3", "tcp", "package://x/y.stl", "&amp;"]
+)
+attribute_values = (
+    odd_values
+    | st.floats().map(repr)
+    | st.text(
+        alphabet=st.characters(blacklist_characters='"<&', blacklist_categories=("Cs", "Cc")),
+        max_size=8,
+    )
+)
+passive_elements = st.builds(
+    lambda attrs: "<pc:passive " + " ".join(f'{k}="{v}"' for k, v in attrs.items()) + "/>",
+    st.dictionaries(st.sampled_from(["stiffness", "rest_position", "damping"]), attribute_values),
 )
 
 
 @st.composite
 def mutated_urdf(draw) -> str:
-    """planar_3dof (with a passive A3) after 1-4 random edits."""
+    """planar_3dof (with a passive A3) after 1-4 random edits.
+
+    Most edits keep the XML well-formed (attribute values, removed, duplicated or added
+    elements) so that the URDF and passive-joint rules are reached; some insert or delete
+    raw characters.
+    """
     text = BASE
+    kinds = ["chars", "attribute", "attribute", "drop", "duplicate", "passive"]
     for _ in range(draw(st.integers(1, 4))):
-        kind = draw(st.sampled_from(["insert", "delete", "attribute", "attribute"]))
-        if kind == "insert":
+        kind = draw(st.sampled_from(kinds))
+        if kind == "chars":
             at = draw(st.integers(0, len(text)))
+            cut = draw(st.integers(0, 20))
             piece = draw(st.text(max_size=6) | st.sampled_from(["<", ">", '"', "</joint>"]))
-            text = text[:at] + piece + text[at:]
-        elif kind == "delete":
-            at = draw(st.integers(0, len(text)))
-            text = text[:at] + text[at + draw(st.integers(1, 40)) :]
-        else:
+            text = text[:at] + piece + text[at + cut :]
+        elif kind == "attribute":
             spans = [m.span(1) for m in ATTRIBUTE.finditer(text)]
-            if not spans:
-                continue
-            start, end = draw(st.sampled_from(spans))
-            value = draw(odd_values | st.text(max_size=8) | st.floats().map(repr))
-            text = text[:start] + value + text[end:]
+            if spans:
+                start, end = draw(st.sampled_from(spans))
+                text = text[:start] + draw(attribute_values) + text[end:]
+        elif kind in ("drop", "duplicate"):
+            spans = [m.span() for m in ELEMENT.finditer(text) if "robot" not in m.groups()]
+            if spans:
+                start, end = draw(st.sampled_from(spans))
+                keep = text[start:end] * 2 if kind == "duplicate" else ""
+                text = text[:start] + keep + text[end:]
+        else:
+            spans = [m.start() for m in JOINT_END.finditer(text)]
+            if spans:
+                at = draw(st.sampled_from(spans))
+                text = text[:at] + draw(passive_elements) + text[at:]
     return text
 
 
@@ -229,14 +256,24 @@ header_names = st.sampled_from(["t", "x", "y", "z", "T", " x ", "w", "", "1.0", 
 cells = (
     st.floats(allow_nan=True, allow_infinity=True).map(repr)
     | st.integers(-5, 5).map(str)
-    | st.sampled_from(["", " ", "nan", "inf", "-inf", "abc", "1e999", "0x1", "1_0", '"2"'])
-    | st.text(alphabet=st.characters(blacklist_characters=',"\r\n#'), max_size=6)
+    | st.sampled_from(["", " ", "nan", "inf", "-inf", "abc", "1e999", "0x1", "1_0", "+1"])
+    | st.text(
+        alphabet=st.characters(blacklist_characters=',"\r\n#', blacklist_categories=("Cs",)),
+        max_size=6,
+    )
 )
 
 
-def _expected_valid(header: list[str], rows: list[list[str]]) -> bool:
-    """Slow, obvious reference of the file rules (cells have no comma, quote or newline)."""
-    names = [h.strip().lower() for h in header]
+def _expected_valid(table: list[list[str]]) -> bool:
+    """Slow, obvious reference of the file rules (cells have no comma, quote, newline or #).
+
+    ``table`` is the header followed by the data rows; blank lines are skipped.
+    """
+    lines = [line for line in table if ",".join(line).strip()]
+    if not lines:
+        return False
+    names = [h.strip().lower() for h in lines[0]]
+    rows = lines[1:]
     if sorted(names) not in (sorted("txy"), sorted("txyz")) or len(rows) < 2:
         return False
     times = []
@@ -284,11 +321,9 @@ def test_csv_tables_match_reference_rules(fuzz_dir, table, comment):
     text = "\n".join(lines).strip("\n")
     file = fuzz_dir / "d.csv"
     file.write_text(text + "\n", encoding="utf-8")
-    header_line_blank = header == [""] or all(not h.strip() for h in header)
-    valid = _expected_valid(header, rows) and not header_line_blank
-    if valid:
+    if _expected_valid([header, *rows]):
         path = read_path_csv(file)
-        assert path.times_s.size == len(rows)
+        assert path.times_s.size == sum(1 for r in rows if ",".join(r).strip())
         assert np.all(np.diff(path.times_s) > 0)
     else:
         with pytest.raises(PathError) as info:

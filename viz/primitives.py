@@ -59,7 +59,9 @@ def visual_model_for(robot: Robot) -> pin.GeometryModel:
 
 def arm_reach_m(model: pin.Model, tcp_frame_id: int) -> float:
     """Sum of the distances between consecutive joint origins and to the TCP [m]."""
-    reach = sum(float(np.linalg.norm(model.jointPlacements[j].translation)) for j in range(1, model.njoints))
+    reach = sum(
+        float(np.linalg.norm(model.jointPlacements[j].translation)) for j in range(1, model.njoints)
+    )
     return reach + float(np.linalg.norm(model.frames[tcp_frame_id].placement.translation))
 
 
@@ -88,11 +90,20 @@ def primitive_visual_model(robot: Robot, link_radius_m: float | None = None) -> 
     frame = model.frames[robot.tcp_frame_id]
     tip = frame.placement.translation
     _add_segment(geom, f"link_{frame.name}", frame.parentJoint, tip, radius)
-    _add(geom, f"tcp_{frame.name}", frame.parentJoint, pin.SE3(np.eye(3), tip), coal.Sphere(1.5 * radius), TCP_RGBA)
+    _add(
+        geom,
+        f"tcp_{frame.name}",
+        frame.parentJoint,
+        pin.SE3(np.eye(3), tip),
+        coal.Sphere(1.5 * radius),
+        TCP_RGBA,
+    )
     return geom
 
 
-def _add_segment(geom: pin.GeometryModel, name: str, joint: int, end: np.ndarray, radius: float) -> None:
+def _add_segment(
+    geom: pin.GeometryModel, name: str, joint: int, end: np.ndarray, radius: float
+) -> None:
     """A cylinder from the origin of ``joint`` to ``end`` (in the joint's frame [m])."""
     length = float(np.linalg.norm(end))
     if length < MIN_SEGMENT_M:

@@ -42,9 +42,17 @@ class PassiveSpringDamperActuation(crocoddyl.ActuationModelAbstract):
     """Joint torque of an arm whose passive joints carry springs and dampers.
 
     ``tau_joint(x, u) = H u + tau_passive(q, v)`` with ``tau_passive = -k (q - q_rest) - c v``
-    from :meth:`Robot.passive_torque` (the one place it is computed); the derivatives are
-    ``d tau / d x = [-diag(k), -diag(c)]`` (tangent space, shape (f, 2f)) and
-    ``d tau / d u = H`` (shape (f, m)).
+    from :meth:`Robot.passive_torque` (the one place it is computed). The derivatives are
+    constant, ``d tau / d x = [-diag(k), -diag(c)]`` (tangent space, shape (f, 2f)) and
+    ``d tau / d u = H`` (shape (f, m)), so :meth:`createData` writes them once and
+    :meth:`calcDiff` has nothing left to do.
+
+    Speed: Crocoddyl calls :meth:`calc` from C++ four times per RK4 node and pass, so it is
+    kept to one affine map. When the configuration space is Euclidean (nq = nv: revolute
+    and prismatic joints) ``tau_passive`` is exactly affine in x, and its coefficients are
+    taken from :meth:`Robot.passive_torque` and :meth:`Robot.passive_torque_derivatives`
+    (``tau_passive(x) = tau_passive(0) + [dK, dC] x``); otherwise (continuous joints)
+    :meth:`Robot.passive_torque` itself is called.
 
     Args:
         state: Crocoddyl multibody state of ``robot.model``.
@@ -59,25 +67,37 @@ class PassiveSpringDamperActuation(crocoddyl.ActuationModelAbstract):
         self._S_pinv = np.linalg.pinv(self._S)
         dK, dC = robot.passive_torque_derivatives()
         self._dtau_dx = np.hstack([dK, dC])
+        self._affine = robot.nq == robot.nv
+        self._offset = robot.passive_torque(np.zeros(robot.nq), np.zeros(robot.nv))
+
+    def passive_torque(self, x: np.ndarray) -> np.ndarray:
+        """tau_passive(q, v) [N m], shape (f,)."""
+        if self._affine:
+            return self._offset + self._dtau_dx @ x
+        return self._robot.passive_torque(x[: self._nq], x[self._nq :])
 
     def calc(self, data, x, u=None):
         """``data.tau = H u + tau_passive(q, v)``; at terminal nodes (no u) nothing."""
         if u is None:
             return
-        q, v = x[: self._nq], x[self._nq :]
-        data.tau = self._S @ u + self._robot.passive_torque(q, v)
+        if self._affine:
+            data.tau = self._S @ u + self._dtau_dx @ x + self._offset
+        else:
+            data.tau = self._S @ u + self._robot.passive_torque(x[: self._nq], x[self._nq :])
 
     def calcDiff(self, data, x, u=None):
-        """The constant Jacobians ``dtau_dx = [-K, -C]`` and ``dtau_du = H``."""
-        if u is None:
-            return
+        """Nothing: the constant Jacobians were written by :meth:`createData`."""
+
+    def createData(self):
+        """Actuation data with ``dtau_dx = [-K, -C]`` and ``dtau_du = H`` filled in."""
+        data = crocoddyl.ActuationDataAbstract(self)
         data.dtau_dx = self._dtau_dx
         data.dtau_du = self._S
+        return data
 
     def commands(self, data, x, tau):
         """Least-squares motor input for a joint torque: ``u = H^+ (tau - tau_passive)``."""
-        q, v = x[: self._nq], x[self._nq :]
-        data.u = self._S_pinv @ (tau - self._robot.passive_torque(q, v))
+        data.u = self._S_pinv @ (tau - self.passive_torque(x))
 
     def torqueTransform(self, data, x, u):
         """``d u / d tau = H^+``."""
@@ -120,7 +140,9 @@ class CrocoddylProblem:
         for _ in range(n_nodes):
             costs = self._tracking_costs(2.0 * w_r**2)
             effort = crocoddyl.ResidualModelControl(self.state, nu)
-            costs.addCost(EFFORT_COST, crocoddyl.CostModelResidual(self.state, effort), 2 * w_tau**2)
+            costs.addCost(
+                EFFORT_COST, crocoddyl.CostModelResidual(self.state, effort), 2 * w_tau**2
+            )
             dam = crocoddyl.DifferentialActionModelFreeFwdDynamics(
                 self.state, self.actuation, costs
             )
@@ -144,7 +166,9 @@ class CrocoddylProblem:
             self.state, self.robot.tcp_frame_id, np.zeros(3), self.robot.n_actuators
         )
         activation = crocoddyl.ActivationModelWeightedQuad(self._axis_weights.copy())
-        costs.addCost(TRACK_COST, crocoddyl.CostModelResidual(self.state, activation, residual), weight)
+        costs.addCost(
+            TRACK_COST, crocoddyl.CostModelResidual(self.state, activation, residual), weight
+        )
         self.residuals.append(residual)
         return costs
 

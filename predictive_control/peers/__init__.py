@@ -1,0 +1,20 @@
+"""Peer controllers from other optimal-control stacks, run on our benchmark.
+
+* :class:`CrocoddylMPC`: receding-horizon FDDP (Crocoddyl) with the same cost, horizon and
+  re-planning interval as our controllers (optional ``[peer]`` extra).
+
+Importing this package never imports Crocoddyl; constructing a peer does, after checking
+that the installed Crocoddyl/Pinocchio pair is usable (:class:`PeerUnavailableError`).
+"""
+
+from .availability import PeerUnavailableError, crocoddyl_available, require_crocoddyl
+from .crocoddyl_mpc import CrocoddylMPC, CrocoddylMPCSettings, shift_guess
+
+__all__ = [
+    "CrocoddylMPC",
+    "CrocoddylMPCSettings",
+    "PeerUnavailableError",
+    "crocoddyl_available",
+    "require_crocoddyl",
+    "shift_guess",
+]
