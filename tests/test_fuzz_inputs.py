@@ -6,6 +6,7 @@ toolkit's own errors (a :class:`PredictiveControlError` subclass), never anythin
 
 from __future__ import annotations
 
+import itertools
 import math
 import re
 from pathlib import Path
@@ -162,8 +163,27 @@ ATTRIBUTE = re.compile(r'="([^"]*)"')
 ELEMENT = re.compile(r"<(\w+)[^<>]*/>|<(\w+)[^<>]*>.*?</\2>", re.S)
 JOINT_END = re.compile(r"</joint>")
 odd_values = st.sampled_from(
-    ["", "nan", "inf", "-1", "1e999", "abc", "0 0", "1 2 3 4", "-0", "fixed", "floating",
-     "continuous", "prismatic", "planar", "A1", "A3", "tcp", "package://x/y.stl", "&amp;"]
+    [
+        "",
+        "nan",
+        "inf",
+        "-1",
+        "1e999",
+        "abc",
+        "0 0",
+        "1 2 3 4",
+        "-0",
+        "fixed",
+        "floating",
+        "continuous",
+        "prismatic",
+        "planar",
+        "A1",
+        "A3",
+        "tcp",
+        "package://x/y.stl",
+        "&amp;",
+    ]
 )
 attribute_values = (
     odd_values
@@ -287,7 +307,7 @@ def _expected_valid(table: list[list[str]]) -> bool:
         if not all(math.isfinite(v) for v in values):
             return False
         times.append(values[names.index("t")])
-    return all(b > a for a, b in zip(times, times[1:], strict=False))
+    return all(b > a for a, b in itertools.pairwise(times))
 
 
 @st.composite

@@ -212,13 +212,13 @@ def test_running_cost_is_our_integral():
     ocp.set_references(np.vstack([refs, refs[-1:]]))
     u = np.array([3.0, -2.0])
     x0 = np.array([-0.69, 1.55, 0.0, 0.0, 0.0, 0.0])
+    ocp.problem.x0 = x0
     xs = ocp.problem.rollout([u] * n)
     ocp.problem.calc(xs, [u] * n)
     crocoddyl_cost = sum(d.cost for d in ocp.problem.runningDatas)
 
     dyn = PartitionedDynamics(robot)
     h, x, integral = 1e-4, x0.copy(), 0.0
-    ocp.problem.x0 = x0
     for k in range(n):
         values = []
         for step in range(round(dt / h) + 1):
@@ -248,7 +248,7 @@ def test_feedback_torque_equals_plan_on_the_plan():
     mpc.update(0.0, q0, np.zeros(3), lambda: np.zeros(3))
     _, xs, us = mpc.plan()
     np.testing.assert_allclose(mpc.torque(0.0, xs[0, :3], xs[0, 3:]), us[0], atol=1e-9)
-    np.testing.assert_allclose(mpc.torque(0.01 - 1e-12, xs[1, :3], xs[1, 3:]), us[0], atol=1e-6)
+    np.testing.assert_allclose(mpc.torque(0.01 - 1e-8, xs[1, :3], xs[1, 3:]), us[0], atol=1e-6)
 
 
 @needs_crocoddyl

@@ -240,6 +240,26 @@ def test_bad_passive_numbers_in_file(tmp_path, old, new, field):
     assert field in str(err)
 
 
+@pytest.mark.xfail(
+    strict=True,
+    reason="foundation bug (reported): read_passive_joints/urdf_joints_checked re-wrap the "
+    "already formatted message, so the joint (and '<string>') are printed twice",
+)
+@pytest.mark.parametrize(
+    ("old", "new"),
+    [
+        (A3_PASSIVE, '<pc:passive stiffness="-1" rest_position="0.0"/>'),
+        (A3_DYNAMICS, '<dynamics damping="two" friction="0.0"/>'),
+    ],
+    ids=["negative stiffness", "non-numeric damping"],
+)
+def test_file_error_names_joint_once(tmp_path, old, new):
+    """A bad number in the file names its joint once and no placeholder file '<string>'."""
+    err = _load_error(tmp_path, _edit(BASE, old, new), PassiveJointError)
+    assert str(err).count("joint 'A3'") == 1
+    assert "<string>" not in str(err)
+
+
 # --- passive joints given as arguments -------------------------------------------------
 
 

@@ -1,0 +1,354 @@
+"""The multi-segment variational predictive controller (design ``multi-segment-vpc.md``).
+
+The paper's method holds one linearisation over the whole horizon. Here the horizon
+[0, H] is split into K segments of length h = H / K; segment k has its own linearisation
+of E and g (the paper's Eqs. (20)-(27)) at a point x_k taken from the previous section's
+predicted motion (the middle of segment k, shifted by Delta t_a), and its own first-order
+Euler-Lagrange system z' = A_k z + P_k phi(sigma) (Eqs. (36)-(40)).
+
+Per segment, w = [z; phi] obeys w' = [[A_k, P_k], [0, D]] w, so one matrix exponential
+(Van Loan) gives z_k(sigma) = Phi_k(sigma) z_k(0) + Gamma_k(sigma) phi(0) exactly: no
+Sylvester equation. The segments are joined by the Weierstrass-Erdmann corner conditions
+(q, q', p1 = dL/dq'', p0 = dL/dq' - (dL/dq'')' continuous; g = g' = 0 at every segment end)
+in a banded system solved in O(K) (:mod:`predictive_control.block_system`).
+
+K = 1 with ``linearisation="measured"`` is exactly the paper's method.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import pinocchio as pin
+import scipy.linalg as sla
+
+from .basis import TimeBasis
+from .block_system import JunctionSystem, assemble
+from .controller import TORQUE_EVALUATIONS, _RecedingHorizon
+from .dynamics import PartitionedDynamics
+from .errors import SettingsError
+from .euler_lagrange import EulerLagrangeSystem
+from .linearisation import Weights, linearise
+from .task import TrackingTask
+
+LINEARISATION_POINTS = ("previous_plan", "end_average", "measured")
+
+
+@dataclass(frozen=True)
+class MultiSegmentSettings:
+    """Settings of the multi-segment controller.
+
+    Attributes:
+        w_r: Weight of the tracking error [1/m].
+        w_tau: Weight of the actuator torques [1/(N m)].
+        dt_apply_s: Application (re-planning) interval Delta t_a [s].
+        horizon_s: Horizon H [s].
+        segments: Number of segments K.
+        basis: Function system phi on each segment.
+        linearisation: "previous_plan" (middle of each segment on the shifted previous
+            plan), "end_average" (mean of the previous plan's states at the segment's
+            ends, unshifted; cheaper) or "measured" (every segment at the measured state).
+        torque_evaluation: "planned" (Eq. (5) on the planned motion) or "linear".
+    """
+
+    w_r: float = 2000.0
+    w_tau: float = 1.0
+    dt_apply_s: float = 0.005
+    horizon_s: float = 0.4
+    segments: int = 16
+    basis: TimeBasis = field(default_factory=TimeBasis)
+    linearisation: str = "previous_plan"
+    torque_evaluation: str = "planned"
+
+    def __post_init__(self) -> None:
+        for name in ("w_r", "w_tau", "dt_apply_s", "horizon_s"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                raise SettingsError(name, value, "must be a positive finite number")
+        if self.horizon_s < self.dt_apply_s:
+            raise SettingsError(
+                "horizon_s",
+                self.horizon_s,
+                f"the horizon must not be shorter than dt_apply_s={self.dt_apply_s}",
+            )
+        if not isinstance(self.segments, int) or not 1 <= self.segments <= 512:
+            raise SettingsError("segments", self.segments, "an integer in [1, 512]")
+        if self.linearisation not in LINEARISATION_POINTS:
+            raise SettingsError(
+                "linearisation", self.linearisation, f"use one of {LINEARISATION_POINTS}"
+            )
+        if self.torque_evaluation not in TORQUE_EVALUATIONS:
+            raise SettingsError(
+                "torque_evaluation", self.torque_evaluation, f"use one of {TORQUE_EVALUATIONS}"
+            )
+
+    @property
+    def segment_s(self) -> float:
+        """Segment length h = H / K [s]."""
+        return self.horizon_s / self.segments
+
+    @property
+    def weights(self) -> Weights:
+        """W of Eq. (9)."""
+        return Weights(self.w_r, self.w_tau)
+
+
+class MultiSegmentPlan:
+    """The optimal motion of one section, K segments; evaluate at any s in [0, H].
+
+    Attributes:
+        systems: Euler-Lagrange system of each segment.
+        starts: Augmented start states w_k(0) = [z_k(0); phi(0)], shape (K, nz + n).
+        segment_s: Segment length [s].
+        q_start: Configuration y is measured from (section start), shape (nq,).
+        junction: The solved junction system (for residual checks).
+    """
+
+    def __init__(
+        self,
+        systems: list[EulerLagrangeSystem],
+        augmented: np.ndarray,
+        starts: np.ndarray,
+        segment_s: float,
+        q_start: np.ndarray,
+        junction: JunctionSystem,
+        solution: np.ndarray,
+    ):
+        self.systems = systems
+        self.augmented = augmented
+        self.starts = starts
+        self.segment_s = segment_s
+        self.q_start = q_start
+        self.junction = junction
+        self.solution = solution
+        self.nz = systems[0].layout.size
+        self._step_cache: dict[float, tuple[np.ndarray, list[np.ndarray]]] = {}
+
+    @property
+    def layout(self):
+        """Index slices of z."""
+        return self.systems[0].layout
+
+    @property
+    def horizon_s(self) -> float:
+        """H [s]."""
+        return self.segment_s * len(self.systems)
+
+    def locate(self, s: float) -> tuple[int, float]:
+        """Segment index and local time of section time s."""
+        k = min(max(int(s // self.segment_s), 0), len(self.systems) - 1)
+        return k, s - k * self.segment_s
+
+    def state(self, s: float) -> np.ndarray:
+        """z(s) (one matrix exponential)."""
+        k, sigma = self.locate(s)
+        return (sla.expm(sigma * self.augmented[k]) @ self.starts[k])[: self.nz]
+
+    def states(self, s: np.ndarray) -> np.ndarray:
+        """z at several section times (one batched exponential), shape (N, nz)."""
+        s = np.asarray(s, dtype=float)
+        loc = [self.locate(x) for x in s]
+        ks = np.array([k for k, _ in loc])
+        sig = np.array([x for _, x in loc])
+        E = sla.expm(sig[:, None, None] * self.augmented[ks])
+        return np.einsum("nij,nj->ni", E, self.starts[ks])[:, : self.nz]
+
+    def state_near_start(self, s: float, step: float) -> np.ndarray:
+        """z(s) for s = j * step inside segment 0 by cached propagation (plant path)."""
+        j = s / step
+        jr = round(j)
+        if abs(j - jr) > 1e-6 or jr < 0 or (jr * step) > self.segment_s + 1e-12:
+            return self.state(s)
+        cached = self._step_cache.get(step)
+        if cached is None:
+            cached = (sla.expm(step * self.augmented[0]), [self.starts[0]])
+            self._step_cache[step] = cached
+        M, powers = cached
+        while len(powers) <= jr:
+            powers.append(M @ powers[-1])
+        return powers[jr][: self.nz]
+
+    def motion(self, s: float, step: float | None = None) -> tuple[np.ndarray, ...]:
+        """(y, y', y'') of the planned motion at section time s."""
+        z = self.state(s) if step is None else self.state_near_start(s, step)
+        lay = self.layout
+        return z[lay.y0], z[lay.y1], z[lay.y2]
+
+    def residuals(self) -> dict[str, float]:
+        """Relative residuals of the junction system, the segment ODEs and the corners.
+
+        Returns:
+            ``system``: |A Z - b| / |b| of the banded solve; ``ode``: max relative
+            residual of z' = A_k z + P_k phi at interior points (central differences);
+            ``corners``: max jump of (y, y', p1, p0) at junctions relative to their size;
+            ``end``: max of |p1|, |p0|, |g|, |g'| at s = H relative to the terms' size;
+            ``constraint``: max |g| at segment ends relative to its terms.
+        """
+        J = self.junction
+        res_sys = np.linalg.norm(J.A @ self.solution - J.b) / max(np.linalg.norm(J.b), 1e-300)
+        h = self.segment_s
+        ode = 0.0
+        for k, system in enumerate(self.systems):
+            basis = system.problem.basis
+            for sigma in (0.3 * h, 0.7 * h):
+                s = k * h + sigma
+                eps = 1e-4 * h
+                z = self.state(s)
+                dz = (self.state(s + eps) - self.state(s - eps)) / (2 * eps)
+                rhs = system.A_fof @ z + system.P_fof @ basis.values(sigma)
+                ode = max(ode, np.linalg.norm(dz - rhs) / max(np.linalg.norm(rhs), 1e-12))
+        corners, end, g_max = 0.0, 0.0, 0.0
+        for k, system in enumerate(self.systems):
+            rows = system.boundary_rows()
+            basis = system.problem.basis
+            w_end = sla.expm(h * self.augmented[k]) @ self.starts[k]
+            z_end, phi_end = w_end[: self.nz], basis.values(h)
+            vals = {key: rows.R[key] @ z_end + rows.C[key] @ phi_end for key in rows.R}
+            for key in ("g", "dg"):
+                scale = np.linalg.norm(np.abs(rows.R[key]) @ np.abs(z_end)) + 1e-12
+                g_max = max(g_max, np.linalg.norm(vals[key]) / scale)
+            if k + 1 < len(self.systems):
+                nxt = self.systems[k + 1]
+                rn = nxt.boundary_rows()
+                z0, phi0 = self.starts[k + 1][: self.nz], nxt.problem.basis.values(0.0)
+                for key in ("y", "dy", "p1", "p0"):
+                    other = rn.R[key] @ z0 + rn.C[key] @ phi0
+                    scale = np.linalg.norm(vals[key]) + np.linalg.norm(other) + 1e-12
+                    corners = max(corners, np.linalg.norm(vals[key] - other) / scale)
+            else:
+                for key in ("p1", "p0", "g", "dg"):
+                    scale = np.linalg.norm(np.abs(rows.R[key]) @ np.abs(z_end)) + 1e-12
+                    end = max(end, np.linalg.norm(vals[key]) / scale)
+        return {
+            "system": float(res_sys),
+            "ode": float(ode),
+            "corners": float(corners),
+            "end": float(end),
+            "constraint": float(g_max),
+        }
+
+
+def solve_multisegment(
+    dynamics: PartitionedDynamics,
+    task: TrackingTask,
+    settings: MultiSegmentSettings,
+    t: float,
+    q: np.ndarray,
+    v: np.ndarray,
+    points: list[tuple[np.ndarray, np.ndarray, np.ndarray]],
+    banded: bool = True,
+) -> MultiSegmentPlan:
+    """Plan one section from the measured state with given linearisation points.
+
+    Args:
+        dynamics: Partitioned dynamics.
+        task: Tracking task.
+        settings: Controller settings.
+        t: Section start time [s].
+        q: Measured configuration (section start), shape (nq,).
+        v: Measured velocity, shape (f,).
+        points: Linearisation point (q_k, q'_k, q''_k) of each segment.
+        banded: Solve by banded LU (default) or dense LU (reference for tests).
+    """
+    K, h = settings.segments, settings.segment_s
+    basis = settings.basis.on(h)
+    systems = []
+    for k, x_k in enumerate(points):
+        problem = linearise(dynamics, task, settings.weights, q, x_k, t, basis, s_offset=k * h)
+        systems.append(EulerLagrangeSystem(problem, time_s=t))
+    augmented = np.stack([s.augmented() for s in systems])
+    Phi_all = sla.expm(h * augmented)
+    lay = systems[0].layout
+    nz, f, p = lay.size, lay.f, lay.p
+    phi0, phih = basis.values(0.0), basis.values(h)
+    segments = []
+    for k, system in enumerate(systems):
+        rows = system.boundary_rows()
+        Phi_k = Phi_all[k]
+        segments.append(
+            {
+                "Phi": Phi_k[:nz, :nz],
+                "gamma": Phi_k[:nz, nz:] @ phi0,
+                "R": rows.R,
+                "c0": {key: C @ phi0 for key, C in rows.C.items()},
+                "c1": {key: C @ phih for key, C in rows.C.items()},
+            }
+        )
+    R0 = np.vstack([segments[0]["R"]["y"], segments[0]["R"]["dy"]])
+    b0 = np.concatenate([np.zeros(f), v])
+    junction = assemble((R0, b0), segments, nz, f, p)
+    Z = junction.solve_banded(t) if banded else junction.solve_dense()
+    starts = np.hstack([Z.reshape(K, nz), np.repeat(phi0[None, :], K, axis=0)])
+    return MultiSegmentPlan(systems, augmented, starts, h, q, junction, Z)
+
+
+class MultiSegmentController(_RecedingHorizon):
+    """Receding-horizon controller with K linearisations per section.
+
+    Args:
+        dynamics: Partitioned dynamics of the robot.
+        task: The tracking task.
+        settings: Weights, horizon, segments, application interval, basis.
+        plant_step_s: RK4 step of the plant [s] (torque evaluation at its stages).
+    """
+
+    name = "vpc-multisegment"
+
+    def __init__(
+        self,
+        dynamics: PartitionedDynamics,
+        task: TrackingTask,
+        settings: MultiSegmentSettings = MultiSegmentSettings(),
+        plant_step_s: float = 1e-3,
+    ):
+        super().__init__(dynamics, task, settings.dt_apply_s)
+        self.settings = settings
+        self.plant_step_s = plant_step_s
+        self.plan: MultiSegmentPlan | None = None
+
+    def _reset_plan(self) -> None:
+        self.plan = None
+
+    def linearisation_points(
+        self, q: np.ndarray, v: np.ndarray, a: np.ndarray
+    ) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+        """x_k for each segment of the new section (from the previous plan if any)."""
+        st, K, h = self.settings, self.settings.segments, self.settings.segment_s
+        prev = self.plan
+        if prev is None or st.linearisation == "measured":
+            return [(q, v, a)] * K
+        if st.linearisation == "previous_plan":
+            times = np.minimum(self.dt_apply_s + (np.arange(K) + 0.5) * h, prev.horizon_s)
+            Z = prev.states(times)
+        else:
+            ends = np.einsum("kij,kj->ki", sla.expm(h * prev.augmented), prev.starts)
+            Z = 0.5 * (prev.starts[:, : prev.nz] + ends[:, : prev.nz])
+        lay = prev.layout
+        model = self.dynamics.model
+        return [
+            (pin.integrate(model, prev.q_start, z[lay.y0]), z[lay.y1], z[lay.y2]) for z in Z
+        ]
+
+    def _plan(self, t: float, q: np.ndarray, v: np.ndarray, a: np.ndarray) -> None:
+        points = self.linearisation_points(q, v, a)
+        self.plan = solve_multisegment(self.dynamics, self.task, self.settings, t, q, v, points)
+
+    def planned_motion(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(q_i, q_i', q_i'') of the current plan at time t [s]."""
+        s = t - self._t_start
+        y, dy, ddy = self.plan.motion(s, step=0.5 * self.plant_step_s)
+        return pin.integrate(self.dynamics.model, self.plan.q_start, y), dy, ddy
+
+    def torque(self, t: float, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """Eq. (5) on the current plan at time t [N m]."""
+        if self.settings.torque_evaluation == "linear":
+            s = t - self._t_start
+            k, sigma = self.plan.locate(s)
+            z = self.plan.state_near_start(s, 0.5 * self.plant_step_s)
+            system = self.plan.systems[k]
+            E = system.error_vector(z, system.problem.basis.values(sigma))
+            return E[system.problem.torque_rows] / self.settings.w_tau
+        q_i, dq_i, ddq_i = self.planned_motion(t)
+        return self.dynamics.torque(q_i, dq_i, ddq_i)
