@@ -52,7 +52,7 @@ def run(
         "replan_interval_s": settings.replan_interval_s,
         "iterations": settings.iterations,
         "use_feedback_gains": settings.use_feedback_gains,
-        "terminal_weight_s": settings.terminal_weight,
+        "terminal_weight_s": settings.terminal_weight_s,
     }
     return simulate(
         PartitionedDynamics(robot),
@@ -99,7 +99,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--iterations", type=int, default=1, help="FDDP iterations per re-plan")
     parser.add_argument("--feedback", action="store_true", help="apply FDDP's feedback gains")
     parser.add_argument(
-        "--terminal-weight", type=float, default=None, help="terminal weight [s] (default dt)"
+        "--terminal-weight",
+        type=float,
+        default=0.0,
+        help="terminal tracking weight as a duration [s]; 0 = exactly our cost (default)",
     )
     parser.add_argument("--duration", type=float, default=10.0, help="simulated time [s]")
     parser.add_argument("--no-viz", action="store_true", help="accepted; this script is headless")

@@ -1,0 +1,64 @@
+"""predictive-control: variational predictive trajectory tracking of underactuated arms.
+
+The data flow is the layout: URDF -> :func:`load_robot` (passive spring-damper joints) ->
+:class:`PartitionedDynamics` (paper Eqs. (1)-(5)) -> :class:`TrackingTask` and a
+reference path -> a controller (:class:`MultiSegmentController`, the paper's
+:class:`VariationalPredictiveController`, or the :class:`ServoConstraintController`
+baseline) -> :func:`simulate` (RK4 plant) -> :class:`SimulationResult` -> plots and the
+meshcat replay (``predictive_control.viz``).
+
+The shortest way in is :func:`track`.
+"""
+
+from .baselines import ServoConstraintController
+from .basis import TimeBasis
+from .controller import PredictiveSettings, VariationalPredictiveController
+from .dynamics import PartitionedDynamics
+from .errors import (
+    ModelError,
+    NumericalError,
+    PathError,
+    PredictiveControlError,
+    SettingsError,
+    SimulationDiverged,
+)
+from .multisegment import MultiSegmentController, MultiSegmentSettings
+from .passive_joints import PassiveJoint
+from .result import SimulationResult
+from .robot import Robot, load_robot
+from .simulator import DivergenceBounds, SimulationSettings, simulate
+from .task import TrackingTask
+from .tracking import TrackingProblem, track
+from .trajectory import HalfCircle, StraightLine, WaypointPath
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "DivergenceBounds",
+    "HalfCircle",
+    "ModelError",
+    "MultiSegmentController",
+    "MultiSegmentSettings",
+    "NumericalError",
+    "PartitionedDynamics",
+    "PassiveJoint",
+    "PathError",
+    "PredictiveControlError",
+    "PredictiveSettings",
+    "Robot",
+    "ServoConstraintController",
+    "SettingsError",
+    "SimulationDiverged",
+    "SimulationResult",
+    "SimulationSettings",
+    "StraightLine",
+    "TimeBasis",
+    "TrackingProblem",
+    "TrackingTask",
+    "VariationalPredictiveController",
+    "WaypointPath",
+    "__version__",
+    "load_robot",
+    "simulate",
+    "track",
+]

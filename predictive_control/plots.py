@@ -150,9 +150,12 @@ def plot_tcp_path(results: Results, path: str | os.PathLike[str]) -> Path:
         (ax.set_xlabel, ax.set_ylabel, getattr(ax, "set_zlabel", None)), axes_ids
     ):
         setter(f"{AXIS_NAMES[axis]} [m]")
-    if spatial:
-        ranges = [np.ptp(lim) for lim in (ax.get_xlim(), ax.get_ylim(), ax.get_zlim())]
-        ax.set_box_aspect([max(r, 1e-3) for r in ranges])
+    if spatial:  # equal scales: a cube around the data
+        limits = np.array([ax.get_xlim(), ax.get_ylim(), ax.get_zlim()])
+        centre, half = limits.mean(axis=1), max(np.ptp(limits, axis=1).max() / 2, 1e-3)
+        for setter, c in zip((ax.set_xlim, ax.set_ylim, ax.set_zlim), centre):
+            setter(c - half, c + half)
+        ax.set_box_aspect((1.0, 1.0, 1.0))
     else:
         ax.set_aspect("equal", adjustable="datalim")
     ax.set_title("TCP path (start marked by a dot)")

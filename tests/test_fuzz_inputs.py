@@ -71,8 +71,11 @@ def _urdf_with_passive(passive: dict[str, PassiveJoint]) -> str:
 
 
 @st.composite
-def passive_sets(draw, max_size: int = 3) -> dict[str, PassiveJoint]:
-    names = draw(st.lists(st.sampled_from(JOINTS), unique=True, max_size=max_size))
+def passive_sets(draw, min_size: int = 0, max_size: int = 3) -> dict[str, PassiveJoint]:
+    """A random subset of the joints with finite k >= 0, c >= 0 and q_rest."""
+    names = draw(
+        st.lists(st.sampled_from(JOINTS), unique=True, min_size=min_size, max_size=max_size)
+    )
     return {
         n: PassiveJoint(n, draw(finite_non_negative), draw(finite_non_negative), draw(finite))
         for n in sorted(names)
@@ -110,7 +113,7 @@ def test_passive_joints_round_trip_through_load_robot(fuzz_dir, passive):
 
 
 @FUZZ
-@given(passive=passive_sets(max_size=3).filter(lambda p: len(p) == 3))
+@given(passive=passive_sets(min_size=3))
 def test_all_passive_in_file_is_actuation_error(fuzz_dir, passive):
     """Any numbers with every joint passive raise ActuationError, never load."""
     file = fuzz_dir / "all.urdf"

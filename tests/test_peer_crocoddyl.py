@@ -31,9 +31,10 @@ DYNAMICS_FD_TOL = 1e-5
 """Relative tolerance for d(q'')/d(x, u) against central differences (curvature ~1e-10)."""
 QUADRATURE_REL_TOL = 1e-6
 """RK4 cost quadrature on 10 ms nodes against a 0.1 ms trapezoid (O(dt^4) vs O(h^2))."""
-TRACKING_MAX_ERROR_M = 0.02
-"""Max TCP error over the first second [m]: measured 11.6 mm; 2x margin covers solver
-details (regularisation, line search), not a behaviour change."""
+TRACKING_MAX_ERROR_M = 0.005
+"""Max TCP error over the first second [m]: measured 1.7 mm (the 10 s run peaks at 13.7 mm
+near t = 2 s); 3x margin covers solver details (regularisation, line search), not a
+change of behaviour."""
 
 
 def _example():
@@ -61,7 +62,7 @@ def _unavailable_reason() -> str | None:
 
 UNAVAILABLE = _unavailable_reason()
 needs_crocoddyl = pytest.mark.skipif(
-    UNAVAILABLE is not None, reason=f"Crocoddyl peer not usable here: {UNAVAILABLE}"
+    UNAVAILABLE is not None, reason=str(UNAVAILABLE)
 )
 
 
@@ -253,7 +254,7 @@ def test_feedback_torque_equals_plan_on_the_plan():
 
 @needs_crocoddyl
 def test_closed_loop_one_second_tracks():
-    """1 s of the 3DoF benchmark (the example, shortened): finite and within 20 mm."""
+    """1 s of the 3DoF benchmark (the example, shortened): finite and within 5 mm."""
     example = _example()
     settings = CrocoddylMPCSettings()
     result = example.run("3dof", settings, duration_s=1.0)

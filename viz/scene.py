@@ -8,6 +8,9 @@
   realised TCP path as lines (black and red);
 * ``replay/strobe/NN``: semi-transparent copies of the arm at chosen instants (the
   stroboscopic view of the paper's Figs. 1, 5 and 6), one ``MeshcatVisualizer`` each.
+  Arms drawn with primitive shapes are copied as they are; arms with mesh files are
+  copied as simple shapes (:mod:`.primitives`), since every copy would embed the meshes
+  again (a UR5 page would grow from 10 MB to 80 MB).
 
 The camera looks at the centre of the motion, perpendicular to the plane of the task for
 planar tasks: the ``replay`` node, the grid and the axes are shifted by minus that centre,
@@ -19,6 +22,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 
+import coal
 import meshcat
 import meshcat.geometry as mg
 import meshcat.transformations as mtf
@@ -31,7 +35,7 @@ from ..errors import PredictiveControlError
 from ..plots import task_axes
 from ..result import SimulationResult
 from ..robot import Robot
-from .primitives import visual_model_for
+from .primitives import primitive_visual_model, visual_model_for
 
 ROOT = "replay"
 """Meshcat node under which the whole replay scene lives."""
@@ -125,7 +129,12 @@ class ReplayScene:
         if strobe_times is None:
             strobe_times = default_strobe_times(self.t)
         self.strobe_indices = nearest_samples(self.t, strobe_times) if len(strobe_times) else []
-        ghost = _translucent(self.visual_model, STROBE_ALPHA)
+        light = all(
+            isinstance(o.geometry, coal.ShapeBase) for o in self.visual_model.geometryObjects
+        )
+        ghost = _translucent(
+            self.visual_model if light else primitive_visual_model(robot), STROBE_ALPHA
+        )
         for k, idx in enumerate(self.strobe_indices):
             self._arm(f"strobe/{k:02d}", ghost).display(self.q[idx])
         points = np.vstack([self._joint_origins(), desired, realised])

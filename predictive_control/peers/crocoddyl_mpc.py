@@ -6,7 +6,8 @@ as the variational predictive controller; only the optimiser differs. Every
 
 1. sets each node's TCP reference to ``r_d`` at the node's *mid-interval*
    ``t_k + dt/2`` (with node-start references the optimum trails the path by dt/2) and the
-   terminal node's to ``r_d(t + H)``;
+   terminal node's to ``r_d(t + H)`` (its weight is 0 by default: the running nodes
+   integrate the whole cost, see :class:`CrocoddylMPCSettings`);
 2. warm-starts from the previous solution shifted by the re-planning interval
    (:func:`shift_guess`: the previous plan is interpolated at ``t_k + Delta t_a``, which
    is an exact shift by whole nodes when the interval is a multiple of ``dt``), with the
@@ -36,7 +37,7 @@ import numpy as np
 import pinocchio as pin
 
 from ..dynamics import PartitionedDynamics
-from ..errors import SettingsError
+from ..errors import NumericalError, SettingsError
 from ..robot import Robot
 from ..trajectory import Trajectory
 from .availability import require_crocoddyl
@@ -59,9 +60,13 @@ class CrocoddylMPCSettings:
         initial_iterations: FDDP iterations of the cold-started first plan.
         use_feedback_gains: Apply ``u_k - K_k (x - x_plan(t))`` instead of ``u_k``.
         terminal_weight_s: Terminal tracking weight expressed as a duration [s]: the
-            terminal cost is ``w_r^2 |E_r(t + H)|^2 * terminal_weight_s``; None means one
-            node (``node_dt_s``), 0 removes the terminal cost (the running nodes alone
-            already integrate the cost over [t, t + H]).
+            terminal cost is ``w_r^2 |E_r(t + H)|^2 * terminal_weight_s`` (Crocoddyl does
+            not integrate the terminal node, so the duration is multiplied in by hand).
+            Default 0: the RK4 running nodes already integrate the cost over the whole
+            horizon [t, t + H], so without a terminal term the discrete cost *is* our
+            section cost (free end, as in the variational controller). ``node_dt_s``
+            adds one node's worth of end weight (a rectangle rule's extra sample), which
+            tracks ~10 % better at H = 0.4 s because it acts like a longer horizon.
     """
 
     w_r: float = 2000.0
@@ -72,7 +77,7 @@ class CrocoddylMPCSettings:
     iterations: int = 1
     initial_iterations: int = 100
     use_feedback_gains: bool = False
-    terminal_weight_s: float | None = None
+    terminal_weight_s: float = 0.0
 
     def __post_init__(self) -> None:
         for name in ("w_r", "w_tau", "horizon_s", "node_dt_s", "replan_interval_s"):
@@ -95,18 +100,13 @@ class CrocoddylMPCSettings:
             if not (isinstance(value, int) and value >= 1):
                 raise SettingsError(name, value, "must be an integer >= 1")
         w = self.terminal_weight_s
-        if w is not None and not (math.isfinite(w) and w >= 0):
-            raise SettingsError("terminal_weight_s", w, "must be None or a finite number >= 0")
+        if not (isinstance(w, (int, float)) and math.isfinite(w) and w >= 0):
+            raise SettingsError("terminal_weight_s", w, "must be a finite number >= 0")
 
     @property
     def n_nodes(self) -> int:
         """Number of running nodes N = H / dt."""
         return round(self.horizon_s / self.node_dt_s)
-
-    @property
-    def terminal_weight(self) -> float:
-        """The terminal weight as a duration [s], None resolved to ``node_dt_s``."""
-        return self.node_dt_s if self.terminal_weight_s is None else self.terminal_weight_s
 
 
 def shift_guess(
@@ -129,20 +129,18 @@ def shift_guess(
         (xs, us) of the same shapes.
     """
     N, nq = us.shape[0], model.nq
-    new_xs, new_us = np.empty_like(xs), np.empty_like(us)
-    for k in range(N + 1):
-        p = min(k + shift_nodes, float(N))
-        j = min(int(math.floor(p)), N - 1)
-        a = p - j
-        x0, x1 = xs[j], xs[j + 1]
-        new_xs[k, :nq] = pin.interpolate(model, x0[:nq], x1[:nq], a)
-        new_xs[k, nq:] = (1 - a) * x0[nq:] + a * x1[nq:]
+    p = np.minimum(np.arange(N + 1) + shift_nodes, float(N))
+    j = np.minimum(np.floor(p).astype(int), N - 1)
+    a = (p - j)[:, None]
+    x0, x1 = xs[j], xs[j + 1]
+    new_xs = (1 - a) * x0 + a * x1
+    if model.nq != model.nv:  # non-Euclidean joints: interpolate q on the manifold
+        for k in range(N + 1):
+            new_xs[k, :nq] = pin.interpolate(model, x0[k, :nq], x1[k, :nq], float(a[k, 0]))
     u_ext = np.vstack([us, us[-1:]])
-    for k in range(N):
-        p = min(k + shift_nodes, float(N))
-        j = min(int(math.floor(p)), N)
-        a = p - j
-        new_us[k] = (1 - a) * u_ext[j] + a * u_ext[min(j + 1, N)]
+    j = np.floor(p[:N]).astype(int)
+    a = (p[:N] - j)[:, None]
+    new_us = (1 - a) * u_ext[j] + a * u_ext[np.minimum(j + 1, N)]
     return new_xs, new_us
 
 
@@ -179,7 +177,7 @@ class CrocoddylMPC:
             settings.node_dt_s,
             settings.w_r,
             settings.w_tau,
-            settings.terminal_weight,
+            settings.terminal_weight_s,
         )
         self._dynamics = PartitionedDynamics(robot)
         self._axes = list(trajectory.axes)
@@ -226,6 +224,12 @@ class CrocoddylMPC:
         solve_start = time.perf_counter()
         self._xs, self._us, self._K = self.ocp.solve(x0, list(xs), list(us), iterations)
         end = time.perf_counter()
+        if not (np.all(np.isfinite(self._us)) and np.all(np.isfinite(self._xs))):
+            raise NumericalError(
+                "FDDP returned a non-finite plan",
+                time_s=t,
+                hint="check the Crocoddyl/Pinocchio pair and the weights",
+            )
         self._t_plan = t
         self._next_plan = t + s.replan_interval_s
         self._hermite = {}

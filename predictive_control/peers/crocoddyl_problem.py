@@ -16,8 +16,10 @@ Weights. Crocoddyl's residual cost is ``weight * 1/2 sum_i a_i r_i^2``
 the RK4 quadrature, ``dt/6 (l_1 + 2 l_2 + 2 l_3 + l_4)``. With ``weight = 2 w_r^2`` (and
 ``2 w_tau^2`` for the torque) the running costs of the N nodes sum to
 ``int_0^H (w_r^2 |E_r|^2 + w_tau^2 |tau|^2) dt``, the integral our controllers minimise.
-The terminal node is not integrated (Crocoddyl uses its differential cost as it is), so its
-weight is multiplied by hand: ``2 w_r^2 * terminal_weight_s``.
+The terminal node is not integrated (Crocoddyl uses its differential cost as it is), so a
+terminal weight is multiplied by hand: ``2 w_r^2 * terminal_weight_s``. The benchmark uses
+``terminal_weight_s = 0``: the running nodes alone already equal our integral (checked in
+``tests/test_peer_crocoddyl.py``).
 
 This module imports Crocoddyl at import time; import it only through
 :func:`predictive_control.peers.availability.require_crocoddyl` having succeeded.

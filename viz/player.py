@@ -1,6 +1,7 @@
 """Replay a closed-loop run in meshcat: live in the browser, or as a static HTML page.
 
-* :func:`open_viewer` starts a local meshcat server and prints the page to open.
+* :func:`open_viewer` starts a local meshcat server and prints the page to open
+  (:func:`close_viewer` stops it).
 * :func:`replay` plays the motion in that viewer in real time (``speed=1``) or slowed
   down (``speed < 1``), with the desired and realised TCP paths and stroboscopic copies.
 * :func:`export_html` writes the same scene as one self-contained page that plays the
@@ -49,6 +50,25 @@ def open_viewer(zmq_url: str | None = None) -> meshcat.Visualizer:
         viewer = meshcat.Visualizer(zmq_url=zmq_url)
     print(f"meshcat viewer: open {viewer.url()} in a browser")
     return viewer
+
+
+def close_viewer(viewer: meshcat.Visualizer) -> None:
+    """Close the connection of ``viewer`` and stop the server :func:`open_viewer` started.
+
+    meshcat 0.3.2's own ``Visualizer.close()`` fails (its window has no ``close``).
+    """
+    window = viewer.window
+    socket = getattr(window, "zmq_socket", None)
+    if socket is not None:
+        socket.close(linger=0)
+    server = getattr(window, "server_proc", None)
+    if server is not None and server.poll() is None:
+        server.kill()
+        server.wait()
+    if server is not None:
+        for pipe in (server.stdout, server.stderr):
+            if pipe is not None:
+                pipe.close()
 
 
 def playback_indices(t: np.ndarray, fps: float = DEFAULT_FPS, speed: float = 1.0) -> np.ndarray:

@@ -1,0 +1,111 @@
+"""``predictive-control benchmark``: the paper's benchmarks, our methods, the table."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from ..benchmark import (
+    METHODS,
+    BenchmarkConfig,
+    benchmark_row,
+    cases,
+    format_table,
+    machine_description,
+    run_case,
+)
+from ..benchmark_arms import ARMS
+from ..result import atomic_write
+from .options import add_controller_options, controller_settings, simulation_settings
+from .progress import progress_bar
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser(
+        "benchmark",
+        help="run the 3DoF and 4DoF benchmarks and print the results table",
+        description="Simulate the paper's benchmark arms with the paper's predictive "
+        "controller, the multi-segment controller and the servo-constraint baselines; "
+        "print RMS/max tracking error, torques, solve times and the paper's values.",
+    )
+    p.add_argument("--arm", action="append", choices=ARMS, help="arm (repeatable; default both)")
+    p.add_argument(
+        "--method", action="append", choices=METHODS, help="method (repeatable; default all)"
+    )
+    p.add_argument("--json", type=Path, help="write the rows as JSON to this file")
+    p.add_argument("--plots", type=Path, help="write error/torque/path plots (PNG) here")
+    p.add_argument(
+        "--peer",
+        choices=("crocoddyl",),
+        action="append",
+        help="add rows of a peer controller (needs the [peer] extra)",
+    )
+    p.add_argument(
+        "--variant", choices=("ccw", "cw"), default="ccw", help="benchmark variant (spec)"
+    )
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
+    add_controller_options(p)
+    p.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    paper, multi = controller_settings(args)
+    config = BenchmarkConfig(
+        arms=tuple(args.arm or ARMS),
+        methods=tuple(args.method or METHODS),
+        paper=paper,
+        multisegment=multi,
+        simulation=simulation_settings(args, 10.0),
+        variant=args.variant,
+    )
+    rows, results = [], {}
+    interrupted = False
+
+    def write_json() -> None:
+        if args.json is None:
+            return
+        doc = {"machine": machine_description(), "rows": rows}
+        text = json.dumps(doc, indent=2) + "\n"
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        atomic_write(args.json, lambda f: f.write(text.encode()))
+
+    todo = list(cases(config))
+    peers = args.peer or []
+    for arm, method in todo:
+        with progress_bar(f"{arm} {method}", 10.0, disable=args.quiet) as progress:
+            result = run_case(arm, method, config, progress)
+        row = benchmark_row(result)
+        rows.append(row)
+        results[(arm, method)] = result
+        write_json()
+        if result.status == "interrupted":
+            interrupted = True
+            break
+    if not interrupted:
+        for peer in peers:
+            from .peer import peer_rows
+
+            for row, result in peer_rows(peer, config, quiet=args.quiet):
+                rows.append(row)
+                if result is not None:
+                    results[(row["arm"], row["method"])] = result
+                write_json()
+    print(format_table(rows))
+    if args.plots is not None and results:
+        from .. import plots
+
+        args.plots.mkdir(parents=True, exist_ok=True)
+        for arm in config.arms:
+            mine = {m: r for (a, m), r in results.items() if a == arm and r.t.size > 1}
+            if mine:
+                written = plots.write_standard_plots(mine, args.plots / arm)
+                print(f"plots: {', '.join(str(p) for p in written)}")
+    if args.json is not None:
+        print(f"rows written to {args.json}")
+    if interrupted:
+        print("interrupted: the finished rows are kept", file=sys.stderr)
+        return 130
+    return 0
+

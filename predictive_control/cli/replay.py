@@ -1,0 +1,60 @@
+"""``predictive-control replay DIR``: replay a saved result in the browser or as HTML."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from ..errors import PredictiveControlError
+from ..result import SimulationResult
+from ..robot import load_robot
+
+
+class ResultNotFoundError(PredictiveControlError):
+    """The directory holds no result.npz."""
+
+    exit_code = 9
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser(
+        "replay",
+        help="replay a saved result (meshcat in the browser, or a static HTML page)",
+        description="Animate a result written by 'track --out DIR' or 'benchmark': robot, "
+        "desired and realised TCP path, stroboscopic copies.",
+    )
+    p.add_argument("directory", type=Path, help="directory with result.npz")
+    p.add_argument("--html", type=Path, help="write a self-contained page instead of serving")
+    p.add_argument("--speed", type=float, default=1.0, help="playback speed (0.25: 4x slower)")
+    p.add_argument("--strobe", type=int, default=8, help="number of stroboscopic copies")
+    p.add_argument("--robot", help="robot to use when the result does not name a loadable one")
+    p.set_defaults(run=run)
+
+
+def load_for_replay(directory: Path, robot_source: str | None = None):
+    """The result in ``directory`` and the robot that produced it."""
+    path = directory / "result.npz" if directory.is_dir() else directory
+    if not path.exists():
+        raise ResultNotFoundError(
+            f"{directory}: no result.npz", "pass the --out directory of a 'track' run"
+        )
+    result = SimulationResult.load(path)
+    meta = result.meta
+    source = robot_source or meta.get("robot_source") or meta.get("robot")
+    locked = meta.get("locked_joints") or None
+    robot = load_robot(source, tcp_frame=meta.get("tcp_frame"), locked_joints=locked)
+    return robot, result
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..viz import export_html, open_viewer, replay, strobe_times
+
+    robot, result = load_for_replay(args.directory, args.robot)
+    times = strobe_times(result, args.strobe)
+    if args.html is not None:
+        export_html(robot, result, args.html, strobe_times=times)
+        print(f"replay page written to {args.html}")
+        return 0
+    viewer = open_viewer()
+    replay(robot, result, viewer=viewer, speed=args.speed, strobe_times=times)
+    return 0

@@ -1,0 +1,203 @@
+"""``predictive-control track ROBOT``: track a TCP path on any URDF with passive joints."""
+
+from __future__ import annotations
+
+import argparse
+import math
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import OutputExistsError, PathError, SettingsError
+from ..passive_joints import parse_passive_spec
+from ..tracking import TrackingProblem, make_controller, suggest_fix
+from ..trajectory import PLANES, HalfCircle, StraightLine
+from .options import add_controller_options, controller_settings, simulation_settings
+from .progress import progress_bar
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser(
+        "track",
+        help="track a TCP path on a URDF, a bundled robot or an example-robot-data robot",
+        description="Simulate the closed loop of a predictive controller tracking a TCP "
+        "path; write result.npz, summary.json and plots.",
+    )
+    p.add_argument("robot", help="URDF path, bundled robot name or example-robot-data name")
+    p.add_argument("--tcp", help="TCP frame (default: 'tcp' if present, else the last frame)")
+    p.add_argument(
+        "--passive",
+        action="append",
+        default=[],
+        metavar="JOINT:K:C[:Q_REST]",
+        help="make a joint passive: stiffness K [Nm/rad], damping C [Nms/rad], rest [rad]",
+    )
+    p.add_argument(
+        "--lock",
+        action="append",
+        default=[],
+        metavar="JOINT=VALUE",
+        help="freeze a joint at VALUE [rad or m] (Pinocchio reduced model)",
+    )
+    p.add_argument("--no-gravity", action="store_true", help="switch gravity off")
+    g = p.add_argument_group("path")
+    g.add_argument("--path-csv", type=Path, help="CSV of waypoints with columns t,x,y[,z]")
+    g.add_argument(
+        "--shape",
+        choices=("half-circle", "line"),
+        default="half-circle",
+        help="built-in path when no CSV is given",
+    )
+    g.add_argument("--center", help="half circle centre x,y[,z] [m] (default: from the TCP)")
+    g.add_argument("--radius", type=float, default=None, help="half circle radius [m]")
+    g.add_argument("--start", help="line start x,y[,z] [m] (default: the TCP position)")
+    g.add_argument("--end", help="line end x,y[,z] [m]")
+    g.add_argument("--plane", choices=sorted(PLANES), default="xy", help="plane of 2D paths")
+    g.add_argument("--path-duration", type=float, default=5.0, help="travel time T [s]")
+    g.add_argument("--hold", type=float, default=2.0, help="time the end point is held [s]")
+    g.add_argument("--q0", help="initial joint positions, comma separated [rad]")
+    p.add_argument(
+        "--method",
+        choices=("vpc-multisegment", "vpc-paper"),
+        default="vpc-multisegment",
+        help="controller (default: the multi-segment one)",
+    )
+    add_controller_options(p)
+    o = p.add_argument_group("output")
+    o.add_argument("--out", type=Path, help="write result.npz, summary.json and plots here")
+    o.add_argument("--overwrite", action="store_true", help="replace results in --out")
+    o.add_argument("--no-plots", action="store_true", help="do not write PNG plots")
+    o.add_argument("--html", type=Path, help="also write a self-contained replay page")
+    o.add_argument("--viz", action="store_true", help="replay in the browser (meshcat) after")
+    o.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(run=run)
+
+
+def parse_point(text: str | None, option: str) -> list[float] | None:
+    """``"0.2,0.4"`` -> [0.2, 0.4]; errors name the option."""
+    if text is None:
+        return None
+    try:
+        values = [float(x) for x in text.split(",")]
+    except ValueError:
+        raise PathError(f"{option} {text!r} is not a list of numbers", hint="write x,y or x,y,z")
+    if len(values) not in (2, 3) or not all(math.isfinite(v) for v in values):
+        raise PathError(f"{option} {text!r} needs 2 or 3 finite coordinates")
+    return values
+
+
+def parse_lock(items: list[str]) -> dict[str, float]:
+    """``["A1=0.5"]`` -> {"A1": 0.5}."""
+    out = {}
+    for item in items:
+        name, sep, value = item.partition("=")
+        try:
+            number = float(value)
+        except ValueError:
+            number = math.nan
+        if not sep or not name or not math.isfinite(number):
+            raise SettingsError("--lock", item, "write JOINT=VALUE with a finite VALUE in rad or m")
+        out[name] = number
+    return out
+
+
+def build_path(args: argparse.Namespace, tcp_start: np.ndarray, planar: bool):
+    """The reference path from the options (CSV or built-in shape).
+
+    Without explicit points the shape starts at the TCP's initial position; for a robot
+    that moves in the chosen plane only (``planar``) the path has 2 coordinates, else 3.
+    """
+    if args.path_csv is not None:
+        from ..path_files import read_path_csv
+
+        return read_path_csv(args.path_csv, plane=args.plane)
+    if not (args.path_duration > 0 and math.isfinite(args.path_duration)):
+        raise SettingsError("--path-duration", args.path_duration, "must be positive")
+    i, j = PLANES[args.plane]
+
+    def default_point(p: np.ndarray) -> list[float]:
+        return [float(p[i]), float(p[j])] if planar else [float(x) for x in p]
+
+    if args.shape == "half-circle":
+        radius = 0.1 if args.radius is None else args.radius
+        center = parse_point(args.center, "--center")
+        if center is None:
+            shifted = tcp_start.copy()
+            shifted[i] -= radius
+            center = default_point(shifted)
+        return HalfCircle(
+            center=center, radius=radius, duration_s=args.path_duration, plane=args.plane
+        )
+    start = parse_point(args.start, "--start")
+    end = parse_point(args.end, "--end")
+    if end is None:
+        raise PathError("--shape line needs --end", hint="e.g. --end 0.4,0.2,0.5")
+    if start is None:
+        start = default_point(tcp_start)
+    return StraightLine(start=start, end=end, duration_s=args.path_duration, plane=args.plane)
+
+
+def run(args: argparse.Namespace) -> int:
+    if args.out is not None and (args.out / "summary.json").exists() and not args.overwrite:
+        raise OutputExistsError(str(args.out))
+    if not (args.hold >= 0 and math.isfinite(args.hold)):
+        raise SettingsError("--hold", args.hold, "must be >= 0")
+    passive = [parse_passive_spec(s) for s in args.passive]
+    problem = TrackingProblem.from_source(
+        args.robot,
+        tcp_frame=args.tcp,
+        passive=passive,
+        locked_joints=parse_lock(args.lock),
+        gravity=(0.0, 0.0, 0.0) if args.no_gravity else None,
+    )
+    q0 = None
+    if args.q0:
+        try:
+            q0 = np.array([float(x) for x in args.q0.split(",")])
+        except ValueError:
+            raise SettingsError("--q0", args.q0, "comma-separated joint values in rad") from None
+    trajectory = build_path(args, problem.tcp_position(q0), problem.is_planar(args.plane))
+    problem = problem.with_trajectory(trajectory, q0=q0)
+    paper, multi = controller_settings(args)
+    settings = multi if args.method == "vpc-multisegment" else paper
+    duration = trajectory.duration_s + args.hold
+    sim = simulation_settings(args, duration)
+    controller = make_controller(args.method, problem, settings, sim.dt_s)
+    print(problem.describe())
+    with progress_bar(f"track {problem.robot.name}", duration, disable=args.quiet) as bar:
+        result = problem.simulate(controller, sim, progress=bar)
+    summary = result.summary()
+    if args.out is not None:
+        result.save(args.out)
+        if not args.no_plots:
+            from .. import plots
+
+            written = plots.write_standard_plots({args.method: result}, args.out)
+            print(f"plots: {', '.join(str(p) for p in written)}")
+    if args.html is not None or args.viz:
+        from ..viz import export_html, open_viewer, replay
+
+        if args.html is not None:
+            export_html(problem.robot, result, args.html)
+            print(f"replay page: {args.html}")
+        if args.viz:
+            viewer = open_viewer()
+            replay(problem.robot, result, viewer=viewer)
+    reach = result.meta.get("path_reachable")
+    line = (
+        f"{result.status}: RMS |E_r| {1000 * summary['rms_error_m']:.3f} mm, "
+        f"max {1000 * summary['max_error_m']:.3f} mm over [0, {result.t[-1]:.2f}] s"
+        if summary["rms_error_m"] is not None
+        else f"{result.status}: no samples"
+    )
+    if reach is False:
+        line += f"; the path is not reachable (from t = {result.meta['unreachable_from_s']:.2f} s)"
+    if args.out is not None:
+        line += f"; results in {args.out}"
+    print(line)
+    if result.status == "diverged":
+        print(f"diverged at t = {result.diverged_at_s:.3f} s: {result.message}. {suggest_fix(settings)}")
+        return 7
+    if result.status == "interrupted":
+        return 130
+    return 0

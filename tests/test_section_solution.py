@@ -1,0 +1,274 @@
+"""The closed-form section solutions against independent references (paper Sec. 2.9)."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from direct_transcription import direct_solve
+
+from predictive_control import (
+    HalfCircle,
+    MultiSegmentSettings,
+    PartitionedDynamics,
+    TimeBasis,
+    TrackingTask,
+    load_robot,
+)
+from predictive_control.benchmark_arms import load_benchmark
+from predictive_control.errors import SylvesterResonanceError
+from predictive_control.linearisation import Weights, linearise
+from predictive_control.multisegment import solve_multisegment
+from predictive_control.planar_chain import PlanarChainSpec, planar_chain_urdf
+from predictive_control.section import SectionStart, solve_section
+
+RESIDUAL_TOL = 1e-6
+"""Relative residuals of the closed form: rounding plus central differences of z(s)."""
+DIRECT_TOL = 2e-3
+"""Relative agreement with the grid solve at h = 0.25 ms. The grid's error is first order
+(the sum over interior nodes misses the free end's half interval), so halving h halves
+the gap; that convergence is asserted separately."""
+SAME_SOLUTION_TOL = 1e-7
+"""Two exact solutions of one linear problem agree to rounding (relative)."""
+
+H = 0.4
+
+
+@pytest.fixture(scope="module")
+def arm3():
+    bench = load_benchmark("3dof")
+    dyn = PartitionedDynamics(bench.robot)
+    return bench, dyn, TrackingTask(bench.trajectory)
+
+
+def state_at(bench, t=2.0):
+    """A non-trivial measured state: the reference's configuration-ish plus motion."""
+    q = bench.q0 + np.array([0.4, -0.3, 0.05])
+    v = np.array([0.3, -0.2, 0.5])
+    a = np.array([1.0, -0.5, 2.0])
+    return t, q, v, a
+
+
+def paper_section(dyn, task, x, weights=Weights(), basis=TimeBasis(), **kw):
+    t, q, v, a = x
+    problem = linearise(dyn, task, weights, q, (q, v, a), t, basis.on(H))
+    return problem, solve_section(problem, SectionStart(np.zeros(dyn.nv), v), H, **kw)
+
+
+def test_section_satisfies_its_ode_and_boundary_conditions(arm3):
+    """The paper's section solution satisfies Eq. (38), Eq. (48) and g = 0 (Eq. (27))."""
+    bench, dyn, task = arm3
+    _, sol = paper_section(dyn, task, state_at(bench))
+    res = sol.residuals()
+    assert res["ode"] < RESIDUAL_TOL, res
+    assert res["boundary"] < 1e-9, res
+    assert res["constraint"] < 1e-9, res
+    assert res["sylvester"] < 1e-10, res
+
+
+def test_section_matches_direct_transcription(arm3):
+    """The closed form equals a fine-grid direct least-squares solve of the same problem."""
+    bench, dyn, task = arm3
+    t, q, v, a = state_at(bench)
+    problem, sol = paper_section(dyn, task, (t, q, v, a))
+    gaps = []
+    for n in (800, 1600):
+        s, Y = direct_solve([problem], H, np.zeros(3), v, n)
+        ours = np.array([sol.state(x)[sol.layout.y0] for x in s])
+        gaps.append(np.max(np.abs(ours - Y)) / np.max(np.abs(ours)))
+    assert gaps[1] < DIRECT_TOL, gaps
+    assert gaps[1] < 0.6 * gaps[0], f"the grid solve does not converge to ours: {gaps}"
+
+
+def test_same_weight_ratio_gives_same_motion(arm3):
+    """Scaling w_r and w_tau together leaves the optimal motion unchanged (Sec. 3.5)."""
+    bench, dyn, task = arm3
+    x = state_at(bench)
+    _, s1 = paper_section(dyn, task, x, Weights(2000.0, 1.0))
+    _, s2 = paper_section(dyn, task, x, Weights(6000.0, 3.0))
+    for s in np.linspace(0, H, 9):
+        y1, y2 = s1.motion(s)[0], s2.motion(s)[0]
+        assert np.allclose(y1, y2, rtol=SAME_SOLUTION_TOL, atol=1e-10), (s, y1, y2)
+
+
+def test_dichotomy_equals_direct_exponential(arm3):
+    """Mode splitting is a reparametrisation: same motion as e^{tA} c (Eq. (41))."""
+    bench, dyn, task = arm3
+    x = state_at(bench)
+    _, s1 = paper_section(dyn, task, x, homogeneous="dichotomy")
+    _, s2 = paper_section(dyn, task, x, homogeneous="direct")
+    for s in np.linspace(0, H, 9):
+        assert np.allclose(s1.motion(s)[0], s2.motion(s)[0], rtol=1e-6, atol=1e-9)
+
+
+def test_integrated_particular_solution_close_to_sylvester(arm3):
+    """The numerically integrated particular solution (exact r_d) agrees with the fitted one
+    to the accuracy of the quadratic fit of r_d over the horizon."""
+    bench, dyn, task = arm3
+    x = state_at(bench)
+    _, s1 = paper_section(dyn, task, x, particular="sylvester")
+    _, s2 = paper_section(dyn, task, x, particular="integration")
+    y1 = np.array([s1.motion(s)[0] for s in np.linspace(0, H, 9)])
+    y2 = np.array([s2.motion(s)[0] for s in np.linspace(0, H, 9)])
+    assert np.max(np.abs(y1 - y2)) < 0.05 * np.max(np.abs(y1)) + 1e-3
+
+
+def test_resonance_is_reported_with_a_suggestion(arm3):
+    """A basis that resonates with A_fof raises SylvesterResonanceError naming a fix."""
+    bench, dyn, task = arm3
+    x = state_at(bench)
+    t, q, v, a = x
+    problem = linearise(dyn, task, Weights(), q, (q, v, a), t, TimeBasis().on(H))
+    # Inject a basis whose derivative operator shares a nonzero eigenvalue with A_fof.
+    from predictive_control.euler_lagrange import EulerLagrangeSystem
+
+    lam = np.linalg.eigvals(EulerLagrangeSystem(problem).A_fof)
+    real = lam[np.abs(lam.imag) < 1e-9].real
+    rate = real[np.argmax(np.abs(real))]
+    basis = problem.basis
+    fake = type(basis).__new__(type(basis))
+    fake.__dict__.update(basis.__dict__)
+    fake.D = np.diag([0.0, rate, 0.0])
+    bad = replace(problem, basis=fake, P_E=problem.P_E + 1.0, P_g=problem.P_g + 1.0)
+    with pytest.raises(SylvesterResonanceError, match="basis"):
+        solve_section(bad, SectionStart(np.zeros(3), v), H)
+
+
+def multiseg(dyn, task, x, K, linearisation_points=None, banded=True):
+    t, q, v, a = x
+    st = MultiSegmentSettings(segments=K, horizon_s=H)
+    pts = linearisation_points or [(q, v, a)] * K
+    return solve_multisegment(dyn, task, st, t, q, v, pts, banded=banded)
+
+
+def test_one_segment_equals_paper_method(arm3):
+    """K = 1 at the measured state reproduces the paper's section solution."""
+    bench, dyn, task = arm3
+    x = state_at(bench)
+    _, paper = paper_section(dyn, task, x)
+    plan = multiseg(dyn, task, x, 1)
+    for s in np.linspace(0, H, 11):
+        yp, dyp, ddyp = paper.motion(s)
+        ym, dym, ddym = plan.motion(s)
+        scale = np.max(np.abs(ddyp)) + 1e-12
+        assert np.max(np.abs(ddyp - ddym)) < SAME_SOLUTION_TOL * 10 * scale, s
+        assert np.allclose(yp, ym, rtol=SAME_SOLUTION_TOL, atol=1e-10), s
+
+
+def varied_points(bench, dyn, x, K):
+    """Different linearisation points along a plausible motion (piecewise problem)."""
+    t, q, v, a = x
+    pts = []
+    for k in range(K):
+        s = (k + 0.5) * H / K
+        pts.append((q + v * s + 0.5 * a * s**2, v + a * s, a))
+    return pts
+
+
+def test_multisegment_residuals_vanish(arm3):
+    """The K = 8 plan satisfies segment ODEs, corner and end conditions (residuals ~ 0)."""
+    bench, dyn, task = arm3
+    x = state_at(bench)
+    plan = multiseg(dyn, task, x, 8, varied_points(bench, dyn, x, 8))
+    res = plan.residuals()
+    for key in ("system", "corners", "end", "constraint"):
+        assert res[key] < 1e-9, res
+    assert res["ode"] < RESIDUAL_TOL, res
+
+
+def test_banded_solve_equals_dense(arm3):
+    """Banded elimination of the junction system equals a dense LU solve (K = 4)."""
+    bench, dyn, task = arm3
+    x = state_at(bench)
+    pts = varied_points(bench, dyn, x, 4)
+    banded = multiseg(dyn, task, x, 4, pts, banded=True)
+    dense = multiseg(dyn, task, x, 4, pts, banded=False)
+    for s in np.linspace(0, H, 13):
+        for mb, md in zip(banded.motion(s), dense.motion(s)):
+            assert np.max(np.abs(mb - md)) < SAME_SOLUTION_TOL * (np.max(np.abs(md)) + 1e-9)
+
+
+def test_multisegment_matches_direct_transcription(arm3):
+    """The piecewise-linear plan equals a fine-grid direct solve of the same problem."""
+    bench, dyn, task = arm3
+    x = state_at(bench)
+    K = 4
+    plan = multiseg(dyn, task, x, K, varied_points(bench, dyn, x, K))
+    problems = [s.problem for s in plan.systems]
+    s, Y = direct_solve(problems, H / K, np.zeros(3), x[2], 1600)
+    ours = np.array([plan.state(v)[plan.layout.y0] for v in s])
+    assert np.max(np.abs(ours - Y)) / np.max(np.abs(ours)) < DIRECT_TOL
+
+
+def write_chain(tmp_path, passive):
+    spec = PlanarChainSpec(
+        name="chain",
+        masses=(2.0, 1.5, 1.0),
+        inertias=(0.05, 0.03, 0.02),
+        lengths=(0.6, 0.5, 0.4),
+        tip_mass=1.0,
+        passive=passive,
+    )
+    path = tmp_path / "chain.urdf"
+    path.write_text(planar_chain_urdf(spec))
+    return path
+
+
+def test_fully_actuated_problem_has_no_multiplier(tmp_path):
+    """m = f: the section problem has no constraint rows and still matches the grid solve."""
+    robot = load_robot(write_chain(tmp_path, {}))
+    dyn = PartitionedDynamics(robot)
+    q, v, a = np.array([0.1, 0.5, 0.3]), np.array([0.2, -0.1, 0.3]), np.zeros(3)
+    start = dyn.tcp_position(q)[:2]
+    task = TrackingTask(HalfCircle(center=(start[0] - 0.3, start[1]), radius=0.3))
+    problem = linearise(dyn, task, Weights(), q, (q, v, a), 1.0, TimeBasis().on(H))
+    assert problem.p == 0
+    sol = solve_section(problem, SectionStart(np.zeros(3), v), H)
+    s, Y = direct_solve([problem], H, np.zeros(3), v, 1600)
+    ours = np.array([sol.state(x)[sol.layout.y0] for x in s])
+    assert np.max(np.abs(ours - Y)) / np.max(np.abs(ours)) < DIRECT_TOL
+
+
+def test_redundant_actuation_gives_least_norm_torque(tmp_path):
+    """Three motors of rank two: the plan's torque is the least-norm one realising it."""
+    robot = load_robot(
+        write_chain(tmp_path, {2: (5.0, 1.0)}),
+        actuation_matrix=np.array([[1.0, 0.0, 1.0], [0.0, 1.0, 1.0], [0.0, 0.0, 0.0]]),
+    )
+    dyn = PartitionedDynamics(robot)
+    assert dyn.n_inputs == 3 and dyn.n_constraints == 1
+    task = TrackingTask(HalfCircle(center=(0.8, 0.3), radius=0.3))
+    q, v, a = np.array([0.1, 0.5, 0.0]), np.zeros(3), np.zeros(3)
+    problem = linearise(dyn, task, Weights(), q, (q, v, a), 1.0, TimeBasis().on(H))
+    sol = solve_section(problem, SectionStart(np.zeros(3), v), H)
+    y, dy, ddy = sol.motion(0.05)
+    tau = dyn.torque(q + y, dy, ddy)
+    force = dyn.inverse_dynamics(q + y, dy, ddy)
+    assert np.allclose(robot.H @ tau, force - dyn.T_u.T @ (dyn.T_u @ force), atol=1e-9)
+    assert np.allclose(tau, np.linalg.pinv(robot.H) @ (robot.H @ tau), atol=1e-9)
+
+
+@pytest.mark.parametrize("n_outputs", [2, 3])
+def test_outputs_and_actuators_may_differ(tmp_path, n_outputs):
+    """l != m: one actuator and two or three outputs still give a consistent solution."""
+    spec = PlanarChainSpec(
+        name="acro",
+        masses=(1.0, 1.0),
+        inertias=(0.03, 0.03),
+        lengths=(0.5, 0.5),
+        tip_mass=0.5,
+        passive={1: (8.0, 1.0)},
+    )
+    path = tmp_path / "acro.urdf"
+    path.write_text(planar_chain_urdf(spec))
+    robot = load_robot(path)
+    dyn = PartitionedDynamics(robot)
+    center = (0.6, 0.2) if n_outputs == 2 else (0.6, 0.2, 0.1)
+    task = TrackingTask(HalfCircle(center=center, radius=0.2))
+    assert task.dim == n_outputs and dyn.n_inputs == 1
+    q, v, a = np.array([0.3, 0.4]), np.array([0.1, 0.0]), np.zeros(2)
+    problem = linearise(dyn, task, Weights(), q, (q, v, a), 0.5, TimeBasis().on(H))
+    sol = solve_section(problem, SectionStart(np.zeros(2), v), H)
+    res = sol.residuals()
+    assert res["boundary"] < 1e-9 and res["ode"] < RESIDUAL_TOL, res
