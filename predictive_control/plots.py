@@ -58,6 +58,8 @@ def task_axes(result: SimulationResult) -> tuple[int, ...]:
 def plot_tracking_error(results: Results, path: str | os.PathLike[str], unit: str = "mm") -> Path:
     """|E_r| = |r_d - r(q)| versus time, all runs overlaid (the paper's Figs. 7-8).
 
+    Runs that diverged or were interrupted end with a cross.
+
     Args:
         results: Legend label -> run (or a single run).
         path: PNG file to write.
@@ -74,9 +76,11 @@ def plot_tracking_error(results: Results, path: str | os.PathLike[str], unit: st
         if res.t.size == 0:
             ax.plot([], [], label=f"{label} (no data)")
             continue
-        ax.plot(res.t, ERROR_UNITS[unit] * res.error, label=_legend(label, res))
+        (line,) = ax.plot(res.t, ERROR_UNITS[unit] * res.error, label=_legend(label, res))
+        if res.status != "ok":  # mark where the run stopped
+            ax.plot(res.t[-1:], ERROR_UNITS[unit] * res.error[-1:], "x", color=line.get_color())
     ax.set_xlabel("t [s]")
-    ax.set_ylabel(f"|E_r| [{unit}]")
+    ax.set_ylabel(f"$|E_\\mathrm{{r}}|$ [{unit}]")
     ax.set_title("Trajectory tracking error")
     ax.set_ylim(bottom=0.0)
     _finish(ax)

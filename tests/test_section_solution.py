@@ -50,7 +50,8 @@ def state_at(bench, t=2.0):
     return t, q, v, a
 
 
-def paper_section(dyn, task, x, weights=Weights(), basis=TimeBasis(), **kw):
+def paper_section(dyn, task, x, weights=None, basis=None, **kw):
+    weights, basis = weights or Weights(), basis or TimeBasis()
     t, q, v, a = x
     problem = linearise(dyn, task, weights, q, (q, v, a), t, basis.on(H))
     return problem, solve_section(problem, SectionStart(np.zeros(dyn.nv), v), H, **kw)
@@ -149,8 +150,8 @@ def test_one_segment_equals_paper_method(arm3):
     _, paper = paper_section(dyn, task, x)
     plan = multiseg(dyn, task, x, 1)
     for s in np.linspace(0, H, 11):
-        yp, dyp, ddyp = paper.motion(s)
-        ym, dym, ddym = plan.motion(s)
+        yp, _, ddyp = paper.motion(s)
+        ym, _, ddym = plan.motion(s)
         scale = np.max(np.abs(ddyp)) + 1e-12
         assert np.max(np.abs(ddyp - ddym)) < SAME_SOLUTION_TOL * 10 * scale, s
         assert np.allclose(yp, ym, rtol=SAME_SOLUTION_TOL, atol=1e-10), s
@@ -158,7 +159,7 @@ def test_one_segment_equals_paper_method(arm3):
 
 def varied_points(bench, dyn, x, K):
     """Different linearisation points along a plausible motion (piecewise problem)."""
-    t, q, v, a = x
+    _, q, v, a = x
     pts = []
     for k in range(K):
         s = (k + 0.5) * H / K
@@ -184,9 +185,13 @@ def test_banded_solve_equals_dense(arm3):
     pts = varied_points(bench, dyn, x, 4)
     banded = multiseg(dyn, task, x, 4, pts, banded=True)
     dense = multiseg(dyn, task, x, 4, pts, banded=False)
-    for s in np.linspace(0, H, 13):
-        for mb, md in zip(banded.motion(s), dense.motion(s)):
-            assert np.max(np.abs(mb - md)) < SAME_SOLUTION_TOL * (np.max(np.abs(md)) + 1e-9)
+    ss = np.linspace(0, H, 13)
+    zb = np.array([banded.state(s) for s in ss])
+    zd = np.array([dense.state(s) for s in ss])
+    lay = banded.layout
+    for part in (lay.y0, lay.y1, lay.y2, lay.y3):
+        scale = np.max(np.abs(zd[:, part]))
+        assert np.max(np.abs(zb[:, part] - zd[:, part])) < SAME_SOLUTION_TOL * scale
 
 
 def test_multisegment_matches_direct_transcription(arm3):

@@ -128,13 +128,10 @@ class ReplayScene:
         self._line("paths/realised", realised, REALISED_COLOUR)
         if strobe_times is None:
             strobe_times = default_strobe_times(self.t)
-        self.strobe_indices = nearest_samples(self.t, strobe_times) if len(strobe_times) else []
-        light = all(
-            isinstance(o.geometry, coal.ShapeBase) for o in self.visual_model.geometryObjects
+        self.strobe_indices = (
+            nearest_samples(self.t, strobe_times) if len(strobe_times) else np.zeros(0, int)
         )
-        ghost = _translucent(
-            self.visual_model if light else primitive_visual_model(robot), STROBE_ALPHA
-        )
+        ghost = _translucent(_light_model(robot, self.visual_model), STROBE_ALPHA)
         for k, idx in enumerate(self.strobe_indices):
             self._arm(f"strobe/{k:02d}", ghost).display(self.q[idx])
         points = np.vstack([self._joint_origins(), desired, realised])
@@ -217,6 +214,13 @@ class _RigidOnly:
         rigid = np.array(matrix, dtype=float)
         rigid[:3, :3] /= np.linalg.norm(rigid[:3, :3], axis=0)
         self._frame.set_transform(rigid)
+
+
+def _light_model(robot: Robot, visual_model: pin.GeometryModel) -> pin.GeometryModel:
+    """``visual_model`` if it is made of primitive shapes only, else the simple shapes."""
+    if all(isinstance(obj.geometry, coal.ShapeBase) for obj in visual_model.geometryObjects):
+        return visual_model
+    return primitive_visual_model(robot)
 
 
 def _translucent(visual_model: pin.GeometryModel, alpha: float) -> pin.GeometryModel:
