@@ -59,7 +59,10 @@ class RelaxedPointPath(Trajectory):
         for i in range(t.size):
             q1, q2 = two_link_ik(r[i], self.l1, self.l2, self.elbow_sign)
             p1, p12 = q1, q1 + q2
-            u1, u12 = np.array([math.cos(p1), math.sin(p1)]), np.array([math.cos(p12), math.sin(p12)])
+            u1, u12 = (
+                np.array([math.cos(p1), math.sin(p1)]),
+                np.array([math.cos(p12), math.sin(p12)]),
+            )
             n1, n12 = np.array([-u1[1], u1[0]]), np.array([-u12[1], u12[0]])
             J = np.column_stack([self.l1 * n1 + self.l2 * n12, self.l2 * n12])
             dth = np.linalg.solve(J, dr[i])

@@ -26,6 +26,8 @@ from .task import TrackingTask
 METHODS = ("vpc-paper", "vpc-multisegment", "ctc-modified", "ctc-original")
 """Method names: the paper's controller, ours, and the two servo-constraint baselines."""
 
+ERROR_KEYS = ("rms_error_m", "max_error_m", "rms_error_7s_m", "max_error_7s_m")
+
 PAPER = {
     ("3dof", "vpc-paper"): {
         "rms_error_m": 0.0191,
@@ -130,7 +132,12 @@ def run_case(
         "coordinates": "joint (relative) angles, linearised in the deviation from q_s",
     }
     return simulate(
-        dynamics, controller, bench.trajectory, bench.q0, settings=sim, progress=progress,
+        dynamics,
+        controller,
+        bench.trajectory,
+        bench.q0,
+        settings=sim,
+        progress=progress,
         meta=meta,
     )
 
@@ -204,13 +211,19 @@ def format_table(rows: list[dict[str, Any]]) -> str:
     )
     lines = [header, "-" * len(header)]
     for r in rows:
-        tau = "/".join(f"{x:.1f}" for x in r["max_abs_torque_Nm"]) if r["max_abs_torque_Nm"] else "-"
+        tau = (
+            "/".join(f"{x:.1f}" for x in r["max_abs_torque_Nm"]) if r["max_abs_torque_Nm"] else "-"
+        )
         t_opt = (
             f"{1000 * r['t_opt_mean_s']:.3f}/{1000 * r['t_opt_max_s']:.2f}"
             if r.get("t_opt_mean_s") is not None
             else "-"
         )
-        J = f"{r['achieved_cost']:.0f}" if r.get("achieved_cost") is not None else "-"
+        J = (
+            f"{r['achieved_cost']:.0f}"
+            if r.get("achieved_cost") is not None and r["status"] == "ok"
+            else "-"
+        )
         status = r["status"]
         if status == "diverged":
             status = f"div@{r['diverged_at_s']:.2f}s"
@@ -231,10 +244,18 @@ def format_table(rows: list[dict[str, Any]]) -> str:
             ref = f"paper: {paper['status']}"
         else:
             ref = ""
+        ok = r["status"] == "ok"
+        errs = [r[k] if ok else None for k in ERROR_KEYS]
+        if not ok:
+            tau = "-"
         lines.append(
-            f"{r['arm']:4} {r['method']:17} {mm(r['rms_error_m'])} {mm(r['max_error_m'])} "
-            f"{mm(r['rms_error_7s_m'])} {mm(r['max_error_7s_m'])} {tau:>15} {t_opt:>19} "
+            f"{r['arm']:4} {r['method']:17} {mm(errs[0])} {mm(errs[1])} "
+            f"{mm(errs[2])} {mm(errs[3])} {tau:>15} {t_opt:>19} "
             f"{r['t_sim_s']:8.2f} {J:>8} {status:>9}  {ref}"
         )
-    lines.append("RMS10/max10: |E_r| over [0, 10] s; RMS7/max7: over [0, 7] s; errors in mm.")
+    lines.append(
+        "RMS10/max10: |E_r| over [0, 10] s; RMS7/max7: over [0, 7] s; errors in mm; "
+        "J: closed-loop cost int(w_r^2 |E_r|^2 + w_tau^2 |tau|^2) dt over [0, 10] s; "
+        "diverged rows show no errors (the JSON keeps the partial run's figures)."
+    )
     return "\n".join(lines)

@@ -327,9 +327,7 @@ class MultiSegmentController(_RecedingHorizon):
             Z = 0.5 * (prev.starts[:, : prev.nz] + ends[:, : prev.nz])
         lay = prev.layout
         model = self.dynamics.model
-        return [
-            (pin.integrate(model, prev.q_start, z[lay.y0]), z[lay.y1], z[lay.y2]) for z in Z
-        ]
+        return [(pin.integrate(model, prev.q_start, z[lay.y0]), z[lay.y1], z[lay.y2]) for z in Z]
 
     def _plan(self, t: float, q: np.ndarray, v: np.ndarray, a: np.ndarray) -> None:
         points = self.linearisation_points(q, v, a)

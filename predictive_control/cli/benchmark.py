@@ -108,4 +108,3 @@ def run(args: argparse.Namespace) -> int:
         print("interrupted: the finished rows are kept", file=sys.stderr)
         return 130
     return 0
-

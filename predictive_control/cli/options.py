@@ -62,7 +62,9 @@ def add_controller_options(parser: argparse.ArgumentParser) -> None:
     p.add_argument("--dt", type=float, default=None, help="RK4 step [s] (0.001)")
 
 
-def controller_settings(args: argparse.Namespace) -> tuple[PredictiveSettings, MultiSegmentSettings]:
+def controller_settings(
+    args: argparse.Namespace,
+) -> tuple[PredictiveSettings, MultiSegmentSettings]:
     """Settings of the paper's and the multi-segment controller from the options."""
     common = {}
     for opt, key in (

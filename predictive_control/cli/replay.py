@@ -47,14 +47,14 @@ def load_for_replay(directory: Path, robot_source: str | None = None):
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..viz import export_html, open_viewer, replay, strobe_times
+    from ..viz import default_strobe_times, export_html, open_viewer, replay
 
     robot, result = load_for_replay(args.directory, args.robot)
-    times = strobe_times(result, args.strobe)
+    times = default_strobe_times(result.t, args.strobe) if args.strobe > 0 else ()
     if args.html is not None:
         export_html(robot, result, args.html, strobe_times=times)
         print(f"replay page written to {args.html}")
         return 0
     viewer = open_viewer()
-    replay(robot, result, viewer=viewer, speed=args.speed, strobe_times=times)
+    replay(robot, result, viewer=viewer, speed=args.speed, strobe_times=times, loop=True)
     return 0

@@ -80,7 +80,9 @@ def parse_point(text: str | None, option: str) -> list[float] | None:
     try:
         values = [float(x) for x in text.split(",")]
     except ValueError:
-        raise PathError(f"{option} {text!r} is not a list of numbers", hint="write x,y or x,y,z")
+        raise PathError(
+            f"{option} {text!r} is not a list of numbers", hint="write x,y or x,y,z"
+        ) from None
     if len(values) not in (2, 3) or not all(math.isfinite(v) for v in values):
         raise PathError(f"{option} {text!r} needs 2 or 3 finite coordinates")
     return values
@@ -196,7 +198,8 @@ def run(args: argparse.Namespace) -> int:
         line += f"; results in {args.out}"
     print(line)
     if result.status == "diverged":
-        print(f"diverged at t = {result.diverged_at_s:.3f} s: {result.message}. {suggest_fix(settings)}")
+        print(f"diverged at t = {result.diverged_at_s:.3f} s: {result.message}.")
+        print(suggest_fix(settings))
         return 7
     if result.status == "interrupted":
         return 130
