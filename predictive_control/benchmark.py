@@ -114,12 +114,21 @@ def run_case(
     method: str,
     config: BenchmarkConfig = BenchmarkConfig(),
     progress: Callable[[float], None] | None = None,
+    duration_s: float | None = None,
 ) -> SimulationResult:
-    """Simulate one (arm, method) pair of the benchmark."""
+    """Simulate one (arm, method) pair of the benchmark.
+
+    The simulated time is ``duration_s`` if given, else ``config.simulation.duration_s``
+    (10 s by default, the benchmark's window).
+    """
     bench = load_benchmark(arm, config.variant)
     dynamics = PartitionedDynamics(bench.robot)
     controller, settings = build_controller(method, dynamics, bench, config)
-    sim = replace(config.simulation, duration_s=bench.duration_s)
+    sim = (
+        config.simulation
+        if duration_s is None
+        else replace(config.simulation, duration_s=duration_s)
+    )
     w = settings.get("w_r", config.paper.w_r), settings.get("w_tau", config.paper.w_tau)
     meta = {
         "arm": arm,
@@ -225,6 +234,9 @@ def format_table(rows: list[dict[str, Any]]) -> str:
             else "-"
         )
         status = r["status"]
+        if status == "skipped":
+            lines.append(f"{r['arm']:4} {r['method']:17} skipped: {r.get('message', '')}")
+            continue
         if status == "diverged":
             status = f"div@{r['diverged_at_s']:.2f}s"
         paper = r.get("paper") or {}

@@ -143,7 +143,9 @@ def plot_tcp_path(results: Results, path: str | os.PathLike[str]) -> Path:
     fig = Figure(figsize=FIGSIZE_IN, dpi=DPI, layout="constrained")
     ax = fig.add_subplot(projection="3d" if spatial else None)
     if with_data:
-        ax.plot(*with_data[0].desired.T, "k--", label="desired")
+        desired = with_data[0].desired
+        (line,) = ax.plot(*desired.T, "k--", label="desired")
+        ax.plot(*desired[:1].T, "+", color=line.get_color(), markersize=9)  # seen if static
     for label, res in runs.items():
         if res.t.size == 0:
             ax.plot(*([[]] * len(axes_ids)), label=f"{label} (no data)")
@@ -162,7 +164,7 @@ def plot_tcp_path(results: Results, path: str | os.PathLike[str]) -> Path:
         ax.set_box_aspect((1.0, 1.0, 1.0))
     else:
         ax.set_aspect("equal", adjustable="datalim")
-    ax.set_title("TCP path (start marked by a dot)")
+    ax.set_title("TCP path (start: dot; desired start: +)")
     _finish(ax, grid=not spatial)
     return _save(fig, path)
 

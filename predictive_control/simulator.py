@@ -212,7 +212,7 @@ def simulate(
         status=status,
         diverged_at_s=diverged_at,
         message=reason,
-        meta={"dt_s": h, "duration_s": settings.duration_s, **(meta or {})},
+        meta={"dt_s": h, "duration_s": settings.duration_s, "axes": axes, **(meta or {})},
     )
     return result
 

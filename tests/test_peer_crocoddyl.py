@@ -28,9 +28,12 @@ FD_STEP = 1e-6
 FD_TOL = 1e-6
 """The actuation map is affine: central differences are exact up to round-off."""
 DYNAMICS_FD_TOL = 1e-5
-"""Relative tolerance for d(q'')/d(x, u) against central differences (curvature ~1e-10)."""
+"""d(q'')/d(x, u) against central differences, relative to the largest entry: measured
+<= 3.3e-10 on both arms (truncation plus round-off); dropping the spring-damper Jacobian
+gives errors of order 1."""
 QUADRATURE_REL_TOL = 1e-6
-"""RK4 cost quadrature on 10 ms nodes against a 0.1 ms trapezoid (O(dt^4) vs O(h^2))."""
+"""RK4 cost quadrature on 10 ms nodes against a 0.1 ms RK4 + trapezoid reference: measured
+1.4e-8 relative; a wrong weight scaling (w^2 instead of 2 w^2) would be off by 100 %."""
 TRACKING_MAX_ERROR_M = 0.005
 """Max TCP error over the first second [m]: measured 1.7 mm (the 10 s run peaks at 13.7 mm
 near t = 2 s); 3x margin covers solver details (regularisation, line search), not a
@@ -61,9 +64,7 @@ def _unavailable_reason() -> str | None:
 
 
 UNAVAILABLE = _unavailable_reason()
-needs_crocoddyl = pytest.mark.skipif(
-    UNAVAILABLE is not None, reason=str(UNAVAILABLE)
-)
+needs_crocoddyl = pytest.mark.skipif(UNAVAILABLE is not None, reason=str(UNAVAILABLE))
 
 
 # -- everywhere -----------------------------------------------------------------------------

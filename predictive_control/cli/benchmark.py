@@ -43,6 +43,13 @@ def add_parser(sub) -> None:
         help="add rows of a peer controller (needs the [peer] extra)",
     )
     p.add_argument(
+        "--peer-terminal-weight",
+        type=float,
+        default=0.0,
+        help="peer's terminal tracking weight as a duration [s] (0: the exact section "
+        "cost; 0.01: one extra node of end weight)",
+    )
+    p.add_argument(
         "--variant", choices=("ccw", "cw"), default="ccw", help="benchmark variant (spec)"
     )
     p.add_argument("--quiet", action="store_true", help="no progress bars")
@@ -87,12 +94,19 @@ def run(args: argparse.Namespace) -> int:
         for peer in peers:
             from .peer import peer_rows
 
-            for row, result in peer_rows(peer, config, quiet=args.quiet):
+            for row, result in peer_rows(
+                peer, config, quiet=args.quiet, terminal_weight_s=args.peer_terminal_weight
+            ):
                 rows.append(row)
                 if result is not None:
                     results[(row["arm"], row["method"])] = result
                 write_json()
     print(format_table(rows))
+    if peers:
+        from .peer import peer_ratios
+
+        for line in peer_ratios(rows):
+            print(line)
     if args.plots is not None and results:
         from .. import plots
 

@@ -1,0 +1,110 @@
+"""Peer rows of ``benchmark --peer crocoddyl``: the same arms, cost, horizon and plant."""
+
+from __future__ import annotations
+
+import sys
+from typing import Any
+
+from ..benchmark import BenchmarkConfig, benchmark_row
+from ..benchmark_arms import load_benchmark
+from ..dynamics import PartitionedDynamics
+from ..result import SimulationResult
+from ..simulator import simulate
+from .progress import progress_bar
+
+
+def peer_rows(
+    peer: str, config: BenchmarkConfig, quiet: bool = False, terminal_weight_s: float = 0.0
+) -> list[tuple[dict[str, Any], SimulationResult | None]]:
+    """Run the peer on every arm of ``config``; a skipped row when it is unavailable.
+
+    The peer uses the multi-segment settings' weights, horizon and re-planning interval.
+    """
+    from ..peers import CrocoddylMPC, CrocoddylMPCSettings, PeerUnavailableError
+
+    st = config.multisegment
+    settings = CrocoddylMPCSettings(
+        w_r=st.w_r,
+        w_tau=st.w_tau,
+        horizon_s=st.horizon_s,
+        replan_interval_s=st.dt_apply_s,
+        terminal_weight_s=terminal_weight_s,
+    )
+    out = []
+    for arm in config.arms:
+        bench = load_benchmark(arm, config.variant)
+        try:
+            controller = CrocoddylMPC(bench.robot, bench.trajectory, settings)
+        except PeerUnavailableError as exc:
+            print(f"peer {peer} skipped: {exc}", file=sys.stderr)
+            out.append((skipped_row(arm, controller_name(peer), str(exc)), None))
+            continue
+        meta = {
+            "arm": arm,
+            "method": controller.name,
+            "robot": bench.robot.name,
+            "w_r": settings.w_r,
+            "w_tau": settings.w_tau,
+            "settings": dict(settings.__dict__),
+        }
+        with progress_bar(f"{arm} {controller.name}", 10.0, disable=quiet) as bar:
+            result = simulate(
+                PartitionedDynamics(bench.robot),
+                controller,
+                bench.trajectory,
+                bench.q0,
+                settings=config.simulation,
+                progress=bar,
+                meta=meta,
+            )
+        out.append((benchmark_row(result), result))
+    return out
+
+
+def controller_name(peer: str) -> str:
+    """Method name of a peer's rows."""
+    return {"crocoddyl": "crocoddyl-fddp"}.get(peer, peer)
+
+
+def skipped_row(arm: str, method: str, reason: str) -> dict[str, Any]:
+    """A row that says why a peer did not run."""
+    return {
+        "arm": arm,
+        "method": method,
+        "rms_error_m": None,
+        "max_error_m": None,
+        "rms_error_7s_m": None,
+        "max_error_7s_m": None,
+        "max_abs_torque_Nm": [],
+        "t_opt_mean_s": None,
+        "t_opt_max_s": None,
+        "t_sim_s": 0.0,
+        "status": "skipped",
+        "diverged_at_s": None,
+        "message": reason,
+    }
+
+
+def peer_ratios(rows: list[dict[str, Any]], ours: str = "vpc-multisegment") -> list[str]:
+    """Lines 'ours / peer' for every arm that has both rows."""
+    lines = []
+    for peer_row in rows:
+        if not str(peer_row["method"]).startswith("crocoddyl") or peer_row["status"] != "ok":
+            continue
+        mine = next((r for r in rows if r["arm"] == peer_row["arm"] and r["method"] == ours), None)
+        if mine is None or mine["status"] != "ok":
+            continue
+        parts = []
+        for key, label in (
+            ("rms_error_m", "RMS"),
+            ("max_error_m", "max"),
+            ("achieved_cost", "J"),
+            ("t_opt_mean_s", "mean t_opt"),
+            ("t_opt_median_s", "median t_opt"),
+            ("t_opt_max_s", "max t_opt"),
+        ):
+            a, b = mine.get(key), peer_row.get(key)
+            if a is not None and b:
+                parts.append(f"{label} {a / b:.3f}")
+        lines.append(f"{peer_row['arm']}: {ours} / {peer_row['method']}: " + ", ".join(parts))
+    return lines
