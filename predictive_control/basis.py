@@ -92,8 +92,10 @@ class BasisOnInterval:
         self.fit_weights = 0.5 * length * wts
         Phi = self.values(self.fit_times)  # (N, n)
         gram = Phi.T @ (self.fit_weights[:, None] * Phi)
-        self._fit_matrix = np.linalg.solve(gram, (self.fit_weights[:, None] * Phi).T).T
+        self.fit_matrix = np.linalg.solve(gram, (self.fit_weights[:, None] * Phi).T).T
         """(N, n): P = F @ fit_matrix for samples F of shape (rows, N)."""
+        self.constant_coefficients = self.fit_matrix.sum(axis=0)
+        """(n,): the fit of the constant function 1 (exactly e_0 for a basis with 1)."""
 
     @property
     def size(self) -> int:
@@ -124,4 +126,4 @@ class BasisOnInterval:
         Returns:
             P, shape (rows, n).
         """
-        return samples @ self._fit_matrix
+        return samples @ self.fit_matrix

@@ -21,6 +21,7 @@ live on scales ~1e6 apart).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 import scipy.linalg as sla
@@ -49,16 +50,13 @@ class JunctionSystem:
     def solve_banded(self, time_s: float | None = None) -> np.ndarray:
         """Z by equilibrated banded LU (gbsv)."""
         A, b = self.A, self.b
-        r = 1.0 / np.maximum(np.abs(A).max(axis=1), 1e-300)
-        As = A * r[:, None]
-        c = 1.0 / np.maximum(np.abs(As).max(axis=0), 1e-300)
-        As *= c[None, :]
         n, kl, ku = A.shape[0], self.lower, self.upper
-        ab = np.zeros((kl + ku + 1, n))
-        i, j = np.nonzero(As)
-        ab[ku + i - j, j] = As[i, j]
-        if np.any(ku + i - j < 0) or np.any(ku + i - j > kl + ku):
-            raise AssertionError("entry outside the band")  # a bug, not bad input
+        rows, cols, valid = _band_indices(n, kl, ku)
+        ab = np.where(valid, A[rows, cols], 0.0)
+        r = 1.0 / np.maximum(np.abs(A).max(axis=1), 1e-300)
+        ab *= r[rows]
+        c = 1.0 / np.maximum(np.abs(ab).max(axis=0), 1e-300)
+        ab *= c[None, :]
         try:
             x = sla.solve_banded((kl, ku), ab, b * r, check_finite=False)
         except np.linalg.LinAlgError:
@@ -78,55 +76,77 @@ class JunctionSystem:
         return np.linalg.solve(self.A, self.b)
 
 
+@lru_cache(maxsize=32)
+def _band_indices(n: int, kl: int, ku: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Gather indices of LAPACK band storage: ab[ku + i - j, j] = A[i, j]."""
+    d = np.arange(kl + ku + 1)[:, None]
+    j = np.arange(n)[None, :]
+    i = j + d - ku
+    valid = (i >= 0) & (i < n)
+    return np.clip(i, 0, n - 1), np.broadcast_to(j, i.shape), valid
+
+
 def assemble(
     start_rows: tuple[np.ndarray, np.ndarray],
-    segments: list[dict],
-    nz: int,
-    f: int,
-    p: int,
+    rows,
+    transition: np.ndarray,
+    phi0: np.ndarray,
+    phih: np.ndarray,
+    layout,
 ) -> JunctionSystem:
-    """Assemble the junction system.
+    """Assemble the junction system of K segments.
 
     Args:
         start_rows: (R, b) of the start conditions on z_0(0), shapes (2f, nz), (2f,).
-        segments: Per segment: ``Phi`` (z(h) = Phi z(0) + gamma), ``gamma``, and the
-            boundary maps ``R`` (dict of row blocks on z) and ``c0``/``c1`` (dict of
-            constant offsets at sigma = 0 and sigma = h).
-        nz: Segment state size.
-        f: Degrees of freedom.
-        p: Constraint rows.
+        rows: Stacked boundary rows (``R[key]`` of shape (K, r, nz), ``C[key]`` (K, r, n)).
+        transition: e^{h [[A_k, P_k], [0, D]]}, shape (K, nz + n, nz + n); so
+            z_k(h) = Phi_k z_k(0) + gamma_k with Phi_k its upper-left block.
+        phi0: phi(0), shape (n,).
+        phih: phi(h), shape (n,).
+        layout: The state layout (f, p, nz).
 
     Returns:
         The system with its bandwidths.
     """
-    K = len(segments)
+    f, p, nz = layout.f, layout.p, layout.size
+    K = transition.shape[0]
     N = K * nz
+    Phi = transition[:, :nz, :nz]
+    gamma = transition[:, :nz, nz:] @ phi0  # (K, nz)
+    cont, ends = ("y", "dy", "p1", "p0"), ("g", "dg")
+    R_c = np.concatenate([rows.R[k] for k in cont], axis=1)  # (K, 4f, nz)
+    C_c = np.concatenate([rows.C[k] for k in cont], axis=1)
+    R_g = np.concatenate([rows.R[k] for k in ends], axis=1)  # (K, 2p, nz)
+    C_g = np.concatenate([rows.C[k] for k in ends], axis=1)
+    left_c = R_c @ Phi  # rows at the end of segment k, on z_k(0)
+    left_g = R_g @ Phi
+    rhs_c_left = -np.einsum("kij,kj->ki", R_c, gamma) - C_c @ phih  # (K, 4f)
+    rhs_g = -np.einsum("kij,kj->ki", R_g, gamma) - C_g @ phih
+    c0_c = C_c @ phi0
+
     A = np.zeros((N, N))
     b = np.zeros(N)
     R0, b0 = start_rows
     A[: 2 * f, :nz] = R0
     b[: 2 * f] = b0
     row = 2 * f
-    for k, seg in enumerate(segments):
-        Phi, gamma, R, c1 = seg["Phi"], seg["gamma"], seg["R"], seg["c1"]
-        cols = slice(k * nz, (k + 1) * nz)
-        last = k == K - 1
-        keys_cont = () if last else ("y", "dy", "p1", "p0")
-        for key in keys_cont:
-            nxt = segments[k + 1]
-            n_rows = R[key].shape[0]
-            rows = slice(row, row + n_rows)
-            A[rows, cols] = R[key] @ Phi
-            A[rows, (k + 1) * nz : (k + 2) * nz] = -nxt["R"][key]
-            b[rows] = nxt["c0"][key] - R[key] @ gamma - c1[key]
-            row += n_rows
-        end_keys = ("p1", "p0", "g", "dg") if last else ("g", "dg")
-        for key in end_keys:
-            n_rows = R[key].shape[0]
-            rows = slice(row, row + n_rows)
-            A[rows, cols] = R[key] @ Phi
-            b[rows] = -(R[key] @ gamma + c1[key])
-            row += n_rows
+    n_c, n_g = 4 * f, 2 * p
+    for k in range(K - 1):
+        cols, nxt = slice(k * nz, (k + 1) * nz), slice((k + 1) * nz, (k + 2) * nz)
+        A[row : row + n_c, cols] = left_c[k]
+        A[row : row + n_c, nxt] = -R_c[k + 1]
+        b[row : row + n_c] = c0_c[k + 1] + rhs_c_left[k]
+        row += n_c
+        A[row : row + n_g, cols] = left_g[k]
+        b[row : row + n_g] = rhs_g[k]
+        row += n_g
+    cols = slice((K - 1) * nz, K * nz)
+    A[row : row + 2 * f, cols] = left_c[K - 1][2 * f :]  # p1, p0 = 0 at s = H
+    b[row : row + 2 * f] = rhs_c_left[K - 1][2 * f :]
+    row += 2 * f
+    A[row : row + n_g, cols] = left_g[K - 1]
+    b[row : row + n_g] = rhs_g[K - 1]
+    row += n_g
     if row != N:
         raise AssertionError(f"assembled {row} rows for {N} unknowns")  # a bug
     lower = nz + 2 * f - 1

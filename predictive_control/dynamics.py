@@ -67,6 +67,9 @@ class PartitionedDynamics:
         """``H_a^+ T_a``: maps ``M q'' + h`` to the torque of Eq. (5), shape (m, f)."""
         self._dK, self._dC = robot.passive_torque_derivatives()
         self._tcp = robot.tcp_frame_id
+        M0 = pin.crba(self.model, self.data, pin.neutral(self.model))
+        self._symmetrise = not np.allclose(M0, M0.T)
+        """Older Pinocchio versions fill only the upper triangle of M."""
 
     # -- sizes -------------------------------------------------------------------------
     @property
@@ -88,7 +91,7 @@ class PartitionedDynamics:
     def mass_matrix(self, q: np.ndarray) -> np.ndarray:
         """M(q) by CRBA [kg m^2], shape (f, f), symmetric."""
         M = pin.crba(self.model, self.data, q)
-        return np.triu(M) + np.triu(M, 1).T
+        return np.triu(M) + np.triu(M, 1).T if self._symmetrise else M.copy()
 
     def nonlinear_terms(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
         """h(q, q') = C q' + g_grav - tau_passive [N m], shape (f,)."""
@@ -130,9 +133,19 @@ class PartitionedDynamics:
         Uses ``computeRNEADerivatives`` plus the spring-damper derivatives.
         """
         dq, dv, M = pin.computeRNEADerivatives(self.model, self.data, q, v, a)
-        tau = self.data.tau.copy() - self.robot.passive_torque(q, v)
-        M = np.triu(M) + np.triu(M, 1).T
-        return Linearisation(tau, dq - self._dK, dv - self._dC, M)
+        tau = self.data.tau - self.robot.passive_torque(q, v)
+        if self._symmetrise:
+            M = np.triu(M) + np.triu(M, 1).T
+        return Linearisation(tau, dq - self._dK, dv - self._dC, M.copy())
+
+    def frame_position_jacobian(
+        self, q: np.ndarray, frame_id: int
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """(position, translational Jacobian in world axes) of a frame, one pass."""
+        J = pin.computeFrameJacobian(
+            self.model, self.data, q, frame_id, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+        )
+        return self.data.oMf[frame_id].translation.copy(), J[:3].copy()
 
     # -- TCP ----------------------------------------------------------------------------
     def tcp_position(self, q: np.ndarray) -> np.ndarray:

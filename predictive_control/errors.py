@@ -28,7 +28,14 @@ class PredictiveControlError(Exception):
 
 
 class ModelError(PredictiveControlError):
-    """A robot description (URDF, passive joints, TCP frame) is invalid."""
+    """A robot description (URDF, passive joints, TCP frame) is invalid.
+
+    Attributes:
+        reason: The message without the location prefix, for re-raising the error with
+            another location (e.g. once the file name is known).
+        file: The file the error is in, or None.
+        element: The element (e.g. ``joint 'A3'``), or None.
+    """
 
     exit_code = 3
 
@@ -40,6 +47,7 @@ class ModelError(PredictiveControlError):
         element: str | None = None,
         hint: str | None = None,
     ):
+        self.reason = message
         self.file = file
         self.element = element
         where = ": ".join(p for p in (file, element) if p)

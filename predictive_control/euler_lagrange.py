@@ -113,8 +113,12 @@ class BoundaryRows:
 class EulerLagrangeSystem:
     """Eqs. (32)-(40) for one linearised interval, and its boundary rows.
 
+    Works on stacked problems too (every array with a leading axis K, from
+    :func:`~predictive_control.linearisation.linearise_segments`): all matrices then get
+    the same leading axis.
+
     Args:
-        problem: The linearised E and g of the interval.
+        problem: The linearised E and g of the interval(s).
         time_s: Section time for error messages [s].
     """
 
@@ -125,101 +129,111 @@ class EulerLagrangeSystem:
         self.layout = lay = StateLayout(f, p)
         aE, bE, cE, PE = pb.alpha_E, pb.beta_E, pb.gamma_E, pb.P_E
         ag, bg, cg, Pg = pb.alpha_g, pb.beta_g, pb.gamma_g, pb.P_g
+        aEt, bEt, cEt = _t(aE), _t(bE), _t(cE)
         D = pb.basis.D
         nz = lay.size
+        batch = aE.shape[:-2]
 
-        A_ho = np.zeros((f + p, f + p))
-        A_ho[:f, :f] = 2 * aE.T @ aE
-        A_ho[:f, f:] = ag.T
-        A_ho[f:, :f] = ag
-        A_z = np.zeros((f + p, nz))
-        A_z[:f, lay.y3] = 2 * (aE.T @ bE - bE.T @ aE)
-        A_z[:f, lay.mu1] = -bg.T
-        A_z[:f, lay.y2] = 2 * (aE.T @ cE - bE.T @ bE + cE.T @ aE)
-        A_z[:f, lay.mu] = cg.T
-        A_z[:f, lay.y1] = 2 * (cE.T @ bE - bE.T @ cE)
-        A_z[:f, lay.y0] = 2 * cE.T @ cE
-        A_z[f:, lay.y3] = bg
-        A_z[f:, lay.y2] = cg
-        P = np.zeros((f + p, D.shape[0]))
-        P[:f] = -2 * (cE.T @ PE - bE.T @ PE @ D + aE.T @ PE @ D @ D)
-        P[f:] = -Pg @ D @ D
+        A_ho = np.zeros((*batch, f + p, f + p))
+        A_ho[..., :f, :f] = 2 * aEt @ aE
+        A_ho[..., :f, f:] = _t(ag)
+        A_ho[..., f:, :f] = ag
+        A_z = np.zeros((*batch, f + p, nz))
+        A_z[..., :f, lay.y3] = 2 * (aEt @ bE - bEt @ aE)
+        A_z[..., :f, lay.mu1] = -_t(bg)
+        A_z[..., :f, lay.y2] = 2 * (aEt @ cE - bEt @ bE + cEt @ aE)
+        A_z[..., :f, lay.mu] = _t(cg)
+        A_z[..., :f, lay.y1] = 2 * (cEt @ bE - bEt @ cE)
+        A_z[..., :f, lay.y0] = 2 * cEt @ cE
+        A_z[..., f:, lay.y3] = bg
+        A_z[..., f:, lay.y2] = cg
+        P = np.zeros((*batch, f + p, D.shape[0]))
+        DD = D @ D
+        P[..., :f, :] = -2 * (cEt @ PE - bEt @ PE @ D + aEt @ PE @ DD)
+        P[..., f:, :] = -Pg @ DD
         self.A_ho, self.A_z, self.P = A_ho, A_z, P
 
-        try:
-            lu = sla.lu_factor(A_ho, check_finite=True)
-        except (ValueError, np.linalg.LinAlgError) as exc:
-            raise SingularSystemError(f"A_z,ho is not finite ({exc})", time_s=time_s) from None
-        rcond = _rcond(A_ho, lu)
+        if not np.all(np.isfinite(A_ho)):
+            raise SingularSystemError("A_z,ho is not finite", time_s=time_s)
+        sv = np.linalg.svd(A_ho, compute_uv=False)
+        rcond = float(np.min(sv[..., -1] / np.maximum(sv[..., 0], 1e-300)))
         if not rcond > KKT_RCOND_MIN:
             raise SingularSystemError(
                 f"A_z,ho (Eq. (36)) is singular (rcond {rcond:.2e})",
                 time_s=time_s,
                 hint="check that M_u has full row rank and that w_tau > 0",
             )
-        top = sla.lu_solve(lu, np.hstack([-A_z, P]))
-        A = np.zeros((nz, nz))
-        A[: f + p] = top[:, :nz]
+        top = np.linalg.solve(A_ho, np.concatenate([-A_z, P], axis=-1))
+        A = np.zeros((*batch, nz, nz))
+        A[..., : f + p, :] = top[..., :nz]
         # Lower rows of Eq. (39): (y''')' <- y''', (mu')' <- mu', (y'')' <- y'', y' <- y'.
-        A[f + p : 2 * f + p, lay.y3] = np.eye(f)
-        A[2 * f + p : 2 * f + 2 * p, lay.mu1] = np.eye(p)
-        A[2 * f + 2 * p : 3 * f + 2 * p, lay.y2] = np.eye(f)
-        A[3 * f + 2 * p :, lay.y1] = np.eye(f)
-        P_fof = np.zeros((nz, D.shape[0]))
-        P_fof[: f + p] = top[:, nz:]
+        eye_f, eye_p = np.eye(f), np.eye(p)
+        A[..., f + p : 2 * f + p, lay.y3] = eye_f
+        A[..., 2 * f + p : 2 * f + 2 * p, lay.mu1] = eye_p
+        A[..., 2 * f + 2 * p : 3 * f + 2 * p, lay.y2] = eye_f
+        A[..., 3 * f + 2 * p :, lay.y1] = eye_f
+        P_fof = np.zeros((*batch, nz, D.shape[0]))
+        P_fof[..., : f + p, :] = top[..., nz:]
         self.A_fof, self.P_fof = A, P_fof
+        self._rows: BoundaryRows | None = None
 
     def augmented(self) -> np.ndarray:
         """[[A_fof, P_fof], [0, D]]: w = [z; phi] obeys w' = (this) w (Van Loan)."""
-        nz, n = self.P_fof.shape
-        out = np.zeros((nz + n, nz + n))
-        out[:nz, :nz] = self.A_fof
-        out[:nz, nz:] = self.P_fof
-        out[nz:, nz:] = self.problem.basis.D
+        nz, n = self.P_fof.shape[-2:]
+        out = np.zeros((*self.P_fof.shape[:-2], nz + n, nz + n))
+        out[..., :nz, :nz] = self.A_fof
+        out[..., :nz, nz:] = self.P_fof
+        out[..., nz:, nz:] = self.problem.basis.D
         return out
 
     def boundary_rows(self) -> BoundaryRows:
-        """Row blocks of y, y', p1, p0, g, g' as affine functions of (z, phi)."""
+        """Row blocks of y, y', p1, p0, g, g' as affine functions of (z, phi) (cached)."""
+        if self._rows is None:
+            self._rows = self._boundary_rows()
+        return self._rows
+
+    def _boundary_rows(self) -> BoundaryRows:
         pb, lay = self.problem, self.layout
         aE, bE, cE, PE = pb.alpha_E, pb.beta_E, pb.gamma_E, pb.P_E
         ag, bg, cg, Pg = pb.alpha_g, pb.beta_g, pb.gamma_g, pb.P_g
         D = pb.basis.D
         f, p, nz, n = lay.f, lay.p, lay.size, D.shape[0]
-        nE = aE.shape[0]
+        batch, nE = aE.shape[:-2], aE.shape[-2]
 
         def rows(k: int) -> np.ndarray:
-            return np.zeros((k, nz))
+            return np.zeros((*batch, k, nz))
 
-        E_z = np.zeros((nE, nz))  # E = E_z z + P_E phi
-        E_z[:, lay.y2], E_z[:, lay.y1], E_z[:, lay.y0] = aE, bE, cE
-        dE_z = np.zeros((nE, nz))  # E' = dE_z z + P_E D phi
-        dE_z[:, lay.y3], dE_z[:, lay.y2], dE_z[:, lay.y1] = aE, bE, cE
+        E_z = rows(nE)  # E = E_z z + P_E phi
+        E_z[..., lay.y2], E_z[..., lay.y1], E_z[..., lay.y0] = aE, bE, cE
+        dE_z = rows(nE)  # E' = dE_z z + P_E D phi
+        dE_z[..., lay.y3], dE_z[..., lay.y2], dE_z[..., lay.y1] = aE, bE, cE
         g_z, dg_z = rows(p), rows(p)
-        g_z[:, lay.y2], g_z[:, lay.y1], g_z[:, lay.y0] = ag, bg, cg
-        dg_z[:, lay.y3], dg_z[:, lay.y2], dg_z[:, lay.y1] = ag, bg, cg
+        g_z[..., lay.y2], g_z[..., lay.y1], g_z[..., lay.y0] = ag, bg, cg
+        dg_z[..., lay.y3], dg_z[..., lay.y2], dg_z[..., lay.y1] = ag, bg, cg
 
         y_z, dy_z = rows(f), rows(f)
-        y_z[:, lay.y0] = np.eye(f)
-        dy_z[:, lay.y1] = np.eye(f)
-        p1_z = 2 * aE.T @ E_z
-        p1_z[:, lay.mu] += ag.T
-        p0_z = 2 * bE.T @ E_z - 2 * aE.T @ dE_z
-        p0_z[:, lay.mu] += bg.T
-        p0_z[:, lay.mu1] -= ag.T
+        y_z[..., lay.y0] = np.eye(f)
+        dy_z[..., lay.y1] = np.eye(f)
+        aEt, bEt = _t(aE), _t(bE)
+        p1_z = 2 * aEt @ E_z
+        p1_z[..., lay.mu] += _t(ag)
+        p0_z = 2 * bEt @ E_z - 2 * aEt @ dE_z
+        p0_z[..., lay.mu] += _t(bg)
+        p0_z[..., lay.mu1] -= _t(ag)
         R = {"y": y_z, "dy": dy_z, "p1": p1_z, "p0": p0_z, "g": g_z, "dg": dg_z}
-        zero = np.zeros((f, n))
+        zero = np.zeros((*batch, f, n))
         C = {
             "y": zero,
             "dy": zero,
-            "p1": 2 * aE.T @ PE,
-            "p0": 2 * bE.T @ PE - 2 * aE.T @ PE @ D,
+            "p1": 2 * aEt @ PE,
+            "p0": 2 * bEt @ PE - 2 * aEt @ PE @ D,
             "g": Pg,
             "dg": Pg @ D,
         }
         return BoundaryRows(R, C)
 
     def error_vector(self, z: np.ndarray, phi: np.ndarray) -> np.ndarray:
-        """E of Eq. (26) at a state z, shape (nE,) or (N, nE) for stacked z, phi."""
+        """E of Eq. (26) at a state z (one interval), shape (nE,) or (N, nE) for stacks."""
         pb, lay = self.problem, self.layout
         z2 = np.atleast_2d(z)
         E = (
@@ -231,7 +245,7 @@ class EulerLagrangeSystem:
         return E[0] if np.ndim(z) == 1 else E
 
     def constraint(self, z: np.ndarray, phi: np.ndarray) -> np.ndarray:
-        """g of Eq. (27) at a state z."""
+        """g of Eq. (27) at a state z (one interval)."""
         pb, lay = self.problem, self.layout
         z2 = np.atleast_2d(z)
         g = (
@@ -241,6 +255,11 @@ class EulerLagrangeSystem:
             + np.atleast_2d(phi) @ pb.P_g.T
         )
         return g[0] if np.ndim(z) == 1 else g
+
+
+def _t(X: np.ndarray) -> np.ndarray:
+    """Transpose of the last two axes."""
+    return np.swapaxes(X, -1, -2)
 
 
 def _rcond(A: np.ndarray, lu: tuple[np.ndarray, np.ndarray]) -> float:

@@ -22,7 +22,7 @@ All derivatives are analytical (``computeRNEADerivatives`` and frame Jacobians).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import pinocchio as pin
@@ -64,6 +64,7 @@ class LinearisedProblem:
         w_r: Weight of the tracking error [1/m].
         t_start: Absolute time of s = 0 [s].
         trajectory: The reference r_d.
+        s_offsets: For stacked problems: start of each interval within the section [s].
     """
 
     alpha_E: np.ndarray
@@ -81,16 +82,17 @@ class LinearisedProblem:
     w_r: float
     t_start: float
     trajectory: Trajectory
+    s_offsets: np.ndarray | None = None
 
     @property
     def f(self) -> int:
         """Degrees of freedom."""
-        return self.alpha_E.shape[1]
+        return self.alpha_E.shape[-1]
 
     @property
     def p(self) -> int:
         """Number of constraint rows (size of mu)."""
-        return self.alpha_g.shape[0]
+        return self.alpha_g.shape[-2]
 
     def exact_forcing(self, s: float) -> tuple[np.ndarray, ...]:
         """The unfitted terms of E and g and their first two derivatives at s.
@@ -108,6 +110,27 @@ class LinearisedProblem:
         ddE[:l] = self.w_r * ddr
         zg = np.zeros_like(self.g_offset)
         return E, dE, ddE, self.g_offset, zg, zg
+
+    def segment(self, k: int) -> LinearisedProblem:
+        """Interval k of a stacked problem (from :func:`linearise_segments`)."""
+        arrays = {
+            name: getattr(self, name)[k]
+            for name in (
+                "alpha_E",
+                "beta_E",
+                "gamma_E",
+                "P_E",
+                "alpha_g",
+                "beta_g",
+                "gamma_g",
+                "P_g",
+                "E_offset",
+                "g_offset",
+            )
+        }
+        return replace(
+            self, **arrays, t_start=self.t_start + float(self.s_offsets[k]), s_offsets=None
+        )
 
 
 def linearise(
@@ -136,46 +159,80 @@ def linearise(
     Returns:
         The coefficient matrices; their ``s`` is measured from the interval's start.
     """
-    q, v, a = x_lin
-    lin = dynamics.linearise(q, v, a)
-    r, J, _ = task.output_kinematics(dynamics, q, v)
-    y_lin = pin.difference(dynamics.model, q_ref, q)
+    stacked = linearise_segments(
+        dynamics, task, weights, q_ref, [x_lin], t0, basis, np.array([s_offset])
+    )
+    return stacked.segment(0)
+
+
+def linearise_segments(
+    dynamics: PartitionedDynamics,
+    task: TrackingTask,
+    weights: Weights,
+    q_ref: np.ndarray,
+    points: list[tuple[np.ndarray, np.ndarray, np.ndarray]],
+    t0: float,
+    basis: BasisOnInterval,
+    s_offsets: np.ndarray,
+) -> LinearisedProblem:
+    """:func:`linearise` for K intervals at once; every array gets a leading axis K.
+
+    One Pinocchio derivative and one kinematics call per interval; the algebra is batched.
+    ``t_start`` of the result is ``t0`` (the section start): use :meth:`segment` for one.
+    """
+    K = len(points)
     f = dynamics.nv
     Tm, Tu = dynamics.torque_map, dynamics.T_u
     l, m = task.dim, Tm.shape[0]
     nE = l + m
+    D_q, D_v, M = (np.empty((K, f, f)) for _ in range(3))
+    ID, V, Acc, Y = (np.empty((K, f)) for _ in range(4))
+    R, J = np.empty((K, l)), np.empty((K, l, f))
+    model = dynamics.model
+    euclidean = model.nq == model.nv
+    for k, (q, v, a) in enumerate(points):
+        lin = dynamics.linearise(q, v, a)
+        D_q[k], D_v[k], M[k], ID[k] = lin.d_dq, lin.d_dv, lin.mass, lin.id_value
+        R[k], J[k] = task.output_jacobian(dynamics, q)
+        Y[k] = q - q_ref if euclidean else pin.difference(model, q_ref, q)
+        V[k], Acc[k] = v, a
 
-    alpha_E, beta_E, gamma_E = (np.zeros((nE, f)) for _ in range(3))
-    gamma_E[:l] = -weights.w_r * J
+    def mv(A: np.ndarray, x: np.ndarray) -> np.ndarray:
+        return np.einsum("kij,kj->ki", A, x)
+
+    alpha_E, beta_E, gamma_E = (np.zeros((K, nE, f)) for _ in range(3))
+    gamma_E[:, :l] = -weights.w_r * J
     tau_rows = slice(l, l + m)
-    alpha_E[tau_rows] = weights.w_tau * Tm @ lin.mass
-    beta_E[tau_rows] = weights.w_tau * Tm @ lin.d_dv
-    gamma_E[tau_rows] = weights.w_tau * Tm @ lin.d_dq
+    alpha_E[:, tau_rows] = weights.w_tau * (Tm @ M)
+    beta_E[:, tau_rows] = weights.w_tau * (Tm @ D_v)
+    gamma_E[:, tau_rows] = weights.w_tau * (Tm @ D_q)
     # Constant part of the linearised inverse dynamics: ID_k - D_q y_k - D_v v_k - M a_k.
-    id_const = lin.id_value - lin.d_dq @ y_lin - lin.d_dv @ v - lin.mass @ a
+    id_const = ID - mv(D_q, Y) - mv(D_v, V) - mv(M, Acc)
 
-    times = t0 + s_offset + basis.fit_times
-    r_d = task.trajectory.position(times)  # (N, l)
-    E_offset = np.concatenate([-weights.w_r * (r - J @ y_lin), weights.w_tau * Tm @ id_const])
-    samples = np.repeat(E_offset[:, None], times.size, axis=1)
-    samples[:l] += weights.w_r * r_d.T
-    P_E = basis.fit(samples)
-    g_const = Tu @ id_const
-    P_g = basis.fit(np.repeat(g_const[:, None], times.size, axis=1))
+    times = t0 + s_offsets[:, None] + basis.fit_times[None, :]  # (K, N)
+    r_d = np.asarray(task.trajectory.position(times.ravel())).reshape(K, times.shape[1], l)
+    E_offset = np.concatenate(
+        [-weights.w_r * (R - mv(J, Y)), weights.w_tau * id_const @ Tm.T], axis=1
+    )
+    ones = basis.constant_coefficients  # fit of the constant 1, shape (n,)
+    P_E = E_offset[:, :, None] * ones[None, None, :]
+    P_E[:, :l] += weights.w_r * np.swapaxes(r_d, 1, 2) @ basis.fit_matrix
+    g_const = id_const @ Tu.T
     return LinearisedProblem(
         alpha_E=alpha_E,
         beta_E=beta_E,
         gamma_E=gamma_E,
         P_E=P_E,
-        alpha_g=Tu @ lin.mass,
-        beta_g=Tu @ lin.d_dv,
-        gamma_g=Tu @ lin.d_dq,
-        P_g=P_g,
+        alpha_g=Tu @ M,
+        beta_g=Tu @ D_v,
+        gamma_g=Tu @ D_q,
+        P_g=g_const[:, :, None] * ones[None, None, :],
         basis=basis,
         torque_rows=tau_rows,
         E_offset=E_offset,
         g_offset=g_const,
         w_r=weights.w_r,
-        t_start=t0 + s_offset,
+        t_start=t0,
         trajectory=task.trajectory,
+        s_offsets=np.asarray(s_offsets, dtype=float),
     )

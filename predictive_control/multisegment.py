@@ -30,7 +30,7 @@ from .controller import TORQUE_EVALUATIONS, _RecedingHorizon
 from .dynamics import PartitionedDynamics
 from .errors import SettingsError
 from .euler_lagrange import EulerLagrangeSystem
-from .linearisation import Weights, linearise
+from .linearisation import Weights, linearise_segments
 from .task import TrackingTask
 
 LINEARISATION_POINTS = ("previous_plan", "end_average", "measured")
@@ -99,47 +99,61 @@ class MultiSegmentPlan:
     """The optimal motion of one section, K segments; evaluate at any s in [0, H].
 
     Attributes:
-        systems: Euler-Lagrange system of each segment.
+        system: Euler-Lagrange systems of all segments (arrays with a leading axis K).
+        augmented: [[A_k, P_k], [0, D]] per segment, shape (K, nz + n, nz + n).
+        transition: e^{h [[A_k, P_k], [0, D]]} per segment, same shape.
         starts: Augmented start states w_k(0) = [z_k(0); phi(0)], shape (K, nz + n).
-        segment_s: Segment length [s].
+        segment_s: Segment length h [s].
         q_start: Configuration y is measured from (section start), shape (nq,).
         junction: The solved junction system (for residual checks).
+        solution: Its solution Z, shape (K nz,).
     """
 
     def __init__(
         self,
-        systems: list[EulerLagrangeSystem],
+        system: EulerLagrangeSystem,
         augmented: np.ndarray,
+        transition: np.ndarray,
         starts: np.ndarray,
         segment_s: float,
         q_start: np.ndarray,
         junction: JunctionSystem,
         solution: np.ndarray,
     ):
-        self.systems = systems
+        self.system = system
         self.augmented = augmented
+        self.transition = transition
         self.starts = starts
         self.segment_s = segment_s
         self.q_start = q_start
         self.junction = junction
         self.solution = solution
-        self.nz = systems[0].layout.size
+        self.nz = system.layout.size
         self._step_cache: dict[float, tuple[np.ndarray, list[np.ndarray]]] = {}
 
     @property
     def layout(self):
         """Index slices of z."""
-        return self.systems[0].layout
+        return self.system.layout
+
+    @property
+    def n_segments(self) -> int:
+        """K."""
+        return self.starts.shape[0]
 
     @property
     def horizon_s(self) -> float:
         """H [s]."""
-        return self.segment_s * len(self.systems)
+        return self.segment_s * self.n_segments
 
     def locate(self, s: float) -> tuple[int, float]:
         """Segment index and local time of section time s."""
-        k = min(max(int(s // self.segment_s), 0), len(self.systems) - 1)
+        k = min(max(int(s // self.segment_s), 0), self.n_segments - 1)
         return k, s - k * self.segment_s
+
+    def ends(self) -> np.ndarray:
+        """Augmented states at the segment ends w_k(h), shape (K, nz + n)."""
+        return np.einsum("kij,kj->ki", self.transition, self.starts)
 
     def state(self, s: float) -> np.ndarray:
         """z(s) (one matrix exponential)."""
@@ -176,6 +190,18 @@ class MultiSegmentPlan:
         lay = self.layout
         return z[lay.y0], z[lay.y1], z[lay.y2]
 
+    def error_vector(self, s: float, z: np.ndarray) -> np.ndarray:
+        """E (Eq. (26)) of the segment holding s, at state z."""
+        k, sigma = self.locate(s)
+        pb, lay = self.system.problem, self.layout
+        phi = pb.basis.values(sigma)
+        return (
+            pb.alpha_E[k] @ z[lay.y2]
+            + pb.beta_E[k] @ z[lay.y1]
+            + pb.gamma_E[k] @ z[lay.y0]
+            + pb.P_E[k] @ phi
+        )
+
     def residuals(self) -> dict[str, float]:
         """Relative residuals of the junction system, the segment ODEs and the corners.
 
@@ -184,42 +210,39 @@ class MultiSegmentPlan:
             residual of z' = A_k z + P_k phi at interior points (central differences);
             ``corners``: max jump of (y, y', p1, p0) at junctions relative to their size;
             ``end``: max of |p1|, |p0|, |g|, |g'| at s = H relative to the terms' size;
-            ``constraint``: max |g| at segment ends relative to its terms.
+            ``constraint``: max |g|, |g'| at segment ends relative to their terms.
         """
         J = self.junction
         res_sys = np.linalg.norm(J.A @ self.solution - J.b) / max(np.linalg.norm(J.b), 1e-300)
-        h = self.segment_s
+        h, nz, K = self.segment_s, self.nz, self.n_segments
+        basis = self.system.problem.basis
         ode = 0.0
-        for k, system in enumerate(self.systems):
-            basis = system.problem.basis
+        for k in range(K):
             for sigma in (0.3 * h, 0.7 * h):
                 s = k * h + sigma
                 eps = 1e-4 * h
                 z = self.state(s)
                 dz = (self.state(s + eps) - self.state(s - eps)) / (2 * eps)
-                rhs = system.A_fof @ z + system.P_fof @ basis.values(sigma)
+                rhs = self.system.A_fof[k] @ z + self.system.P_fof[k] @ basis.values(sigma)
                 ode = max(ode, np.linalg.norm(dz - rhs) / max(np.linalg.norm(rhs), 1e-12))
+        rows = self.system.boundary_rows()
+        ends = self.ends()[:, :nz]
+        phi0, phih = basis.values(0.0), basis.values(h)
         corners, end, g_max = 0.0, 0.0, 0.0
-        for k, system in enumerate(self.systems):
-            rows = system.boundary_rows()
-            basis = system.problem.basis
-            w_end = sla.expm(h * self.augmented[k]) @ self.starts[k]
-            z_end, phi_end = w_end[: self.nz], basis.values(h)
-            vals = {key: rows.R[key] @ z_end + rows.C[key] @ phi_end for key in rows.R}
+        for k in range(K):
+            vals = {key: rows.R[key][k] @ ends[k] + rows.C[key][k] @ phih for key in rows.R}
             for key in ("g", "dg"):
-                scale = np.linalg.norm(np.abs(rows.R[key]) @ np.abs(z_end)) + 1e-12
+                scale = np.linalg.norm(np.abs(rows.R[key][k]) @ np.abs(ends[k])) + 1e-12
                 g_max = max(g_max, np.linalg.norm(vals[key]) / scale)
-            if k + 1 < len(self.systems):
-                nxt = self.systems[k + 1]
-                rn = nxt.boundary_rows()
-                z0, phi0 = self.starts[k + 1][: self.nz], nxt.problem.basis.values(0.0)
+            if k + 1 < K:
+                z0 = self.starts[k + 1, :nz]
                 for key in ("y", "dy", "p1", "p0"):
-                    other = rn.R[key] @ z0 + rn.C[key] @ phi0
+                    other = rows.R[key][k + 1] @ z0 + rows.C[key][k + 1] @ phi0
                     scale = np.linalg.norm(vals[key]) + np.linalg.norm(other) + 1e-12
                     corners = max(corners, np.linalg.norm(vals[key] - other) / scale)
             else:
                 for key in ("p1", "p0", "g", "dg"):
-                    scale = np.linalg.norm(np.abs(rows.R[key]) @ np.abs(z_end)) + 1e-12
+                    scale = np.linalg.norm(np.abs(rows.R[key][k]) @ np.abs(ends[k])) + 1e-12
                     end = max(end, np.linalg.norm(vals[key]) / scale)
         return {
             "system": float(res_sys),
@@ -254,34 +277,21 @@ def solve_multisegment(
     """
     K, h = settings.segments, settings.segment_s
     basis = settings.basis.on(h)
-    systems = []
-    for k, x_k in enumerate(points):
-        problem = linearise(dynamics, task, settings.weights, q, x_k, t, basis, s_offset=k * h)
-        systems.append(EulerLagrangeSystem(problem, time_s=t))
-    augmented = np.stack([s.augmented() for s in systems])
-    Phi_all = sla.expm(h * augmented)
-    lay = systems[0].layout
-    nz, f, p = lay.size, lay.f, lay.p
+    problems = linearise_segments(
+        dynamics, task, settings.weights, q, points, t, basis, np.arange(K) * h
+    )
+    system = EulerLagrangeSystem(problems, time_s=t)
+    augmented = system.augmented()
+    transition = sla.expm(h * augmented)
+    lay = system.layout
+    nz, f = lay.size, lay.f
     phi0, phih = basis.values(0.0), basis.values(h)
-    segments = []
-    for k, system in enumerate(systems):
-        rows = system.boundary_rows()
-        Phi_k = Phi_all[k]
-        segments.append(
-            {
-                "Phi": Phi_k[:nz, :nz],
-                "gamma": Phi_k[:nz, nz:] @ phi0,
-                "R": rows.R,
-                "c0": {key: C @ phi0 for key, C in rows.C.items()},
-                "c1": {key: C @ phih for key, C in rows.C.items()},
-            }
-        )
-    R0 = np.vstack([segments[0]["R"]["y"], segments[0]["R"]["dy"]])
-    b0 = np.concatenate([np.zeros(f), v])
-    junction = assemble((R0, b0), segments, nz, f, p)
+    rows = system.boundary_rows()
+    start_rows = (np.vstack([rows.R["y"][0], rows.R["dy"][0]]), np.concatenate([np.zeros(f), v]))
+    junction = assemble(start_rows, rows, transition, phi0, phih, lay)
     Z = junction.solve_banded(t) if banded else junction.solve_dense()
     starts = np.hstack([Z.reshape(K, nz), np.repeat(phi0[None, :], K, axis=0)])
-    return MultiSegmentPlan(systems, augmented, starts, h, q, junction, Z)
+    return MultiSegmentPlan(system, augmented, transition, starts, h, q, junction, Z)
 
 
 class MultiSegmentController(_RecedingHorizon):
@@ -323,8 +333,7 @@ class MultiSegmentController(_RecedingHorizon):
             times = np.minimum(self.dt_apply_s + (np.arange(K) + 0.5) * h, prev.horizon_s)
             Z = prev.states(times)
         else:
-            ends = np.einsum("kij,kj->ki", sla.expm(h * prev.augmented), prev.starts)
-            Z = 0.5 * (prev.starts[:, : prev.nz] + ends[:, : prev.nz])
+            Z = 0.5 * (prev.starts[:, : prev.nz] + prev.ends()[:, : prev.nz])
         lay = prev.layout
         model = self.dynamics.model
         return [(pin.integrate(model, prev.q_start, z[lay.y0]), z[lay.y1], z[lay.y2]) for z in Z]
@@ -343,10 +352,8 @@ class MultiSegmentController(_RecedingHorizon):
         """Eq. (5) on the current plan at time t [N m]."""
         if self.settings.torque_evaluation == "linear":
             s = t - self._t_start
-            k, sigma = self.plan.locate(s)
             z = self.plan.state_near_start(s, 0.5 * self.plant_step_s)
-            system = self.plan.systems[k]
-            E = system.error_vector(z, system.problem.basis.values(sigma))
-            return E[system.problem.torque_rows] / self.settings.w_tau
+            E = self.plan.error_vector(s, z)
+            return E[self.plan.system.problem.torque_rows] / self.settings.w_tau
         q_i, dq_i, ddq_i = self.planned_motion(t)
         return self.dynamics.torque(q_i, dq_i, ddq_i)

@@ -130,7 +130,7 @@ def urdf_joints(root: Element) -> dict[str, URDFJoint]:
         dyn = j.find("dynamics")
         damping = 0.0
         if dyn is not None and dyn.get("damping") is not None:
-            damping = _number(dyn.get("damping"), "damping", name, "<string>", allow_any=True)
+            damping = _number(dyn.get("damping"), "damping", name, None, allow_any=True)
         joints[name] = URDFJoint(
             name=name,
             type=j.get("type", ""),
@@ -140,7 +140,9 @@ def urdf_joints(root: Element) -> dict[str, URDFJoint]:
     return joints
 
 
-def _number(raw: str | None, field: str, joint: str, file: str, allow_any: bool = False) -> float:
+def _number(
+    raw: str | None, field: str, joint: str, file: str | None, allow_any: bool = False
+) -> float:
     try:
         value = float(raw)  # type: ignore[arg-type]
     except (TypeError, ValueError):
@@ -198,16 +200,16 @@ def read_passive_joints(root: Element, file: str = "<string>") -> dict[str, Pass
         try:
             passive[name] = PassiveJoint(name, stiffness, info.damping, rest)
         except PassiveJointError as exc:
-            raise PassiveJointError(exc.message, joint=name, file=file, hint=exc.hint) from None
+            raise PassiveJointError(exc.reason, joint=name, file=file, hint=exc.hint) from None
     return passive
 
 
 def urdf_joints_checked(root: Element, file: str) -> dict[str, URDFJoint]:
-    """Like :func:`urdf_joints` but with errors naming the file."""
+    """Like :func:`urdf_joints` but with errors naming the file (and the joint once)."""
     try:
         return urdf_joints(root)
     except PassiveJointError as exc:
-        raise PassiveJointError(exc.message, joint=exc.joint, file=file) from None
+        raise PassiveJointError(exc.reason, joint=exc.joint, file=file, hint=exc.hint) from None
 
 
 def _owner_joint(root: Element, element: Element) -> Element | None:

@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import contextlib
 import io
+import math
+import numbers
 import os
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -18,8 +20,22 @@ import numpy as np
 import pinocchio as pin
 
 from . import robot_sources
-from .errors import ActuationError, FrameNotFoundError, PassiveJointError, URDFError
-from .passive_joints import PassiveJoint, parse_urdf_xml, read_passive_joints, read_urdf_text
+from .errors import (
+    ActuationError,
+    FrameNotFoundError,
+    ModelError,
+    PassiveJointError,
+    SettingsError,
+    URDFError,
+)
+from .passive_joints import (
+    MOVABLE_JOINT_TYPES,
+    PassiveJoint,
+    parse_urdf_xml,
+    read_passive_joints,
+    read_urdf_text,
+    urdf_joints_checked,
+)
 
 
 @dataclass(frozen=True, eq=False)
@@ -89,8 +105,15 @@ class Robot:
         This is the only place the passive torque is computed; it enters the equation of
         motion (1) through ``h`` (see :mod:`predictive_control.dynamics`).
         """
-        deflection = pin.difference(self.model, self._q_rest, q)
+        if self._euclidean:
+            deflection = q - self._q_rest
+        else:
+            deflection = pin.difference(self.model, self._q_rest, q)
         return -self._stiffness * deflection - self._damping * v
+
+    @property
+    def _euclidean(self) -> bool:
+        return self.model.nq == self.model.nv
 
     def passive_torque_derivatives(self) -> tuple[np.ndarray, np.ndarray]:
         """Derivatives of :meth:`passive_torque` w.r.t. (q, v): diagonal (f, f) matrices.
@@ -124,9 +147,11 @@ def load_robot(
         tcp_frame: Frame whose origin is the TCP; default ``tcp`` if present, else the
             model's last frame.
         passive: Passive joints given as arguments; they override or add to the file's.
-        locked_joints: Joints frozen at a value [rad or m] (Pinocchio reduced model).
-        actuation_matrix: Custom constant distribution matrix H of shape (f, m); default:
-            one motor per non-passive DoF.
+        locked_joints: Joints frozen at a value [rad or m] (Pinocchio reduced model). A
+            joint the file marks passive may be locked (it is then no longer passive); a
+            joint given in ``passive`` may not.
+        actuation_matrix: Custom constant distribution matrix H of shape (f, m) with
+            rank >= 1; default: one motor per non-passive DoF.
         package_dirs: Extra directories for ``package://`` mesh URIs.
         gravity: Gravity vector [m/s^2] in the world frame; default the model's.
         load_visuals: Load the visual geometry (meshes) for the viewer.
@@ -135,16 +160,22 @@ def load_robot(
         The immutable :class:`Robot`.
 
     Raises:
-        URDFError, PassiveJointError, FrameNotFoundError, ActuationError: with the file,
-        the element and the fix in the message.
+        URDFError, PassiveJointError, FrameNotFoundError, ActuationError, ModelError: with
+        the file, the element and the fix in the message.
+        SettingsError: ``gravity`` is not a finite 3-vector.
     """
+    gravity_vec = _gravity_vector(gravity)
     path, extra_dirs = robot_sources.resolve(source)
     file = str(path)
     text = read_urdf_text(path)
     root = parse_urdf_xml(text, file)
     passive_by_name = read_passive_joints(root, file)
+    given = {pj.name for pj in passive}
     for pj in passive:
         passive_by_name[pj.name] = pj
+    for name in locked_joints or {}:
+        if name not in given:  # locked wins over the file's <pc:passive>
+            passive_by_name.pop(name, None)
 
     try:
         model = pin.buildModelFromXML(text)
@@ -160,19 +191,24 @@ def load_robot(
 
     if locked_joints:
         model, visual_model = _lock_joints(model, visual_model, locked_joints, file)
-    if gravity is not None:
-        model.gravity.linear = np.asarray(gravity, dtype=float)
+    if gravity_vec is not None:
+        model.gravity.linear = gravity_vec
 
     joint_names = [model.names[j] for j in range(1, model.njoints)]
+    urdf_types = {n: j.type for n, j in urdf_joints_checked(root, file).items()}
     for name in passive_by_name:
-        if name not in joint_names:
-            locked = bool(locked_joints) and name in locked_joints
-            raise PassiveJointError(
-                "is locked, it cannot also be passive" if locked else "no such movable joint",
-                joint=name,
-                file=file,
-                hint=f"movable joints: {', '.join(joint_names)}",
-            )
+        if name in joint_names:
+            continue
+        if locked_joints and name in locked_joints:
+            reason = "is locked, it cannot also be passive"
+            hint = "give the joint either as passive or as locked, not both"
+        elif urdf_types.get(name) not in (None, *MOVABLE_JOINT_TYPES):
+            reason = f"is a {urdf_types[name]} joint, it cannot be passive"
+            hint = "only revolute, continuous and prismatic joints can carry a spring; "
+            hint += f"movable joints: {', '.join(joint_names)}"
+        else:
+            reason, hint = "no such movable joint", f"movable joints: {', '.join(joint_names)}"
+        raise PassiveJointError(reason, joint=name, file=file, hint=hint)
 
     nv = model.nv
     stiffness, damping = np.zeros(nv), np.zeros(nv)
@@ -196,19 +232,14 @@ def load_robot(
     if actuation_matrix is None:
         H = np.zeros((nv, actuated_v_arr.size))
         H[actuated_v_arr, np.arange(actuated_v_arr.size)] = 1.0
-    else:
-        H = np.array(actuation_matrix, dtype=float)
-        if H.ndim != 2 or H.shape[0] != nv or not np.all(np.isfinite(H)):
+        if H.shape[1] == 0:
             raise ActuationError(
-                f"actuation matrix must be a finite ({nv}, m) array, got shape {H.shape}",
+                "every joint is passive: there is nothing to control",
                 file=file,
+                hint="leave at least one joint without <pc:passive> (or --passive)",
             )
-    if H.shape[1] == 0 or np.linalg.matrix_rank(H) == 0:
-        raise ActuationError(
-            "every joint is passive: there is nothing to control",
-            file=file,
-            hint="leave at least one joint without <pc:passive> (or --passive)",
-        )
+    else:
+        H = _actuation_matrix(actuation_matrix, nv, file)
 
     frame = tcp_frame or ("tcp" if model.existFrame("tcp") else model.frames[-1].name)
     if not model.existFrame(frame):
@@ -230,6 +261,46 @@ def load_robot(
         _damping=damping,
         _q_rest=q_rest,
     )
+
+
+def _gravity_vector(gravity: Sequence[float] | None) -> np.ndarray | None:
+    """``gravity`` as a finite float array of shape (3,) [m/s^2], or None."""
+    if gravity is None:
+        return None
+    try:
+        g = np.array(gravity, dtype=float)
+    except (TypeError, ValueError):
+        g = None
+    if g is None or g.shape != (3,) or not np.all(np.isfinite(g)):
+        raise SettingsError(
+            "gravity", gravity, "needs three finite numbers (x, y, z) in m/s^2, world frame"
+        )
+    return g
+
+
+def _actuation_matrix(matrix: object, nv: int, file: str) -> np.ndarray:
+    """A user's distribution matrix H as a finite (f, m) float array of rank >= 1."""
+    try:
+        H = np.array(matrix, dtype=float)
+    except (TypeError, ValueError):
+        raise ActuationError(
+            f"actuation matrix must be a finite ({nv}, m) array of numbers, "
+            f"got non-numeric entries",
+            file=file,
+        ) from None
+    if H.ndim != 2 or H.shape[0] != nv or not np.all(np.isfinite(H)):
+        raise ActuationError(
+            f"actuation matrix must be a finite ({nv}, m) array, got shape {H.shape}",
+            file=file,
+            hint="one row per degree of freedom, one column per motor",
+        )
+    if H.shape[1] == 0 or np.linalg.matrix_rank(H) == 0:
+        raise ActuationError(
+            f"the actuation matrix (shape {H.shape}) has rank 0: no joint is driven",
+            file=file,
+            hint="give at least one nonzero column (a motor acting on some joint)",
+        )
+    return H
 
 
 def _load_visuals(
@@ -264,6 +335,15 @@ def _lock_joints(
                 file=file,
                 element=f"joint '{name}'",
                 hint=f"movable joints: {', '.join(names)}",
+            )
+        if isinstance(value, bool) or not isinstance(value, numbers.Real):
+            value = math.nan
+        if not math.isfinite(value):
+            raise ModelError(
+                f"cannot lock the joint at {locked[name]!r}: not a finite number",
+                file=file,
+                element=f"joint '{name}'",
+                hint="give the locked position in rad (or m for a prismatic joint)",
             )
         jid = model.getJointId(name)
         joint = model.joints[jid]

@@ -200,7 +200,7 @@ def test_multisegment_matches_direct_transcription(arm3):
     x = state_at(bench)
     K = 4
     plan = multiseg(dyn, task, x, K, varied_points(bench, dyn, x, K))
-    problems = [s.problem for s in plan.systems]
+    problems = [plan.system.problem.segment(k) for k in range(K)]
     s, Y = direct_solve(problems, H / K, np.zeros(3), x[2], 1600)
     ours = np.array([plan.state(v)[plan.layout.y0] for v in s])
     assert np.max(np.abs(ours - Y)) / np.max(np.abs(ours)) < DIRECT_TOL

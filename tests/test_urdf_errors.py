@@ -240,11 +240,6 @@ def test_bad_passive_numbers_in_file(tmp_path, old, new, field):
     assert field in str(err)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="foundation bug (reported): read_passive_joints/urdf_joints_checked re-wrap the "
-    "already formatted message, so the joint (and '<string>') are printed twice",
-)
 @pytest.mark.parametrize(
     ("old", "new"),
     [

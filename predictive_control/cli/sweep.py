@@ -1,0 +1,188 @@
+"""``predictive-control sweep``: controller-setting grids and stability edges (paper Sec. 3.5).
+
+Grid: ``--param w_r=600:3700:100 [--param horizon_s=0.3,0.4]`` simulates every point;
+edge: ``--boundary w_r --stable 700 --unstable 600 --resolution 10`` bisects. Rows go to
+``--table`` as runs finish; running the same command again resumes where it stopped.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+from typing import Any
+
+from ..benchmark_arms import ARMS
+from ..errors import SettingsError
+from ..sweep import (
+    DEFAULT_MAX_ERROR_M,
+    PARAMETERS,
+    SWEEP_METHODS,
+    Execution,
+    StabilityCriterion,
+    SweepBase,
+    find_boundary,
+    parse_parameter,
+    run_sweep,
+    write_sweep_plots,
+)
+from .options import add_controller_options, controller_settings, simulation_settings
+
+FIXED_OPTIONS = {
+    "w_r": "w_r",
+    "w_tau": "w_tau",
+    "dt_apply_s": "dt_apply",
+    "horizon_s": "horizon",
+    "segments": "segments",
+}
+"""Swept parameter -> the option that would also fix it."""
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser(
+        "sweep",
+        help="sweep controller settings on a benchmark arm; find stability edges",
+        description="Simulate a grid of controller settings (paper Sec. 3.5, Table 6) or "
+        "bisect for a stability edge. Rows are appended to a CSV table as runs finish; "
+        "run the same command again to resume an interrupted sweep.",
+    )
+    p.add_argument("--arm", choices=ARMS, default="3dof", help="benchmark arm (3dof)")
+    p.add_argument("--method", choices=SWEEP_METHODS, default="vpc-paper", help="controller")
+    p.add_argument(
+        "--param",
+        action="append",
+        metavar="NAME=SPEC",
+        help=f"swept parameter, START:STOP:STEP or A,B,C (repeatable: full grid); NAME one "
+        f"of {', '.join(PARAMETERS)}",
+    )
+    p.add_argument("--boundary", metavar="NAME", help="bisect for the stability edge of NAME")
+    p.add_argument("--stable", type=float, help="a stable value of the --boundary parameter")
+    p.add_argument("--unstable", type=float, help="an unstable value of it")
+    p.add_argument("--resolution", type=float, help="bisect until the values are this close")
+    p.add_argument("--table", type=Path, required=True, help="CSV table of the runs")
+    where = p.add_mutually_exclusive_group()
+    where.add_argument(
+        "--workers", type=int, default=1, help="local worker processes (1; 0 = in this process)"
+    )
+    where.add_argument("--scheduler", help="address of a Dask scheduler, e.g. tcp://host:8786")
+    p.add_argument("--duration", type=float, help="simulated time [s] (the benchmark's 10 s)")
+    p.add_argument(
+        "--max-error",
+        type=float,
+        default=DEFAULT_MAX_ERROR_M,
+        help=f"runs with max |E_r| above this [m] count as unstable ({DEFAULT_MAX_ERROR_M}); "
+        "0 keeps only the simulator's divergence bounds",
+    )
+    p.add_argument("--plots", type=Path, help="write metric and overlay figures (PNG) here")
+    p.add_argument("--save-runs", type=Path, help="save each run's result.npz in DIR/<key>/")
+    p.add_argument(
+        "--variant", choices=("ccw", "cw"), default="ccw", help="benchmark variant (spec)"
+    )
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_controller_options(p)
+    p.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    params = [parse_parameter(s) for s in args.param or []]
+    swept = [p.name for p in params] + ([args.boundary] if args.boundary else [])
+    _check_modes(args, swept)
+    paper, multi = controller_settings(args)
+    base = SweepBase(
+        arm=args.arm,
+        method=args.method,
+        paper=paper,
+        multisegment=multi,
+        simulation=simulation_settings(args, args.duration or 10.0),
+        duration_s=args.duration,
+        variant=args.variant,
+    )
+    criterion = StabilityCriterion(args.max_error if args.max_error > 0 else None)
+    execution = Execution(
+        workers=args.workers,
+        scheduler=args.scheduler,
+        criterion=criterion,
+        save_runs=args.save_runs,
+        progress=not args.quiet,
+    )
+    print(f"stability: {criterion.describe()}")
+    try:
+        if args.boundary:
+            edge = find_boundary(
+                args.boundary,
+                args.stable,
+                args.unstable,
+                args.resolution,
+                base,
+                args.table,
+                execution,
+            )
+            print(format_rows(edge.rows, [args.boundary]))
+            print(
+                f"edge of {args.boundary}: stable at {edge.stable_value:g}, unstable at "
+                f"{edge.unstable_value:g} (resolution {edge.resolution:g})"
+            )
+            return 0
+        report = run_sweep(base, params, args.table, execution)
+    except KeyboardInterrupt:
+        print(
+            f"interrupted: the finished runs are in {args.table}; run the same command "
+            "again to resume",
+            file=sys.stderr,
+        )
+        return 130
+    print(format_rows(report.rows, [p.name for p in params]))
+    print(f"{report.ran} run(s) simulated, {report.skipped} found in {args.table}")
+    if args.plots is not None:
+        names = [p.name for p in params]
+        written = write_sweep_plots(report.rows, names, args.plots, args.save_runs)
+        print(f"plots: {', '.join(str(p) for p in written) or 'none (fewer than 2 values)'}")
+    return 0
+
+
+def _check_modes(args: argparse.Namespace, swept: list[str]) -> None:
+    if bool(args.param) == bool(args.boundary):
+        raise SettingsError("sweep", "mode", "give either --param (a grid) or --boundary NAME")
+    if args.boundary:
+        missing = [n for n in ("stable", "unstable", "resolution") if getattr(args, n) is None]
+        if missing:
+            raise SettingsError(
+                "boundary", args.boundary, f"also give {', '.join('--' + m for m in missing)}"
+            )
+    for name in swept:
+        option = FIXED_OPTIONS.get(name)
+        if option and getattr(args, option, None) is not None:
+            raise SettingsError(
+                name, "swept and fixed", f"drop --{option.replace('_', '-')} or the sweep of it"
+            )
+
+
+def format_rows(rows: list[dict[str, Any]], names: list[str]) -> str:
+    """The rows as a fixed-width table: parameter values, verdict, errors [mm], torques."""
+    head = " ".join(f"{n:>12}" for n in names)
+    header = (
+        f"{head} {'status':>9} {'stable':>6} {'RMS[mm]':>9} {'max[mm]':>9} "
+        f"{'max|tau| [Nm]':>15} {'t_sim[s]':>8}"
+    )
+    lines = [header, "-" * len(header)]
+    for r in rows:
+        vals = " ".join(f"{r[n]!s:>12}" for n in names)
+        tau = "/".join(
+            f"{r[k]:.1f}" for k in sorted(r) if k.startswith("max_abs_torque_") and r[k] is not None
+        )
+        status = r["status"]
+        if status == "diverged" and r.get("diverged_at_s") is not None:
+            status = f"div@{r['diverged_at_s']:.2f}"
+        lines.append(
+            f"{vals} {status:>9} {'yes' if r['stable'] else 'no':>6} {_mm(r.get('rms_error_m'))} "
+            f"{_mm(r.get('max_error_m'))} {tau or '-':>15} {_num(r.get('t_sim_s'))}"
+        )
+    return "\n".join(lines)
+
+
+def _mm(x: float | None) -> str:
+    return f"{'-':>9}" if x is None else f"{1000 * x:9.2f}"
+
+
+def _num(x: float | None) -> str:
+    return f"{'-':>8}" if x is None else f"{x:8.2f}"
