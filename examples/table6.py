@@ -170,7 +170,10 @@ def format_table(found: dict, duration_s: float, criterion: StabilityCriterion) 
         last, above = upper
         diff = [
             "-" if a is None or b is None else f"{a - b:+g}" + ("" if found_it else " (bound)")
-            for a, b, found_it in ((first, p_first, below is not None), (last, p_last, above))
+            for a, b, found_it in (
+                (first, p_first, lower is None or below is not None),
+                (last, p_last, above is not None),
+            )
         ]
         first_txt = f"<={first:g}".rjust(8) if lower and below is None else num(first)
         last_txt = f">={last:g}".rjust(8) if above is None else num(last)

@@ -166,14 +166,26 @@ class SimulationDiverged(PredictiveControlError):
         super().__init__(f"simulation diverged at t = {time_s:.3f} s: {reason}", hint)
 
 
-class OutputExistsError(PredictiveControlError):
-    """An output directory already holds results and overwriting was not asked for."""
+class OutputError(PredictiveControlError):
+    """Results cannot be written (output path is a file, no permission, disk full).
+
+    Attributes:
+        path: The output file or directory.
+    """
 
     exit_code = 8
 
-    def __init__(self, path: str):
+    def __init__(self, path: str, message: str, hint: str | None = None):
         self.path = path
+        super().__init__(f"{path}: {message}", hint)
+
+
+class OutputExistsError(OutputError):
+    """An output directory already holds results and overwriting was not asked for."""
+
+    def __init__(self, path: str):
         super().__init__(
-            f"{path}: output directory already holds results",
+            path,
+            "output directory already holds results",
             "pass --overwrite to replace them or choose another --out",
         )

@@ -26,6 +26,7 @@ def relaxed_configuration_at(
     restarts: int = 12,
     iterations: int = 200,
     seed: int = 0,
+    all_joints: bool = False,
 ) -> np.ndarray | None:
     """A configuration with relaxed springs whose frame origin is at ``target``.
 
@@ -37,13 +38,14 @@ def relaxed_configuration_at(
         restarts: Random restarts after the neutral start.
         iterations: Gauss-Newton iterations per start.
         seed: Seed of the restarts.
+        all_joints: Move the passive joints too (pure kinematic reachability).
 
     Returns:
         The configuration closest to neutral among the solutions found, or None.
     """
     robot, model = dynamics.robot, dynamics.model
     frame = robot.tcp_frame_id if frame_id is None else frame_id
-    act = robot.actuated_v if robot.actuated_v.size else np.arange(model.nv)
+    act = robot.actuated_v if robot.actuated_v.size and not all_joints else np.arange(model.nv)
     rng = np.random.default_rng(seed)
     q_rest = robot.neutral()
     starts = [q_rest]
@@ -75,13 +77,19 @@ def relaxed_configuration_at(
 def path_reachable(
     dynamics: PartitionedDynamics, trajectory, samples: int = 12
 ) -> tuple[bool, float | None]:
-    """Whether sampled points of a path can be reached with relaxed springs.
+    """Whether sampled points of a path are within the arm's kinematic reach.
+
+    Every joint may move (springs can deflect), so "not reachable" means that no
+    configuration puts the TCP there.
 
     Returns:
         (all reachable, first unreachable time [s] or None).
     """
     for t in np.linspace(0.0, trajectory.duration_s, samples):
         point = trajectory.position(float(t))
-        if relaxed_configuration_at(dynamics, point, list(trajectory.axes), restarts=4) is None:
+        q = relaxed_configuration_at(
+            dynamics, point, list(trajectory.axes), restarts=6, all_joints=True
+        )
+        if q is None:
             return False, float(t)
     return True, None

@@ -132,6 +132,9 @@ class SimulationResult:
             "simulated_until_s": float(self.t[-1]) if self.t.size else 0.0,
             "message": self.message,
         }
+        for key in ("path_reachable", "unreachable_from_s"):  # set by TrackingProblem
+            if key in self.meta:
+                row[key] = self.meta[key]
         if w_r is not None and w_tau is not None:
             row["achieved_cost"] = self.achieved_cost(float(w_r), float(w_tau))
         jumps = self.torque_jumps()

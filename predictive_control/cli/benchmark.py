@@ -58,6 +58,7 @@ def add_parser(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Run the cases; exit 0, or 130 when interrupted (the finished rows are kept)."""
     paper, multi = controller_settings(args)
     config = BenchmarkConfig(
         arms=tuple(args.arm or ARMS),
@@ -73,41 +74,45 @@ def run(args: argparse.Namespace) -> int:
     def write_json() -> None:
         if args.json is None:
             return
-        doc = {"machine": machine_description(), "rows": rows}
+        doc = {"machine": machine_description(), "rows": rows, "interrupted": interrupted}
         text = json.dumps(doc, indent=2) + "\n"
         args.json.parent.mkdir(parents=True, exist_ok=True)
         atomic_write(args.json, lambda f: f.write(text.encode()))
 
     todo = list(cases(config))
     peers = args.peer or []
-    for arm, method in todo:
-        with progress_bar(f"{arm} {method}", 10.0, disable=args.quiet) as progress:
-            result = run_case(arm, method, config, progress)
-        row = benchmark_row(result)
-        rows.append(row)
-        results[(arm, method)] = result
-        write_json()
-        if result.status == "interrupted":
-            interrupted = True
-            break
-    if not interrupted:
-        for peer in peers:
-            from .peer import peer_rows
+    try:
+        for arm, method in todo:
+            with progress_bar(f"{arm} {method}", 10.0, disable=args.quiet) as progress:
+                result = run_case(arm, method, config, progress)
+            row = benchmark_row(result)
+            rows.append(row)
+            results[(arm, method)] = result
+            interrupted = result.status == "interrupted"
+            write_json()
+            if interrupted:
+                break
+        if not interrupted:
+            for peer in peers:
+                from .peer import peer_rows
 
-            for row, result in peer_rows(
-                peer, config, quiet=args.quiet, terminal_weight_s=args.peer_terminal_weight
-            ):
-                rows.append(row)
-                if result is not None:
-                    results[(row["arm"], row["method"])] = result
-                write_json()
+                for row, result in peer_rows(
+                    peer, config, quiet=args.quiet, terminal_weight_s=args.peer_terminal_weight
+                ):
+                    rows.append(row)
+                    if result is not None:
+                        results[(row["arm"], row["method"])] = result
+                    write_json()
+    except KeyboardInterrupt:  # outside a simulation: loading an arm, a peer's set-up
+        interrupted = True
+        write_json()
     print(format_table(rows))
     if peers:
         from .peer import peer_ratios
 
         for line in peer_ratios(rows):
             print(line)
-    if args.plots is not None and results:
+    if args.plots is not None and results and not interrupted:
         from .. import plots
 
         args.plots.mkdir(parents=True, exist_ok=True)

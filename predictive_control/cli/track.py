@@ -4,11 +4,12 @@ from __future__ import annotations
 
 import argparse
 import math
+import sys
 from pathlib import Path
 
 import numpy as np
 
-from ..errors import OutputExistsError, PathError, SettingsError
+from ..errors import OutputError, OutputExistsError, PathError, SettingsError
 from ..passive_joints import parse_passive_spec
 from ..tracking import TrackingProblem, make_controller, suggest_fix
 from ..trajectory import PLANES, HalfCircle, StraightLine
@@ -139,11 +140,40 @@ def build_path(args: argparse.Namespace, tcp_start: np.ndarray, planar: bool):
     return StraightLine(start=start, end=end, duration_s=args.path_duration, plane=args.plane)
 
 
+RESULT_FILES = ("summary.json", "result.npz")
+"""Files whose presence in --out means it holds results."""
+
+EXIT_DIVERGED = 7
+EXIT_INTERRUPTED = 130
+
+
+def check_output_dir(out: Path | None, overwrite: bool) -> None:
+    """Refuse an --out that is a file, or that holds results unless ``overwrite``."""
+    if out is None:
+        return
+    if out.exists() and not out.is_dir():
+        raise OutputError(str(out), "exists and is not a directory", "choose another --out")
+    if not overwrite and any((out / name).exists() for name in RESULT_FILES):
+        raise OutputExistsError(str(out))
+
+
+def save_result(result, out: Path) -> None:
+    """``result.save(out)`` with OS errors (permission, disk full) as OutputError."""
+    try:
+        result.save(out)
+    except OSError as exc:
+        raise OutputError(
+            str(out), f"cannot write results ({exc.strerror or exc})", "choose another --out"
+        ) from None
+
+
 def run(args: argparse.Namespace) -> int:
-    if args.out is not None and (args.out / "summary.json").exists() and not args.overwrite:
-        raise OutputExistsError(str(args.out))
+    """Track the path; exit 0 (ok), 7 (diverged) or 130 (interrupted, partial result kept)."""
+    check_output_dir(args.out, args.overwrite)
     if not (args.hold >= 0 and math.isfinite(args.hold)):
         raise SettingsError("--hold", args.hold, "must be >= 0")
+    paper, multi = controller_settings(args)  # bad settings fail before the robot loads
+    settings = multi if args.method == "vpc-multisegment" else paper
     passive = [parse_passive_spec(s) for s in args.passive]
     problem = TrackingProblem.from_source(
         args.robot,
@@ -160,23 +190,22 @@ def run(args: argparse.Namespace) -> int:
             raise SettingsError("--q0", args.q0, "comma-separated joint values in rad") from None
     trajectory = build_path(args, problem.tcp_position(q0), problem.is_planar(args.plane))
     problem = problem.with_trajectory(trajectory, q0=q0)
-    paper, multi = controller_settings(args)
-    settings = multi if args.method == "vpc-multisegment" else paper
     duration = trajectory.duration_s + args.hold
     sim = simulation_settings(args, duration)
     controller = make_controller(args.method, problem, settings, sim.dt_s)
-    print(problem.describe())
+    print(problem.describe(), flush=True)
     with progress_bar(f"track {problem.robot.name}", duration, disable=args.quiet) as bar:
         result = problem.simulate(controller, sim, progress=bar)
     summary = result.summary()
+    interrupted = result.status == "interrupted"
     if args.out is not None:
-        result.save(args.out)
-        if not args.no_plots:
+        save_result(result, args.out)  # first, so that nothing computed is lost
+        if not args.no_plots and not interrupted and result.t.size > 1:
             from .. import plots
 
             written = plots.write_standard_plots({args.method: result}, args.out)
             print(f"plots: {', '.join(str(p) for p in written)}")
-    if args.html is not None or args.viz:
+    if not interrupted and (args.html is not None or args.viz):
         from ..viz import export_html, open_viewer, replay
 
         if args.html is not None:
@@ -196,11 +225,23 @@ def run(args: argparse.Namespace) -> int:
         line += f"; the path is not reachable (from t = {result.meta['unreachable_from_s']:.2f} s)"
     if args.out is not None:
         line += f"; results in {args.out}"
-    print(line)
+    print(line, flush=True)
     if result.status == "diverged":
-        print(f"diverged at t = {result.diverged_at_s:.3f} s: {result.message}.")
-        print(suggest_fix(settings))
-        return 7
-    if result.status == "interrupted":
-        return 130
+        tip = suggest_fix(settings)
+        if reach is False:
+            tip = (
+                "Suggestion: bring the path into the robot's workspace (it is not reachable "
+                f"from t = {result.meta['unreachable_from_s']:.2f} s)."
+            )
+        print(
+            f"predictive-control: diverged at t = {result.diverged_at_s:.3f} s: "
+            f"{result.message}.\n{tip}",
+            file=sys.stderr,
+        )
+        return EXIT_DIVERGED
+    if interrupted:
+        kept = f"; the partial result is in {args.out}" if args.out is not None else ""
+        t_end = f" at t = {result.t[-1]:.3f} s" if result.t.size else ""
+        print(f"predictive-control: interrupted{t_end}{kept}", file=sys.stderr)
+        return EXIT_INTERRUPTED
     return 0

@@ -1,0 +1,297 @@
+"""Parameter sweeps: grid parsing, the resumable table, executors, bisection, CLI, example.
+
+Closed-loop runs here are short (``SHORT_S`` of the 3DoF benchmark, ~0.3 s of wall time
+each), so the file stays well under a minute on two cores.
+"""
+
+from __future__ import annotations
+
+import collections
+import importlib.util
+import math
+import sys
+from pathlib import Path
+
+import pytest
+
+from predictive_control.cli import main as cli_main
+from predictive_control.errors import SettingsError
+from predictive_control.result import SimulationResult
+from predictive_control.sweep import (
+    BracketError,
+    Execution,
+    Parameter,
+    ResultTable,
+    StabilityCriterion,
+    SweepBase,
+    find_boundary,
+    grid,
+    parse_parameter,
+    plan_runs,
+    run_key,
+    run_sweep,
+    simulate_point,
+)
+
+SHORT_S = 0.3
+"""Simulated time of the closed-loop runs in this file [s]: enough to exercise the loop."""
+KNOWN_EDGE = 653.0
+"""Edge of the synthetic stability function: stable for w_r >= 653 [1/m]."""
+EXAMPLE = Path(__file__).resolve().parent.parent / "examples" / "table6.py"
+
+
+def threshold_runner(base: SweepBase, point: dict) -> dict:
+    """A cheap synthetic run: stable iff w_r >= KNOWN_EDGE."""
+    stable = point["w_r"] >= KNOWN_EDGE
+    return {"status": "ok" if stable else "diverged", "max_error_m": 0.01}
+
+
+class CountingRunner:
+    """The real runner, logging each call's key to a file (calls happen in workers)."""
+
+    def __init__(self, log: Path):
+        self.log = log
+
+    def __call__(self, base: SweepBase, point: dict) -> SimulationResult:
+        with open(self.log, "a") as f:
+            f.write(run_key(base, point) + "\n")
+        return simulate_point(base, point)
+
+
+def quiet(**kwargs) -> Execution:
+    return Execution(progress=False, **kwargs)
+
+
+# -- grids ------------------------------------------------------------------------------
+def test_range_includes_stop_despite_float_rounding():
+    """0.32:0.45:0.01 has 14 values ending exactly at 0.45 (0.13 / 0.01 = 12.999...)."""
+    p = parse_parameter("horizon_s=0.32:0.45:0.01")
+    assert len(p.values) == 14
+    assert p.values[0] == 0.32 and p.values[-1] == 0.45
+    assert p.values[3] == 0.35  # not 0.35000000000000003
+
+
+def test_range_excludes_stop_off_the_grid():
+    """A stop between grid values is not included: 600:3650:100 ends at 3600."""
+    p = parse_parameter("w_r=600:3650:100")
+    assert p.values == tuple(float(v) for v in range(600, 3700, 100))
+
+
+def test_lists_keep_types():
+    """Lists give ints for segments, strings for method, floats otherwise."""
+    assert parse_parameter("segments=8,16").values == (8, 16)
+    assert parse_parameter("method=vpc-paper,vpc-multisegment").values == (
+        "vpc-paper",
+        "vpc-multisegment",
+    )
+    assert parse_parameter("w_tau = 1, 2.5").values == (1.0, 2.5)
+
+
+def test_grid_is_the_full_product():
+    """Two parameters of 2 and 3 values give 6 points, the last varying fastest."""
+    points = grid([Parameter("w_r", (700.0, 800.0)), Parameter("horizon_s", (0.3, 0.4, 0.5))])
+    assert len(points) == 6
+    assert points[:2] == [{"w_r": 700.0, "horizon_s": 0.3}, {"w_r": 700.0, "horizon_s": 0.4}]
+
+
+@pytest.mark.parametrize(
+    ("spec", "fragment"),
+    [
+        ("w_r", "NAME=START:STOP:STEP"),
+        ("gain=1,2", "unknown parameter 'gain'"),
+        ("w_r=1:2", "three numbers"),
+        ("w_r=a,b", "'a' is not a number"),
+        ("w_r=5:1:1", "STOP is below START"),
+        ("w_r=1:5:0", "step must be positive"),
+        ("segments=1.5,2", "integers"),
+        ("method=1:2:1", "a list"),
+        ("method=ctc-original", "methods to sweep"),
+        ("w_r=1,1", "listed twice"),
+        ("w_r=nan", "not finite"),
+    ],
+)
+def test_bad_specs_raise_settings_error_with_a_hint(spec, fragment):
+    """Each malformed --param names the spec and what to write instead."""
+    with pytest.raises(SettingsError, match="param") as info:
+        parse_parameter(spec)
+    assert fragment in str(info.value)
+    assert spec in str(info.value)
+
+
+def test_bad_settings_fail_before_anything_runs():
+    """A point the controller rejects (horizon < dt_apply) fails when runs are planned."""
+    with pytest.raises(SettingsError, match="horizon_s"):
+        plan_runs(SweepBase(), [{"horizon_s": 0.001}])
+    with pytest.raises(SettingsError, match="segments"):
+        plan_runs(SweepBase(), [{"segments": 8}])
+
+
+def test_run_key_ignores_parameter_order_and_names_all_settings():
+    """Keys do not depend on the order of the parameters but on every setting."""
+    base = SweepBase(duration_s=SHORT_S)
+    a = run_key(base, {"w_r": 700.0, "horizon_s": 0.4})
+    assert a == run_key(base, {"horizon_s": 0.4, "w_r": 700.0})
+    assert a != run_key(SweepBase(duration_s=0.5), {"w_r": 700.0, "horizon_s": 0.4})
+    assert "w_r=700" in a and "/" not in a
+
+
+# -- the table --------------------------------------------------------------------------
+def test_torn_last_line_is_dropped(tmp_path):
+    """A line cut short by a crash is discarded when the table is reopened."""
+    path = tmp_path / "t.csv"
+    with ResultTable(path) as table:
+        table.append({"key": "a", "status": "ok"})
+    with open(path, "a") as f:
+        f.write("b,o")  # the crash
+    with ResultTable(path) as table:
+        assert "b" not in table
+        table.append({"key": "c", "status": "ok"})
+    assert path.read_text().splitlines() == ["key,status", "a,ok", "c,ok"]
+
+
+def test_new_columns_rewrite_the_table_with_a_wider_header(tmp_path):
+    """A row with a column the header lacks widens it; earlier rows keep their values."""
+    path = tmp_path / "t.csv"
+    with ResultTable(path) as table:
+        table.append({"key": "a", "status": "error"})
+        table.append({"key": "b", "status": "ok", "rms_error_m": 0.02})
+    rows = ResultTable(path).rows()
+    assert rows == [
+        {"key": "a", "status": "error", "rms_error_m": None},
+        {"key": "b", "status": "ok", "rms_error_m": 0.02},
+    ]
+
+
+def test_a_second_writer_is_refused(tmp_path):
+    """Two sweeps cannot append to one table at the same time."""
+    path = tmp_path / "t.csv"
+    with ResultTable(path), pytest.raises(SettingsError, match="another sweep"):
+        ResultTable(path).__enter__()
+
+
+# -- sweeps -----------------------------------------------------------------------------
+def test_small_sweep_writes_one_row_per_run(tmp_path):
+    """Two short closed-loop runs in a worker process give two stable rows and two npz."""
+    base = SweepBase(duration_s=SHORT_S)
+    table = tmp_path / "sweep.csv"
+    runs = tmp_path / "runs"
+    report = run_sweep(
+        base, [parse_parameter("w_r=1000,2000")], table, quiet(workers=1, save_runs=runs)
+    )
+    assert (report.ran, report.skipped) == (2, 0)
+    rows = ResultTable(table).rows()
+    assert [r["w_r"] for r in rows] == [1000.0, 2000.0]
+    assert all(r["status"] == "ok" and r["stable"] for r in rows)
+    assert all(0 < r["rms_error_m"] < 0.01 and r["duration_s"] == SHORT_S for r in rows)
+    assert table.read_text().count("key,kind,arm") == 1
+    result = SimulationResult.load(runs / rows[0]["key"])
+    assert math.isclose(result.t[-1], SHORT_S)
+
+
+def test_interrupted_sweep_resumes_without_recomputing(tmp_path):
+    """Killed after its first run, a restarted sweep runs only the others, each once."""
+    base = SweepBase(duration_s=SHORT_S)
+    params = [parse_parameter("w_r=1000,1500,2000")]
+    table, log = tmp_path / "sweep.csv", tmp_path / "calls.log"
+    runner = CountingRunner(log)
+
+    def kill(row):
+        raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        run_sweep(base, params, table, quiet(workers=1, runner=runner, on_row=kill))
+    (first,) = ResultTable(table).rows()
+    report = run_sweep(base, params, table, quiet(workers=1, runner=runner))
+    assert (report.ran, report.skipped) == (2, 1)
+    rows = ResultTable(table).rows()
+    assert sorted(r["w_r"] for r in rows) == [1000.0, 1500.0, 2000.0]
+    assert rows[0] == first  # same t_sim_s and finished_at: not recomputed
+    calls = collections.Counter(log.read_text().split())
+    assert len(calls) == 3 and set(calls.values()) == {1}
+
+
+def test_sweep_runs_on_a_dask_cluster(tmp_path):
+    """The same sweep through a Dask LocalCluster on loopback gives the same rows."""
+    try:
+        import distributed
+    except ImportError as exc:
+        pytest.skip(f"dask.distributed is not installed ({exc}); pip install '.[sweep]'")
+    base = SweepBase(duration_s=SHORT_S)
+    with distributed.LocalCluster(
+        n_workers=1,
+        threads_per_worker=1,
+        processes=True,
+        host="127.0.0.1",
+        dashboard_address=None,
+    ) as cluster:
+        report = run_sweep(
+            base,
+            [parse_parameter("w_r=1000,2000")],
+            tmp_path / "dask.csv",
+            quiet(scheduler=cluster.scheduler_address),
+        )
+    assert report.ran == 2
+    assert [r["status"] for r in report.rows] == ["ok", "ok"]
+    assert report.rows[0]["key"] == run_key(base, {"w_r": 1000.0})
+
+
+# -- stability --------------------------------------------------------------------------
+def test_criterion_adds_the_error_bound_to_divergence():
+    """ok with max |E_r| 1.9 m is unstable under the 0.5 m bound, stable without it."""
+    assert not StabilityCriterion(0.5).is_stable({"status": "ok", "max_error_m": 1.9})
+    assert StabilityCriterion(0.5).is_stable({"status": "ok", "max_error_m": 0.13})
+    assert StabilityCriterion(None).is_stable({"status": "ok", "max_error_m": 1.9})
+    assert not StabilityCriterion(None).is_stable({"status": "diverged"})
+
+
+def test_bisection_finds_a_known_edge_to_the_resolution(tmp_path):
+    """Between 2000 (stable) and 100 (unstable) the edge 653 is bracketed within 10."""
+    table = tmp_path / "edge.csv"
+    edge = find_boundary(
+        "w_r", 2000, 100, 10, SweepBase(), table, quiet(workers=0, runner=threshold_runner)
+    )
+    assert edge.unstable_value < KNOWN_EDGE <= edge.stable_value
+    assert edge.stable_value - edge.unstable_value <= 10
+    assert edge.stable_value == 660.0  # on the grid 2000 - 10 k
+    rows = ResultTable(table).rows()
+    assert len(rows) == len(edge.rows) <= 2 + math.ceil(math.log2(190))
+    assert {r["kind"] for r in rows} == {"boundary"}
+
+
+def test_a_wrong_bracket_is_reported(tmp_path):
+    """A 'stable' value that is unstable raises BracketError naming it."""
+    synthetic = quiet(workers=0, runner=threshold_runner)
+    with pytest.raises(BracketError, match="stable=100"):
+        find_boundary("w_r", 100, 2000, 10, SweepBase(), tmp_path / "t.csv", synthetic)
+
+
+# -- command line and example -----------------------------------------------------------
+def test_cli_sweep_prints_the_rows_and_resumes(tmp_path, capsys):
+    """``predictive-control sweep`` writes the table; run again it simulates nothing."""
+    argv = [
+        "sweep", "--param", "w_r=1000,2000", "--duration", str(SHORT_S),
+        "--table", str(tmp_path / "cli.csv"), "--workers", "0", "--quiet",
+    ]  # fmt: skip
+    assert cli_main(argv) == 0
+    assert "2 run(s) simulated, 0 found" in capsys.readouterr().out
+    assert cli_main(argv) == 0
+    assert "0 run(s) simulated, 2 found" in capsys.readouterr().out
+
+
+def test_cli_rejects_a_setting_both_fixed_and_swept(tmp_path, capsys):
+    """--w-r with --param w_r=... exits with the settings error code (5)."""
+    argv = ["sweep", "--param", "w_r=1,2", "--w-r", "3", "--table", str(tmp_path / "x.csv")]
+    assert cli_main(argv) == 5
+    assert "w_r" in capsys.readouterr().err
+
+
+def test_table6_example_runs_quick(tmp_path, capsys, monkeypatch):
+    """examples/table6.py --quick prints Table 6 with the paper's columns and our edges."""
+    spec = importlib.util.spec_from_file_location("table6", EXAMPLE)
+    module = importlib.util.module_from_spec(spec)
+    monkeypatch.setitem(sys.modules, "table6", module)
+    spec.loader.exec_module(module)
+    assert module.main(["--quick", "--no-viz", "--quiet", "--out", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert "paper: unstable" in out and "horizon_s [s]" in out
+    assert (tmp_path / "table6.csv").exists()
