@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import argparse
 import sys
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
 
 from predictive_control.sweep import (
@@ -113,11 +113,11 @@ def main(argv: list[str] | None = None) -> int:
     base = SweepBase(arm="3dof", method="vpc-paper", duration_s=duration)
     criterion = StabilityCriterion(args.max_error)
     table = args.out / "table6.csv"
-    runs_dir = None if args.no_viz else args.out / "runs"
     execution = Execution(
         workers=0 if args.quick else args.workers,
         scheduler=args.scheduler,
         criterion=criterion,
+        save_runs=None if args.no_viz else args.out / "runs",
         progress=not args.quiet,
     )
     expansions = 1 if args.quick else 6
@@ -135,11 +135,11 @@ def main(argv: list[str] | None = None) -> int:
         spec = s.figure_grid
         if args.quick:
             spec = f"{s.start},{s.upper_probe}"
-        grid_exec = replace(execution, save_runs=runs_dir)
-        report = run_sweep(base, [parse_parameter(f"{s.parameter}={spec}")], table, grid_exec)
+        report = run_sweep(base, [parse_parameter(f"{s.parameter}={spec}")], table, execution)
         found[s.parameter] = (lower, upper, report.rows)
         if not args.no_viz:
-            write_sweep_plots(report.rows, [s.parameter], args.out / "figures", runs_dir)
+            figures = args.out / "figures"
+            write_sweep_plots(report.rows, [s.parameter], figures, execution.save_runs)
 
     # Step 3: the table beside the paper's.
     print(format_table(found, duration or 10.0, criterion))

@@ -23,9 +23,13 @@ Stability (:class:`StabilityCriterion`): a run is *stable* when the simulator di
 (``status == "ok"``: the state stayed finite, |q'| <= 100 rad/s, |E_r| <= 5 m and
 |tau_j| <= 1e6 N m, :class:`~predictive_control.simulator.DivergenceBounds`) **and** its
 max |E_r| over the whole run stays <= 0.5 m. The extra bound catches the paper's bounded but
-useless oscillation: on the 3DoF arm, w_r = 600 1/m ends "ok" with max |E_r| = 1.9 m and
-max |tau| = 1.8e4 N m, while w_r = 700 1/m stays at 0.13 m and 62 N m; 0.5 m is ten times the
-paper's max error at the Table 3 settings (0.0493 m) and 42 % of the path radius (1.2 m).
+useless oscillation, and makes the verdict robust to round-off: on the 3DoF arm w_r = 600 1/m
+swings with max |E_r| ~ 2 m and |tau| ~ 2e4 N m, and whether the speed bound trips before
+10 s depends on the last bits (one run ended "ok" with max |E_r| = 1.93 m, another tripped
+|q'| > 100 rad/s at 8.1 s), while w_r = 700 1/m stays at 0.13 m and 62 N m. 0.5 m is ten
+times the paper's max error at the Table 3 settings (0.0493 m) and 42 % of the path radius
+(1.2 m); the largest max |E_r| of a run that ends "ok" inside the paper's Table 6 ranges is
+0.20 m (Delta t_a = 0.16 s).
 """
 
 from __future__ import annotations
@@ -65,7 +69,7 @@ from .dynamics import PartitionedDynamics
 from .errors import PredictiveControlError, SettingsError
 from .multisegment import MultiSegmentSettings
 from .result import SimulationResult
-from .simulator import SimulationSettings, simulate
+from .simulator import DivergenceBounds, SimulationSettings, simulate
 
 PARAMETERS: dict[str, type] = {
     "w_r": float,
@@ -398,11 +402,13 @@ class StabilityCriterion:
         e = row["max_error_m"]
         return e is not None and e <= self.max_error_m
 
-    def describe(self) -> str:
-        """The criterion in words."""
+    def describe(self, bounds: DivergenceBounds | None = None) -> str:
+        """The criterion in words, with the simulator's divergence bounds (default ones)."""
+        bounds = bounds or DivergenceBounds()
         text = (
-            "unstable = the simulator stopped the run (non-finite state, |q'| > 100 rad/s, "
-            "|E_r| > 5 m or |tau| > 1e6 N m)"
+            f"unstable = the simulator stopped the run (non-finite state, "
+            f"|q'| > {bounds.max_speed:g} rad/s, |E_r| > {bounds.max_tracking_error_m:g} m or "
+            f"|tau| > {bounds.max_torque:g} N m)"
         )
         if self.max_error_m is not None:
             text += f" or max |E_r| > {self.max_error_m:g} m over the run"
@@ -580,7 +586,8 @@ def open_executor(workers: int = 1, scheduler: str | None = None) -> Iterator[tu
     Args:
         workers: Local worker processes; 0 runs everything in this process.
         scheduler: Address of a running Dask scheduler (``tcp://host:8786``); its workers
-            must be able to import ``predictive_control``. Overrides ``workers``.
+            must be able to import ``predictive_control``; start them with ``--nthreads 1``
+            (a run holds the GIL). Overrides ``workers``.
 
     Local workers are started by a fork server (spawn where there is none): like any
     ``multiprocessing`` program, a script using them must guard its entry point with
@@ -662,7 +669,7 @@ class Execution:
         executor: An executor to use instead (not shut down here), with ``slots``.
         slots: Runs kept in flight on ``executor``.
         runner: ``runner(base, point)`` -> SimulationResult or a row dict (picklable).
-        criterion: Stability criterion written to each row's ``stable``.
+        criterion: Stability criterion of each row's ``stable``.
         save_runs: Directory for each run's ``result.npz`` (``<dir>/<key>/``), or None.
         progress: Show a tqdm bar (done/total, time left) on stderr.
         on_row: Called in the driver with each row once it is on disk.
@@ -701,7 +708,11 @@ def run_sweep(
 def run_all(
     runs: Sequence[Run], table: ResultTable, execution: Execution, label: str = "runs"
 ) -> tuple[list[dict[str, Any]], int]:
-    """Rows of ``runs`` (same order), simulating those whose key is not in ``table``."""
+    """Rows of ``runs`` (same order), simulating those whose key is not in ``table``.
+
+    The ``stable`` cell of each returned row is re-evaluated with ``execution.criterion``
+    (rows found in the table may have been written under another criterion).
+    """
     todo = [r for r in dict((r.key, r) for r in runs).values() if r.key not in table]
     if todo:
         with contextlib.ExitStack() as stack:
@@ -712,7 +723,8 @@ def run_all(
                     open_executor(execution.workers, execution.scheduler)
                 )
             _drive(todo, table, executor, slots, execution, label, len(runs))
-    return [table.get(r.key) for r in runs], len(todo)
+    judge = execution.criterion.is_stable
+    return [{**table.get(r.key), "stable": judge(table.get(r.key))} for r in runs], len(todo)
 
 
 def _drive(

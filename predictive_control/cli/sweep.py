@@ -105,7 +105,7 @@ def run(args: argparse.Namespace) -> int:
         save_runs=args.save_runs,
         progress=not args.quiet,
     )
-    print(f"stability: {criterion.describe()}")
+    print(f"stability: {criterion.describe(base.simulation.bounds)}")
     try:
         if args.boundary:
             edge = find_boundary(

@@ -1,0 +1,212 @@
+"""Speed figures of the controllers, written as JSON with the machine's description.
+
+* per-section solve time t_opt (median / mean / max over a closed-loop run) and the whole
+  simulation's wall time for the benchmark arms, paper's method and multi-segment;
+* scaling: t_opt against the number of DoF f for planar chains of 2 to 12 links with
+  alternating passive joints, and for spatial arms of example-robot-data, with the fitted
+  growth exponent (t_opt ~ f^p) and the largest f that stays real-time at Delta t_a = 5 ms.
+
+    python benchmarks/speed.py --json speed.json --plot scaling.png
+    python benchmarks/speed.py --quick            # a short smoke run
+
+Later changes are compared against the JSON (same machine, same command).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+from threadpoolctl import threadpool_limits
+
+from predictive_control import (
+    HalfCircle,
+    MultiSegmentSettings,
+    PartitionedDynamics,
+    PredictiveSettings,
+    TrackingTask,
+    load_robot,
+)
+from predictive_control.benchmark import BenchmarkConfig, machine_description, run_case
+from predictive_control.controller import VariationalPredictiveController
+from predictive_control.multisegment import MultiSegmentController
+from predictive_control.passive_joints import PassiveJoint
+from predictive_control.planar_chain import alternating_chain, planar_chain_urdf
+from predictive_control.simulator import SimulationSettings
+
+REAL_TIME_BUDGET_S = 0.005
+"""A controller is real-time when its mean t_opt stays below Delta t_a = 5 ms."""
+
+
+def closed_loop_figures(duration_s: float) -> list[dict]:
+    """t_opt and t_sim of the benchmark arms (closed loop, ``duration_s`` simulated)."""
+    rows = []
+    config = BenchmarkConfig(simulation=SimulationSettings(duration_s=duration_s))
+    for arm in ("3dof", "4dof"):
+        for method in ("vpc-paper", "vpc-multisegment"):
+            result = run_case(arm, method, config)
+            t = result.t_opt
+            rows.append(
+                {
+                    "arm": arm,
+                    "method": method,
+                    "duration_s": duration_s,
+                    "sections": int(t.size),
+                    "t_opt_median_s": float(np.median(t)),
+                    "t_opt_mean_s": float(np.mean(t)),
+                    "t_opt_max_s": float(np.max(t)),
+                    "t_sim_s": result.t_sim_s,
+                    "rms_error_m": result.rms_error(),
+                    "status": result.status,
+                }
+            )
+            print(
+                f"{arm} {method:17}: t_opt median {1e3 * rows[-1]['t_opt_median_s']:.3f} ms, "
+                f"mean {1e3 * rows[-1]['t_opt_mean_s']:.3f} ms, max "
+                f"{1e3 * rows[-1]['t_opt_max_s']:.2f} ms; t_sim {result.t_sim_s:.2f} s "
+                f"for {duration_s:g} s"
+            )
+    return rows
+
+
+def plan_time(controller, q, v, a, repeats: int) -> float:
+    """Median wall time of one section plan at a fixed state [s]."""
+    times = []
+    controller.reset(0.0, q, v)
+    for i in range(repeats):
+        t0 = time.perf_counter()
+        controller._plan(0.01 * i, q, v, a)
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times)
+
+
+def scaling(repeats: int, max_links: int) -> list[dict]:
+    """t_opt against f for planar chains and example-robot-data arms."""
+    rows = []
+    tmp = Path(tempfile.mkdtemp())
+    robots = []
+    for n in range(2, max_links + 1):
+        path = tmp / f"chain{n}.urdf"
+        path.write_text(planar_chain_urdf(alternating_chain(n)))
+        robots.append((f"planar_chain_{n}", load_robot(path), "planar"))
+    robots.append(
+        ("ur5", load_robot("ur5", passive=[PassiveJoint("wrist_1_joint", 20, 1)]), "spatial")
+    )
+    robots.append(
+        (
+            "panda",
+            load_robot(
+                "panda",
+                passive=[PassiveJoint("panda_joint4", 50, 2, -1.5)],
+                locked_joints={"panda_finger_joint1": 0.0, "panda_finger_joint2": 0.0},
+            ),
+            "spatial",
+        )
+    )
+    for name, robot, kind in robots:
+        dyn = PartitionedDynamics(robot)
+        q = robot.neutral() + 0.1
+        start = dyn.tcp_position(q)
+        center = (start[0] - 0.05, start[1]) if kind == "planar" else start - [0.05, 0, 0]
+        task = TrackingTask(HalfCircle(center=tuple(center), radius=0.05))
+        v, a = np.zeros(robot.nv), np.zeros(robot.nv)
+        paper = VariationalPredictiveController(dyn, task, PredictiveSettings())
+        multi = MultiSegmentController(dyn, task, MultiSegmentSettings())
+        row = {
+            "robot": name,
+            "kind": kind,
+            "f": robot.nv,
+            "m": robot.n_actuators,
+            "t_opt_paper_s": plan_time(paper, q, v, a, repeats),
+            "t_opt_multisegment_s": plan_time(multi, q, v, a, max(3, repeats // 4)),
+        }
+        rows.append(row)
+        print(
+            f"{name:16} f={row['f']:2d}: paper {1e3 * row['t_opt_paper_s']:.3f} ms, "
+            f"multi-segment K=16 {1e3 * row['t_opt_multisegment_s']:.3f} ms"
+        )
+    return rows
+
+
+def fit_exponent(rows: list[dict], key: str) -> dict:
+    """Least-squares fit t = c f^p over the planar chains; largest real-time f."""
+    chain = [r for r in rows if r["kind"] == "planar"]
+    f = np.array([r["f"] for r in chain], dtype=float)
+    t = np.array([r[key] for r in chain])
+    p, logc = np.polyfit(np.log(f), np.log(t), 1)
+    real_time = [r["f"] for r in chain if r[key] < REAL_TIME_BUDGET_S]
+    f_max = float(np.exp((np.log(REAL_TIME_BUDGET_S) - logc) / p)) if p > 0 else None
+    return {
+        "exponent": float(p),
+        "coefficient_s": float(np.exp(logc)),
+        "largest_measured_real_time_f": max(real_time) if real_time else None,
+        "extrapolated_real_time_f": f_max,
+    }
+
+
+def plot(rows: list[dict], fits: dict, path: Path) -> None:
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(6, 4), dpi=110)
+    ax = fig.add_subplot()
+    for key, label in (
+        ("t_opt_paper_s", "paper's method"),
+        ("t_opt_multisegment_s", "multi-segment K=16"),
+    ):
+        chain = [r for r in rows if r["kind"] == "planar"]
+        line = ax.loglog(
+            [r["f"] for r in chain],
+            [1e3 * r[key] for r in chain],
+            "o-",
+            label=f"{label} (planar chains, ~f^{fits[key]['exponent']:.2f})",
+        )
+        spatial = [r for r in rows if r["kind"] == "spatial"]
+        ax.loglog(
+            [r["f"] for r in spatial],
+            [1e3 * r[key] for r in spatial],
+            "s",
+            color=line[0].get_color(),
+            label=f"{label}: " + ", ".join(r["robot"] for r in spatial),
+        )
+    ax.axhline(1e3 * REAL_TIME_BUDGET_S, color="k", ls="--", lw=0.8, label="Delta t_a = 5 ms")
+    ax.set_xlabel("degrees of freedom f [-]")
+    ax.set_ylabel("t_opt per section [ms]")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path)
+
+
+def main(argv: list[str] | None = None) -> dict:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--json", type=Path, default=Path("speed.json"))
+    parser.add_argument("--plot", type=Path, default=None, help="scaling plot (PNG)")
+    parser.add_argument("--quick", action="store_true", help="short runs (smoke test)")
+    args = parser.parse_args(argv)
+    with threadpool_limits(limits=1):
+        duration = 0.3 if args.quick else 10.0
+        closed = closed_loop_figures(duration)
+        rows = scaling(repeats=5 if args.quick else 40, max_links=4 if args.quick else 12)
+    fits = {k: fit_exponent(rows, k) for k in ("t_opt_paper_s", "t_opt_multisegment_s")}
+    for k, fit in fits.items():
+        print(
+            f"{k}: t_opt ~ f^{fit['exponent']:.2f}; real-time up to f = "
+            f"{fit['largest_measured_real_time_f']} measured, "
+            f"{fit['extrapolated_real_time_f']} extrapolated"
+        )
+    doc = {"machine": machine_description(), "closed_loop": closed, "scaling": rows, "fits": fits}
+    args.json.write_text(json.dumps(doc, indent=2) + "\n")
+    print(f"wrote {args.json}")
+    if args.plot is not None:
+        plot(rows, fits, args.plot)
+        print(f"wrote {args.plot}")
+    return doc
+
+
+if __name__ == "__main__":
+    main()
