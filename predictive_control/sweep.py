@@ -713,7 +713,8 @@ def run_all(
     The ``stable`` cell of each returned row is re-evaluated with ``execution.criterion``
     (rows found in the table may have been written under another criterion).
     """
-    todo = [r for r in dict((r.key, r) for r in runs).values() if r.key not in table]
+    unique = {r.key: r for r in runs}
+    todo = [r for r in unique.values() if r.key not in table]
     if todo:
         with contextlib.ExitStack() as stack:
             if execution.executor is not None:
@@ -722,7 +723,7 @@ def run_all(
                 executor, slots = stack.enter_context(
                     open_executor(execution.workers, execution.scheduler)
                 )
-            _drive(todo, table, executor, slots, execution, label, len(runs))
+            _drive(todo, table, executor, slots, execution, label, len(unique))
     judge = execution.criterion.is_stable
     return [{**table.get(r.key), "stable": judge(table.get(r.key))} for r in runs], len(todo)
 

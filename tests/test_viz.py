@@ -262,7 +262,12 @@ def test_plots_handle_diverged_short_and_empty_runs(result, tmp_path):
 
 def test_spatial_task_path_is_drawn_in_3d(result, tmp_path):
     """A task prescribing x, y and z gets a 3D path figure of the standard size."""
-    spatial = dataclasses.replace(result, desired=result.tcp + 0.01, output=result.tcp.copy())
+    spatial = dataclasses.replace(
+        result,
+        desired=result.tcp + 0.01,
+        output=result.tcp.copy(),
+        meta={**result.meta, "axes": [0, 1, 2]},
+    )
     assert plots.task_axes(spatial) == (0, 1, 2)
     path = plots.plot_tcp_path({"3d": spatial}, tmp_path / "path3d.png")
     assert png_size(path) == tuple(round(s * plots.DPI) for s in plots.FIGSIZE_IN)
