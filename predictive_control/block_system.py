@@ -93,6 +93,7 @@ def assemble(
     phi0: np.ndarray,
     phih: np.ndarray,
     layout,
+    terminal: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> JunctionSystem:
     """Assemble the junction system of K segments.
 
@@ -104,6 +105,8 @@ def assemble(
         phi0: phi(0), shape (n,).
         phih: phi(h), shape (n,).
         layout: The state layout (f, p, nz).
+        terminal: Optional (R_t, c_t) added to the end condition p0 = 0, i.e.
+            p0 + R_t z(H) + c_t = 0 (the gradient of a terminal cost).
 
     Returns:
         The system with its bandwidths.
@@ -143,6 +146,10 @@ def assemble(
     cols = slice((K - 1) * nz, K * nz)
     A[row : row + 2 * f, cols] = left_c[K - 1][2 * f :]  # p1, p0 = 0 at s = H
     b[row : row + 2 * f] = rhs_c_left[K - 1][2 * f :]
+    if terminal is not None:
+        R_t, c_t = terminal
+        A[row + f : row + 2 * f, cols] += R_t @ Phi[K - 1]
+        b[row + f : row + 2 * f] -= R_t @ gamma[K - 1] + c_t
     row += 2 * f
     A[row : row + n_g, cols] = left_g[K - 1]
     b[row : row + n_g] = rhs_g[K - 1]

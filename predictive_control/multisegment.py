@@ -51,6 +51,10 @@ class MultiSegmentSettings:
             plan), "end_average" (mean of the previous plan's states at the segment's
             ends, unshifted; cheaper) or "measured" (every segment at the measured state).
         torque_evaluation: "planned" (Eq. (5) on the planned motion) or "linear".
+        terminal_weight_s: Terminal cost ``terminal_weight_s * |w_r E_r(H)|^2`` [s]. It
+            changes the end condition (17) to p0 + d(terminal)/dy = 0. The default 0.01 s
+            is the end weight of the Crocoddyl peer problem (10 ms nodes, terminal weight
+            multiplied by dt): the same cost as the peer. 0 is the paper's free end.
     """
 
     w_r: float = 2000.0
@@ -61,6 +65,7 @@ class MultiSegmentSettings:
     basis: TimeBasis = field(default_factory=TimeBasis)
     linearisation: str = "previous_plan"
     torque_evaluation: str = "planned"
+    terminal_weight_s: float = 0.01
 
     def __post_init__(self) -> None:
         for name in ("w_r", "w_tau", "dt_apply_s", "horizon_s"):
@@ -83,6 +88,9 @@ class MultiSegmentSettings:
             raise SettingsError(
                 "torque_evaluation", self.torque_evaluation, f"use one of {TORQUE_EVALUATIONS}"
             )
+        w = self.terminal_weight_s
+        if not (isinstance(w, (int, float)) and math.isfinite(w) and w >= 0):
+            raise SettingsError("terminal_weight_s", w, "must be a finite number >= 0")
 
     @property
     def segment_s(self) -> float:
@@ -107,6 +115,7 @@ class MultiSegmentPlan:
         q_start: Configuration y is measured from (section start), shape (nq,).
         junction: The solved junction system (for residual checks).
         solution: Its solution Z, shape (K nz,).
+        terminal: (R_t, c_t) of the terminal cost's gradient in the end condition, or None.
     """
 
     def __init__(
@@ -119,8 +128,10 @@ class MultiSegmentPlan:
         q_start: np.ndarray,
         junction: JunctionSystem,
         solution: np.ndarray,
+        terminal: tuple[np.ndarray, np.ndarray] | None = None,
     ):
         self.system = system
+        self.terminal = terminal
         self.augmented = augmented
         self.transition = transition
         self.starts = starts
@@ -241,6 +252,8 @@ class MultiSegmentPlan:
                     scale = np.linalg.norm(vals[key]) + np.linalg.norm(other) + 1e-12
                     corners = max(corners, np.linalg.norm(vals[key] - other) / scale)
             else:
+                if self.terminal is not None:  # p0 + dPhi/dy = 0 at s = H
+                    vals["p0"] = vals["p0"] + self.terminal[0] @ ends[k] + self.terminal[1]
                 for key in ("p1", "p0", "g", "dg"):
                     scale = np.linalg.norm(np.abs(rows.R[key][k]) @ np.abs(ends[k])) + 1e-12
                     end = max(end, np.linalg.norm(vals[key]) / scale)
@@ -288,10 +301,15 @@ def solve_multisegment(
     phi0, phih = basis.values(0.0), basis.values(h)
     rows = system.boundary_rows()
     start_rows = (np.vstack([rows.R["y"][0], rows.R["dy"][0]]), np.concatenate([np.zeros(f), v]))
-    junction = assemble(start_rows, rows, transition, phi0, phih, lay)
+    terminal = None
+    if settings.terminal_weight_s > 0:
+        l, w = task.dim, 2.0 * settings.terminal_weight_s
+        gam_r, P_r = problems.gamma_E[K - 1, :l], problems.P_E[K - 1, :l]
+        terminal = (w * gam_r.T @ gam_r @ rows.R["y"][K - 1], w * gam_r.T @ P_r @ phih)
+    junction = assemble(start_rows, rows, transition, phi0, phih, lay, terminal)
     Z = junction.solve_banded(t) if banded else junction.solve_dense()
     starts = np.hstack([Z.reshape(K, nz), np.repeat(phi0[None, :], K, axis=0)])
-    return MultiSegmentPlan(system, augmented, transition, starts, h, q, junction, Z)
+    return MultiSegmentPlan(system, augmented, transition, starts, h, q, junction, Z, terminal)
 
 
 class MultiSegmentController(_RecedingHorizon):

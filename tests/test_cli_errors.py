@@ -196,7 +196,9 @@ def test_existing_output_is_not_overwritten(capsys, tmp_path):
     """track --out DIR twice: the second run fails with OutputExistsError (exit 8) and keeps
     the first result; with --overwrite it replaces it."""
     out = tmp_path / "run"
-    code, stdout, _ = run_main(capsys, "track", "planar_3dof", *SHORT_RUN, "--no-plots", "--out", out)
+    code, stdout, _ = run_main(
+        capsys, "track", "planar_3dof", *SHORT_RUN, "--no-plots", "--out", out
+    )
     assert code == 0, stdout
     before = (out / "summary.json").read_bytes()
     code, _, err = run_main(capsys, "track", "planar_3dof", *SHORT_RUN, "--out", out)

@@ -45,9 +45,9 @@ def add_parser(sub) -> None:
     p.add_argument(
         "--peer-terminal-weight",
         type=float,
-        default=0.0,
-        help="peer's terminal tracking weight as a duration [s] (0: the exact section "
-        "cost; 0.01: one extra node of end weight)",
+        default=None,
+        help="peer's terminal tracking weight as a duration [s]; default: the "
+        "multi-segment controller's terminal_weight_s (0.01 s = one node, the same cost)",
     )
     p.add_argument(
         "--variant", choices=("ccw", "cw"), default="ccw", help="benchmark variant (spec)"

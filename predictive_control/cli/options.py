@@ -41,6 +41,12 @@ def add_controller_options(parser: argparse.ArgumentParser) -> None:
         help="multi-segment linearisation points",
     )
     g.add_argument(
+        "--terminal-weight",
+        type=float,
+        default=None,
+        help="multi-segment terminal cost weight [s] (0.01; 0 = the paper's free end)",
+    )
+    g.add_argument(
         "--torque-evaluation",
         choices=("planned", "linear"),
         default=None,
@@ -88,6 +94,8 @@ def controller_settings(
         multi["segments"] = args.segments
     if getattr(args, "linearisation", None):
         multi["linearisation"] = args.linearisation
+    if getattr(args, "terminal_weight", None) is not None:
+        multi["terminal_weight_s"] = args.terminal_weight
     return replace(PredictiveSettings(), **paper), replace(MultiSegmentSettings(), **multi)
 
 

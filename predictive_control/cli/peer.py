@@ -14,11 +14,15 @@ from .progress import progress_bar
 
 
 def peer_rows(
-    peer: str, config: BenchmarkConfig, quiet: bool = False, terminal_weight_s: float = 0.0
+    peer: str,
+    config: BenchmarkConfig,
+    quiet: bool = False,
+    terminal_weight_s: float | None = None,
 ) -> list[tuple[dict[str, Any], SimulationResult | None]]:
     """Run the peer on every arm of ``config``; a skipped row when it is unavailable.
 
-    The peer uses the multi-segment settings' weights, horizon and re-planning interval.
+    The peer uses the multi-segment settings' weights, horizon, re-planning interval and
+    terminal weight (the same cost), unless ``terminal_weight_s`` is given.
     """
     from ..peers import CrocoddylMPC, CrocoddylMPCSettings, PeerUnavailableError
 
@@ -28,7 +32,7 @@ def peer_rows(
         w_tau=st.w_tau,
         horizon_s=st.horizon_s,
         replan_interval_s=st.dt_apply_s,
-        terminal_weight_s=terminal_weight_s,
+        terminal_weight_s=st.terminal_weight_s if terminal_weight_s is None else terminal_weight_s,
     )
     out = []
     for arm in config.arms:
