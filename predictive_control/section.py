@@ -52,9 +52,18 @@ class SectionStart:
 
 
 class _Homogeneous:
-    """z_h(s) = Z(s) c with Z(s) = e^{sA} (direct) or the dichotomy form."""
+    """z_h(s) = Z(s) c with Z(s) = e^{sA} (direct) or the dichotomy form.
+
+    A is first balanced by a diagonal similarity, A = D B D^-1 (LAPACK gebal, no
+    permutation): q and mu differ by ~1e6 in scale, and an unbalanced norm costs the
+    exponential's scaling-and-squaring many extra squarings. Z(s) = D Z_B(s), which only
+    rescales the free constants c.
+    """
 
     def __init__(self, A: np.ndarray, length: float, method: str):
+        _, (scale, _) = sla.matrix_balance(A, permute=False, separate=True)
+        self.scale = scale
+        A = A / scale[:, None] * scale[None, :]
         self.A, self.length = A, length
         self.k = A.shape[0]
         self.V1 = self.S1 = self.V2 = self.S2 = None
@@ -75,6 +84,9 @@ class _Homogeneous:
 
     def matrix(self, s: float) -> np.ndarray:
         """Z(s), shape (nz, nz)."""
+        return self.scale[:, None] * self._balanced(s)
+
+    def _balanced(self, s: float) -> np.ndarray:
         if self.V1 is None:
             return np.eye(self.A.shape[0]) if s == 0 else sla.expm(s * self.A)
         if s == 0:

@@ -18,7 +18,13 @@ import scipy.sparse.linalg as spla
 
 
 def direct_solve(
-    problems, segment_s: float, y_s, v_s, n_intervals: int
+    problems,
+    segment_s: float,
+    y_s,
+    v_s,
+    n_intervals: int,
+    terminal_weight_s: float = 0.0,
+    n_outputs: int = 0,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Solve the (piecewise) linear section problem on a grid.
 
@@ -28,6 +34,9 @@ def direct_solve(
         y_s: Start deviation, shape (f,).
         v_s: Start velocity, shape (f,).
         n_intervals: Grid intervals N over the whole horizon.
+        terminal_weight_s: Weight [s] of a terminal cost |E_r(H)|^2 (the first
+            ``n_outputs`` rows of E, which depend on y only).
+        n_outputs: Number of tracking rows l of E.
 
     Returns:
         (s nodes, y at the nodes of shape (N + 1, f)).
@@ -80,6 +89,16 @@ def direct_solve(
                 vals_C += list(block[rr, cc])
             d_C += list(-(pb.P_g @ phi))
             r_c += p
+    if terminal_weight_s > 0:
+        pb = problems[-1]
+        w = np.sqrt(terminal_weight_s)
+        block = w * pb.gamma_E[:n_outputs]
+        rr, cc = np.nonzero(block)
+        rows_A += list(r_a + rr)
+        cols_A += list(N * f + cc)
+        vals_A += list(block[rr, cc])
+        b_A += list(-w * (pb.P_E[:n_outputs] @ pb.basis.values(segment_s)))
+        r_a += n_outputs
     # y(0) = y_s; (-3 y0 + 4 y1 - y2) / (2h) = v_s
     for i in range(f):
         rows_C += [r_c + i]

@@ -136,9 +136,9 @@ def test_resonance_is_reported_with_a_suggestion(arm3):
         solve_section(bad, SectionStart(np.zeros(3), v), H)
 
 
-def multiseg(dyn, task, x, K, linearisation_points=None, banded=True):
+def multiseg(dyn, task, x, K, linearisation_points=None, banded=True, terminal=0.0):
     t, q, v, a = x
-    st = MultiSegmentSettings(segments=K, horizon_s=H)
+    st = MultiSegmentSettings(segments=K, horizon_s=H, terminal_weight_s=terminal)
     pts = linearisation_points or [(q, v, a)] * K
     return solve_multisegment(dyn, task, st, t, q, v, pts, banded=banded)
 
@@ -194,14 +194,18 @@ def test_banded_solve_equals_dense(arm3):
         assert np.max(np.abs(zb[:, part] - zd[:, part])) < SAME_SOLUTION_TOL * scale
 
 
-def test_multisegment_matches_direct_transcription(arm3):
-    """The piecewise-linear plan equals a fine-grid direct solve of the same problem."""
+@pytest.mark.parametrize("terminal", [0.0, 0.01])
+def test_multisegment_matches_direct_transcription(arm3, terminal):
+    """The piecewise-linear plan, with or without the terminal cost, equals a fine-grid
+    direct solve of the same problem."""
     bench, dyn, task = arm3
     x = state_at(bench)
     K = 4
-    plan = multiseg(dyn, task, x, K, varied_points(bench, dyn, x, K))
+    plan = multiseg(dyn, task, x, K, varied_points(bench, dyn, x, K), terminal=terminal)
     problems = [plan.system.problem.segment(k) for k in range(K)]
-    s, Y = direct_solve(problems, H / K, np.zeros(3), x[2], 1600)
+    s, Y = direct_solve(
+        problems, H / K, np.zeros(3), x[2], 1600, terminal_weight_s=terminal, n_outputs=2
+    )
     ours = np.array([plan.state(v)[plan.layout.y0] for v in s])
     assert np.max(np.abs(ours - Y)) / np.max(np.abs(ours)) < DIRECT_TOL
 
