@@ -141,6 +141,8 @@ class MultiSegmentPlan:
         self.solution = solution
         self.nz = system.layout.size
         self._step_cache: dict[float, tuple[np.ndarray, list[np.ndarray]]] = {}
+        self.half_step: np.ndarray | None = None
+        """e^{h/2 [[A_k, P_k], [0, D]]} per segment, when the solver computed it."""
 
     @property
     def layout(self):
@@ -165,6 +167,29 @@ class MultiSegmentPlan:
     def ends(self) -> np.ndarray:
         """Augmented states at the segment ends w_k(h), shape (K, nz + n)."""
         return np.einsum("kij,kj->ki", self.transition, self.starts)
+
+    def states_late_in_segments(self, sigma: float) -> np.ndarray:
+        """z_k(sigma) of every segment for one local time sigma in [h/2, h].
+
+        Cubic Hermite interpolation between the mid and end states, with the exact
+        derivatives w' = [[A_k, P_k], [0, D]] w at both: no exponential; the error is
+        O((h/2)^4 |z''''|), far below the linearisation's own. Used for the next
+        section's linearisation points.
+        """
+        h = self.segment_s
+        if self.half_step is None or not (0.5 * h <= sigma <= h):
+            k = np.arange(self.n_segments)
+            return self.states(k * h + sigma)
+        w0 = np.einsum("kij,kj->ki", self.half_step, self.starts)
+        w1 = self.ends()
+        m0 = np.einsum("kij,kj->ki", self.augmented, w0)
+        m1 = np.einsum("kij,kj->ki", self.augmented, w1)
+        d = 0.5 * h
+        x = (sigma - d) / d
+        h00, h10 = 2 * x**3 - 3 * x**2 + 1, x**3 - 2 * x**2 + x
+        h01, h11 = -2 * x**3 + 3 * x**2, x**3 - x**2
+        w = h00 * w0 + h10 * d * m0 + h01 * w1 + h11 * d * m1
+        return w[:, : self.nz]
 
     def state(self, s: float) -> np.ndarray:
         """z(s) (one matrix exponential)."""
@@ -295,7 +320,8 @@ def solve_multisegment(
     )
     system = EulerLagrangeSystem(problems, time_s=t)
     augmented = system.augmented()
-    transition = sla.expm(h * augmented)
+    half = sla.expm(0.5 * h * augmented)  # e^{h/2 [[A, P], [0, D]]}: mid-segment states too
+    transition = half @ half
     lay = system.layout
     nz, f = lay.size, lay.f
     phi0, phih = basis.values(0.0), basis.values(h)
@@ -309,7 +335,9 @@ def solve_multisegment(
     junction = assemble(start_rows, rows, transition, phi0, phih, lay, terminal)
     Z = junction.solve_banded(t) if banded else junction.solve_dense()
     starts = np.hstack([Z.reshape(K, nz), np.repeat(phi0[None, :], K, axis=0)])
-    return MultiSegmentPlan(system, augmented, transition, starts, h, q, junction, Z, terminal)
+    plan = MultiSegmentPlan(system, augmented, transition, starts, h, q, junction, Z, terminal)
+    plan.half_step = half
+    return plan
 
 
 class MultiSegmentController(_RecedingHorizon):
@@ -348,8 +376,12 @@ class MultiSegmentController(_RecedingHorizon):
         if prev is None or st.linearisation == "measured":
             return [(q, v, a)] * K
         if st.linearisation == "previous_plan":
-            times = np.minimum(self.dt_apply_s + (np.arange(K) + 0.5) * h, prev.horizon_s)
-            Z = prev.states(times)
+            sigma = self.dt_apply_s + 0.5 * h
+            if sigma <= h:  # the shifted midpoints lie in the same segments, late halves
+                Z = prev.states_late_in_segments(sigma)
+            else:
+                times = np.minimum(self.dt_apply_s + (np.arange(K) + 0.5) * h, prev.horizon_s)
+                Z = prev.states(times)
         else:
             Z = 0.5 * (prev.starts[:, : prev.nz] + prev.ends()[:, : prev.nz])
         lay = prev.layout
