@@ -76,12 +76,14 @@ def test_original_ctc_diverges_and_is_reported(rows):
 @pytest.mark.slow
 def test_multisegment_beats_paper_method(rows):
     """Multi-segment (K = 16, 0.4 s) is about 4x more accurate than the paper's method and
-    its closed-loop cost is at the Crocoddyl MPC figure of the design (J ~ 4069)."""
+    beats the Crocoddyl MPC figures of the design (3.84 / 13.1 mm, J = 4069)."""
     ours, paper = rows[("3dof", "vpc-multisegment")], rows[("3dof", "vpc-paper")]
     assert ours["status"] == "ok"
     assert ours["rms_error_m"] < 0.3 * paper["rms_error_m"]
-    assert ours["rms_error_m"] == pytest.approx(3.818e-3, rel=REGRESSION_TOL)
-    assert ours["achieved_cost"] < 4069 * (1 + REGRESSION_TOL)
+    assert ours["rms_error_m"] == pytest.approx(3.338e-3, rel=REGRESSION_TOL)
+    assert ours["rms_error_m"] < 3.84e-3
+    assert ours["max_error_m"] < 13.1e-3
+    assert ours["achieved_cost"] < 4069
 
 
 @pytest.mark.slow

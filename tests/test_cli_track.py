@@ -1,0 +1,64 @@
+"""End to end: a URDF no test has seen, two joints made passive on the command line, a
+path from a CSV file, results, plots and a replay page."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+
+from predictive_control.cli import main
+from predictive_control.path_files import write_path_csv
+from predictive_control.planar_chain import PlanarChainSpec, planar_chain_urdf
+from predictive_control.result import SimulationResult
+
+TRACK_TOL_M = 5e-3
+"""A 4-link arm with two springs follows a 10 cm arc within 5 mm."""
+
+
+def test_track_csv_path_with_passive_joints_from_the_command_line(tmp_path, capsys):
+    """track writes result.npz, summary.json, three plots and an HTML page, and tracks."""
+    spec = PlanarChainSpec(
+        name="unseen_arm",
+        masses=(1.5, 1.0, 1.0, 0.5),
+        inertias=(0.02, 0.01, 0.01, 0.005),
+        lengths=(0.4, 0.35, 0.3, 0.2),
+        tip_mass=0.3,
+        passive={},  # no passive joint in the file: the command line makes two
+        joint_names=("shoulder", "elbow", "wrist", "flange"),
+    )
+    urdf = tmp_path / "unseen_arm.urdf"
+    urdf.write_text(planar_chain_urdf(spec))
+    t = np.linspace(0.0, 2.0, 9)
+    angle = np.pi / 4 * t / 2.0
+    points = np.stack([0.6 + 0.1 * np.cos(angle), 0.3 + 0.1 * np.sin(angle)], axis=1)
+    csv = tmp_path / "arc.csv"
+    write_path_csv(csv, t, points)
+    out = tmp_path / "run"
+    code = main(
+        [
+            "track", str(urdf),
+            "--passive", "elbow:12:1.5",
+            "--passive", "flange:4:0.5:0.0",
+            "--path-csv", str(csv),
+            "--hold", "0.5",
+            "--segments", "8",
+            "--out", str(out),
+            "--html", str(out / "replay.html"),
+            "--quiet",
+        ]
+    )  # fmt: skip
+    printed = capsys.readouterr().out
+    assert code == 0, printed
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "ok"
+    assert summary["max_error_m"] < TRACK_TOL_M
+    for key in ("rms_error_m", "max_abs_torque_Nm", "t_opt_mean_s", "t_sim_s", "diverged_at_s"):
+        assert key in summary
+    result = SimulationResult.load(out)
+    assert result.t[-1] == 2.5
+    assert set(result.meta["settings"]) >= {"segments", "horizon_s"}
+    for name in ("error.png", "torque.png", "path.png"):
+        assert (out / name).stat().st_size > 10_000
+    assert (out / "replay.html").stat().st_size > 100_000
+    assert "ok: RMS" in printed and "elbow (k=12" in printed
