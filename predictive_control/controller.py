@@ -78,16 +78,37 @@ class PredictiveSettings:
         return Weights(self.w_r, self.w_tau)
 
 
-class _RecedingHorizon:
-    """Section bookkeeping shared by the predictive controllers."""
+class RecedingHorizonController:
+    """What the predictive controllers share: sections, re-planning, torque evaluation.
+
+    Subclasses implement ``_plan(t, q, v, a)``, which sets :attr:`plan` to an object
+    with ``motion(s, step)``, ``state_near_start(s, step)``, ``error_vector(s, z)`` and
+    ``torque_rows`` (a :class:`~predictive_control.section.SectionSolution` or a
+    :class:`~predictive_control.multisegment.MultiSegmentPlan`), and have ``settings``
+    with ``w_tau`` and ``torque_evaluation``.
+
+    Args:
+        dynamics: Partitioned dynamics of the robot.
+        task: The tracking task.
+        dt_apply_s: Application interval Delta t_a [s].
+        plant_step_s: RK4 step of the plant [s]; the torque at the RK4 stages (multiples
+            of half a step) is evaluated by cached propagation.
+    """
 
     name = "receding-horizon"
 
-    def __init__(self, dynamics: PartitionedDynamics, task: TrackingTask, dt_apply_s: float):
+    def __init__(
+        self,
+        dynamics: PartitionedDynamics,
+        task: TrackingTask,
+        dt_apply_s: float,
+        plant_step_s: float = 1e-3,
+    ):
         self.dynamics = dynamics
         self.task = task
         self.dt_apply_s = dt_apply_s
-        self.plant_step_s = 1e-3
+        self.plant_step_s = plant_step_s
+        self.plan = None
         self._section_t: list[float] = []
         self._solve_t: list[float] = []
         self._t_start = -math.inf
@@ -104,12 +125,10 @@ class _RecedingHorizon:
         return self._solve_t
 
     def reset(self, t0: float, q: np.ndarray, v: np.ndarray) -> None:
+        """Forget the sections of a previous run."""
         self._section_t, self._solve_t = [], []
         self._t_start = -math.inf
-        self._reset_plan()
-
-    def _reset_plan(self) -> None:
-        pass
+        self.plan = None
 
     def update(self, t: float, q: np.ndarray, v: np.ndarray, acceleration) -> None:
         """Re-plan when the application interval of the current section has elapsed."""
@@ -126,8 +145,25 @@ class _RecedingHorizon:
     def _plan(self, t: float, q: np.ndarray, v: np.ndarray, a: np.ndarray) -> None:
         raise NotImplementedError
 
+    def planned_motion(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(q_i, q_i', q_i'') of the current section's optimal motion at time t [s]."""
+        y, dy, ddy = self.plan.motion(t - self._t_start, step=0.5 * self.plant_step_s)
+        return pin.integrate(self.dynamics.model, self._q_start, y), dy, ddy
 
-class VariationalPredictiveController(_RecedingHorizon):
+    def torque(self, t: float, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """Eq. (5) on the current section's optimal motion at time t [N m].
+
+        With ``torque_evaluation="linear"``: the linearised torque rows of E (Eq. (26)).
+        """
+        if self.settings.torque_evaluation == "linear":
+            s = t - self._t_start
+            z = self.plan.state_near_start(s, 0.5 * self.plant_step_s)
+            return self.plan.error_vector(s, z)[self.plan.torque_rows] / self.settings.w_tau
+        q_i, dq_i, ddq_i = self.planned_motion(t)
+        return self.dynamics.torque(q_i, dq_i, ddq_i)
+
+
+class VariationalPredictiveController(RecedingHorizonController):
     """The paper's controller (one linearisation per section at the measured state).
 
     Args:
@@ -147,16 +183,14 @@ class VariationalPredictiveController(_RecedingHorizon):
         settings: PredictiveSettings = PredictiveSettings(),
         plant_step_s: float = 1e-3,
     ):
-        super().__init__(dynamics, task, settings.dt_apply_s)
+        super().__init__(dynamics, task, settings.dt_apply_s, plant_step_s)
         self.settings = settings
-        self.plant_step_s = plant_step_s
-        self.section: SectionSolution | None = None
         self._basis = settings.basis.on(settings.horizon_s)
 
     def _plan(self, t: float, q: np.ndarray, v: np.ndarray, a: np.ndarray) -> None:
         st = self.settings
         problem = linearise(self.dynamics, self.task, st.weights, q, (q, v, a), t, self._basis)
-        self.section = solve_section(
+        self.plan = solve_section(
             problem,
             SectionStart(np.zeros(self.dynamics.nv), v),
             st.horizon_s,
@@ -165,19 +199,7 @@ class VariationalPredictiveController(_RecedingHorizon):
             time_s=t,
         )
 
-    def planned_motion(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(q_i, q_i', q_i'') of the current section's optimal motion at time t [s]."""
-        s = t - self._t_start
-        y, dy, ddy = self.section.motion(s, step=0.5 * self.plant_step_s)
-        return pin.integrate(self.dynamics.model, self._q_start, y), dy, ddy
-
-    def torque(self, t: float, q: np.ndarray, v: np.ndarray) -> np.ndarray:
-        """Eq. (5) on the optimal motion of the current section at time t [N m]."""
-        if self.settings.torque_evaluation == "linear":
-            s = t - self._t_start
-            z = self.section.state_near_start(s, 0.5 * self.plant_step_s)
-            E = self.section.system.error_vector(z, self._basis.values(s))
-            rows = self.section.system.problem.torque_rows
-            return E[rows] / self.settings.w_tau
-        q_i, dq_i, ddq_i = self.planned_motion(t)
-        return self.dynamics.torque(q_i, dq_i, ddq_i)
+    @property
+    def section(self) -> SectionSolution | None:
+        """The current section's solution."""
+        return self.plan

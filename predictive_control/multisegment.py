@@ -26,7 +26,7 @@ import scipy.linalg as sla
 
 from .basis import TimeBasis
 from .block_system import JunctionSystem, assemble
-from .controller import TORQUE_EVALUATIONS, _RecedingHorizon
+from .controller import TORQUE_EVALUATIONS, RecedingHorizonController
 from .dynamics import PartitionedDynamics
 from .errors import SettingsError
 from .euler_lagrange import EulerLagrangeSystem
@@ -226,6 +226,11 @@ class MultiSegmentPlan:
         lay = self.layout
         return z[lay.y0], z[lay.y1], z[lay.y2]
 
+    @property
+    def torque_rows(self) -> slice:
+        """Rows of E holding w_tau * tau."""
+        return self.system.problem.torque_rows
+
     def error_vector(self, s: float, z: np.ndarray) -> np.ndarray:
         """E (Eq. (26)) of the segment holding s, at state z."""
         k, sigma = self.locate(s)
@@ -340,7 +345,7 @@ def solve_multisegment(
     return plan
 
 
-class MultiSegmentController(_RecedingHorizon):
+class MultiSegmentController(RecedingHorizonController):
     """Receding-horizon controller with K linearisations per section.
 
     Args:
@@ -359,13 +364,8 @@ class MultiSegmentController(_RecedingHorizon):
         settings: MultiSegmentSettings = MultiSegmentSettings(),
         plant_step_s: float = 1e-3,
     ):
-        super().__init__(dynamics, task, settings.dt_apply_s)
+        super().__init__(dynamics, task, settings.dt_apply_s, plant_step_s)
         self.settings = settings
-        self.plant_step_s = plant_step_s
-        self.plan: MultiSegmentPlan | None = None
-
-    def _reset_plan(self) -> None:
-        self.plan = None
 
     def linearisation_points(
         self, q: np.ndarray, v: np.ndarray, a: np.ndarray
@@ -391,19 +391,3 @@ class MultiSegmentController(_RecedingHorizon):
     def _plan(self, t: float, q: np.ndarray, v: np.ndarray, a: np.ndarray) -> None:
         points = self.linearisation_points(q, v, a)
         self.plan = solve_multisegment(self.dynamics, self.task, self.settings, t, q, v, points)
-
-    def planned_motion(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(q_i, q_i', q_i'') of the current plan at time t [s]."""
-        s = t - self._t_start
-        y, dy, ddy = self.plan.motion(s, step=0.5 * self.plant_step_s)
-        return pin.integrate(self.dynamics.model, self.plan.q_start, y), dy, ddy
-
-    def torque(self, t: float, q: np.ndarray, v: np.ndarray) -> np.ndarray:
-        """Eq. (5) on the current plan at time t [N m]."""
-        if self.settings.torque_evaluation == "linear":
-            s = t - self._t_start
-            z = self.plan.state_near_start(s, 0.5 * self.plant_step_s)
-            E = self.plan.error_vector(s, z)
-            return E[self.plan.system.problem.torque_rows] / self.settings.w_tau
-        q_i, dq_i, ddq_i = self.planned_motion(t)
-        return self.dynamics.torque(q_i, dq_i, ddq_i)

@@ -173,6 +173,15 @@ class SectionSolution:
             powers.append(self._step_matrix @ powers[-1])
         return powers[jr][: self._z0.size]
 
+    @property
+    def torque_rows(self) -> slice:
+        """Rows of E holding w_tau * tau."""
+        return self.system.problem.torque_rows
+
+    def error_vector(self, s: float, z: np.ndarray) -> np.ndarray:
+        """E of Eq. (26) at local time s and state z."""
+        return self.system.error_vector(z, self.system.problem.basis.values(s))
+
     def motion(self, s: float, step: float | None = None) -> tuple[np.ndarray, ...]:
         """(y, y', y'') of the planned motion at s: deviation, velocity, acceleration."""
         z = self.state(s) if step is None else self.state_near_start(s, step)
