@@ -129,6 +129,14 @@ class SettingsError(PredictiveControlError):
         super().__init__(f"setting {name}={value!r} is invalid: {requirement}")
 
 
+class BracketError(SettingsError):
+    """The values given to ``find_boundary`` do not bracket a stability edge.
+
+    Raised by :func:`predictive_control.sweeps.find_boundary`; ``name`` is "stable" or
+    "unstable": the value that is wrong.
+    """
+
+
 class NumericalError(PredictiveControlError):
     """A linear-algebra step of the controller failed (singular matrix, resonance)."""
 
@@ -136,6 +144,7 @@ class NumericalError(PredictiveControlError):
 
     def __init__(self, message: str, *, time_s: float | None = None, hint: str | None = None):
         self.time_s = time_s
+        self.reason = message
         where = f"at t = {time_s:.4f} s: " if time_s is not None else ""
         super().__init__(where + message, hint)
 

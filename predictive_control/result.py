@@ -156,10 +156,23 @@ class SimulationResult:
             "meta": self.meta,
         }
         arrays["header_json"] = np.array(json.dumps(header, default=_json_default))
-        atomic_write(out / "result.npz", lambda f: np.savez_compressed(f, **arrays))
         summary = {**self.summary(), "meta": self.meta}
         text = json.dumps(summary, indent=2, default=_json_default) + "\n"
-        atomic_write(out / "summary.json", lambda f: f.write(text.encode()))
+        # Both files are complete on disk before either replaces its predecessor, so the
+        # pair on disk is never a new npz beside an old summary after a failed write.
+        tmp_npz = _write_temp(out / "result.npz", lambda f: np.savez_compressed(f, **arrays))
+        try:
+            tmp_json = _write_temp(out / "summary.json", lambda f: f.write(text.encode()))
+        except BaseException:
+            os.unlink(tmp_npz)
+            raise
+        try:
+            os.replace(tmp_npz, out / "result.npz")
+            os.replace(tmp_json, out / "summary.json")
+        finally:
+            for tmp in (tmp_npz, tmp_json):
+                if os.path.exists(tmp):
+                    os.unlink(tmp)
         return out
 
     @classmethod
@@ -176,17 +189,27 @@ class SimulationResult:
 
 def atomic_write(path: Path, write) -> None:
     """Write a file via a temporary file in the same directory and ``os.replace``."""
+    tmp = _write_temp(path, write)
+    try:
+        os.replace(tmp, path)
+    except BaseException:
+        os.unlink(tmp)
+        raise
+
+
+def _write_temp(path: Path, write) -> str:
+    """Write and fsync a temporary sibling of ``path``; return its name."""
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
         with os.fdopen(fd, "wb") as f:
             write(f)
             f.flush()
             os.fsync(f.fileno())
-        os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):
             os.unlink(tmp)
         raise
+    return tmp
 
 
 def _finite_or_none(value: Any) -> Any:

@@ -154,6 +154,9 @@ def simulate(
     k_done = -1
     wall0 = time.perf_counter()
     limits = threadpool_limits(limits=1)  # tiny matrices: threads only add latency
+    # Overflow on the way to divergence is detected by the bounds below, not warned about.
+    errstate = np.errstate(over="ignore", invalid="ignore", divide="ignore")
+    errstate.__enter__()
     try:
         controller.reset(0.0, q, v)
         for k in range(n_steps + 1):
@@ -188,10 +191,15 @@ def simulate(
     except _Diverged as exc:
         status, reason, diverged_at = "diverged", exc.reason, float(T[max(k_done, 0)])
     except PredictiveControlError as exc:
-        status, reason, diverged_at = "diverged", str(exc), float(T[max(k_done, 0)])
+        reason = getattr(exc, "reason", None) or str(exc)
+        status, diverged_at = "diverged", float(T[max(k_done, 0)])
+    except (np.linalg.LinAlgError, FloatingPointError, OverflowError) as exc:
+        status, reason = "diverged", f"numerical failure in the controller ({exc})"
+        diverged_at = float(T[max(k_done, 0)])
     except KeyboardInterrupt:
         status, reason = "interrupted", "interrupted by the user (Ctrl-C)"
     finally:
+        errstate.__exit__(None, None, None)
         limits.restore_original_limits()
     wall = time.perf_counter() - wall0
 

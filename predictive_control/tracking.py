@@ -192,9 +192,14 @@ def suggest_fix(settings) -> str:
     if getattr(settings, "horizon_s", 0.4) < 0.32:
         tips.append("lengthen the horizon (0.32-0.45 s on the paper's 3DoF arm)")
     if not tips:
+        multi = hasattr(settings, "segments")
         tips.append(
-            "try the multi-segment method (--method vpc-multisegment), a longer horizon, "
-            "a smaller application interval or a lower w_r"
+            (
+                "try more segments, "
+                if multi
+                else "try the multi-segment method (--method vpc-multisegment), "
+            )
+            + "a longer horizon, a smaller application interval, a lower w_r or a slower path"
         )
     return "Suggestion: " + "; ".join(tips) + "."
 

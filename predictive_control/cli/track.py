@@ -196,6 +196,10 @@ def run(args: argparse.Namespace) -> int:
     print(problem.describe(), flush=True)
     with progress_bar(f"track {problem.robot.name}", duration, disable=args.quiet) as bar:
         result = problem.simulate(controller, sim, progress=bar)
+    # What replay needs to rebuild the same kinematic model:
+    result.meta.update(
+        {"tcp_frame": problem.robot.tcp_frame, "locked_joints": parse_lock(args.lock) or None}
+    )
     summary = result.summary()
     interrupted = result.status == "interrupted"
     if args.out is not None:

@@ -34,7 +34,7 @@ class PeerUnavailableError(PredictiveControlError):
         pinocchio_version: Installed Pinocchio version.
     """
 
-    exit_code = 9
+    exit_code = 10
 
     def __init__(
         self, reason: str, *, crocoddyl_version: str | None, pinocchio_version: str | None
