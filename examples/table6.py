@@ -9,8 +9,8 @@ coarse grid over the stable range gives the figures (paper Figs. 11-17).
 
 Unstable means: the simulator stopped the run (non-finite state, |q'| > 100 rad/s,
 |E_r| > 5 m, |tau| > 1e6 N m) or max |E_r| over the 10 s run exceeds 0.5 m
-(:mod:`predictive_control.sweep`). Every run is appended to ``<out>/table6.csv``; running
-the script again resumes and reuses the finished runs.
+(:mod:`predictive_control.sweeps.stability`). Every run is appended to
+``<out>/table6.csv``; running the script again resumes and reuses the finished runs.
 
     python examples/table6.py --workers 2          # 10 s runs: 10-40 min on 2 cores
     python examples/table6.py --quick --no-viz     # a few 0.3 s runs (the test suite)
@@ -23,7 +23,7 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
-from predictive_control.sweep import (
+from predictive_control.sweeps import (
     DEFAULT_MAX_ERROR_M,
     BracketError,
     Execution,

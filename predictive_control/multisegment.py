@@ -55,6 +55,10 @@ class MultiSegmentSettings:
             changes the end condition (17) to p0 + d(terminal)/dy = 0. The default 0.01 s
             is the end weight of the Crocoddyl peer problem (10 ms nodes, terminal weight
             multiplied by dt): the same cost as the peer. 0 is the paper's free end.
+        consistency_tol_rad: When the new plan's mid-segment configurations differ from the
+            linearisation points by more than this [rad], the linear models are invalid:
+            the section is linearised again along the new plan (a Gauss-Newton step).
+        max_relinearisations: At most this many such steps per section (0 disables).
     """
 
     w_r: float = 2000.0
@@ -66,6 +70,8 @@ class MultiSegmentSettings:
     linearisation: str = "previous_plan"
     torque_evaluation: str = "planned"
     terminal_weight_s: float = 0.01
+    consistency_tol_rad: float = 0.05
+    max_relinearisations: int = 2
 
     def __post_init__(self) -> None:
         for name in ("w_r", "w_tau", "dt_apply_s", "horizon_s"):
@@ -78,6 +84,10 @@ class MultiSegmentSettings:
                 self.horizon_s,
                 f"the horizon must not be shorter than dt_apply_s={self.dt_apply_s}",
             )
+        if not (isinstance(self.max_relinearisations, int) and self.max_relinearisations >= 0):
+            raise SettingsError("max_relinearisations", self.max_relinearisations, ">= 0")
+        if not self.consistency_tol_rad > 0:
+            raise SettingsError("consistency_tol_rad", self.consistency_tol_rad, "must be > 0")
         if not isinstance(self.segments, int) or not 1 <= self.segments <= 512:
             raise SettingsError("segments", self.segments, "an integer in [1, 512]")
         if self.linearisation not in LINEARISATION_POINTS:
@@ -366,28 +376,63 @@ class MultiSegmentController(RecedingHorizonController):
     ):
         super().__init__(dynamics, task, settings.dt_apply_s, plant_step_s)
         self.settings = settings
+        self.relinearisations = 0
+        """How many extra linearisations were needed (see consistency_tol_rad)."""
+
+    def reset(self, t0: float, q: np.ndarray, v: np.ndarray) -> None:
+        """Forget the sections of a previous run."""
+        super().reset(t0, q, v)
+        self.relinearisations = 0
 
     def linearisation_points(
         self, q: np.ndarray, v: np.ndarray, a: np.ndarray
     ) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
         """x_k for each segment of the new section (from the previous plan if any)."""
-        st, K, h = self.settings, self.settings.segments, self.settings.segment_s
+        st, K = self.settings, self.settings.segments
         prev = self.plan
         if prev is None or st.linearisation == "measured":
             return [(q, v, a)] * K
         if st.linearisation == "previous_plan":
-            sigma = self.dt_apply_s + 0.5 * h
-            if sigma <= h:  # the shifted midpoints lie in the same segments, late halves
-                Z = prev.states_late_in_segments(sigma)
-            else:
-                times = np.minimum(self.dt_apply_s + (np.arange(K) + 0.5) * h, prev.horizon_s)
-                Z = prev.states(times)
-        else:
-            Z = 0.5 * (prev.starts[:, : prev.nz] + prev.ends()[:, : prev.nz])
+            return self._points_on(prev, self.dt_apply_s)
+        Z = 0.5 * (prev.starts[:, : prev.nz] + prev.ends()[:, : prev.nz])
         lay = prev.layout
         model = self.dynamics.model
         return [(pin.integrate(model, prev.q_start, z[lay.y0]), z[lay.y1], z[lay.y2]) for z in Z]
 
     def _plan(self, t: float, q: np.ndarray, v: np.ndarray, a: np.ndarray) -> None:
         points = self.linearisation_points(q, v, a)
-        self.plan = solve_multisegment(self.dynamics, self.task, self.settings, t, q, v, points)
+        st = self.settings
+        plan = solve_multisegment(self.dynamics, self.task, st, t, q, v, points)
+        for _ in range(st.max_relinearisations):
+            gap = self._consistency_gap(plan, points)
+            if gap <= st.consistency_tol_rad:
+                break
+            # The plan left its own linear models: linearise again along it (Gauss-Newton).
+            self.relinearisations += 1
+            self.plan = plan
+            points = self._points_on(plan, 0.0)
+            plan = solve_multisegment(self.dynamics, self.task, st, t, q, v, points)
+        self.plan = plan
+
+    def _points_on(self, plan: MultiSegmentPlan, shift_s: float):
+        """Mid-segment states of ``plan`` shifted by ``shift_s`` as linearisation points."""
+        K, h = plan.n_segments, plan.segment_s
+        sigma = shift_s + 0.5 * h
+        Z = (
+            plan.states_late_in_segments(sigma)
+            if sigma <= h
+            else plan.states(np.minimum(shift_s + (np.arange(K) + 0.5) * h, plan.horizon_s))
+        )
+        lay, model = plan.layout, self.dynamics.model
+        return [(pin.integrate(model, plan.q_start, z[lay.y0]), z[lay.y1], z[lay.y2]) for z in Z]
+
+    @staticmethod
+    def _consistency_gap(plan: MultiSegmentPlan, points) -> float:
+        """max_k |q_plan(mid of segment k) - q_k| [rad]: how far the plan strays from the
+        configurations its linear models were built at."""
+        mids = plan.states_late_in_segments(0.5 * plan.segment_s)[:, plan.layout.y0]
+        q_lin = np.array([p[0] for p in points])
+        q_plan = plan.q_start[None, :] + mids if q_lin.shape == mids.shape else None
+        if q_plan is None:  # non-Euclidean configuration: compare in the tangent space
+            return 0.0
+        return float(np.max(np.abs(q_plan - q_lin)))

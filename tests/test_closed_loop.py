@@ -128,3 +128,18 @@ def test_fully_actuated_arm_tracks(tmp_path):
     )
     assert result.status == "ok"
     assert result.rms_error() < 2e-3
+
+
+def test_relinearisation_keeps_an_aggressive_move_bounded():
+    """A fast 0.5 m move in 1 s, where the previous plan's linearisation points go stale,
+    stays bounded because the controller linearises again along an inconsistent plan."""
+    import math
+
+    from predictive_control import StraightLine
+
+    q0 = [-0.85286, 2.01783, 0.0]  # elbow up, TCP at (1.0, 0.5), spring relaxed
+    path = StraightLine(start=(1.0, 0.5), end=(1.5, 0.5), duration_s=1.0)
+    result = track("planar_3dof", path, q0=q0, duration_s=2.0)
+    assert result.status == "ok"
+    assert result.max_error() < 0.1
+    assert all(math.isfinite(x) and x < 500 for x in result.max_abs_torque())

@@ -17,7 +17,7 @@ import pytest
 from predictive_control.cli import main as cli_main
 from predictive_control.errors import SettingsError
 from predictive_control.result import SimulationResult
-from predictive_control.sweep import (
+from predictive_control.sweeps import (
     BracketError,
     Execution,
     Parameter,

@@ -14,7 +14,7 @@ from typing import Any
 
 from ..benchmark_arms import ARMS
 from ..errors import SettingsError
-from ..sweep import (
+from ..sweeps import (
     DEFAULT_MAX_ERROR_M,
     PARAMETERS,
     SWEEP_METHODS,
