@@ -56,13 +56,12 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg as sla
 
 from .errors import SingularSystemError
 from .linearisation import LinearisedProblem
 
-KKT_RCOND_MIN = 1e-13
-"""Reciprocal condition number below which A_ho (Eq. (36)) counts as singular."""
+KKT_GROWTH_MAX = 1e14
+"""Entries of A_ho^-1 [-A_z, P] beyond this mean A_ho (Eq. (36)) is numerically singular."""
 
 
 @dataclass(frozen=True)
@@ -134,36 +133,45 @@ class EulerLagrangeSystem:
         nz = lay.size
         batch = aE.shape[:-2]
 
+        # Gram products shared by Eq. (36) and the boundary rows.
+        aa, ab, ac = aEt @ aE, aEt @ bE, aEt @ cE
+        ba, bb, bc = bEt @ aE, bEt @ bE, bEt @ cE
+        cc = cEt @ cE
+        self._grams = (aa, ab, ac, ba, bb, bc)
         A_ho = np.zeros((*batch, f + p, f + p))
-        A_ho[..., :f, :f] = 2 * aEt @ aE
+        A_ho[..., :f, :f] = 2 * aa
         A_ho[..., :f, f:] = _t(ag)
         A_ho[..., f:, :f] = ag
         A_z = np.zeros((*batch, f + p, nz))
-        A_z[..., :f, lay.y3] = 2 * (aEt @ bE - bEt @ aE)
+        A_z[..., :f, lay.y3] = 2 * (ab - ba)
         A_z[..., :f, lay.mu1] = -_t(bg)
-        A_z[..., :f, lay.y2] = 2 * (aEt @ cE - bEt @ bE + cEt @ aE)
+        A_z[..., :f, lay.y2] = 2 * (ac - bb + _t(ac))
         A_z[..., :f, lay.mu] = _t(cg)
-        A_z[..., :f, lay.y1] = 2 * (cEt @ bE - bEt @ cE)
-        A_z[..., :f, lay.y0] = 2 * cEt @ cE
+        A_z[..., :f, lay.y1] = 2 * (_t(bc) - bc)
+        A_z[..., :f, lay.y0] = 2 * cc
         A_z[..., f:, lay.y3] = bg
         A_z[..., f:, lay.y2] = cg
         P = np.zeros((*batch, f + p, D.shape[0]))
         DD = D @ D
-        P[..., :f, :] = -2 * (cEt @ PE - bEt @ PE @ D + aEt @ PE @ DD)
+        aPE, bPE = aEt @ PE, bEt @ PE
+        self._aPE, self._bPE = aPE, bPE
+        P[..., :f, :] = -2 * (cEt @ PE - bPE @ D + aPE @ DD)
         P[..., f:, :] = -Pg @ DD
         self.A_ho, self.A_z, self.P = A_ho, A_z, P
 
+        singular = SingularSystemError(
+            "A_z,ho (Eq. (36)) is singular",
+            time_s=time_s,
+            hint="check that M_u has full row rank and that w_tau > 0",
+        )
         if not np.all(np.isfinite(A_ho)):
             raise SingularSystemError("A_z,ho is not finite", time_s=time_s)
-        sv = np.linalg.svd(A_ho, compute_uv=False)
-        rcond = float(np.min(sv[..., -1] / np.maximum(sv[..., 0], 1e-300)))
-        if not rcond > KKT_RCOND_MIN:
-            raise SingularSystemError(
-                f"A_z,ho (Eq. (36)) is singular (rcond {rcond:.2e})",
-                time_s=time_s,
-                hint="check that M_u has full row rank and that w_tau > 0",
-            )
-        top = np.linalg.solve(A_ho, np.concatenate([-A_z, P], axis=-1))
+        try:
+            top = np.linalg.solve(A_ho, np.concatenate([-A_z, P], axis=-1))
+        except np.linalg.LinAlgError:
+            raise singular from None
+        if not np.all(np.isfinite(top)) or np.max(np.abs(top)) > KKT_GROWTH_MAX:
+            raise singular
         A = np.zeros((*batch, nz, nz))
         A[..., : f + p, :] = top[..., :nz]
         # Lower rows of Eq. (39): (y''')' <- y''', (mu')' <- mu', (y'')' <- y'', y' <- y'.
@@ -194,39 +202,40 @@ class EulerLagrangeSystem:
 
     def _boundary_rows(self) -> BoundaryRows:
         pb, lay = self.problem, self.layout
-        aE, bE, cE, PE = pb.alpha_E, pb.beta_E, pb.gamma_E, pb.P_E
         ag, bg, cg, Pg = pb.alpha_g, pb.beta_g, pb.gamma_g, pb.P_g
+        aa, ab, ac, ba, bb, bc = self._grams
         D = pb.basis.D
-        f, p, nz, n = lay.f, lay.p, lay.size, D.shape[0]
-        batch, nE = aE.shape[:-2], aE.shape[-2]
+        f, p, nz = lay.f, lay.p, lay.size
+        batch = ag.shape[:-2]
 
         def rows(k: int) -> np.ndarray:
             return np.zeros((*batch, k, nz))
 
-        E_z = rows(nE)  # E = E_z z + P_E phi
-        E_z[..., lay.y2], E_z[..., lay.y1], E_z[..., lay.y0] = aE, bE, cE
-        dE_z = rows(nE)  # E' = dE_z z + P_E D phi
-        dE_z[..., lay.y3], dE_z[..., lay.y2], dE_z[..., lay.y1] = aE, bE, cE
         g_z, dg_z = rows(p), rows(p)
         g_z[..., lay.y2], g_z[..., lay.y1], g_z[..., lay.y0] = ag, bg, cg
         dg_z[..., lay.y3], dg_z[..., lay.y2], dg_z[..., lay.y1] = ag, bg, cg
-
         y_z, dy_z = rows(f), rows(f)
         y_z[..., lay.y0] = np.eye(f)
         dy_z[..., lay.y1] = np.eye(f)
-        aEt, bEt = _t(aE), _t(bE)
-        p1_z = 2 * aEt @ E_z
-        p1_z[..., lay.mu] += _t(ag)
-        p0_z = 2 * bEt @ E_z - 2 * aEt @ dE_z
-        p0_z[..., lay.mu] += _t(bg)
-        p0_z[..., lay.mu1] -= _t(ag)
+        # p1 = 2 a_E^T E + a_g^T mu with E = a_E y'' + b_E y' + c_E y + P_E phi
+        p1_z = rows(f)
+        p1_z[..., lay.y2], p1_z[..., lay.y1], p1_z[..., lay.y0] = 2 * aa, 2 * ab, 2 * ac
+        p1_z[..., lay.mu] = _t(ag)
+        # p0 = 2 b_E^T E + b_g^T mu - 2 a_E^T E' - a_g^T mu'
+        p0_z = rows(f)
+        p0_z[..., lay.y3] = -2 * aa
+        p0_z[..., lay.y2] = 2 * (ba - ab)
+        p0_z[..., lay.y1] = 2 * (bb - ac)
+        p0_z[..., lay.y0] = 2 * bc
+        p0_z[..., lay.mu] = _t(bg)
+        p0_z[..., lay.mu1] = -_t(ag)
         R = {"y": y_z, "dy": dy_z, "p1": p1_z, "p0": p0_z, "g": g_z, "dg": dg_z}
-        zero = np.zeros((*batch, f, n))
+        zero = np.zeros((*batch, f, D.shape[0]))
         C = {
             "y": zero,
             "dy": zero,
-            "p1": 2 * aEt @ PE,
-            "p0": 2 * bEt @ PE - 2 * aEt @ PE @ D,
+            "p1": 2 * self._aPE,
+            "p0": 2 * self._bPE - 2 * self._aPE @ D,
             "g": Pg,
             "dg": Pg @ D,
         }
@@ -260,13 +269,3 @@ class EulerLagrangeSystem:
 def _t(X: np.ndarray) -> np.ndarray:
     """Transpose of the last two axes."""
     return np.swapaxes(X, -1, -2)
-
-
-def _rcond(A: np.ndarray, lu: tuple[np.ndarray, np.ndarray]) -> float:
-    """Reciprocal 1-norm condition estimate of A from its LU factors (LAPACK gecon)."""
-    gecon = sla.get_lapack_funcs("gecon", (lu[0],))
-    anorm = np.linalg.norm(A, 1)
-    if anorm == 0:
-        return 0.0
-    rcond, _ = gecon(lu[0], anorm, norm="1")
-    return float(rcond)

@@ -197,9 +197,6 @@ def linearise_segments(
         Y[k] = q - q_ref if euclidean else pin.difference(model, q_ref, q)
         V[k], Acc[k] = v, a
 
-    def mv(A: np.ndarray, x: np.ndarray) -> np.ndarray:
-        return np.einsum("kij,kj->ki", A, x)
-
     alpha_E, beta_E, gamma_E = (np.zeros((K, nE, f)) for _ in range(3))
     gamma_E[:, :l] = -weights.w_r * J
     tau_rows = slice(l, l + m)
@@ -207,12 +204,14 @@ def linearise_segments(
     beta_E[:, tau_rows] = weights.w_tau * (Tm @ D_v)
     gamma_E[:, tau_rows] = weights.w_tau * (Tm @ D_q)
     # Constant part of the linearised inverse dynamics: ID_k - D_q y_k - D_v v_k - M a_k.
-    id_const = ID - mv(D_q, Y) - mv(D_v, V) - mv(M, Acc)
+    jac = np.concatenate([D_q, D_v, M], axis=2)  # (K, f, 3f)
+    id_const = ID - (jac @ np.concatenate([Y, V, Acc], axis=1)[:, :, None])[:, :, 0]
 
     times = t0 + s_offsets[:, None] + basis.fit_times[None, :]  # (K, N)
     r_d = np.asarray(task.trajectory.position(times.ravel())).reshape(K, times.shape[1], l)
     E_offset = np.concatenate(
-        [-weights.w_r * (R - mv(J, Y)), weights.w_tau * id_const @ Tm.T], axis=1
+        [-weights.w_r * (R - (J @ Y[:, :, None])[:, :, 0]), weights.w_tau * id_const @ Tm.T],
+        axis=1,
     )
     ones = basis.constant_coefficients  # fit of the constant 1, shape (n,)
     P_E = E_offset[:, :, None] * ones[None, None, :]

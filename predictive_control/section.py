@@ -26,6 +26,7 @@ Two numerical points the paper does not discuss (see ``spec/benchmark.md``, pitf
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 import scipy.linalg as sla
@@ -223,6 +224,12 @@ class SectionSolution:
         }
 
 
+@lru_cache(maxsize=32)
+def _kron_d_identity(basis, nz: int) -> np.ndarray:
+    """D^T (x) I_nz for a basis on an interval (the constant half of Eq. (43)'s matrix)."""
+    return np.kron(basis.D.T, np.eye(nz))
+
+
 class _FittedParticular:
     """z_p = P_p phi(s) from the Sylvester equation (43)."""
 
@@ -231,7 +238,10 @@ class _FittedParticular:
     def __init__(self, system: EulerLagrangeSystem, time_s: float | None):
         A, D, F = system.A_fof, system.problem.basis.D, system.P_fof
         nz, n = F.shape
-        K = np.kron(np.eye(n), -A) + np.kron(D.T, np.eye(nz))
+        # Kronecker form of Eq. (43): (I_n (x) -A + D^T (x) I_nz) vec(P_p) = vec(P_fof).
+        K = _kron_d_identity(system.problem.basis, nz).copy()
+        for j in range(n):
+            K[j * nz : (j + 1) * nz, j * nz : (j + 1) * nz] -= A
         rhs = F.reshape(-1, order="F")
         sol, *_ = sla.lstsq(K, rhs, lapack_driver="gelsy", check_finite=False)
         self.Pp = sol.reshape(nz, n, order="F")

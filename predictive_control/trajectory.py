@@ -54,6 +54,10 @@ class Trajectory:
 
     def position(self, t: float | np.ndarray) -> np.ndarray:
         """r_d(t) [m]."""
+        if hasattr(self, "_positions"):  # a cheaper path that skips the derivatives
+            scalar = np.ndim(t) == 0
+            p = self._positions(np.atleast_1d(np.asarray(t, dtype=float)))
+            return p[0] if scalar else p
         return self.evaluate(t)[0]
 
     def velocity(self, t: float | np.ndarray) -> np.ndarray:
@@ -96,6 +100,20 @@ class HalfCircle(Trajectory):
         axes = PLANES[self.plane] if len(self.center) == 2 else (0, 1, 2)
         object.__setattr__(self, "axes", axes)
         object.__setattr__(self, "center", tuple(float(c) for c in self.center))
+
+    def _positions(self, t: np.ndarray) -> np.ndarray:
+        u = np.clip(t / self.duration_s, 0.0, 1.0)
+        s = u**5 * (126 - 420 * u + 540 * u**2 - 315 * u**3 + 70 * u**4)
+        th = self.start_angle_rad + self.sweep_rad * s
+        c, sn = self.radius * np.cos(th), self.radius * np.sin(th)
+        if len(self.center) == 2:
+            return np.column_stack([self.center[0] + c, self.center[1] + sn])
+        i, j = PLANES[self.plane]
+        P = np.empty((t.size, 3))
+        P[:] = self.center
+        P[:, i] += c
+        P[:, j] += sn
+        return P
 
     def _evaluate(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         s, ds, dds = rest_to_rest(t / self.duration_s)
