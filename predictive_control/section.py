@@ -75,9 +75,18 @@ class _Homogeneous:
         n_slow = int(np.sum(eig.real <= sigma))
         if n_slow == A.shape[0]:
             return
-        S, Q, sdim = sla.schur(A, output="real", sort=lambda re, im: re <= sigma)
+        # Ordered real Schur form (Re <= sigma first) via the built-in 'lhp' ordering of the
+        # shifted matrix: no Python callback per eigenvalue.
+        eye = np.eye(A.shape[0])
+        S, Q, sdim = sla.schur(A - sigma * eye, output="real", sort="lhp")
+        S = S + sigma * eye
         S11, S12, S22 = S[:sdim, :sdim], S[:sdim, sdim:], S[sdim:, sdim:]
-        Y = sla.solve_sylvester(S11, -S22, -S12)
+        # S11 Y - Y S22 = -S12 with both blocks already quasi-triangular: LAPACK trsyl.
+        Y, scale, info = sla.lapack.dtrsyl(S11, S22, -S12, isgn=-1)
+        if info < 0:
+            Y = sla.solve_sylvester(S11, -S22, -S12)
+        else:
+            Y = Y / scale
         self.V1 = Q[:, :sdim]
         self.V2 = Q[:, :sdim] @ Y + Q[:, sdim:]
         self.S1, self.S2 = S11, S22

@@ -146,7 +146,7 @@ def simulate(
 
     def deriv(t: float, q_: np.ndarray, v_: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         tau = controller.torque(t, q_, v_)
-        if not np.all(np.isfinite(tau)):
+        if not math.isfinite(float(np.sum(tau))):  # one reduction: NaN/inf propagate
             raise _Diverged("the controller returned a non-finite torque")
         return dynamics.forward_dynamics(q_, v_, tau), tau
 
@@ -186,7 +186,7 @@ def simulate(
             k4v, _ = deriv(t + h, q4, v4)
             q = advance(q, h / 6.0 * (k1q + 2 * v2 + 2 * v3 + v4))
             v = v + h / 6.0 * (k1v + 2 * k2v + 2 * k3v + k4v)
-            if not (np.all(np.isfinite(q)) and np.all(np.isfinite(v))):
+            if not math.isfinite(float(q.sum() + v.sum())):
                 raise _Diverged("the state became non-finite")
     except _Diverged as exc:
         status, reason, diverged_at = "diverged", exc.reason, float(T[max(k_done, 0)])
@@ -228,17 +228,19 @@ def simulate(
 def _check(
     bounds: DivergenceBounds, v: np.ndarray, tau: np.ndarray, err: np.ndarray, q: np.ndarray
 ) -> None:
-    if not np.all(np.isfinite(q)) or not np.all(np.isfinite(v)):
+    if not math.isfinite(float(q.sum())):
         raise _Diverged("the state became non-finite")
-    speed = float(np.max(np.abs(v))) if v.size else 0.0
+    speed = float(np.abs(v).max()) if v.size else 0.0
+    if not math.isfinite(speed):
+        raise _Diverged("the state became non-finite")
     if speed > bounds.max_speed:
         raise _Diverged(f"joint speed {speed:.3g} exceeds the bound {bounds.max_speed:g}")
-    e = float(np.linalg.norm(err))
+    e = math.sqrt(float(err @ err))
     if not math.isfinite(e) or e > bounds.max_tracking_error_m:
         raise _Diverged(
             f"tracking error {e:.3g} m exceeds the bound {bounds.max_tracking_error_m:g} m"
         )
-    torque = float(np.max(np.abs(tau))) if tau.size else 0.0
+    torque = float(np.abs(tau).max()) if tau.size else 0.0
     if torque > bounds.max_torque:
         raise _Diverged(f"torque {torque:.3g} N m exceeds the bound {bounds.max_torque:g}")
 
