@@ -60,8 +60,8 @@ import numpy as np
 from .errors import SingularSystemError
 from .linearisation import LinearisedProblem
 
-KKT_GROWTH_MAX = 1e14
-"""Entries of A_ho^-1 [-A_z, P] beyond this mean A_ho (Eq. (36)) is numerically singular."""
+KKT_GROWTH_MAX = 1e13
+"""A lower bound of cond(A_ho) above this means A_ho (Eq. (36)) is numerically singular."""
 
 
 @dataclass(frozen=True)
@@ -166,11 +166,14 @@ class EulerLagrangeSystem:
         )
         if not np.all(np.isfinite(A_ho)):
             raise SingularSystemError("A_z,ho is not finite", time_s=time_s)
+        rhs = np.concatenate([-A_z, P], axis=-1)
         try:
-            top = np.linalg.solve(A_ho, np.concatenate([-A_z, P], axis=-1))
+            top = np.linalg.solve(A_ho, rhs)
         except np.linalg.LinAlgError:
             raise singular from None
-        if not np.all(np.isfinite(top)) or np.max(np.abs(top)) > KKT_GROWTH_MAX:
+        # |A_ho| |x| / |b| bounds cond(A_ho) from below: a cheap test for near-singularity.
+        growth = np.max(np.abs(top)) * np.max(np.abs(A_ho)) / max(np.max(np.abs(rhs)), 1e-300)
+        if not (np.all(np.isfinite(top)) and growth < KKT_GROWTH_MAX):
             raise singular
         A = np.zeros((*batch, nz, nz))
         A[..., : f + p, :] = top[..., :nz]
