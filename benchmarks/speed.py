@@ -75,10 +75,11 @@ def closed_loop_figures(duration_s: float) -> list[dict]:
 
 
 def plan_time(controller, q, v, a, repeats: int) -> float:
-    """Median wall time of one section plan at a fixed state [s]."""
+    """Median wall time of one section plan at a fixed state [s] (fresh controller state
+    each time, so the multi-segment plan linearises at the given state)."""
     times = []
-    controller.reset(0.0, q, v)
     for i in range(repeats):
+        controller.reset(0.0, q, v)
         t0 = time.perf_counter()
         controller._plan(0.01 * i, q, v, a)
         times.append(time.perf_counter() - t0)
@@ -116,7 +117,8 @@ def scaling(repeats: int, max_links: int) -> list[dict]:
         task = TrackingTask(HalfCircle(center=tuple(center), radius=0.05))
         v, a = np.zeros(robot.nv), np.zeros(robot.nv)
         paper = VariationalPredictiveController(dyn, task, PredictiveSettings())
-        multi = MultiSegmentController(dyn, task, MultiSegmentSettings())
+        # One solve per section (no re-linearisation), the cost that scales with f.
+        multi = MultiSegmentController(dyn, task, MultiSegmentSettings(max_relinearisations=0))
         row = {
             "robot": name,
             "kind": kind,

@@ -36,7 +36,7 @@ from .errors import SettingsError, SingularSystemError, SylvesterResonanceError
 from .euler_lagrange import EulerLagrangeSystem
 from .linearisation import LinearisedProblem
 
-RESONANCE_TOL = 1e-8
+RESONANCE_TOL = 1e-6
 """Relative residual of Eq. (43) above which the basis resonates with A_fof."""
 BC_RCOND_MIN = 1e-15
 """Reciprocal condition number (after equilibration) below which A_bc is singular."""
