@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import sys
+from collections.abc import Iterator
 from typing import Any
 
 from ..benchmark import BenchmarkConfig, benchmark_row
@@ -18,8 +19,9 @@ def peer_rows(
     config: BenchmarkConfig,
     quiet: bool = False,
     terminal_weight_s: float | None = None,
-) -> list[tuple[dict[str, Any], SimulationResult | None]]:
-    """Run the peer on every arm of ``config``; a skipped row when it is unavailable.
+) -> Iterator[tuple[dict[str, Any], SimulationResult | None]]:
+    """Run the peer on every arm of ``config``, yielding each row as it finishes (a
+    skipped row when the peer is unavailable).
 
     The peer uses the multi-segment settings' weights, horizon, re-planning interval and
     terminal weight (the same cost), unless ``terminal_weight_s`` is given.
@@ -34,14 +36,13 @@ def peer_rows(
         replan_interval_s=st.dt_apply_s,
         terminal_weight_s=st.terminal_weight_s if terminal_weight_s is None else terminal_weight_s,
     )
-    out = []
     for arm in config.arms:
         bench = load_benchmark(arm, config.variant)
         try:
             controller = CrocoddylMPC(bench.robot, bench.trajectory, settings)
         except PeerUnavailableError as exc:
             print(f"peer {peer} skipped: {exc}", file=sys.stderr)
-            out.append((skipped_row(arm, controller_name(peer), str(exc)), None))
+            yield skipped_row(arm, controller_name(peer), str(exc)), None
             continue
         meta = {
             "arm": arm,
@@ -61,8 +62,7 @@ def peer_rows(
                 progress=bar,
                 meta=meta,
             )
-        out.append((benchmark_row(result), result))
-    return out
+        yield benchmark_row(result), result
 
 
 def controller_name(peer: str) -> str:
