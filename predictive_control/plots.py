@@ -115,12 +115,24 @@ def plot_torques(
                 ax.plot([], [], label=f"{label} (no data)")
                 continue
             ax.plot(res.t, res.tau[:, j], label=_legend(label, res))
+        _limit_to_finished_runs(ax, runs, j)
         name = names[j] if j < len(names) else "\\tau"
         ax.set_ylabel(f"${name}$ [N m]" if "\\" in name else f"{name} [N m]")
         _finish(ax, legend=j == 0)
     axes[-1].set_xlabel("t [s]")
     fig.suptitle("Actuator torques")
     return _save(fig, path)
+
+
+def _limit_to_finished_runs(ax, runs: Mapping[str, SimulationResult], j: int) -> None:
+    """Scale the torque axis to the runs that finished, so that a diverged run's blow-up
+    (shown up to the frame) does not flatten the others; no change if none finished."""
+    ok = [r.tau[:, j] for r in runs.values() if r.status == "ok" and r.tau.ndim == 2 and r.t.size]
+    if not ok or len(ok) == len(runs):
+        return
+    lo, hi = min(float(np.min(x)) for x in ok), max(float(np.max(x)) for x in ok)
+    pad = 0.08 * max(hi - lo, 1e-9)
+    ax.set_ylim(lo - pad, hi + pad)
 
 
 def plot_tcp_path(results: Results, path: str | os.PathLike[str]) -> Path:

@@ -358,12 +358,4 @@ def _lock_joints(
     return pin.buildReducedModel(model, ids, q_ref), None
 
 
-def resolve_joint_passive(robot: Robot, name: str) -> PassiveJoint | None:
-    """The passive-joint parameters of joint ``name``, or None when it is actuated."""
-    for pj in robot.passive_joints:
-        if pj.name == name:
-            return pj
-    return None
-
-
 __all__ = ["Robot", "load_robot"]

@@ -50,10 +50,3 @@ class TrackingTask:
         """(r(q), dr/dq) on the task axes: shapes (l,), (l, f)."""
         p, J = dynamics.frame_position_jacobian(q, self.frame(dynamics))
         return p[self.axes], J[self.axes]
-
-    def output_kinematics(
-        self, dynamics: PartitionedDynamics, q: np.ndarray, v: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(r(q), dr/dq, Jdot q') on the task axes: shapes (l,), (l, f), (l,)."""
-        p, J, drift = dynamics.frame_kinematics(q, v, self.frame(dynamics))
-        return p[self.axes], J[self.axes], drift[self.axes]
