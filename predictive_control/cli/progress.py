@@ -21,7 +21,7 @@ def progress_bar(
         unit="s",
         unit_scale=False,
         bar_format=BAR_FORMAT,
-        disable=True if disable else None,  # None: off when stderr is not a terminal
+        disable=disable,
         leave=False,
     )
 
