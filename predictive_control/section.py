@@ -255,8 +255,9 @@ class _FittedParticular:
         sol, *_ = sla.lstsq(K, rhs, lapack_driver="gelsy", check_finite=False)
         self.Pp = sol.reshape(nz, n, order="F")
         res = -A @ self.Pp + self.Pp @ D - F
-        scale = np.linalg.norm(F) + np.linalg.norm(A @ self.Pp) + 1e-300
-        self.residual = float(np.linalg.norm(res) / scale)
+        # Relative to the forcing: near resonance the solution grows and a residual
+        # relative to |A P_p| would hide the missing component.
+        self.residual = float(np.linalg.norm(res) / (np.linalg.norm(F) + 1e-300))
         if not self.residual < RESONANCE_TOL:
             basis = system.problem.basis.basis
             other = "trigonometric" if basis.kind == "polynomial" else "polynomial"
