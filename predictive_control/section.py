@@ -26,22 +26,18 @@ Two numerical points the paper does not discuss (see ``spec/benchmark.md``, pitf
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import lru_cache
 
 import numpy as np
 import scipy.linalg as sla
-from scipy.integrate import solve_ivp
 
-from .errors import SettingsError, SingularSystemError, SylvesterResonanceError
+from .errors import SettingsError, SingularSystemError
 from .euler_lagrange import EulerLagrangeSystem
+from .homogeneous_solution import HomogeneousSolution
 from .linearisation import LinearisedProblem
+from .particular_solution import FittedParticular, IntegratedParticular
 
-RESONANCE_TOL = 1e-6
-"""Relative residual of Eq. (43) above which the basis resonates with A_fof."""
 BC_RCOND_MIN = 1e-15
 """Reciprocal condition number (after equilibration) below which A_bc is singular."""
-DICHOTOMY_GROWTH = 3.0
-"""Modes with Re(lambda) * L above about this are anchored at the section end."""
 
 
 @dataclass(frozen=True)
@@ -50,73 +46,6 @@ class SectionStart:
 
     y: np.ndarray
     v: np.ndarray
-
-
-class _Homogeneous:
-    """z_h(s) = Z(s) c with Z(s) = e^{sA} (direct) or the dichotomy form.
-
-    A is first balanced by a diagonal similarity, A = D B D^-1 (LAPACK gebal, no
-    permutation): q and mu differ by ~1e6 in scale, and an unbalanced norm costs the
-    exponential's scaling-and-squaring many extra squarings. Z(s) = D Z_B(s), which only
-    rescales the free constants c.
-    """
-
-    def __init__(self, A: np.ndarray, length: float, method: str):
-        _, (scale, _) = sla.matrix_balance(A, permute=False, separate=True)
-        self.scale = scale
-        A = A / scale[:, None] * scale[None, :]
-        self.A, self.length = A, length
-        self.k = A.shape[0]
-        self.V1 = self.S1 = self.V2 = self.S2 = None
-        if method == "direct":
-            return
-        eig = np.linalg.eigvals(A)
-        sigma = _split_threshold(eig.real, length)
-        n_slow = int(np.sum(eig.real <= sigma))
-        if n_slow == A.shape[0]:
-            return
-        # Ordered real Schur form (Re <= sigma first) via the built-in 'lhp' ordering of the
-        # shifted matrix: no Python callback per eigenvalue.
-        eye = np.eye(A.shape[0])
-        S, Q, sdim = sla.schur(A - sigma * eye, output="real", sort="lhp")
-        S = S + sigma * eye
-        S11, S12, S22 = S[:sdim, :sdim], S[:sdim, sdim:], S[sdim:, sdim:]
-        # S11 Y - Y S22 = -S12 with both blocks already quasi-triangular: LAPACK trsyl.
-        Y, scale, info = sla.lapack.dtrsyl(S11, S22, -S12, isgn=-1)
-        if info < 0:
-            Y = sla.solve_sylvester(S11, -S22, -S12)
-        else:
-            Y = Y / scale
-        self.V1 = Q[:, :sdim]
-        self.V2 = Q[:, :sdim] @ Y + Q[:, sdim:]
-        self.S1, self.S2 = S11, S22
-        self.k = sdim
-
-    def matrix(self, s: float) -> np.ndarray:
-        """Z(s), shape (nz, nz)."""
-        return self.scale[:, None] * self._balanced(s)
-
-    def _balanced(self, s: float) -> np.ndarray:
-        if self.V1 is None:
-            return np.eye(self.A.shape[0]) if s == 0 else sla.expm(s * self.A)
-        if s == 0:
-            return np.hstack([self.V1, self.V2 @ sla.expm(-self.length * self.S2)])
-        if s == self.length:
-            return np.hstack([self.V1 @ sla.expm(s * self.S1), self.V2])
-        return np.hstack(
-            [self.V1 @ sla.expm(s * self.S1), self.V2 @ sla.expm((s - self.length) * self.S2)]
-        )
-
-
-def _split_threshold(real_parts: np.ndarray, length: float) -> float:
-    """A growth rate in a gap of the spectrum, near DICHOTOMY_GROWTH / L."""
-    target = DICHOTOMY_GROWTH / length
-    window = np.sort(real_parts[(real_parts > 0.3 * target) & (real_parts < 3 * target)])
-    if window.size == 0:
-        return target
-    edges = np.concatenate([[0.3 * target], window, [3 * target]])
-    i = int(np.argmax(np.diff(edges)))
-    return 0.5 * (edges[i] + edges[i + 1])
 
 
 class SectionSolution:
@@ -132,7 +61,7 @@ class SectionSolution:
     def __init__(
         self,
         system: EulerLagrangeSystem,
-        homogeneous: _Homogeneous,
+        homogeneous: HomogeneousSolution,
         c: np.ndarray,
         particular,
         start: SectionStart,
@@ -233,104 +162,6 @@ class SectionSolution:
         }
 
 
-@lru_cache(maxsize=32)
-def _kron_d_identity(basis, nz: int) -> np.ndarray:
-    """D^T (x) I_nz for a basis on an interval (the constant half of Eq. (43)'s matrix)."""
-    return np.kron(basis.D.T, np.eye(nz))
-
-
-class _FittedParticular:
-    """z_p = P_p phi(s) from the Sylvester equation (43)."""
-
-    fitted = True
-
-    def __init__(self, system: EulerLagrangeSystem, time_s: float | None):
-        A, D, F = system.A_fof, system.problem.basis.D, system.P_fof
-        nz, n = F.shape
-        # Kronecker form of Eq. (43): (I_n (x) -A + D^T (x) I_nz) vec(P_p) = vec(P_fof).
-        K = _kron_d_identity(system.problem.basis, nz).copy()
-        for j in range(n):
-            K[j * nz : (j + 1) * nz, j * nz : (j + 1) * nz] -= A
-        rhs = F.reshape(-1, order="F")
-        sol, *_ = sla.lstsq(K, rhs, lapack_driver="gelsy", check_finite=False)
-        self.Pp = sol.reshape(nz, n, order="F")
-        res = -A @ self.Pp + self.Pp @ D - F
-        # Relative to the forcing: near resonance the solution grows and a residual
-        # relative to |A P_p| would hide the missing component.
-        self.residual = float(np.linalg.norm(res) / (np.linalg.norm(F) + 1e-300))
-        if not self.residual < RESONANCE_TOL:
-            basis = system.problem.basis.basis
-            other = "trigonometric" if basis.kind == "polynomial" else "polynomial"
-            raise SylvesterResonanceError(
-                f"the Sylvester equation (43) has no solution for the {basis.describe()} "
-                f"basis (resonance, relative residual {self.residual:.1e})",
-                time_s=time_s,
-                hint=f"try a {other} basis or another order/period, or particular='integration'",
-            )
-        self.system = system
-
-    def value(self, s: float) -> np.ndarray:
-        return self.Pp @ self.system.problem.basis.values(s)
-
-    def forcing_fof(self, s: float) -> np.ndarray:
-        return self.system.P_fof @ self.system.problem.basis.values(s)
-
-    def boundary_forcing(self, s: float, rows) -> dict[str, np.ndarray]:
-        phi = self.system.problem.basis.values(s)
-        return {k: C @ phi for k, C in rows.C.items()}
-
-
-class _IntegratedParticular:
-    """z_p from integrating Eq. (38) with the exact forcing, z_p(0) = 0 (paper Sec. 2.9)."""
-
-    fitted = False
-
-    def __init__(self, system: EulerLagrangeSystem, forcing, length: float):
-        self.system = system
-        self._forcing = forcing  # s -> (E_f, E_f', E_f'', g_f, g_f', g_f'')
-        f, p = system.layout.f, system.layout.p
-        lu = sla.lu_factor(system.A_ho)
-        self._lu, self._f, self._p = lu, f, p
-        nz = system.layout.size
-        sol = solve_ivp(
-            lambda s, z: system.A_fof @ z + self.forcing_fof(s),
-            (0.0, length),
-            np.zeros(nz),
-            method="DOP853",
-            rtol=1e-10,
-            atol=1e-12,
-            dense_output=True,
-        )
-        self._sol = sol
-        self.residual = 0.0
-
-    def forcing_fof(self, s: float) -> np.ndarray:
-        pb = self.system.problem
-        E, dE, ddE, _, _, ddg = self._forcing(s)
-        rhs = np.concatenate(
-            [-2 * (pb.gamma_E.T @ E - pb.beta_E.T @ dE + pb.alpha_E.T @ ddE), -ddg]
-        )
-        out = np.zeros(self.system.layout.size)
-        out[: self._f + self._p] = sla.lu_solve(self._lu, rhs)
-        return out
-
-    def value(self, s: float) -> np.ndarray:
-        return self._sol.sol(s)
-
-    def boundary_forcing(self, s: float, rows=None) -> dict[str, np.ndarray]:
-        pb = self.system.problem
-        E, dE, _, g, dg, _ = self._forcing(s)
-        zf = np.zeros(self._f)
-        return {
-            "y": zf,
-            "dy": zf,
-            "p1": 2 * pb.alpha_E.T @ E,
-            "p0": 2 * pb.beta_E.T @ E - 2 * pb.alpha_E.T @ dE,
-            "g": g,
-            "dg": dg,
-        }
-
-
 def solve_section(
     problem: LinearisedProblem,
     start: SectionStart,
@@ -360,10 +191,10 @@ def solve_section(
         raise SettingsError("homogeneous", homogeneous, "use 'dichotomy' or 'direct'")
     system = EulerLagrangeSystem(problem, time_s)
     if particular == "sylvester":
-        part = _FittedParticular(system, time_s)
+        part = FittedParticular(system, time_s)
     else:
-        part = _IntegratedParticular(system, problem.exact_forcing, length)
-    hom = _Homogeneous(system.A_fof, length, homogeneous)
+        part = IntegratedParticular(system, problem.exact_forcing, length)
+    hom = HomogeneousSolution(system.A_fof, length, homogeneous)
     rows = system.boundary_rows()
     R = rows.R
     Z0, ZL = hom.matrix(0.0), hom.matrix(length)
