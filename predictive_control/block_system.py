@@ -88,52 +88,60 @@ def _band_indices(n: int, kl: int, ku: int) -> tuple[np.ndarray, np.ndarray, np.
 
 def assemble(
     start_rows: tuple[np.ndarray, np.ndarray],
-    rows,
+    system,
     transition: np.ndarray,
     phi0: np.ndarray,
     phih: np.ndarray,
-    layout,
     terminal: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> JunctionSystem:
     """Assemble the junction system of K segments.
 
     Args:
-        start_rows: (R, b) of the start conditions on z_0(0), shapes (2f, nz), (2f,).
-        rows: Stacked boundary rows (``R[key]`` of shape (K, r, nz), ``C[key]`` (K, r, n)).
+        start_rows: (R, b) of the start conditions on z_0(0).
+        system: The segments' stacked system; its ``boundary_rows()`` (``R[key]`` of shape
+            (K, r, nz), ``C[key]`` of shape (K, r, n)) and its key lists say which
+            quantities are continuous at junctions (``continuity_keys``), vanish at every
+            segment end (``end_keys``) and at the horizon end (``final_keys``).
         transition: e^{h [[A_k, P_k], [0, D]]}, shape (K, nz + n, nz + n); so
             z_k(h) = Phi_k z_k(0) + gamma_k with Phi_k its upper-left block.
         phi0: phi(0), shape (n,).
         phih: phi(h), shape (n,).
-        layout: The state layout (f, p, nz).
-        terminal: Optional (R_t, c_t) added to the end condition p0 = 0, i.e.
+        terminal: Optional (R_t, c_t) added to the final condition p0 = 0, i.e.
             p0 + R_t z(H) + c_t = 0 (the gradient of a terminal cost).
 
     Returns:
         The system with its bandwidths.
     """
-    f, p, nz = layout.f, layout.p, layout.size
+    rows = system.boundary_rows()
+    nz = system.layout.size
     K = transition.shape[0]
     N = K * nz
     Phi = transition[:, :nz, :nz]
     gamma = transition[:, :nz, nz:] @ phi0  # (K, nz)
-    cont, ends = ("y", "dy", "p1", "p0"), ("g", "dg")
-    R_c = np.concatenate([rows.R[k] for k in cont], axis=1)  # (K, 4f, nz)
-    C_c = np.concatenate([rows.C[k] for k in cont], axis=1)
-    R_g = np.concatenate([rows.R[k] for k in ends], axis=1)  # (K, 2p, nz)
-    C_g = np.concatenate([rows.C[k] for k in ends], axis=1)
+
+    def stack(keys):
+        return (
+            np.concatenate([rows.R[k] for k in keys], axis=1),
+            np.concatenate([rows.C[k] for k in keys], axis=1),
+        )
+
+    R_c, C_c = stack(system.continuity_keys)
+    R_g, C_g = stack(system.end_keys)
+    R_f, C_f = stack(system.final_keys)
     left_c = R_c @ Phi  # rows at the end of segment k, on z_k(0)
     left_g = R_g @ Phi
-    rhs_c_left = -np.einsum("kij,kj->ki", R_c, gamma) - C_c @ phih  # (K, 4f)
+    rhs_c_left = -np.einsum("kij,kj->ki", R_c, gamma) - C_c @ phih
     rhs_g = -np.einsum("kij,kj->ki", R_g, gamma) - C_g @ phih
     c0_c = C_c @ phi0
 
     A = np.zeros((N, N))
     b = np.zeros(N)
     R0, b0 = start_rows
-    A[: 2 * f, :nz] = R0
-    b[: 2 * f] = b0
-    row = 2 * f
-    n_c, n_g = 4 * f, 2 * p
+    n_start = R0.shape[0]
+    A[:n_start, :nz] = R0
+    b[:n_start] = b0
+    row = n_start
+    n_c, n_g = R_c.shape[1], R_g.shape[1]
     for k in range(K - 1):
         cols, nxt = slice(k * nz, (k + 1) * nz), slice((k + 1) * nz, (k + 2) * nz)
         A[row : row + n_c, cols] = left_c[k]
@@ -144,18 +152,18 @@ def assemble(
         b[row : row + n_g] = rhs_g[k]
         row += n_g
     cols = slice((K - 1) * nz, K * nz)
-    A[row : row + 2 * f, cols] = left_c[K - 1][2 * f :]  # p1, p0 = 0 at s = H
-    b[row : row + 2 * f] = rhs_c_left[K - 1][2 * f :]
+    n_f = R_f.shape[1]
+    A[row : row + n_f, cols] = R_f[K - 1] @ Phi[K - 1]
+    b[row : row + n_f] = -(R_f[K - 1] @ gamma[K - 1] + C_f[K - 1] @ phih)
     if terminal is not None:
         R_t, c_t = terminal
-        A[row + f : row + 2 * f, cols] += R_t @ Phi[K - 1]
-        b[row + f : row + 2 * f] -= R_t @ gamma[K - 1] + c_t
-    row += 2 * f
-    A[row : row + n_g, cols] = left_g[K - 1]
-    b[row : row + n_g] = rhs_g[K - 1]
-    row += n_g
+        offset = sum(rows.R[k].shape[1] for k in system.final_keys[: system.final_keys.index("p0")])
+        p0 = slice(row + offset, row + offset + R_t.shape[0])
+        A[p0, cols] += R_t @ Phi[K - 1]
+        b[p0] -= R_t @ gamma[K - 1] + c_t
+    row += n_f
     if row != N:
         raise AssertionError(f"assembled {row} rows for {N} unknowns")  # a bug
-    lower = nz + 2 * f - 1
-    upper = 2 * nz - 2 * f - 1
+    lower = nz + n_start - 1
+    upper = 2 * nz - n_start - 1
     return JunctionSystem(A, b, nz, lower, max(upper, 0))

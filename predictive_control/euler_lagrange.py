@@ -121,6 +121,11 @@ class EulerLagrangeSystem:
         time_s: Section time for error messages [s].
     """
 
+    start_keys = ("y", "dy")
+    continuity_keys = ("y", "dy", "p1", "p0")
+    end_keys = ("g", "dg")
+    final_keys = ("p1", "p0", "g", "dg")
+
     def __init__(self, problem: LinearisedProblem, time_s: float | None = None):
         self.problem = problem
         pb = problem

@@ -65,6 +65,9 @@ class LinearisedProblem:
         t_start: Absolute time of s = 0 [s].
         trajectory: The reference r_d.
         s_offsets: For stacked problems: start of each interval within the section [s].
+        mass, d_dv, d_dq: M, d(M q'' + h)/dq', d(M q'' + h)/dq at the linearisation point,
+            shape (f, f) (the full equation of motion, used by the torque-rate variant).
+        id_const: Constant part of the linearised M q'' + h, shape (f,).
     """
 
     alpha_E: np.ndarray
@@ -83,6 +86,10 @@ class LinearisedProblem:
     t_start: float
     trajectory: Trajectory
     s_offsets: np.ndarray | None = None
+    mass: np.ndarray | None = None
+    d_dv: np.ndarray | None = None
+    d_dq: np.ndarray | None = None
+    id_const: np.ndarray | None = None
 
     @property
     def f(self) -> int:
@@ -114,7 +121,7 @@ class LinearisedProblem:
     def segment(self, k: int) -> LinearisedProblem:
         """Interval k of a stacked problem (from :func:`linearise_segments`)."""
         arrays = {
-            name: getattr(self, name)[k]
+            name: getattr(self, name)[k] if getattr(self, name) is not None else None
             for name in (
                 "alpha_E",
                 "beta_E",
@@ -126,6 +133,10 @@ class LinearisedProblem:
                 "P_g",
                 "E_offset",
                 "g_offset",
+                "mass",
+                "d_dv",
+                "d_dq",
+                "id_const",
             )
         }
         return replace(
@@ -228,6 +239,10 @@ def linearise_segments(
         P_g=g_const[:, :, None] * ones[None, None, :],
         basis=basis,
         torque_rows=tau_rows,
+        mass=M,
+        d_dv=D_v,
+        d_dq=D_q,
+        id_const=id_const,
         E_offset=E_offset,
         g_offset=g_const,
         w_r=weights.w_r,

@@ -57,6 +57,9 @@ class MultiSegmentSettings:
             linearisation points by more than this [rad], the linear models are invalid:
             the section is linearised again along the new plan (a Gauss-Newton step).
         max_relinearisations: At most this many such steps per section (0 disables).
+        w_torque_rate: Weight w_d of the torque rate in E [s/(N m)] (0: none). With it the
+            torque is a variable of the section problem that starts from the torque applied
+            so far (:mod:`predictive_control.torque_rate`): no jump at section starts.
     """
 
     w_r: float = 2000.0
@@ -70,6 +73,7 @@ class MultiSegmentSettings:
     terminal_weight_s: float = 0.01
     consistency_tol_rad: float = 0.05
     max_relinearisations: int = 2
+    w_torque_rate: float = 0.0
 
     def __post_init__(self) -> None:
         for name in ("w_r", "w_tau", "dt_apply_s", "horizon_s"):
@@ -96,9 +100,10 @@ class MultiSegmentSettings:
             raise SettingsError(
                 "torque_evaluation", self.torque_evaluation, f"use one of {TORQUE_EVALUATIONS}"
             )
-        w = self.terminal_weight_s
-        if not (isinstance(w, (int, float)) and math.isfinite(w) and w >= 0):
-            raise SettingsError("terminal_weight_s", w, "must be a finite number >= 0")
+        for name in ("terminal_weight_s", "w_torque_rate"):
+            w = getattr(self, name)
+            if not (isinstance(w, (int, float)) and math.isfinite(w) and w >= 0):
+                raise SettingsError(name, w, "must be a finite number >= 0")
 
     @property
     def segment_s(self) -> float:
@@ -158,7 +163,10 @@ class MultiSegmentController(RecedingHorizonController):
     def _plan(self, t: float, q: np.ndarray, v: np.ndarray, a: np.ndarray) -> None:
         points = self.linearisation_points(q, v, a)
         st = self.settings
-        plan = solve_multisegment(self.dynamics, self.task, st, t, q, v, points)
+        tau0 = None
+        if st.w_torque_rate > 0 and self.plan is not None:  # the torque applied until now
+            tau0 = self._planned_torque(t - self._t_start)
+        plan = solve_multisegment(self.dynamics, self.task, st, t, q, v, points, tau_start=tau0)
         for _ in range(st.max_relinearisations):
             gap = self._consistency_gap(plan, points)
             if gap <= st.consistency_tol_rad:
@@ -167,8 +175,20 @@ class MultiSegmentController(RecedingHorizonController):
             self.relinearisations += 1
             self.plan = plan
             points = self._points_on(plan, 0.0)
-            plan = solve_multisegment(self.dynamics, self.task, st, t, q, v, points)
+            plan = solve_multisegment(self.dynamics, self.task, st, t, q, v, points, tau_start=tau0)
         self.plan = plan
+
+    def _planned_torque(self, s: float) -> np.ndarray:
+        """tau of the current plan at section time s (torque-rate variant: a state)."""
+        z = self.plan.state_near_start(s, 0.5 * self.plant_step_s)
+        return z[self.plan.layout.tau]
+
+    def torque(self, t: float, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """Eq. (5) on the plan at time t [N m]; with a torque-rate penalty the plan's own
+        torque variable (continuous across sections)."""
+        if self.settings.w_torque_rate > 0:
+            return self._planned_torque(t - self._t_start)
+        return super().torque(t, q, v)
 
     def _points_on(self, plan: MultiSegmentPlan, shift_s: float):
         """Mid-segment states of ``plan`` shifted by ``shift_s`` as linearisation points."""

@@ -19,6 +19,7 @@ from .dynamics import PartitionedDynamics
 from .euler_lagrange import EulerLagrangeSystem
 from .linearisation import linearise_segments
 from .task import TrackingTask
+from .torque_rate import TorqueRateSystem
 
 if TYPE_CHECKING:
     from .multisegment import MultiSegmentSettings
@@ -193,21 +194,26 @@ class MultiSegmentPlan:
         corners, end, g_max = 0.0, 0.0, 0.0
         for k in range(K):
             vals = {key: rows.R[key][k] @ ends[k] + rows.C[key][k] @ phih for key in rows.R}
-            for key in ("g", "dg"):
+            for key in self.system.end_keys:
                 scale = np.linalg.norm(np.abs(rows.R[key][k]) @ np.abs(ends[k])) + 1e-12
                 g_max = max(g_max, np.linalg.norm(vals[key]) / scale)
             if k + 1 < K:
                 z0 = self.starts[k + 1, :nz]
-                for key in ("y", "dy", "p1", "p0"):
+                for key in self.system.continuity_keys:
                     other = rows.R[key][k + 1] @ z0 + rows.C[key][k + 1] @ phi0
                     scale = np.linalg.norm(vals[key]) + np.linalg.norm(other) + 1e-12
                     corners = max(corners, np.linalg.norm(vals[key] - other) / scale)
             else:
                 if self.terminal is not None:  # p0 + dPhi/dy = 0 at s = H
                     vals["p0"] = vals["p0"] + self.terminal[0] @ ends[k] + self.terminal[1]
-                for key in ("p1", "p0", "g", "dg"):
-                    scale = np.linalg.norm(np.abs(rows.R[key][k]) @ np.abs(ends[k])) + 1e-12
-                    end = max(end, np.linalg.norm(vals[key]) / scale)
+                # Relative to the largest term of the end conditions: a quantity that is
+                # itself ~0 there (e.g. tau' under a rate penalty) has no scale of its own.
+                keys = self.system.final_keys
+                scale = max(
+                    np.linalg.norm(np.abs(rows.R[key][k]) @ np.abs(ends[k])) for key in keys
+                )
+                for key in keys:
+                    end = max(end, np.linalg.norm(vals[key]) / (scale + 1e-12))
         return {
             "system": float(res_sys),
             "ode": float(ode),
@@ -226,6 +232,7 @@ def solve_multisegment(
     v: np.ndarray,
     points: list[tuple[np.ndarray, np.ndarray, np.ndarray]],
     banded: bool = True,
+    tau_start: np.ndarray | None = None,
 ) -> MultiSegmentPlan:
     """Plan one section from the measured state with given linearisation points.
 
@@ -238,13 +245,20 @@ def solve_multisegment(
         v: Measured velocity, shape (f,).
         points: Linearisation point (q_k, q'_k, q''_k) of each segment.
         banded: Solve by banded LU (default) or dense LU (reference for tests).
+        tau_start: With a torque-rate penalty: the torque applied just before the section
+            [N m], which the plan starts from (torque continuity); default zero.
     """
     K, h = settings.segments, settings.segment_s
     basis = settings.basis.on(h)
     problems = linearise_segments(
         dynamics, task, settings.weights, q, points, t, basis, np.arange(K) * h
     )
-    system = EulerLagrangeSystem(problems, time_s=t)
+    if settings.w_torque_rate > 0:
+        system = TorqueRateSystem(
+            problems, dynamics.robot.H, settings.w_tau, settings.w_torque_rate, task.dim
+        )
+    else:
+        system = EulerLagrangeSystem(problems, time_s=t)
     augmented = system.augmented()
     half = sla.expm(0.5 * h * augmented)  # e^{h/2 [[A, P], [0, D]]}: mid-segment states too
     transition = half @ half
@@ -252,13 +266,19 @@ def solve_multisegment(
     nz, f = lay.size, lay.f
     phi0, phih = basis.values(0.0), basis.values(h)
     rows = system.boundary_rows()
-    start_rows = (np.vstack([rows.R["y"][0], rows.R["dy"][0]]), np.concatenate([np.zeros(f), v]))
+    start_values = {"y": np.zeros(f), "dy": v}
+    if "tau" in system.start_keys:
+        start_values["tau"] = np.zeros(dynamics.n_inputs) if tau_start is None else tau_start
+    start_rows = (
+        np.vstack([rows.R[key][0] for key in system.start_keys]),
+        np.concatenate([start_values[key] for key in system.start_keys]),
+    )
     terminal = None
     if settings.terminal_weight_s > 0:
         l, w = task.dim, 2.0 * settings.terminal_weight_s
         gam_r, P_r = problems.gamma_E[K - 1, :l], problems.P_E[K - 1, :l]
         terminal = (w * gam_r.T @ gam_r @ rows.R["y"][K - 1], w * gam_r.T @ P_r @ phih)
-    junction = assemble(start_rows, rows, transition, phi0, phih, lay, terminal)
+    junction = assemble(start_rows, system, transition, phi0, phih, terminal)
     Z = junction.solve_banded(t) if banded else junction.solve_dense()
     starts = np.hstack([Z.reshape(K, nz), np.repeat(phi0[None, :], K, axis=0)])
     plan = MultiSegmentPlan(system, augmented, transition, starts, h, q, junction, Z, terminal)

@@ -131,3 +131,85 @@ def direct_solve(
     sol = spla.spsolve(KKT, rhs)
     Y = sol[r_a : r_a + n_unk] * scale
     return s, Y.reshape(N + 1, f)
+
+
+def direct_solve_torque_rate(
+    problems,
+    H_act: np.ndarray,
+    w_tau: float,
+    w_rate: float,
+    n_outputs: int,
+    segment_s: float,
+    v_s,
+    tau_s,
+    n_intervals: int,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The torque-rate section problem on a grid, with the torque as an unknown.
+
+    Minimise sum_j h (|E_r,j|^2 + w_tau^2 |tau_j|^2 + w_rate^2 |tau'_j|^2) (tau' by forward
+    differences) subject to the
+    linearised equation of motion M y'' + D_v y' + D_q y - H tau + c = 0 at interior nodes,
+    y(0) = 0, y'(0) = v_s, tau(0) = tau_s (central differences, as :func:`direct_solve`).
+
+    Returns:
+        (s nodes, y at the nodes (N + 1, f), tau at the nodes (N + 1, m)).
+    """
+    K = len(problems)
+    N = n_intervals
+    h = K * segment_s / N
+    f, m = problems[0].f, H_act.shape[1]
+    nu = f + m  # unknowns per node: y_j, tau_j
+    s = np.linspace(0.0, K * segment_s, N + 1)
+    n_unk = (N + 1) * nu
+    rows_A, cols_A, vals_A, b_A = [], [], [], []
+    rows_C, cols_C, vals_C, d_C = [], [], [], []
+    r_a = r_c = 0
+
+    def put(rows, cols, vals, r0, c0, block):
+        rr, cc = np.nonzero(block)
+        rows += list(r0 + rr)
+        cols += list(c0 + cc)
+        vals += list(block[rr, cc])
+
+    for j in range(1, N):
+        k = min(int(s[j] // segment_s), K - 1)
+        pb = problems[k]
+        phi = pb.basis.values(s[j] - k * segment_s)
+        w = np.sqrt(h)
+        put(rows_A, cols_A, vals_A, r_a, j * nu, w * pb.gamma_E[:n_outputs])
+        b_A += list(-w * (pb.P_E[:n_outputs] @ phi))
+        r_a += n_outputs
+        put(rows_A, cols_A, vals_A, r_a, j * nu + f, w * w_tau * np.eye(m))
+        b_A += [0.0] * m
+        r_a += m
+        M, Dv, Dq = pb.mass, pb.d_dv, pb.d_dq
+        put(rows_C, cols_C, vals_C, r_c, (j - 1) * nu, M / h**2 - Dv / (2 * h))
+        put(rows_C, cols_C, vals_C, r_c, j * nu, -2 * M / h**2 + Dq)
+        put(rows_C, cols_C, vals_C, r_c, (j + 1) * nu, M / h**2 + Dv / (2 * h))
+        put(rows_C, cols_C, vals_C, r_c, j * nu + f, -H_act)
+        d_C += list(-pb.id_const)
+        r_c += f
+    # tau' by forward differences on every interval (central ones leave a checkerboard free)
+    for j in range(N):
+        w = np.sqrt(h) * w_rate / h
+        put(rows_A, cols_A, vals_A, r_a, (j + 1) * nu + f, w * np.eye(m))
+        put(rows_A, cols_A, vals_A, r_a, j * nu + f, -w * np.eye(m))
+        b_A += [0.0] * m
+        r_a += m
+    put(rows_C, cols_C, vals_C, r_c, 0, np.eye(f))
+    d_C += [0.0] * f
+    r_c += f
+    put(rows_C, cols_C, vals_C, r_c, 0, -3 / (2 * h) * np.eye(f))
+    put(rows_C, cols_C, vals_C, r_c, nu, 4 / (2 * h) * np.eye(f))
+    put(rows_C, cols_C, vals_C, r_c, 2 * nu, -1 / (2 * h) * np.eye(f))
+    d_C += list(v_s)
+    r_c += f
+    put(rows_C, cols_C, vals_C, r_c, f, np.eye(m))
+    d_C += list(tau_s)
+    r_c += m
+    A = sp.csr_matrix((vals_A, (rows_A, cols_A)), shape=(r_a, n_unk))
+    C = sp.csr_matrix((vals_C, (rows_C, cols_C)), shape=(r_c, n_unk))
+    KKT = sp.bmat([[sp.identity(r_a), A, None], [A.T, None, -C.T], [None, C, None]], format="csc")
+    rhs = np.concatenate([np.array(b_A), np.zeros(n_unk), np.array(d_C)])
+    X = spla.spsolve(KKT, rhs)[r_a : r_a + n_unk].reshape(N + 1, nu)
+    return s, X[:, :f], X[:, f:]

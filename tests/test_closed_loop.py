@@ -143,3 +143,19 @@ def test_relinearisation_keeps_an_aggressive_move_bounded():
     assert result.status == "ok"
     assert result.max_error() < 0.1
     assert all(math.isfinite(x) and x < 500 for x in result.max_abs_torque())
+
+
+def test_torque_rate_penalty_removes_the_section_start_jumps():
+    """The torque-rate penalty (w_d = 0.003 s/Nm) makes the applied torque continuous
+    across section starts: the jumps shrink several-fold at a small cost in accuracy."""
+    config = BenchmarkConfig()
+    plain = run_case("3dof", "vpc-multisegment", config, duration_s=2.0)
+    rated = run_case(
+        "3dof",
+        "vpc-multisegment",
+        replace(config, multisegment=replace(config.multisegment, w_torque_rate=0.003)),
+        duration_s=2.0,
+    )
+    assert plain.status == rated.status == "ok"
+    assert np.mean(rated.torque_jumps()) < 0.3 * np.mean(plain.torque_jumps())
+    assert rated.rms_error() < 1.1 * plain.rms_error()

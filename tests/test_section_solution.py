@@ -281,3 +281,28 @@ def test_outputs_and_actuators_may_differ(tmp_path, n_outputs):
     sol = solve_section(problem, SectionStart(np.zeros(2), v), H)
     res = sol.residuals()
     assert res["boundary"] < 1e-9 and res["ode"] < RESIDUAL_TOL, res
+
+
+def test_torque_rate_plan_matches_direct_transcription(arm3):
+    """With a torque-rate penalty the multi-segment plan (torque as a variable, starting
+    from a given torque) equals a grid solve of the same problem, motion and torque."""
+    from direct_transcription import direct_solve_torque_rate
+
+    bench, dyn, task = arm3
+    t, q, v, a = state_at(bench)
+    K, w_rate = 4, 0.02
+    st = MultiSegmentSettings(segments=K, horizon_s=H, terminal_weight_s=0.0, w_torque_rate=w_rate)
+    tau0 = np.array([3.0, -2.0])
+    points = varied_points(bench, dyn, (t, q, v, a), K)
+    plan = solve_multisegment(dyn, task, st, t, q, v, points, tau_start=tau0)
+    res = plan.residuals()
+    assert max(res["system"], res["corners"], res["end"], res["constraint"]) < 1e-9, res
+    assert np.allclose(plan.starts[0, plan.layout.tau], tau0)
+    problems = [plan.system.problem.segment(k) for k in range(K)]
+    s, Y, TAU = direct_solve_torque_rate(
+        problems, dyn.robot.H, 1.0, w_rate, 2, H / K, v, tau0, 1600
+    )
+    Z = np.array([plan.state(x) for x in s])
+    lay = plan.layout
+    assert np.max(np.abs(Z[:, lay.y0] - Y)) / np.max(np.abs(Y)) < DIRECT_TOL
+    assert np.max(np.abs(Z[:, lay.tau] - TAU)) / np.max(np.abs(TAU)) < 5 * DIRECT_TOL

@@ -47,6 +47,13 @@ def add_controller_options(parser: argparse.ArgumentParser) -> None:
         help="multi-segment terminal cost weight [s] (0.01; 0 = the paper's free end)",
     )
     g.add_argument(
+        "--torque-rate-weight",
+        type=float,
+        default=None,
+        help="multi-segment torque-rate weight w_d [s/Nm] (0: none; 0.003 removes the "
+        "torque jumps at section starts)",
+    )
+    g.add_argument(
         "--torque-evaluation",
         choices=("planned", "linear"),
         default=None,
@@ -96,6 +103,8 @@ def controller_settings(
         multi["linearisation"] = args.linearisation
     if getattr(args, "terminal_weight", None) is not None:
         multi["terminal_weight_s"] = args.terminal_weight
+    if getattr(args, "torque_rate_weight", None) is not None:
+        multi["w_torque_rate"] = args.torque_rate_weight
     return replace(PredictiveSettings(), **paper), replace(MultiSegmentSettings(), **multi)
 
 
