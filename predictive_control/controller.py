@@ -26,6 +26,30 @@ from .task import TrackingTask
 TORQUE_EVALUATIONS = ("planned", "linear")
 
 
+def check_receding_horizon(settings) -> None:
+    """Validate what both predictive controllers' settings share.
+
+    Raises:
+        SettingsError: Non-positive weights or times, a horizon shorter than the
+            application interval, or an unknown torque evaluation.
+    """
+    for name in ("w_r", "w_tau", "dt_apply_s", "horizon_s"):
+        value = getattr(settings, name)
+        if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+            raise SettingsError(name, value, "must be a positive finite number")
+    if settings.horizon_s < settings.dt_apply_s:
+        raise SettingsError(
+            "horizon_s",
+            settings.horizon_s,
+            f"the horizon must not be shorter than the application interval "
+            f"dt_apply_s={settings.dt_apply_s}",
+        )
+    if settings.torque_evaluation not in TORQUE_EVALUATIONS:
+        raise SettingsError(
+            "torque_evaluation", settings.torque_evaluation, f"use one of {TORQUE_EVALUATIONS}"
+        )
+
+
 @dataclass(frozen=True)
 class PredictiveSettings:
     """Settings of the paper's controller (defaults: paper Table 3 and Eq. (49)).
@@ -52,21 +76,7 @@ class PredictiveSettings:
     torque_evaluation: str = "planned"
 
     def __post_init__(self) -> None:
-        for name in ("w_r", "w_tau", "dt_apply_s", "horizon_s"):
-            value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-                raise SettingsError(name, value, "must be a positive finite number")
-        if self.horizon_s < self.dt_apply_s:
-            raise SettingsError(
-                "horizon_s",
-                self.horizon_s,
-                f"the horizon must not be shorter than the application interval "
-                f"dt_apply_s={self.dt_apply_s}",
-            )
-        if self.torque_evaluation not in TORQUE_EVALUATIONS:
-            raise SettingsError(
-                "torque_evaluation", self.torque_evaluation, f"use one of {TORQUE_EVALUATIONS}"
-            )
+        check_receding_horizon(self)
         if self.particular not in ("sylvester", "integration"):
             raise SettingsError("particular", self.particular, "use sylvester or integration")
         if self.homogeneous not in ("dichotomy", "direct"):

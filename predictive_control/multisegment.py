@@ -24,7 +24,7 @@ import numpy as np
 import pinocchio as pin
 
 from .basis import TimeBasis
-from .controller import TORQUE_EVALUATIONS, RecedingHorizonController
+from .controller import RecedingHorizonController, check_receding_horizon
 from .dynamics import PartitionedDynamics
 from .errors import SettingsError
 from .linearisation import Weights
@@ -76,16 +76,7 @@ class MultiSegmentSettings:
     w_torque_rate: float = 0.0
 
     def __post_init__(self) -> None:
-        for name in ("w_r", "w_tau", "dt_apply_s", "horizon_s"):
-            value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-                raise SettingsError(name, value, "must be a positive finite number")
-        if self.horizon_s < self.dt_apply_s:
-            raise SettingsError(
-                "horizon_s",
-                self.horizon_s,
-                f"the horizon must not be shorter than dt_apply_s={self.dt_apply_s}",
-            )
+        check_receding_horizon(self)
         if not (isinstance(self.max_relinearisations, int) and self.max_relinearisations >= 0):
             raise SettingsError("max_relinearisations", self.max_relinearisations, ">= 0")
         if not self.consistency_tol_rad > 0:
@@ -95,10 +86,6 @@ class MultiSegmentSettings:
         if self.linearisation not in LINEARISATION_POINTS:
             raise SettingsError(
                 "linearisation", self.linearisation, f"use one of {LINEARISATION_POINTS}"
-            )
-        if self.torque_evaluation not in TORQUE_EVALUATIONS:
-            raise SettingsError(
-                "torque_evaluation", self.torque_evaluation, f"use one of {TORQUE_EVALUATIONS}"
             )
         for name in ("terminal_weight_s", "w_torque_rate"):
             w = getattr(self, name)
