@@ -26,12 +26,15 @@ import pinocchio as pin
 from .basis import TimeBasis
 from .controller import RecedingHorizonController, check_receding_horizon
 from .dynamics import PartitionedDynamics
-from .errors import SettingsError
+from .errors import NumericalError, SettingsError
 from .linearisation import Weights
 from .segment_plan import MultiSegmentPlan, solve_multisegment
 from .task import TrackingTask
 
 LINEARISATION_POINTS = ("previous_plan", "end_average", "measured")
+UNUSABLE_PLAN_GAP_RAD = 5.0
+"""A plan whose configurations stray this far [rad] from its own linearisation points
+cannot give the next section's points; the measured state is used instead."""
 
 
 @dataclass(frozen=True)
@@ -126,11 +129,13 @@ class MultiSegmentController(RecedingHorizonController):
         self.settings = settings
         self.relinearisations = 0
         """How many extra linearisations were needed (see consistency_tol_rad)."""
+        self._last_gap = 0.0
 
     def reset(self, t0: float, q: np.ndarray, v: np.ndarray) -> None:
         """Forget the sections of a previous run."""
         super().reset(t0, q, v)
         self.relinearisations = 0
+        self._last_gap = 0.0
 
     def linearisation_points(
         self, q: np.ndarray, v: np.ndarray, a: np.ndarray
@@ -139,6 +144,9 @@ class MultiSegmentController(RecedingHorizonController):
         st, K = self.settings, self.settings.segments
         prev = self.plan
         if prev is None or st.linearisation == "measured":
+            return [(q, v, a)] * K
+        if self._last_gap > UNUSABLE_PLAN_GAP_RAD:
+            # The previous plan left its linear models so far that its states mean nothing.
             return [(q, v, a)] * K
         if st.linearisation == "previous_plan":
             return self._points_on(prev, self.dt_apply_s)
@@ -154,16 +162,27 @@ class MultiSegmentController(RecedingHorizonController):
         if st.w_torque_rate > 0 and self.plan is not None:  # the torque applied until now
             tau0 = self._planned_torque(t - self._t_start)
         plan = solve_multisegment(self.dynamics, self.task, st, t, q, v, points, tau_start=tau0)
+        gap = self._consistency_gap(plan, points)
         for _ in range(st.max_relinearisations):
-            gap = self._consistency_gap(plan, points)
             if gap <= st.consistency_tol_rad:
                 break
-            # The plan left its own linear models: linearise again along it (Gauss-Newton).
+            # The plan left its own linear models: linearise again along it (Gauss-Newton),
+            # and keep the new plan only if it agrees better with its linearisation points.
             self.relinearisations += 1
             self.plan = plan
-            points = self._points_on(plan, 0.0)
-            plan = solve_multisegment(self.dynamics, self.task, st, t, q, v, points, tau_start=tau0)
+            new_points = self._points_on(plan, 0.0)
+            try:
+                candidate = solve_multisegment(
+                    self.dynamics, self.task, st, t, q, v, new_points, tau_start=tau0
+                )
+            except NumericalError:
+                break
+            new_gap = self._consistency_gap(candidate, new_points)
+            if not new_gap < gap:
+                break
+            plan, points, gap = candidate, new_points, new_gap
         self.plan = plan
+        self._last_gap = gap
 
     def _planned_torque(self, s: float) -> np.ndarray:
         """tau of the current plan at section time s (torque-rate variant: a state)."""

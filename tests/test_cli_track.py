@@ -62,3 +62,30 @@ def test_track_csv_path_with_passive_joints_from_the_command_line(tmp_path, caps
         assert (out / name).stat().st_size > 10_000
     assert (out / "replay.html").stat().st_size > 100_000
     assert "ok: RMS" in printed and "elbow (k=12" in printed
+
+
+def test_spatial_arm_with_locked_joints_then_replay_as_html(tmp_path, capsys):
+    """A 7-axis arm (Panda, gravity off) with its fingers locked and one joint made passive
+    tracks a 3D line; `replay DIR --html` rebuilds the same reduced model and its page."""
+    out = tmp_path / "panda"
+    code = main(
+        [
+            "track", "panda",
+            "--lock", "panda_finger_joint1=0", "--lock", "panda_finger_joint2=0",
+            "--passive", "panda_joint6:30:1:1.5",
+            "--q0", "0,-0.6,0,-2.2,0,1.5,0.8",
+            "--shape", "line", "--end", "0.35,0.05,0.45",
+            "--path-duration", "1", "--hold", "0.3", "--segments", "8", "--no-gravity",
+            "--out", str(out), "--no-plots", "--quiet",
+        ]
+    )  # fmt: skip
+    printed = capsys.readouterr().out
+    assert code == 0, printed
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "ok"
+    assert summary["max_error_m"] < 1e-3
+    result = SimulationResult.load(out)
+    assert result.q.shape[1] == 7 and result.desired.shape[1] == 3
+    page = tmp_path / "panda.html"
+    assert main(["replay", str(out), "--html", str(page), "--strobe", "4"]) == 0
+    assert page.stat().st_size > 100_000
