@@ -30,6 +30,8 @@ from .task import TrackingTask
 from .trajectory import PLANES, Trajectory
 
 TRACKING_METHODS = ("vpc-multisegment", "vpc-paper")
+SINGULAR_START_M = 1e-3
+"""Smallest/largest singular value of the TCP Jacobian below which a start is singular."""
 PLANAR_TOL = 1e-9
 """A TCP Jacobian row below this norm means the TCP cannot move along that axis."""
 
@@ -110,6 +112,13 @@ class TrackingProblem:
                 q0, note = self.robot.neutral(), "neutral configuration (path start not reached)"
         if v0 is None:
             v0 = np.zeros(model.nv)
+        J = self.dynamics.tcp_jacobian(q0)[list(trajectory.axes)]
+        sigma = np.linalg.svd(J, compute_uv=False)
+        if sigma.size and sigma[-1] < SINGULAR_START_M * max(sigma[0], 1e-12):
+            note += (
+                "; WARNING: the TCP Jacobian is (nearly) singular there (e.g. a stretched "
+                "arm) - pass another start configuration (--q0 / q0=)"
+            )
         return TrackingProblem(self.robot, self.dynamics, trajectory, q0, v0, note)
 
     def describe(self) -> str:

@@ -89,3 +89,16 @@ def test_spatial_arm_with_locked_joints_then_replay_as_html(tmp_path, capsys):
     page = tmp_path / "panda.html"
     assert main(["replay", str(out), "--html", str(page), "--strobe", "4"]) == 0
     assert page.stat().st_size > 100_000
+
+
+def test_singular_start_is_flagged():
+    """A start where the TCP Jacobian loses rank (the stretched planar arm) is flagged in
+    the problem's description, with the fix."""
+    from predictive_control import HalfCircle
+    from predictive_control.tracking import TrackingProblem
+
+    problem = TrackingProblem.from_source("planar_3dof")
+    stretched = problem.with_trajectory(HalfCircle(center=(1.9, 0.0), radius=0.1), q0=np.zeros(3))
+    assert "singular" in stretched.describe() and "--q0" in stretched.describe()
+    bent = problem.with_trajectory(HalfCircle(center=(1.2, 0.4), radius=0.1))
+    assert "singular" not in bent.describe()
