@@ -251,27 +251,25 @@ class EulerLagrangeSystem:
 
     def error_vector(self, z: np.ndarray, phi: np.ndarray) -> np.ndarray:
         """E of Eq. (26) at a state z (one interval), shape (nE,) or (N, nE) for stacks."""
-        pb, lay = self.problem, self.layout
-        z2 = np.atleast_2d(z)
-        E = (
-            z2[:, lay.y2] @ pb.alpha_E.T
-            + z2[:, lay.y1] @ pb.beta_E.T
-            + z2[:, lay.y0] @ pb.gamma_E.T
-            + np.atleast_2d(phi) @ pb.P_E.T
-        )
-        return E[0] if np.ndim(z) == 1 else E
+        pb = self.problem
+        return self._affine(z, phi, pb.alpha_E, pb.beta_E, pb.gamma_E, pb.P_E)
 
     def constraint(self, z: np.ndarray, phi: np.ndarray) -> np.ndarray:
         """g of Eq. (27) at a state z (one interval)."""
-        pb, lay = self.problem, self.layout
+        pb = self.problem
+        return self._affine(z, phi, pb.alpha_g, pb.beta_g, pb.gamma_g, pb.P_g)
+
+    def _affine(self, z, phi, alpha, beta, gamma, P) -> np.ndarray:
+        """alpha y'' + beta y' + gamma y + P phi, the shared form of Eqs. (26)-(27)."""
+        lay = self.layout
         z2 = np.atleast_2d(z)
-        g = (
-            z2[:, lay.y2] @ pb.alpha_g.T
-            + z2[:, lay.y1] @ pb.beta_g.T
-            + z2[:, lay.y0] @ pb.gamma_g.T
-            + np.atleast_2d(phi) @ pb.P_g.T
+        out = (
+            z2[:, lay.y2] @ alpha.T
+            + z2[:, lay.y1] @ beta.T
+            + z2[:, lay.y0] @ gamma.T
+            + np.atleast_2d(phi) @ P.T
         )
-        return g[0] if np.ndim(z) == 1 else g
+        return out[0] if np.ndim(z) == 1 else out
 
 
 def _t(X: np.ndarray) -> np.ndarray:
