@@ -23,6 +23,7 @@ import numpy as np
 from .benchmark_arms import Benchmark, two_link_ik
 from .dynamics import PartitionedDynamics
 from .errors import NumericalError, SettingsError
+from .robot import frame_index
 from .trajectory import Trajectory
 
 
@@ -159,7 +160,7 @@ def modified_ctc(dynamics: PartitionedDynamics, bench: Benchmark) -> ServoConstr
     if bench.arm != "3dof":
         raise SettingsError("arm", bench.arm, "the modified CTC is defined for the 3DoF arm")
     model = dynamics.model
-    frame = model.getFrameId("link3_center")
+    frame = frame_index(model, "link3_center")
     elbow = 1.0 if bench.q0[1] >= 0 else -1.0
     reference = RelaxedPointPath(bench.trajectory, 0.8, 1.2, 0.9, elbow)
     return ServoConstraintController(dynamics, frame, reference, name="ctc-modified")

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import cached_property, lru_cache
 
 import numpy as np
 
@@ -101,6 +101,16 @@ class BasisOnInterval:
     def size(self) -> int:
         """Number of functions n."""
         return self.D.shape[0]
+
+    @cached_property
+    def at_start(self) -> np.ndarray:
+        """phi(0), shape (n,)."""
+        return self.values(0.0)
+
+    @cached_property
+    def at_end(self) -> np.ndarray:
+        """phi(L), shape (n,)."""
+        return self.values(self.length)
 
     def values(self, s: float | np.ndarray) -> np.ndarray:
         """phi(s), shape (n,) for scalar s or (N, n) for an array."""

@@ -67,6 +67,7 @@ class PartitionedDynamics:
         """``H_a^+ T_a``: maps ``M q'' + h`` to the torque of Eq. (5), shape (m, f)."""
         self._dK, self._dC = robot.passive_torque_derivatives()
         self._tcp = robot.tcp_frame_id
+        self._data_pool: list[pin.Data] = []
         M0 = pin.crba(self.model, self.data, pin.neutral(self.model))
         self._symmetrise = not np.allclose(M0, M0.T)
         """Older Pinocchio versions fill only the upper triangle of M."""
@@ -137,6 +138,42 @@ class PartitionedDynamics:
         if self._symmetrise:
             M = np.triu(M) + np.triu(M, 1).T
         return Linearisation(tau, dq - self._dK, dv - self._dC, M.copy())
+
+    def linearise_many(
+        self, Q: np.ndarray, V: np.ndarray, A: np.ndarray, frame_id: int
+    ) -> tuple[np.ndarray, ...]:
+        """:meth:`linearise` and the frame kinematics at K points, one Pinocchio pass each.
+
+        Args:
+            Q, V, A: The points (q, q', q''), shapes (K, nq), (K, f), (K, f).
+            frame_id: Output frame.
+
+        Returns:
+            (d_dq, d_dv, M, ID, r, J): shapes (K, f, f) x 3 (M: the upper triangle is
+            exact, the lower one may be empty), (K, f), (K, 3), (K, 3, f) [m/rad].
+        """
+        K = V.shape[0]
+        model, pool = self.model, self._data_pool
+        while len(pool) < K:  # one Data per point: Pinocchio's results are views of it
+            pool.append(model.createData())
+        frame = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+        rnea_derivatives, frame_jacobian = pin.computeRNEADerivatives, pin.getFrameJacobian
+        out = []
+        for q, v, a, data in zip(Q, V, A, pool):
+            dq, dv, M = rnea_derivatives(model, data, q, v, a)
+            # The joint Jacobians and placements of that pass serve the frame too.
+            J = frame_jacobian(model, data, frame_id, frame)
+            out.append((dq, dv, M, data.tau, data.oMf[frame_id].translation, J))
+        Dq, Dv, M, ID, R, J = (np.array(x) for x in zip(*out))
+        J = J[:, :3]
+        if model.nq == model.nv:
+            ID -= self.robot.passive_torque(Q, V)
+        else:
+            for k in range(K):
+                ID[k] -= self.robot.passive_torque(Q[k], V[k])
+        Dq -= self._dK
+        Dv -= self._dC
+        return Dq, Dv, M, ID, R, J
 
     def frame_position_jacobian(
         self, q: np.ndarray, frame_id: int

@@ -176,6 +176,21 @@ def linearise(
     return stacked.segment(0)
 
 
+def stack_points(points) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Linearisation points as arrays (Q, V, A), shapes (K, nq), (K, f), (K, f)."""
+    if isinstance(points, tuple) and len(points) == 3 and np.ndim(points[0]) == 2:
+        return tuple(np.ascontiguousarray(x, dtype=float) for x in points)
+    Q, V, A = zip(*points)
+    return np.array(Q, dtype=float), np.array(V, dtype=float), np.array(A, dtype=float)
+
+
+def deviations(model: pin.Model, q_ref: np.ndarray, Q: np.ndarray) -> np.ndarray:
+    """y = q (-) q_ref for each row of Q, shape (K, f)."""
+    if model.nq == model.nv:
+        return Q - q_ref[None, :]
+    return np.array([pin.difference(model, q_ref, q) for q in Q])
+
+
 def linearise_segments(
     dynamics: PartitionedDynamics,
     task: TrackingTask,
@@ -191,22 +206,15 @@ def linearise_segments(
     One Pinocchio derivative and one kinematics call per interval; the algebra is batched.
     ``t_start`` of the result is ``t0`` (the section start): use :meth:`segment` for one.
     """
-    K = len(points)
-    f = dynamics.nv
+    Q, V, Acc = stack_points(points)
+    K, f = V.shape
     Tm, Tu = dynamics.torque_map, dynamics.T_u
     l, m = task.dim, Tm.shape[0]
     nE = l + m
-    D_q, D_v, M = (np.empty((K, f, f)) for _ in range(3))
-    ID, V, Acc, Y = (np.empty((K, f)) for _ in range(4))
-    R, J = np.empty((K, l)), np.empty((K, l, f))
-    model = dynamics.model
-    euclidean = model.nq == model.nv
-    for k, (q, v, a) in enumerate(points):
-        lin = dynamics.linearise(q, v, a)
-        D_q[k], D_v[k], M[k], ID[k] = lin.d_dq, lin.d_dv, lin.mass, lin.id_value
-        R[k], J[k] = task.output_jacobian(dynamics, q)
-        Y[k] = q - q_ref if euclidean else pin.difference(model, q_ref, q)
-        V[k], Acc[k] = v, a
+    D_q, D_v, M, ID, R, J = dynamics.linearise_many(Q, V, Acc, task.frame(dynamics))
+    M = np.triu(M) + np.swapaxes(np.triu(M, 1), 1, 2)  # the upper triangle is exact
+    R, J = R[:, task.axes], J[:, task.axes]
+    Y = deviations(dynamics.model, q_ref, Q)
 
     alpha_E, beta_E, gamma_E = (np.zeros((K, nE, f)) for _ in range(3))
     gamma_E[:, :l] = -weights.w_r * J

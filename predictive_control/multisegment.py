@@ -130,12 +130,30 @@ class MultiSegmentController(RecedingHorizonController):
         self.relinearisations = 0
         """How many extra linearisations were needed (see consistency_tol_rad)."""
         self._last_gap = 0.0
+        self._warmed_up = False
 
     def reset(self, t0: float, q: np.ndarray, v: np.ndarray) -> None:
-        """Forget the sections of a previous run."""
+        """Forget the sections of a previous run (and load the compiled kernels)."""
         super().reset(t0, q, v)
+        self._warm_up(t0, q, v)
         self.relinearisations = 0
         self._last_gap = 0.0
+
+    def _warm_up(self, t0: float, q: np.ndarray, v: np.ndarray) -> None:
+        """Plan once at the start state and evaluate the plan the ways a run does, so that
+        loading (or, on a new machine, compiling) the kernels of
+        :mod:`~predictive_control.segment_kernels` is not counted in the first t_opt."""
+        if self._warmed_up:
+            return
+        self._warmed_up = True
+        q, v = np.asarray(q, dtype=float), np.asarray(v, dtype=float)
+        try:
+            self._plan(t0, q, v, np.zeros_like(v))
+            self.plan.states_in_segments(0.3 * self.settings.segment_s)
+            self.plan.state_near_start(self.plant_step_s, 0.5 * self.plant_step_s)
+        except NumericalError:
+            pass  # the run itself will report it
+        self.plan = None
 
     def linearisation_points(
         self, q: np.ndarray, v: np.ndarray, a: np.ndarray
@@ -143,17 +161,12 @@ class MultiSegmentController(RecedingHorizonController):
         """x_k for each segment of the new section (from the previous plan if any)."""
         st, K = self.settings, self.settings.segments
         prev = self.plan
-        if prev is None or st.linearisation == "measured":
-            return [(q, v, a)] * K
-        if self._last_gap > UNUSABLE_PLAN_GAP_RAD:
-            # The previous plan left its linear models so far that its states mean nothing.
-            return [(q, v, a)] * K
+        if prev is None or st.linearisation == "measured" or self._last_gap > UNUSABLE_PLAN_GAP_RAD:
+            # (A previous plan that left its linear models that far means nothing.)
+            return tuple(np.repeat(x[None, :], K, axis=0) for x in (q, v, a))
         if st.linearisation == "previous_plan":
             return self._points_on(prev, self.dt_apply_s)
-        Z = 0.5 * (prev.starts[:, : prev.nz] + prev.ends()[:, : prev.nz])
-        lay = prev.layout
-        model = self.dynamics.model
-        return [(pin.integrate(model, prev.q_start, z[lay.y0]), z[lay.y1], z[lay.y2]) for z in Z]
+        return self._as_points(prev, 0.5 * (prev.starts[:, : prev.nz] + prev.ends()[:, : prev.nz]))
 
     def _plan(self, t: float, q: np.ndarray, v: np.ndarray, a: np.ndarray) -> None:
         points = self.linearisation_points(q, v, a)
@@ -201,19 +214,27 @@ class MultiSegmentController(RecedingHorizonController):
         K, h = plan.n_segments, plan.segment_s
         sigma = shift_s + 0.5 * h
         Z = (
-            plan.states_late_in_segments(sigma)
+            plan.states_in_segments(sigma)
             if sigma <= h
             else plan.states(np.minimum(shift_s + (np.arange(K) + 0.5) * h, plan.horizon_s))
         )
+        return self._as_points(plan, Z)
+
+    def _as_points(self, plan: MultiSegmentPlan, Z: np.ndarray):
+        """States z of ``plan`` as linearisation points (Q, V, A), one row per segment."""
         lay, model = plan.layout, self.dynamics.model
-        return [(pin.integrate(model, plan.q_start, z[lay.y0]), z[lay.y1], z[lay.y2]) for z in Z]
+        if model.nq == model.nv:
+            Q = plan.q_start[None, :] + Z[:, lay.y0]
+        else:
+            Q = np.array([pin.integrate(model, plan.q_start, z[lay.y0]) for z in Z])
+        return Q, Z[:, lay.y1], Z[:, lay.y2]
 
     @staticmethod
     def _consistency_gap(plan: MultiSegmentPlan, points) -> float:
         """max_k |q_plan(mid of segment k) - q_k| [rad]: how far the plan strays from the
         configurations its linear models were built at."""
-        mids = plan.states_late_in_segments(0.5 * plan.segment_s)[:, plan.layout.y0]
-        q_lin = np.array([p[0] for p in points])
+        mids = plan.states_in_segments(0.5 * plan.segment_s)[:, plan.layout.y0]
+        q_lin = points[0]
         q_plan = plan.q_start[None, :] + mids if q_lin.shape == mids.shape else None
         if q_plan is None:  # non-Euclidean configuration: compare in the tangent space
             return 0.0

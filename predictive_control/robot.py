@@ -256,7 +256,7 @@ def load_robot(
         actuated_v=actuated_v_arr,
         H=H,
         tcp_frame=frame,
-        tcp_frame_id=model.getFrameId(frame),
+        tcp_frame_id=frame_index(model, frame),
         _stiffness=stiffness,
         _damping=damping,
         _q_rest=q_rest,
@@ -359,3 +359,17 @@ def _lock_joints(
 
 
 __all__ = ["Robot", "load_robot"]
+
+
+def frame_index(model: pin.Model, name: str) -> int:
+    """Index of the frame called ``name``.
+
+    A URDF may give a joint and a link the same name (Pinocchio then has two frames of it,
+    and ``getFrameId`` refuses to choose); the link's frame is taken, which for a fixed
+    joint is at the same place.
+    """
+    matches = [i for i, frame in enumerate(model.frames) if frame.name == name]
+    if len(matches) == 1:
+        return matches[0]
+    bodies = [i for i in matches if model.frames[i].type == pin.FrameType.BODY]
+    return (bodies or matches)[0]

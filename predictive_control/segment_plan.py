@@ -1,75 +1,114 @@
 """The plan of one multi-segment section: K linked segment solutions (design doc).
 
-:func:`solve_multisegment` linearises every segment (batched), forms each segment's
-Euler-Lagrange system, propagates it with one augmented matrix exponential (Van Loan) and
-solves the junction system (:mod:`predictive_control.block_system`); the resulting
+:func:`solve_multisegment` linearises every segment at its point (one Pinocchio pass
+each), forms each segment's Euler-Lagrange system, propagates it with one augmented matrix
+exponential (Van Loan) and solves the junction system; the resulting
 :class:`MultiSegmentPlan` evaluates the optimal motion anywhere in the section and checks
 its own residuals.
+
+Two implementations of the same equations: ``solver="compiled"`` (default) runs the
+algebra in the kernels of :mod:`~predictive_control.segment_kernels` (~0.2 ms a section
+at K = 16 on the 3DoF arm); ``"banded"`` and ``"dense"`` use the numpy modules
+:mod:`~predictive_control.linearisation`, :mod:`~predictive_control.euler_lagrange` and
+:mod:`~predictive_control.block_system` (the readable reference; also the only path of the
+torque-rate variant). Both share the Pinocchio pass and the matrix exponential.
 """
 
 from __future__ import annotations
 
+from functools import cached_property
 from typing import TYPE_CHECKING
 
 import numpy as np
 import scipy.linalg as sla
 
+from . import segment_kernels as kernels
 from .block_system import JunctionSystem, assemble
 from .dynamics import PartitionedDynamics
-from .euler_lagrange import EulerLagrangeSystem
-from .linearisation import linearise_segments
+from .errors import SingularSystemError
+from .euler_lagrange import EulerLagrangeSystem, StateLayout
+from .linearisation import deviations, linearise_segments, stack_points
 from .task import TrackingTask
 from .torque_rate import TorqueRateSystem
 
 if TYPE_CHECKING:
     from .multisegment import MultiSegmentSettings
 
+SOLVERS = ("compiled", "banded", "dense")
+
 
 class MultiSegmentPlan:
     """The optimal motion of one section, K segments; evaluate at any s in [0, H].
 
     Attributes:
-        system: Euler-Lagrange systems of all segments (arrays with a leading axis K).
         augmented: [[A_k, P_k], [0, D]] per segment, shape (K, nz + n, nz + n).
-        transition: e^{h [[A_k, P_k], [0, D]]} per segment, same shape.
+        flow: e^{h [[A_k, P_k], [0, D]]} applied to [I; 0] and to [0; phi(0)] per segment,
+            shape (K, nz + n, nz + 1): w_k(h) = flow[k, :, :nz] z_k(0) + flow[k, :, nz].
         starts: Augmented start states w_k(0) = [z_k(0); phi(0)], shape (K, nz + n).
         segment_s: Segment length h [s].
         q_start: Configuration y is measured from (section start), shape (nq,).
-        junction: The solved junction system (for residual checks).
-        solution: Its solution Z, shape (K nz,).
-        terminal: (R_t, c_t) of the terminal cost's gradient in the end condition, or None.
+        layout: Index slices of z.
+        coefficients: (alpha_E, beta_E, gamma_E, P_E) of Eq. (26) per segment.
+        basis: The basis on one segment.
+        balance: Balancing diagonal of the exponentials (powers of two), shape (nz + n,).
+        torque_rows: Rows of E holding w_tau * tau.
     """
 
     def __init__(
         self,
-        system: EulerLagrangeSystem,
         augmented: np.ndarray,
-        transition: np.ndarray,
+        flow: np.ndarray,
         starts: np.ndarray,
         segment_s: float,
         q_start: np.ndarray,
-        junction: JunctionSystem,
-        solution: np.ndarray,
-        terminal: tuple[np.ndarray, np.ndarray] | None = None,
+        layout,
+        coefficients: tuple[np.ndarray, ...],
+        basis,
+        balance: np.ndarray,
+        torque_rows: slice,
+        reference=None,
     ):
-        self.system = system
-        self.terminal = terminal
         self.augmented = augmented
-        self.transition = transition
+        self.flow = flow
         self.starts = starts
         self.segment_s = segment_s
         self.q_start = q_start
-        self.junction = junction
-        self.solution = solution
-        self.nz = system.layout.size
-        self._step_cache: dict[float, tuple[np.ndarray, list[np.ndarray]]] = {}
-        self.half_step: np.ndarray | None = None
-        """e^{h/2 [[A_k, P_k], [0, D]]} per segment, when the solver computed it."""
+        self.layout = layout
+        self.coefficients = coefficients
+        self.basis = basis
+        self.balance = balance
+        self.torque_rows = torque_rows
+        self.nz = layout.size
+        self._reference = reference
+        self._step_cache: dict[float, list[np.ndarray]] = {}
+        self.flows_at: dict[float, np.ndarray] = {}
+        """Flows like :attr:`flow` to other local times sigma [s] (from the same series)."""
+
+    @cached_property
+    def reference(self) -> ReferenceSolve:
+        """The same section by the numpy modules (for residual checks and tests)."""
+        ref = self._reference
+        return ref() if callable(ref) else ref
 
     @property
-    def layout(self):
-        """Index slices of z."""
-        return self.system.layout
+    def system(self):
+        """Euler-Lagrange systems of all segments (numpy reference, leading axis K)."""
+        return self.reference.system
+
+    @property
+    def junction(self) -> JunctionSystem:
+        """The junction system, assembled densely by the reference path."""
+        return self.reference.junction
+
+    @property
+    def terminal(self):
+        """(R_t, c_t) of the terminal cost's gradient in the end condition, or None."""
+        return self.reference.terminal
+
+    @property
+    def solution(self) -> np.ndarray:
+        """This plan's segment start states Z, shape (K nz,)."""
+        return self.starts[:, : self.nz].ravel()
 
     @property
     def n_segments(self) -> int:
@@ -88,44 +127,32 @@ class MultiSegmentPlan:
 
     def ends(self) -> np.ndarray:
         """Augmented states at the segment ends w_k(h), shape (K, nz + n)."""
-        return np.einsum("kij,kj->ki", self.transition, self.starts)
+        nz = self.nz
+        return (
+            np.einsum("kij,kj->ki", self.flow[:, :, :nz], self.starts[:, :nz]) + self.flow[:, :, nz]
+        )
 
-    def states_late_in_segments(self, sigma: float) -> np.ndarray:
-        """z_k(sigma) of every segment for one local time sigma in [h/2, h].
-
-        Cubic Hermite interpolation between the mid and end states, with the exact
-        derivatives w' = [[A_k, P_k], [0, D]] w at both: no exponential; the error is
-        O((h/2)^4 |z''''|), far below the linearisation's own. Used for the next
-        section's linearisation points.
-        """
-        h = self.segment_s
-        if self.half_step is None or not (0.5 * h <= sigma <= h):
-            k = np.arange(self.n_segments)
-            return self.states(k * h + sigma)
-        w0 = np.einsum("kij,kj->ki", self.half_step, self.starts)
-        w1 = self.ends()
-        m0 = np.einsum("kij,kj->ki", self.augmented, w0)
-        m1 = np.einsum("kij,kj->ki", self.augmented, w1)
-        d = 0.5 * h
-        x = (sigma - d) / d
-        h00, h10 = 2 * x**3 - 3 * x**2 + 1, x**3 - 2 * x**2 + x
-        h01, h11 = -2 * x**3 + 3 * x**2, x**3 - x**2
-        w = h00 * w0 + h10 * d * m0 + h01 * w1 + h11 * d * m1
+    def states_in_segments(self, sigma: float) -> np.ndarray:
+        """z_k(sigma) of every segment for one local time sigma in [0, h], shape (K, nz)."""
+        K, nz = self.n_segments, self.nz
+        for s, F in self.flows_at.items():
+            if abs(s - sigma) <= 1e-12 * self.segment_s:
+                return np.einsum("kij,kj->ki", F[:, :nz, :nz], self.starts[:, :nz]) + F[:, :nz, nz]
+        w = kernels.states_in_segments(self.augmented, self.starts, np.full(K, sigma), self.balance)
         return w[:, : self.nz]
 
     def state(self, s: float) -> np.ndarray:
-        """z(s) (one matrix exponential)."""
-        k, sigma = self.locate(s)
-        return (sla.expm(sigma * self.augmented[k]) @ self.starts[k])[: self.nz]
+        """z(s)."""
+        return self.states(np.array([s]))[0]
 
     def states(self, s: np.ndarray) -> np.ndarray:
-        """z at several section times (one batched exponential), shape (N, nz)."""
-        s = np.asarray(s, dtype=float)
+        """z at several section times, shape (N, nz)."""
+        s = np.atleast_1d(np.asarray(s, dtype=float))
         loc = [self.locate(x) for x in s]
-        ks = np.array([k for k, _ in loc])
+        ks = np.array([k for k, _ in loc], dtype=np.int64)
         sig = np.array([x for _, x in loc])
-        E = sla.expm(sig[:, None, None] * self.augmented[ks])
-        return np.einsum("nij,nj->ni", E, self.starts[ks])[:, : self.nz]
+        w = kernels.states_in_segments(self.augmented[ks], self.starts[ks], sig, self.balance)
+        return w[:, : self.nz]
 
     def state_near_start(self, s: float, step: float) -> np.ndarray:
         """z(s) for s = j * step inside segment 0 by cached propagation (plant path)."""
@@ -133,14 +160,10 @@ class MultiSegmentPlan:
         jr = round(j)
         if abs(j - jr) > 1e-6 or jr < 0 or (jr * step) > self.segment_s + 1e-12:
             return self.state(s)
-        cached = self._step_cache.get(step)
-        if cached is None:
-            cached = (sla.expm(step * self.augmented[0]), [self.starts[0]])
-            self._step_cache[step] = cached
-        M, powers = cached
-        while len(powers) <= jr:
-            powers.append(M @ powers[-1])
-        return powers[jr][: self.nz]
+        states = self._step_cache.setdefault(step, [self.starts[0]])
+        while len(states) <= jr:
+            states.append(kernels.propagate(self.augmented[0], states[-1], step, self.balance))
+        return states[jr][: self.nz]
 
     def motion(self, s: float, step: float | None = None) -> tuple[np.ndarray, ...]:
         """(y, y', y'') of the planned motion at section time s."""
@@ -148,37 +171,28 @@ class MultiSegmentPlan:
         lay = self.layout
         return z[lay.y0], z[lay.y1], z[lay.y2]
 
-    @property
-    def torque_rows(self) -> slice:
-        """Rows of E holding w_tau * tau."""
-        return self.system.problem.torque_rows
-
     def error_vector(self, s: float, z: np.ndarray) -> np.ndarray:
         """E (Eq. (26)) of the segment holding s, at state z."""
         k, sigma = self.locate(s)
-        pb, lay = self.system.problem, self.layout
-        phi = pb.basis.values(sigma)
-        return (
-            pb.alpha_E[k] @ z[lay.y2]
-            + pb.beta_E[k] @ z[lay.y1]
-            + pb.gamma_E[k] @ z[lay.y0]
-            + pb.P_E[k] @ phi
-        )
+        aE, bE, cE, PE = (c[k] for c in self.coefficients)
+        lay = self.layout
+        phi = self.basis.values(sigma)
+        return aE @ z[lay.y2] + bE @ z[lay.y1] + cE @ z[lay.y0] + PE @ phi
 
     def residuals(self) -> dict[str, float]:
-        """Relative residuals of the junction system, the segment ODEs and the corners.
+        """Relative residuals of this plan in the reference system's equations.
 
         Returns:
-            ``system``: |A Z - b| / |b| of the banded solve; ``ode``: max relative
+            ``system``: |A Z - b| / |b| of the junction system; ``ode``: max relative
             residual of z' = A_k z + P_k phi at interior points (central differences);
-            ``corners``: max jump of (y, y', p1, p0) at junctions relative to their size;
-            ``end``: max of |p1|, |p0|, |g|, |g'| at s = H relative to the terms' size;
-            ``constraint``: max |g|, |g'| at segment ends relative to their terms.
+            ``corners``: max jump of the continuity quantities at junctions relative to
+            their size; ``end``: the final conditions at s = H relative to their terms'
+            size; ``constraint``: the per-segment end conditions relative to their terms.
         """
         J = self.junction
         res_sys = np.linalg.norm(J.A @ self.solution - J.b) / max(np.linalg.norm(J.b), 1e-300)
         h, nz, K = self.segment_s, self.nz, self.n_segments
-        basis = self.system.problem.basis
+        basis, system = self.basis, self.system
         ode = 0.0
         for k in range(K):
             for sigma in (0.3 * h, 0.7 * h):
@@ -186,20 +200,20 @@ class MultiSegmentPlan:
                 eps = 1e-4 * h
                 z = self.state(s)
                 dz = (self.state(s + eps) - self.state(s - eps)) / (2 * eps)
-                rhs = self.system.A_fof[k] @ z + self.system.P_fof[k] @ basis.values(sigma)
+                rhs = system.A_fof[k] @ z + system.P_fof[k] @ basis.values(sigma)
                 ode = max(ode, np.linalg.norm(dz - rhs) / max(np.linalg.norm(rhs), 1e-12))
-        rows = self.system.boundary_rows()
+        rows = system.boundary_rows()
         ends = self.ends()[:, :nz]
         phi0, phih = basis.values(0.0), basis.values(h)
         corners, end, g_max = 0.0, 0.0, 0.0
         for k in range(K):
             vals = {key: rows.R[key][k] @ ends[k] + rows.C[key][k] @ phih for key in rows.R}
-            for key in self.system.end_keys:
+            for key in system.end_keys:
                 scale = np.linalg.norm(np.abs(rows.R[key][k]) @ np.abs(ends[k])) + 1e-12
                 g_max = max(g_max, np.linalg.norm(vals[key]) / scale)
             if k + 1 < K:
                 z0 = self.starts[k + 1, :nz]
-                for key in self.system.continuity_keys:
+                for key in system.continuity_keys:
                     other = rows.R[key][k + 1] @ z0 + rows.C[key][k + 1] @ phi0
                     scale = np.linalg.norm(vals[key]) + np.linalg.norm(other) + 1e-12
                     corners = max(corners, np.linalg.norm(vals[key] - other) / scale)
@@ -208,7 +222,7 @@ class MultiSegmentPlan:
                     vals["p0"] = vals["p0"] + self.terminal[0] @ ends[k] + self.terminal[1]
                 # Relative to the largest term of the end conditions: a quantity that is
                 # itself ~0 there (e.g. tau' under a rate penalty) has no scale of its own.
-                keys = self.system.final_keys
+                keys = system.final_keys
                 scale = max(
                     np.linalg.norm(np.abs(rows.R[key][k]) @ np.abs(ends[k])) for key in keys
                 )
@@ -223,6 +237,54 @@ class MultiSegmentPlan:
         }
 
 
+class ReferenceSolve:
+    """One section by the numpy modules: linearised problems, systems, junction system.
+
+    Attributes:
+        problems: Stacked linearised problems (leading axis K).
+        system: Their Euler-Lagrange (or torque-rate) systems.
+        junction: The assembled junction system.
+        terminal: (R_t, c_t) of the terminal cost's gradient, or None.
+    """
+
+    def __init__(self, dynamics, task, settings, t, q, v, points, tau_start=None):
+        K, h = settings.segments, settings.segment_s
+        basis = settings.basis.on(h)
+        self.problems = problems = linearise_segments(
+            dynamics, task, settings.weights, q, points, t, basis, np.arange(K) * h
+        )
+        if settings.w_torque_rate > 0:
+            self.system = TorqueRateSystem(
+                problems, dynamics.robot.H, settings.w_tau, settings.w_torque_rate, task.dim
+            )
+        else:
+            self.system = EulerLagrangeSystem(problems, time_s=t)
+        system = self.system
+        self.augmented = system.augmented()
+        self.transition = sla.expm(h * self.augmented)
+        self.balance = kernels.balance(self.augmented[0])
+        f = system.layout.f
+        phi0, phih = basis.values(0.0), basis.values(h)
+        rows = system.boundary_rows()
+        start_values = {"y": np.zeros(f), "dy": v}
+        if "tau" in system.start_keys:
+            start_values["tau"] = np.zeros(dynamics.n_inputs) if tau_start is None else tau_start
+        start_rows = (
+            np.vstack([rows.R[key][0] for key in system.start_keys]),
+            np.concatenate([start_values[key] for key in system.start_keys]),
+        )
+        self.terminal = None
+        if settings.terminal_weight_s > 0:
+            l, w = task.dim, 2.0 * settings.terminal_weight_s
+            gam_r, P_r = problems.gamma_E[K - 1, :l], problems.P_E[K - 1, :l]
+            self.terminal = (
+                w * gam_r.T @ gam_r @ rows.R["y"][K - 1],
+                w * gam_r.T @ P_r @ phih,
+            )
+        self.junction = assemble(start_rows, system, self.transition, phi0, phih, self.terminal)
+        self.basis, self.phi0 = basis, phi0
+
+
 def solve_multisegment(
     dynamics: PartitionedDynamics,
     task: TrackingTask,
@@ -230,8 +292,8 @@ def solve_multisegment(
     t: float,
     q: np.ndarray,
     v: np.ndarray,
-    points: list[tuple[np.ndarray, np.ndarray, np.ndarray]],
-    banded: bool = True,
+    points,
+    solver: str = "compiled",
     tau_start: np.ndarray | None = None,
 ) -> MultiSegmentPlan:
     """Plan one section from the measured state with given linearisation points.
@@ -243,44 +305,107 @@ def solve_multisegment(
         t: Section start time [s].
         q: Measured configuration (section start), shape (nq,).
         v: Measured velocity, shape (f,).
-        points: Linearisation point (q_k, q'_k, q''_k) of each segment.
-        banded: Solve by banded LU (default) or dense LU (reference for tests).
+        points: Linearisation point (q_k, q'_k, q''_k) of each segment: a list of tuples
+            or a tuple of arrays (Q, V, A) of shapes (K, nq), (K, f), (K, f).
+        solver: "compiled" (default), "banded" or "dense" (numpy reference; the
+            torque-rate variant always uses "banded").
         tau_start: With a torque-rate penalty: the torque applied just before the section
             [N m], which the plan starts from (torque continuity); default zero.
     """
+    if solver not in SOLVERS:
+        raise ValueError(f"solver must be one of {SOLVERS}, not {solver!r}")
+    if settings.w_torque_rate > 0 or solver != "compiled":
+        return _solve_reference(dynamics, task, settings, t, q, v, points, solver, tau_start)
     K, h = settings.segments, settings.segment_s
     basis = settings.basis.on(h)
-    problems = linearise_segments(
-        dynamics, task, settings.weights, q, points, t, basis, np.arange(K) * h
+    Q, V, Acc = stack_points(points)
+    Dq, Dv, M, ID, R, J = dynamics.linearise_many(Q, V, Acc, task.frame(dynamics))
+    axes = task.axes
+    R, J = R[:, axes], J[:, axes]
+    Y = deviations(dynamics.model, q, Q)
+    w_r, w_tau = settings.w_r, settings.w_tau
+    times = t + (np.arange(K) * h)[:, None] + basis.fit_times[None, :]  # (K, N)
+    r_d = np.asarray(task.trajectory.position(times.ravel())).reshape(K, times.shape[1], -1)
+    r_fit = w_r * np.swapaxes(r_d, 1, 2) @ basis.fit_matrix
+    ones = basis.constant_coefficients
+    Tm, Tu = dynamics.torque_map, dynamics.T_u
+    aE, bE, cE, PE, ag, bg, cg, Pg = kernels.linear_models(
+        Dq, Dv, M, ID, R, J, Y, V, Acc, Tm, Tu, w_r, w_tau, r_fit, ones
     )
-    if settings.w_torque_rate > 0:
-        system = TorqueRateSystem(
-            problems, dynamics.robot.H, settings.w_tau, settings.w_torque_rate, task.dim
+    aug, Rr, Cr, status, bad = kernels.euler_lagrange(aE, bE, cE, PE, ag, bg, cg, Pg, basis.D)
+    if status != kernels.OK:
+        raise SingularSystemError(
+            f"A_z,ho (Eq. (36)) of segment {bad} is singular",
+            time_s=t,
+            hint="check that M_u has full row rank and that w_tau > 0",
         )
-    else:
-        system = EulerLagrangeSystem(problems, time_s=t)
-    augmented = system.augmented()
-    half = sla.expm(0.5 * h * augmented)  # e^{h/2 [[A, P], [0, D]]}: mid-segment states too
-    transition = half @ half
-    lay = system.layout
-    nz, f = lay.size, lay.f
-    phi0, phih = basis.values(0.0), basis.values(h)
-    rows = system.boundary_rows()
-    start_values = {"y": np.zeros(f), "dy": v}
-    if "tau" in system.start_keys:
-        start_values["tau"] = np.zeros(dynamics.n_inputs) if tau_start is None else tau_start
-    start_rows = (
-        np.vstack([rows.R[key][0] for key in system.start_keys]),
-        np.concatenate([start_values[key] for key in system.start_keys]),
+    f, p = dynamics.nv, Tu.shape[0]
+    nz = 4 * f + 2 * p
+    phi0, phih = basis.at_start, basis.at_end
+    balance = kernels.balance(aug[0])
+    sigmas = [s for s in (0.5 * h, 0.5 * h + settings.dt_apply_s) if s <= h]
+    flow, flow_at, valid = kernels.segment_flow(aug, h, balance, nz, phi0, np.array(sigmas) / h)
+    X, Yb, b, rows = kernels.junction_blocks(
+        flow,
+        Rr,
+        Cr,
+        phi0,
+        phih,
+        np.asarray(v, dtype=float),
+        f,
+        p,
+        2.0 * settings.terminal_weight_s,
+        cE[K - 1],
+        PE[K - 1],
+        task.dim,
     )
-    terminal = None
-    if settings.terminal_weight_s > 0:
-        l, w = task.dim, 2.0 * settings.terminal_weight_s
-        gam_r, P_r = problems.gamma_E[K - 1, :l], problems.P_E[K - 1, :l]
-        terminal = (w * gam_r.T @ gam_r @ rows.R["y"][K - 1], w * gam_r.T @ P_r @ phih)
-    junction = assemble(start_rows, system, transition, phi0, phih, terminal)
-    Z = junction.solve_banded(t) if banded else junction.solve_dense()
-    starts = np.hstack([Z.reshape(K, nz), np.repeat(phi0[None, :], K, axis=0)])
-    plan = MultiSegmentPlan(system, augmented, transition, starts, h, q, junction, Z, terminal)
-    plan.half_step = half
+    Z, ok = kernels.solve_junctions(X, Yb, b, rows)
+    if not ok:
+        raise SingularSystemError(
+            "the multi-segment junction system is singular or gave a non-finite solution",
+            time_s=t,
+            hint="use fewer segments or a longer application interval",
+        )
+    starts = np.hstack([Z, np.repeat(phi0[None, :], K, axis=0)])
+
+    def reference() -> ReferenceSolve:
+        return ReferenceSolve(dynamics, task, settings, t, q, v, (Q, V, Acc))
+
+    plan = MultiSegmentPlan(
+        aug,
+        flow,
+        starts,
+        h,
+        q,
+        StateLayout(f, p),
+        (aE, bE, cE, PE),
+        basis,
+        balance,
+        slice(task.dim, task.dim + Tm.shape[0]),
+        reference,
+    )
+    if np.all(valid):
+        plan.flows_at = dict(zip(sigmas, flow_at))
     return plan
+
+
+def _solve_reference(dynamics, task, settings, t, q, v, points, solver, tau_start):
+    ref = ReferenceSolve(dynamics, task, settings, t, q, v, points, tau_start)
+    Z = ref.junction.solve_dense() if solver == "dense" else ref.junction.solve_banded(t)
+    K, nz = settings.segments, ref.system.layout.size
+    starts = np.hstack([Z.reshape(K, nz), np.repeat(ref.phi0[None, :], K, axis=0)])
+    pb, T = ref.problems, ref.transition
+    flow = np.concatenate([T[:, :, :nz], T[:, :, nz:] @ ref.phi0[:, None]], axis=2)
+    return MultiSegmentPlan(
+        ref.augmented,
+        flow,
+        starts,
+        settings.segment_s,
+        q,
+        ref.system.layout,
+        (pb.alpha_E, pb.beta_E, pb.gamma_E, pb.P_E),
+        ref.basis,
+        ref.balance,
+        pb.torque_rows,
+        ref,
+    )

@@ -309,3 +309,20 @@ def test_locked_joints_keep_passive_indices_consistent():
     q0, v0 = random_state(robot, np.random.default_rng(SEED))
     _, result = simulate_free(robot, q0, v0, duration_s=0.2)
     assert_finite_run(result, 0.2)
+
+
+def test_joint_and_link_of_the_same_name_give_one_tcp(tmp_path):
+    """A fixed joint and its child link both called "tcp" (two Pinocchio frames of that
+    name, found by the URDF fuzzer): the TCP is the link's frame, at the tip."""
+    text = (bundled_robots()["planar_3dof"]).read_text()
+    text = text.replace('<joint name="tcp_joint" type="fixed">', '<joint name="tcp" type="fixed">')
+    assert '<joint name="tcp" type="fixed">' in text
+    path = tmp_path / "same_name.urdf"
+    path.write_text(text)
+    robot = load_robot(path)
+    frame = robot.model.frames[robot.tcp_frame_id]
+    assert frame.name == "tcp" and frame.type == pin.FrameType.BODY
+    dyn = PartitionedDynamics(robot)
+    q = np.array([0.3, -0.2, 0.5])
+    reference = PartitionedDynamics(load_robot("planar_3dof"))
+    assert np.allclose(dyn.tcp_position(q), reference.tcp_position(q), atol=1e-12)

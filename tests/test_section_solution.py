@@ -136,11 +136,11 @@ def test_resonance_is_reported_with_a_suggestion(arm3):
         solve_section(bad, SectionStart(np.zeros(3), v), H)
 
 
-def multiseg(dyn, task, x, K, linearisation_points=None, banded=True, terminal=0.0):
+def multiseg(dyn, task, x, K, linearisation_points=None, solver="compiled", terminal=0.0):
     t, q, v, a = x
     st = MultiSegmentSettings(segments=K, horizon_s=H, terminal_weight_s=terminal)
     pts = linearisation_points or [(q, v, a)] * K
-    return solve_multisegment(dyn, task, st, t, q, v, pts, banded=banded)
+    return solve_multisegment(dyn, task, st, t, q, v, pts, solver=solver)
 
 
 def test_one_segment_equals_paper_method(arm3):
@@ -183,8 +183,8 @@ def test_banded_solve_equals_dense(arm3):
     bench, dyn, task = arm3
     x = state_at(bench)
     pts = varied_points(bench, dyn, x, 4)
-    banded = multiseg(dyn, task, x, 4, pts, banded=True)
-    dense = multiseg(dyn, task, x, 4, pts, banded=False)
+    banded = multiseg(dyn, task, x, 4, pts)
+    dense = multiseg(dyn, task, x, 4, pts, solver="dense")
     ss = np.linspace(0, H, 13)
     zb = np.array([banded.state(s) for s in ss])
     zd = np.array([dense.state(s) for s in ss])

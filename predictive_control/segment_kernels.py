@@ -1,0 +1,758 @@
+r"""Compiled kernels of the multi-segment section solve (numba).
+
+One multi-segment section (design ``multi-segment-vpc.md``) is ~100 small-matrix
+operations per segment: the linear models of Eqs. (20)-(27), the Euler-Lagrange system of
+Eqs. (32)-(40), its boundary rows (Eq. (47)), one matrix exponential and one block of the
+junction system. As numpy calls each costs 2-10 us of interpreter and dispatch overhead on
+3x3 to 17x17 matrices; here they are loops compiled once (``cache=True``: the first import
+on a machine compiles for ~20 s, later ones load the cache).
+
+The equations are those of :mod:`~predictive_control.linearisation`,
+:mod:`~predictive_control.euler_lagrange` and :mod:`~predictive_control.block_system`,
+which stay the readable reference (and the paper's method); ``tests/test_segment_kernels.py``
+checks that both agree to rounding, and the exponential against ``scipy.linalg.expm``.
+
+Matrix exponential (:func:`segment_flow`). The augmented matrices [[A_k, P_k], [0, D]]
+are badly scaled (|h A|_1 ~ 5e4 with a spectral radius ~0.4 on the 3DoF arm) and sparse
+(below the f + p rows of Eq. (36) only shifted identities, Eq. (39)). They are balanced
+by a diagonal similarity in powers of two (Parlett-Reinsch, exact in floating point); then
+the Taylor series of e^{B} is summed on just the columns the junction system needs
+(Phi_k and Gamma_k phi(0)), each product costing only the nonzeros of B, with sub-steps
+when the series would need many terms or cancel (:func:`_taylor_block`). As with
+Al-Mohy and Higham's expm_multiply, it is the growth of the powers B^k X, not ||B||,
+that decides: here ||B||_1 ~ 3 but the series converges in ~14 terms without sub-steps.
+"""
+
+from __future__ import annotations
+
+import numba as nb
+import numpy as np
+
+FAST_MATH = {"nsz", "arcp", "contract", "afn", "reassoc"}
+"""LLVM fast-math flags: reassociation and fused multiply-adds let the small loops
+vectorise; "nnan" and "ninf" stay off, so the finiteness checks remain valid."""
+
+jit = nb.njit(cache=True, nogil=True, fastmath=FAST_MATH)
+
+OK, SINGULAR_KKT, SINGULAR_JUNCTION, NOT_FINITE = 0, 1, 2, 3
+"""Status codes returned by :func:`plan_section`."""
+
+KKT_GROWTH_MAX = 1e13
+"""A lower bound of cond(A_ho) above this means A_ho (Eq. (36)) is numerically singular
+(the value of :data:`predictive_control.euler_lagrange.KKT_GROWTH_MAX`)."""
+
+TAYLOR_GROWTH_MAX = 100.0
+"""A Taylor term larger than this times the sum means cancellation: use sub-steps."""
+
+TAYLOR_TOL = 1.1e-16
+"""The series stops when a term's norm is below this times the sum's (balanced coordinates)."""
+
+MAX_TAYLOR_TERMS = 30
+"""More terms than this: use sub-steps."""
+
+MAX_SUBSTEP_EXPONENT = 20
+
+
+# -- Small dense helpers -------------------------------------------------------------------
+@jit
+def _gauss_solve(A, B):
+    """Solve A X = B in place by Gaussian elimination with partial pivoting.
+
+    A (n, n) and B (n, r) are overwritten; B holds X on return. Returns False when a
+    pivot is exactly zero or not finite.
+    """
+    n, r = A.shape[0], B.shape[1]
+    for j in range(n):
+        piv, best = j, abs(A[j, j])
+        for i in range(j + 1, n):
+            if abs(A[i, j]) > best:
+                piv, best = i, abs(A[i, j])
+        if not (best > 0.0 and best < np.inf):
+            return False
+        if piv != j:
+            for c in range(n):
+                A[j, c], A[piv, c] = A[piv, c], A[j, c]
+            for c in range(r):
+                B[j, c], B[piv, c] = B[piv, c], B[j, c]
+        inv = 1.0 / A[j, j]
+        for i in range(j + 1, n):
+            fac = A[i, j] * inv
+            if fac != 0.0:
+                for c in range(j + 1, n):
+                    A[i, c] -= fac * A[j, c]
+                for c in range(r):
+                    B[i, c] -= fac * B[j, c]
+    for j in range(n - 1, -1, -1):
+        inv = 1.0 / A[j, j]
+        for c in range(r):
+            acc = B[j, c]
+            for i in range(j + 1, n):
+                acc -= A[j, i] * B[i, c]
+            B[j, c] = acc * inv
+    return True
+
+
+@jit
+def _matmul(A, B, out):
+    """out = A @ B (loops ordered for contiguous inner access)."""
+    n, m, r = A.shape[0], A.shape[1], B.shape[1]
+    for i in range(n):
+        for c in range(r):
+            out[i, c] = 0.0
+        for j in range(m):
+            a = A[i, j]
+            if a != 0.0:
+                for c in range(r):
+                    out[i, c] += a * B[j, c]
+
+
+@jit
+def _norm1(A):
+    """Largest absolute column sum."""
+    best = 0.0
+    for j in range(A.shape[1]):
+        s = 0.0
+        for i in range(A.shape[0]):
+            s += abs(A[i, j])
+        best = max(best, s)
+    return best
+
+
+# -- Matrix exponential ---------------------------------------------------------------------
+@jit
+def balance(A):
+    """Diagonal d (powers of two) such that diag(d)^-1 A diag(d) has balanced rows/columns.
+
+    Parlett-Reinsch iteration (as LAPACK's gebal without permutations); exact in floating
+    point, so any result is a valid similarity and only efficiency depends on it.
+    """
+    n = A.shape[0]
+    B = A.copy()
+    d = np.ones(n)
+    for _ in range(100):
+        done = True
+        for i in range(n):
+            c, r = 0.0, 0.0
+            for j in range(n):
+                if j != i:
+                    c += abs(B[j, i])
+                    r += abs(B[i, j])
+            if c == 0.0 or r == 0.0:
+                continue
+            total = c + r
+            scale = 1.0
+            while c < 0.5 * r:
+                scale *= 2.0
+                c *= 4.0
+            while c >= 2.0 * r:
+                scale *= 0.5
+                c *= 0.25
+            if (c + r) / scale < 0.95 * total:
+                done = False
+                d[i] *= scale
+                for j in range(n):
+                    B[i, j] /= scale
+                    B[j, i] *= scale
+        if done:
+            break
+    return d
+
+
+@jit
+def _sparse_rows(B):
+    """Row-wise nonzero pattern of B: (start offsets, column indices, values)."""
+    n, m = B.shape
+    start = np.zeros(n + 1, dtype=np.int64)
+    cols = np.empty(n * m, dtype=np.int64)
+    vals = np.empty(n * m)
+    nnz = 0
+    for i in range(n):
+        for j in range(m):
+            if B[i, j] != 0.0:
+                cols[nnz] = j
+                vals[nnz] = B[i, j]
+                nnz += 1
+        start[i + 1] = nnz
+    return start, cols, vals
+
+
+@jit
+def _sparse_matmul(start, cols, vals, X, scale, out):
+    """out = scale * B @ X with B given by its row pattern."""
+    n, r = out.shape
+    for i in range(n):
+        o = out[i]
+        o[:] = 0.0
+        for e in range(start[i], start[i + 1]):
+            a = vals[e] * scale
+            x = X[cols[e]]
+            for c in range(r):
+                o[c] += a * x[c]
+
+
+@jit
+def _norm_fro(X):
+    """Frobenius norm of a 2-D array (a sum of squares vectorises; a running max does not)."""
+    total = 0.0
+    for i in range(X.shape[0]):
+        for c in range(X.shape[1]):
+            total += X[i, c] * X[i, c]
+    return np.sqrt(total)
+
+
+@jit
+def _balanced_pattern(A, t, d):
+    """Row pattern of B = t diag(d)^-1 A diag(d)."""
+    n = A.shape[0]
+    B = np.empty((n, n))
+    for i in range(n):
+        inv = t / d[i]
+        for j in range(n):
+            B[i, j] = A[i, j] * d[j] * inv
+    return _sparse_rows(B)
+
+
+@jit
+def _taylor_block(start, cols, vals, X, thetas, X_theta):
+    """e^{B} X for a block of columns by a balanced Taylor series with sub-steps.
+
+    The series of B is summed until its terms fall below the unit round-off. When it
+    needs more than :data:`MAX_TAYLOR_TERMS` terms, or a term exceeds
+    :data:`TAYLOR_GROWTH_MAX` times the sum (cancellation), it is tried again with 2^s
+    sub-steps of B / 2^s, s = 1, 2, ... (the matrices here are far from normal: the first
+    powers of B grow although its spectral radius is small, and only this test, not
+    ||B||, tells whether the series is safe). X is overwritten.
+
+    Without sub-steps the same terms give e^{theta B} X = sum theta^k T_k for fractions
+    theta in (0, 1) at the cost of a sum each: written to ``X_theta[i]`` for
+    ``thetas[i]``. Returns s (the fractions are valid only for s = 0).
+    """
+    n, r = X.shape
+    n_theta = thetas.shape[0]
+    S = np.empty((n, r))
+    T = np.empty((n, r))
+    T_next = np.empty((n, r))
+    Y = np.empty((n, r))
+    power = np.empty(n_theta)
+    for s in range(MAX_SUBSTEP_EXPONENT + 1):
+        scale = 2.0 ** (-s)
+        Y[:, :] = X
+        ok = True
+        for _ in range(2**s):
+            S[:, :] = Y
+            T[:, :] = Y
+            if s == 0:
+                for m in range(n_theta):
+                    X_theta[m] = Y
+                    power[m] = 1.0
+            biggest = 0.0
+            total = _norm_fro(S)
+            converged = False
+            for k in range(1, MAX_TAYLOR_TERMS + 1):
+                _sparse_matmul(start, cols, vals, T, scale / k, T_next)
+                T, T_next = T_next, T
+                S += T
+                size = _norm_fro(T)  # in balanced coordinates
+                if k <= 4 or size <= TAYLOR_TOL * total:
+                    total = _norm_fro(S)
+                if s == 0:
+                    for m in range(n_theta):
+                        power[m] *= thetas[m]
+                        pm = power[m]
+                        for i in range(n):
+                            for c in range(r):
+                                X_theta[m, i, c] += pm * T[i, c]
+                biggest = max(biggest, size)
+                if size <= TAYLOR_TOL * total:
+                    converged = True
+                    break
+            if not (converged and biggest <= TAYLOR_GROWTH_MAX * total):
+                ok = False
+                break
+            Y[:, :] = S
+        if ok:
+            X[:, :] = Y
+            return s
+    X[:, :] = np.nan  # not reached for finite input: 2^-20 of any finite B converges
+    return -1
+
+
+@jit
+def segment_flow(A, t, d, nz, phi0, thetas):
+    """e^{t A_k} [I_nz, 0; 0, phi0] of every segment, shape (K, N, nz + 1).
+
+    Column j < nz is the flow of the unit state e_j, column nz that of [0; phi(0)]: so
+    w_k(t) = F_k[:, :nz] z_k(0) + F_k[:, nz] (Van Loan: z_k(t) = Phi_k z_k(0) +
+    Gamma_k phi(0) and phi(t) below). The block is padded to a multiple of four
+    columns, which the compiled products prefer.
+
+    Args:
+        A: Augmented matrices (K, N, N).
+        t: Segment length h [s].
+        d: Balancing diagonal (N,).
+        nz: Size of z.
+        phi0: phi(0), shape (N - nz,).
+        thetas: Fractions theta of the segment at which the flows are wanted too.
+
+    Returns:
+        (F (K, N, nz + 1), F_theta (len(thetas), K, N, nz + 1), valid (K,)): the flows at
+        t and at theta t; ``valid[k]`` is False where segment k needed sub-steps (then
+        F_theta[:, k] is not set: use :func:`propagate`).
+    """
+    K, N = A.shape[0], A.shape[1]
+    n_theta = thetas.shape[0]
+    width = ((nz + 1 + 3) // 4) * 4
+    F = np.empty((K, N, nz + 1))
+    F_theta = np.zeros((n_theta, K, N, nz + 1))
+    valid = np.empty(K, dtype=np.bool_)
+    X = np.empty((N, width))
+    X_theta = np.empty((n_theta, N, width))
+    inv_d = 1.0 / d
+    for k in range(K):
+        start, cols, vals = _balanced_pattern(A[k], t, d)
+        X[:, :] = 0.0
+        for j in range(nz):
+            X[j, j] = 1.0  # balanced coordinates: column j is scaled by 1 / d_j
+        for c in range(N - nz):
+            X[nz + c, nz] = phi0[c] * inv_d[nz + c]
+        valid[k] = _taylor_block(start, cols, vals, X, thetas, X_theta) == 0
+        for i in range(N):
+            for j in range(nz):
+                F[k, i, j] = X[i, j] * d[i] * inv_d[j]
+            F[k, i, nz] = X[i, nz] * d[i]
+        if valid[k]:
+            for m in range(n_theta):
+                for i in range(N):
+                    for j in range(nz):
+                        F_theta[m, k, i, j] = X_theta[m, i, j] * d[i] * inv_d[j]
+                    F_theta[m, k, i, nz] = X_theta[m, i, nz] * d[i]
+    return F, F_theta, valid
+
+
+@jit
+def propagate(A, w0, sigma, d):
+    """e^{sigma A} w0 (balanced Taylor series of sparse matrix-vector products)."""
+    n = A.shape[0]
+    start, cols, vals = _balanced_pattern(A, sigma, d)
+    X = np.empty((n, 1))
+    for i in range(n):
+        X[i, 0] = w0[i] / d[i]
+    _taylor_block(start, cols, vals, X, np.empty(0), np.empty((0, n, 1)))
+    out = np.empty(n)
+    for i in range(n):
+        out[i] = X[i, 0] * d[i]
+    return out
+
+
+@jit
+def states_in_segments(A, starts, sigma, d):
+    """w_k(sigma_k) = e^{sigma_k A_k} w_k(0) of every row k, shape (K, N)."""
+    K, n = starts.shape
+    out = np.empty((K, n))
+    for k in range(K):
+        out[k] = propagate(A[k], starts[k], sigma[k], d)
+    return out
+
+
+# -- Linear models, Eqs. (20)-(27) ----------------------------------------------------------
+@jit
+def linear_models(Dq, Dv, M, ID, R, J, Y, V, Acc, Tm, Tu, w_r, w_tau, r_fit, ones):
+    """Coefficients of Eqs. (26)-(27) for K linearisation points.
+
+    Args:
+        Dq, Dv, M: d(M q'' + h)/dq, d(M q'' + h)/dq', M (upper triangle suffices), (K, f, f).
+        ID: M q'' + h at the points (K, f); R, J: output and its Jacobian (K, l), (K, l, f).
+        Y, V, Acc: the points as (y, q', q'') (K, f).
+        Tm, Tu: torque map H_a^+ T_a (m, f) and T_u (p, f).
+        w_r, w_tau: weights of Eq. (9).
+        r_fit: fitted reference w_r r_d on the basis, (K, l, n).
+        ones: basis coefficients of the constant 1, (n,).
+
+    Returns:
+        aE, bE, cE (K, nE, f), PE (K, nE, n), ag, bg, cg (K, p, f), Pg (K, p, n).
+    """
+    K, f = ID.shape
+    l, m, p, n = R.shape[1], Tm.shape[0], Tu.shape[0], ones.shape[0]
+    nE = l + m
+    aE = np.zeros((K, nE, f))
+    bE = np.zeros((K, nE, f))
+    cE = np.zeros((K, nE, f))
+    PE = np.empty((K, nE, n))
+    ag = np.empty((K, p, f))
+    bg = np.empty((K, p, f))
+    cg = np.empty((K, p, f))
+    Pg = np.empty((K, p, n))
+    Ms = np.empty((f, f))
+    const = np.empty(f)
+    for k in range(K):
+        for i in range(f):
+            for j in range(f):
+                Ms[i, j] = M[k, i, j] if j >= i else M[k, j, i]
+        # Constant part of the linearised inverse dynamics: ID - Dq y - Dv q' - M q''.
+        for i in range(f):
+            acc = ID[k, i]
+            for j in range(f):
+                acc -= Dq[k, i, j] * Y[k, j] + Dv[k, i, j] * V[k, j] + Ms[i, j] * Acc[k, j]
+            const[i] = acc
+        for i in range(l):
+            off = R[k, i]
+            for j in range(f):
+                cE[k, i, j] = -w_r * J[k, i, j]
+                off -= J[k, i, j] * Y[k, j]
+            for c in range(n):
+                PE[k, i, c] = -w_r * off * ones[c] + r_fit[k, i, c]
+        for i in range(m):
+            row = l + i
+            off = 0.0
+            for j in range(f):
+                a, b, g = 0.0, 0.0, 0.0
+                for e in range(f):
+                    a += Tm[i, e] * Ms[e, j]
+                    b += Tm[i, e] * Dv[k, e, j]
+                    g += Tm[i, e] * Dq[k, e, j]
+                aE[k, row, j] = w_tau * a
+                bE[k, row, j] = w_tau * b
+                cE[k, row, j] = w_tau * g
+                off += Tm[i, j] * const[j]
+            for c in range(n):
+                PE[k, row, c] = w_tau * off * ones[c]
+        for i in range(p):
+            off = 0.0
+            for j in range(f):
+                a, b, g = 0.0, 0.0, 0.0
+                for e in range(f):
+                    a += Tu[i, e] * Ms[e, j]
+                    b += Tu[i, e] * Dv[k, e, j]
+                    g += Tu[i, e] * Dq[k, e, j]
+                ag[k, i, j], bg[k, i, j], cg[k, i, j] = a, b, g
+                off += Tu[i, j] * const[j]
+            for c in range(n):
+                Pg[k, i, c] = off * ones[c]
+    return aE, bE, cE, PE, ag, bg, cg, Pg
+
+
+@jit
+def _tmm(X, Y):
+    """X^T Y for 2-D arrays."""
+    out = np.zeros((X.shape[1], Y.shape[1]))
+    for e in range(X.shape[0]):
+        for i in range(X.shape[1]):
+            x = X[e, i]
+            if x != 0.0:
+                for j in range(Y.shape[1]):
+                    out[i, j] += x * Y[e, j]
+    return out
+
+
+# -- Euler-Lagrange system, Eqs. (32)-(40), and boundary rows, Eq. (47) ----------------------
+@jit
+def euler_lagrange(aE, bE, cE, PE, ag, bg, cg, Pg, D):
+    """Augmented matrices [[A_k, P_k], [0, D]] and boundary rows of K segments.
+
+    z = [y'''; mu'; y''; mu; y'; y] (Eq. (35)). The boundary rows are stacked in the
+    order y, y', p1, p0, g, g' (f, f, f, f, p, p rows): value = R z + C phi.
+
+    Returns:
+        (aug (K, nz + n, nz + n), R (K, nz, nz), C (K, nz, n), status, segment): status is
+        :data:`SINGULAR_KKT` with the failing segment when A_ho is singular.
+    """
+    K, _, f = aE.shape
+    p, n = ag.shape[1], D.shape[0]
+    nz = 4 * f + 2 * p
+    y3, mu1, y2, mu, y1, y0 = 0, f, f + p, 2 * f + p, 2 * f + 2 * p, 3 * f + 2 * p
+    N = nz + n
+    aug = np.zeros((K, N, N))
+    Rr = np.zeros((K, nz, nz))
+    Cr = np.zeros((K, nz, n))
+    DD = D @ D
+    q = f + p
+    for k in range(K):
+        aa, ab, ac = _tmm(aE[k], aE[k]), _tmm(aE[k], bE[k]), _tmm(aE[k], cE[k])
+        bb, bc, cc = _tmm(bE[k], bE[k]), _tmm(bE[k], cE[k]), _tmm(cE[k], cE[k])
+        aP, bP, cP = _tmm(aE[k], PE[k]), _tmm(bE[k], PE[k]), _tmm(cE[k], PE[k])
+        Aho = np.zeros((q, q))
+        rhs = np.zeros((q, nz + n))
+        for i in range(f):
+            for j in range(f):
+                Aho[i, j] = 2.0 * aa[i, j]
+                # -A_z, top rows (Eq. (36)); ba = ab^T.
+                rhs[i, y3 + j] = -2.0 * (ab[i, j] - ab[j, i])
+                rhs[i, y2 + j] = -2.0 * (ac[i, j] - bb[i, j] + ac[j, i])
+                rhs[i, y1 + j] = -2.0 * (bc[j, i] - bc[i, j])
+                rhs[i, y0 + j] = -2.0 * cc[i, j]
+            for j in range(p):
+                Aho[i, f + j] = ag[k, j, i]
+                Aho[f + j, i] = ag[k, j, i]
+                rhs[i, mu1 + j] = bg[k, j, i]
+                rhs[i, mu + j] = -cg[k, j, i]
+        for i in range(p):
+            for j in range(f):
+                rhs[f + i, y3 + j] = -bg[k, i, j]
+                rhs[f + i, y2 + j] = -cg[k, i, j]
+        # P of Eq. (36): -2 (c_E^T P_E - b_E^T P_E D + a_E^T P_E D^2); -P_g D^2.
+        for i in range(f):
+            for c in range(n):
+                acc = cP[i, c]
+                for e in range(n):
+                    acc -= bP[i, e] * D[e, c] - aP[i, e] * DD[e, c]
+                rhs[i, nz + c] = -2.0 * acc
+        for i in range(p):
+            for c in range(n):
+                acc = 0.0
+                for e in range(n):
+                    acc += Pg[k, i, e] * DD[e, c]
+                rhs[f + i, nz + c] = -acc
+        big_a = np.max(np.abs(Aho))
+        big_b = max(np.max(np.abs(rhs)), 1e-300)
+        if not np.isfinite(big_a):
+            return aug, Rr, Cr, SINGULAR_KKT, k
+        if not _gauss_solve(Aho, rhs):
+            return aug, Rr, Cr, SINGULAR_KKT, k
+        big_x = np.max(np.abs(rhs))
+        if not (np.isfinite(big_x) and big_x * big_a / big_b < KKT_GROWTH_MAX):
+            return aug, Rr, Cr, SINGULAR_KKT, k
+        aug[k, :q, :] = rhs
+        # Eq. (39): the lower rows copy y''', mu', y'' and y' (derivatives of y'', mu, y', y).
+        for i in range(f):
+            aug[k, y2 + i, y3 + i] = 1.0
+            aug[k, y1 + i, y2 + i] = 1.0
+            aug[k, y0 + i, y1 + i] = 1.0
+        for i in range(p):
+            aug[k, mu + i, mu1 + i] = 1.0
+        aug[k, nz:, nz:] = D
+        # Boundary rows (value = R z + C phi).
+        R, C = Rr[k], Cr[k]
+        for i in range(f):
+            R[i, y0 + i] = 1.0  # y
+            R[f + i, y1 + i] = 1.0  # y'
+            for j in range(f):
+                # p1 = 2 a_E^T E + a_g^T mu
+                R[2 * f + i, y2 + j] = 2.0 * aa[i, j]
+                R[2 * f + i, y1 + j] = 2.0 * ab[i, j]
+                R[2 * f + i, y0 + j] = 2.0 * ac[i, j]
+                # p0 = 2 b_E^T E + b_g^T mu - 2 a_E^T E' - a_g^T mu'
+                R[3 * f + i, y3 + j] = -2.0 * aa[i, j]
+                R[3 * f + i, y2 + j] = 2.0 * (ab[j, i] - ab[i, j])
+                R[3 * f + i, y1 + j] = 2.0 * (bb[i, j] - ac[i, j])
+                R[3 * f + i, y0 + j] = 2.0 * bc[i, j]
+            for j in range(p):
+                R[2 * f + i, mu + j] = ag[k, j, i]
+                R[3 * f + i, mu + j] = bg[k, j, i]
+                R[3 * f + i, mu1 + j] = -ag[k, j, i]
+            for c in range(n):
+                C[2 * f + i, c] = 2.0 * aP[i, c]
+                acc = bP[i, c]
+                for e in range(n):
+                    acc -= aP[i, e] * D[e, c]
+                C[3 * f + i, c] = 2.0 * acc
+        for i in range(p):
+            g, dg = 4 * f + i, 4 * f + p + i
+            for j in range(f):
+                R[g, y2 + j], R[g, y1 + j], R[g, y0 + j] = ag[k, i, j], bg[k, i, j], cg[k, i, j]
+                R[dg, y3 + j], R[dg, y2 + j] = ag[k, i, j], bg[k, i, j]
+                R[dg, y1 + j] = cg[k, i, j]
+            for c in range(n):
+                C[g, c] = Pg[k, i, c]
+                acc = 0.0
+                for e in range(n):
+                    acc += Pg[k, i, e] * D[e, c]
+                C[dg, c] = acc
+    return aug, Rr, Cr, OK, -1
+
+
+# -- Junction system (block elimination), design doc and block_system.py --------------------
+@jit
+def junction_blocks(flow, Rr, Cr, phi0, phih, v0, f, p, terminal_gain, cE_last, PE_last, l):
+    """Rows of the junction system, grouped by the segment whose end they describe.
+
+    Segment k owns the rows ``X_k z_k + Y_k z_{k+1} = b_k``: for k = 0 also the start
+    rows y = 0, y' = q'_s; for k < K - 1 the rows g = g' = 0 at its end and the four
+    continuity conditions (y, y', p1, p0) with segment k + 1; for k = K - 1 the end
+    conditions p1 = p0 = g = g' = 0 (with the terminal cost's gradient in p0).
+
+    Args:
+        flow: Segment flows from :func:`segment_flow`, shape (K, N, nz + 1).
+
+    Returns:
+        X, Y (K, nz + 2f, nz), b (K, nz + 2f), rows (K,): the number of rows of each.
+    """
+    K = flow.shape[0]
+    nz = 4 * f + 2 * p
+    n = Cr.shape[2]
+    y0 = 3 * f + 2 * p
+    width = nz + 2 * f
+    X = np.zeros((K, width, nz))
+    Y = np.zeros((K, width, nz))
+    b = np.zeros((K, width))
+    rows = np.zeros(K, dtype=np.int64)
+    L = np.empty((nz, nz))
+    e = np.empty(nz)
+    gam = np.empty(nz)
+    for k in range(K):
+        Phi = flow[k, :nz, :nz]  # z_k(h) = Phi_k z_k(0) + gamma_k
+        for i in range(nz):
+            gam[i] = flow[k, i, nz]
+        _matmul(Rr[k], Phi, L)  # rows at the end of segment k, on z_k(0)
+        for i in range(nz):
+            acc = 0.0
+            for j in range(nz):
+                acc += Rr[k, i, j] * gam[j]
+            for c in range(n):
+                acc += Cr[k, i, c] * phih[c]
+            e[i] = acc
+        r = 0
+        if k == 0:  # y = 0, y' = q'_s (the y and y' rows of R are selections)
+            for i in range(2 * f):
+                X[k, r, :] = Rr[0, i, :]
+                b[k, r] = 0.0 if i < f else v0[i - f]
+                r += 1
+        if k < K - 1:
+            for i in range(4 * f, nz):  # g = g' = 0 at the end of segment k
+                X[k, r, :] = L[i, :]
+                b[k, r] = -e[i]
+                r += 1
+            for i in range(4 * f):  # continuity of y, y', p1, p0
+                X[k, r, :] = L[i, :]
+                for j in range(nz):
+                    Y[k, r, j] = -Rr[k + 1, i, j]
+                acc = -e[i]
+                for c in range(n):
+                    acc += Cr[k + 1, i, c] * phi0[c]
+                b[k, r] = acc
+                r += 1
+        else:
+            for i in range(2 * f, nz):  # p1 = p0 = g = g' = 0 at s = H
+                X[k, r, :] = L[i, :]
+                b[k, r] = -e[i]
+                r += 1
+            if terminal_gain > 0.0:
+                # p0 + w gamma_r^T (gamma_r y(H) + P_r phi(h)) = 0 (gradient of the
+                # terminal cost), gamma_r = cE_last[:l]; p0 follows the f rows of p1.
+                p0_row = (2 * f if K == 1 else 0) + f
+                G = terminal_gain * _tmm(cE_last[:l], cE_last[:l])
+                cP = terminal_gain * _tmm(cE_last[:l], PE_last[:l])
+                for i in range(f):
+                    for j in range(nz):
+                        acc = 0.0
+                        for a in range(f):
+                            acc += G[i, a] * Phi[y0 + a, j]
+                        X[k, p0_row + i, j] += acc
+                    acc = 0.0
+                    for a in range(f):
+                        acc += G[i, a] * gam[y0 + a]
+                    for c in range(n):
+                        acc += cP[i, c] * phih[c]
+                    b[k, p0_row + i] -= acc
+        rows[k] = r
+    return X, Y, b, rows
+
+
+@jit
+def solve_junctions(X, Y, b, rows):
+    """Solve the junction system by block elimination with partial pivoting.
+
+    Equilibrated first (rows, then columns, to unit max-norm). Step k eliminates z_k from
+    the 2f rows carried over from step k - 1 and segment k's own rows (nz + 2f rows
+    in all, nz pivots, the same pivot candidates as a banded LU of the whole system);
+    the 2f rows left carry on to z_{k+1}. O(K nz^3), never the whole matrix.
+
+    Returns:
+        (Z (K, nz), ok).
+    """
+    K, width, nz = X.shape
+    # Row equilibration.
+    for k in range(K):
+        for i in range(rows[k]):
+            big = 0.0
+            for j in range(nz):
+                big = max(big, abs(X[k, i, j]), abs(Y[k, i, j]))
+            if not (big > 0.0 and big < np.inf):
+                return np.zeros((K, nz)), False
+            inv = 1.0 / big
+            for j in range(nz):
+                X[k, i, j] *= inv
+                Y[k, i, j] *= inv
+            b[k, i] *= inv
+    # Column equilibration: z_k's columns appear in X_k and Y_{k-1}.
+    col = np.empty((K, nz))
+    for k in range(K):
+        for j in range(nz):
+            big = 0.0
+            for i in range(rows[k]):
+                big = max(big, abs(X[k, i, j]))
+            if k > 0:
+                for i in range(rows[k - 1]):
+                    big = max(big, abs(Y[k - 1, i, j]))
+            if not big > 0.0:
+                return np.zeros((K, nz)), False
+            col[k, j] = 1.0 / big
+            for i in range(rows[k]):
+                X[k, i, j] *= col[k, j]
+            if k > 0:
+                for i in range(rows[k - 1]):
+                    Y[k - 1, i, j] *= col[k, j]
+    U = np.empty((K, nz, nz))
+    F = np.empty((K, nz, nz))
+    r = np.empty((K, nz))
+    W = np.empty((width + nz, 2 * nz + 1))
+    carry = 0
+    for k in range(K):
+        m = carry + rows[k]
+        # carried rows (already in W[:carry], z_k part in the first nz columns)
+        for i in range(rows[k]):
+            W[carry + i, :nz] = X[k, i]
+            W[carry + i, nz : 2 * nz] = Y[k, i]
+            W[carry + i, 2 * nz] = b[k, i]
+        if m < nz:
+            return np.zeros((K, nz)), False
+        for j in range(nz):
+            piv, best = j, abs(W[j, j])
+            for i in range(j + 1, m):
+                if abs(W[i, j]) > best:
+                    piv, best = i, abs(W[i, j])
+            if not (best > 0.0 and best < np.inf):
+                return np.zeros((K, nz)), False
+            if piv != j:
+                for c in range(j, 2 * nz + 1):
+                    W[j, c], W[piv, c] = W[piv, c], W[j, c]
+            inv = 1.0 / W[j, j]
+            for i in range(j + 1, m):
+                fac = W[i, j] * inv
+                if fac != 0.0:
+                    for c in range(j + 1, 2 * nz + 1):
+                        W[i, c] -= fac * W[j, c]
+        U[k] = W[:nz, :nz]
+        F[k] = W[:nz, nz : 2 * nz]
+        r[k] = W[:nz, 2 * nz]
+        carry = m - nz
+        # The remaining rows act on z_{k+1} only: move them to the front.
+        for i in range(carry):
+            W[i, :nz] = W[nz + i, nz : 2 * nz]
+            W[i, nz:] = 0.0
+            W[i, 2 * nz] = W[nz + i, 2 * nz]
+    if carry != 0:
+        return np.zeros((K, nz)), False
+    Z = np.empty((K, nz))
+    x = np.zeros(nz)
+    for k in range(K - 1, -1, -1):
+        rhs = r[k].copy()
+        if k < K - 1:
+            for i in range(nz):
+                acc = 0.0
+                for j in range(nz):
+                    acc += F[k, i, j] * x[j]
+                rhs[i] -= acc
+        for i in range(nz - 1, -1, -1):
+            acc = rhs[i]
+            for j in range(i + 1, nz):
+                acc -= U[k, i, j] * rhs[j]
+            rhs[i] = acc / U[k, i, i]
+        x = rhs
+        for j in range(nz):
+            Z[k, j] = x[j] * col[k, j]
+    ok = True
+    for k in range(K):
+        for j in range(nz):
+            if not np.isfinite(Z[k, j]):
+                ok = False
+    return Z, ok

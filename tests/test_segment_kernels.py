@@ -1,0 +1,181 @@
+"""The compiled multi-segment kernels against scipy and the numpy reference modules."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import scipy.linalg as sla
+
+from predictive_control import MultiSegmentSettings, PartitionedDynamics, TrackingTask
+from predictive_control import segment_kernels as kernels
+from predictive_control.benchmark_arms import load_benchmark
+from predictive_control.errors import SingularSystemError
+from predictive_control.multisegment import solve_multisegment
+
+SAME_SOLUTION_TOL = 1e-9
+"""Two implementations of one exact solution agree to rounding (relative)."""
+EXPM_TOL = 1e-11
+"""Against scipy.linalg.expm (itself accurate to ~1e-13 relative on these matrices)."""
+
+
+@pytest.fixture(scope="module", params=["3dof", "4dof"])
+def arm(request):
+    bench = load_benchmark(request.param)
+    dyn = PartitionedDynamics(bench.robot)
+    return bench, dyn, TrackingTask(bench.trajectory)
+
+
+def balanced(F, d):
+    """Norm of flows (K, N, nz + 1) in the balanced coordinates diag(d)^-1 F diag(d, 1):
+    the entries of these matrices span ten decades, so only there is a relative error
+    meaningful."""
+    nz = F.shape[2] - 1
+    cols = np.concatenate([d[:nz], [1.0]])
+    return np.linalg.norm(F * cols[None, None, :] / d[None, :, None], axis=(1, 2))
+
+
+def moving_points(bench, K, H, t=2.0):
+    """A measured state and linearisation points along a plausible motion."""
+    f = bench.robot.model.nv
+    rng = np.random.default_rng(f)
+    q = bench.q0 + rng.uniform(-0.4, 0.4, f)
+    v, a = rng.uniform(-0.5, 0.5, f), rng.uniform(-2, 2, f)
+    s = (np.arange(K) + 0.5) * H / K
+    Q = q[None] + v[None] * s[:, None] + 0.5 * a[None] * s[:, None] ** 2
+    return t, q, v, (Q, v[None] + a[None] * s[:, None], np.repeat(a[None], K, axis=0))
+
+
+@pytest.mark.parametrize(("K", "H", "terminal"), [(4, 0.4, 0.0), (16, 0.4, 0.01), (32, 0.8, 0.01)])
+def test_compiled_plan_equals_numpy_reference(arm, K, H, terminal):
+    """Linear models, Euler-Lagrange matrices, flows and the junction solve of the kernels
+    give the plan of the numpy modules (dense LU of the whole junction system). (K = 1 is
+    compared with the paper's method in test_section_solution.py: one 0.4 s exponential of
+    the 4DoF arm grows by e^20 and no two implementations agree to rounding there.)"""
+    bench, dyn, task = arm
+    st = MultiSegmentSettings(segments=K, horizon_s=H, terminal_weight_s=terminal)
+    t, q, v, points = moving_points(bench, K, H)
+    fast = solve_multisegment(dyn, task, st, t, q, v, points)
+    ref = solve_multisegment(dyn, task, st, t, q, v, points, solver="dense")
+    scale = np.abs(ref.augmented).max(axis=(1, 2), keepdims=True)
+    assert np.max(np.abs(fast.augmented - ref.augmented) / scale) < SAME_SOLUTION_TOL
+    for part in (fast.layout.y0, fast.layout.y1, fast.layout.y2, fast.layout.y3):
+        zf, zr = fast.starts[:, part], ref.starts[:, part]
+        assert np.max(np.abs(zf - zr)) <= SAME_SOLUTION_TOL * 1e2 * np.max(np.abs(zr)), part
+    res = fast.residuals()  # the kernels' solution in the reference equations
+    for key in ("system", "corners", "end", "constraint"):
+        assert res[key] < 1e-9, res
+
+
+def expm_exact(A: np.ndarray) -> np.ndarray:
+    """e^A in 40-digit arithmetic (mpmath), rounded to float: an independent reference."""
+    mpmath = pytest.importorskip("mpmath")
+    with mpmath.workdps(40):
+        return np.array(mpmath.expm(mpmath.matrix(A.tolist())).tolist(), dtype=float)
+
+
+def flow_of(E: np.ndarray, nz: int, phi0: np.ndarray) -> np.ndarray:
+    """The flow block [E[:, :nz], E[:, nz:] phi0] of a full exponential."""
+    return np.concatenate([E[..., :nz], E[..., nz:] @ phi0[:, None]], axis=-1)
+
+
+def test_flows_equal_the_exact_exponential(arm):
+    """segment_flow = e^{h [[A, P], [0, D]]} [I, 0; 0, phi(0)] to rounding, at the segment
+    end and at the intermediate fractions; scipy.linalg.expm (unbalanced Pade with ~15
+    squarings) is an order of magnitude or more further from the exact value."""
+    bench, dyn, task = arm
+    K = 16
+    st = MultiSegmentSettings(segments=K, horizon_s=0.4)
+    t, q, v, points = moving_points(bench, K, 0.4)
+    plan = solve_multisegment(dyn, task, st, t, q, v, points)
+    h, nz, d = st.segment_s, plan.nz, plan.balance
+    phi0 = plan.starts[0, nz:]
+    thetas = np.array([0.5, 0.7])
+    F, F_theta, valid = kernels.segment_flow(plan.augmented, h, d, nz, phi0, thetas)
+    assert valid.all()
+    for k in (0, 7, 15):
+        for frac, flow in [(1.0, F[k]), *zip(thetas, F_theta[:, k])]:
+            exact = flow_of(expm_exact(frac * h * plan.augmented[k]), nz, phi0)
+            ours = balanced((flow - exact)[None], d) / balanced(exact[None], d)
+            assert ours[0] < EXPM_TOL, (k, frac, ours)
+        exact = flow_of(expm_exact(h * plan.augmented[k]), nz, phi0)
+        scipy_err = flow_of(sla.expm(h * plan.augmented[k]), nz, phi0) - exact
+        assert balanced(scipy_err[None], d)[0] >= balanced((F[k] - exact)[None], d)[0]
+
+
+def test_long_segment_uses_substeps(arm):
+    """One 0.4 s segment (K = 1): the series is cut into sub-steps and still exact."""
+    bench, dyn, task = arm
+    st = MultiSegmentSettings(segments=1, horizon_s=0.4)
+    t, q, v, points = moving_points(bench, 1, 0.4)
+    plan = solve_multisegment(dyn, task, st, t, q, v, points)
+    nz, d, A = plan.nz, plan.balance, plan.augmented[0]
+    phi0 = plan.starts[0, nz:]
+    F, _, valid = kernels.segment_flow(plan.augmented, 0.4, d, nz, phi0, np.array([0.5]))
+    assert not valid[0]
+    exact = flow_of(expm_exact(0.4 * A), nz, phi0)
+    assert balanced((F[0] - exact)[None], d)[0] < 1e-9 * balanced(exact[None], d)[0]
+    # One state: its error is bounded by the conditioning of e^{sigma A} w (on the 4DoF
+    # arm the plan cancels modes growing like e^{18}), in balanced coordinates.
+    w = plan.starts[0]
+    E = expm_exact(0.37 * A)
+    want = E @ w
+    cond = np.linalg.norm(E * d[None, :] / d[:, None], 2) * np.linalg.norm(w / d)
+    got = kernels.propagate(A, w, 0.37, d)
+    assert np.linalg.norm((got - want) / d) < 1e-13 * cond
+
+
+def test_taylor_needs_substeps_for_a_stiff_matrix():
+    """A matrix whose series would need far more than 30 terms is cut into sub-steps and
+    still matches scipy."""
+    rng = np.random.default_rng(3)
+    A = rng.normal(size=(6, 6)) * 8.0
+    d = kernels.balance(A)
+    X = np.eye(6)
+    F, _, valid = kernels.segment_flow(A[None], 1.0, d, 5, np.ones(1), np.array([0.5]))
+    assert not valid[0]
+    E = sla.expm(A)
+    ref = np.concatenate([E[:, :5], E[:, 5:] @ np.ones((1, 1))], axis=1)
+    assert np.max(np.abs(F[0] - ref)) < EXPM_TOL * np.max(np.abs(ref))
+    assert X.shape == (6, 6)
+
+
+def test_balance_is_an_exact_similarity():
+    """The balancing diagonal is made of powers of two and shrinks the 1-norm."""
+    A = np.array([[1.0, 1e6, 0.0], [1e-6, 2.0, 3e5], [0.0, 1e-5, 3.0]])
+    d = kernels.balance(A)
+    assert np.all(np.log2(d) == np.round(np.log2(d)))
+    B = A * d[None, :] / d[:, None]
+    assert np.abs(B).sum(axis=0).max() < 1e-3 * np.abs(A).sum(axis=0).max()
+    assert np.allclose(np.sort(np.linalg.eigvals(B).real), np.sort(np.linalg.eigvals(A).real))
+
+
+def test_states_from_the_series_equal_propagation(arm):
+    """Mid-segment states taken from the flow's own series equal a separate propagation."""
+    bench, dyn, task = arm
+    st = MultiSegmentSettings(segments=16, horizon_s=0.4)
+    t, q, v, points = moving_points(bench, 16, 0.4)
+    plan = solve_multisegment(dyn, task, st, t, q, v, points)
+    sigma = 0.5 * st.segment_s
+    assert sigma in plan.flows_at
+    cached = plan.states_in_segments(sigma)
+    direct = np.array([plan.state(k * st.segment_s + sigma) for k in range(16)])
+    assert np.max(np.abs(cached - direct)) < 1e-10 * np.max(np.abs(direct))
+
+
+def test_singular_junction_system_is_reported():
+    """Rows that vanish make the junction system singular: a toolkit error, no NaN."""
+    K, nz, f = 2, 6, 1
+    X = np.zeros((K, nz + 2 * f, nz))
+    Y = np.zeros_like(X)
+    b = np.ones((K, nz + 2 * f))
+    rows = np.array([nz + 2 * f, nz - 2 * f])
+    _, ok = kernels.solve_junctions(X, Y, b, rows)
+    assert not ok
+
+    bench = load_benchmark("3dof")
+    dyn = PartitionedDynamics(bench.robot)
+    task = TrackingTask(bench.trajectory)
+    st = MultiSegmentSettings(segments=4, horizon_s=0.4)
+    t, q, v, (Q, V, A) = moving_points(bench, 4, 0.4)
+    with pytest.raises(SingularSystemError):
+        solve_multisegment(dyn, task, st, t, q, v * np.nan, (Q, V, A))
