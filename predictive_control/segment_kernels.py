@@ -159,27 +159,16 @@ def balance(A):
 
 
 @jit
-def _sparse_rows(B):
-    """Row-wise nonzero pattern of B: (start offsets, column indices, values)."""
-    n, m = B.shape
-    start = np.zeros(n + 1, dtype=np.int64)
-    cols = np.empty(n * m, dtype=np.int64)
-    vals = np.empty(n * m)
-    nnz = 0
-    for i in range(n):
-        for j in range(m):
-            if B[i, j] != 0.0:
-                cols[nnz] = j
-                vals[nnz] = B[i, j]
-                nnz += 1
-        start[i + 1] = nnz
-    return start, cols, vals
-
-
-@jit
 def _sparse_matmul(start, cols, vals, X, scale, out):
     """out = scale * B @ X with B given by its row pattern."""
     n, r = out.shape
+    if r == 1:  # a vector: plain scalar loops (row views would dominate)
+        for i in range(n):
+            acc = 0.0
+            for e in range(start[i], start[i + 1]):
+                acc += vals[e] * X[cols[e], 0]
+            out[i, 0] = scale * acc
+        return
     for i in range(n):
         o = out[i]
         o[:] = 0.0
@@ -201,19 +190,48 @@ def _norm_fro(X):
 
 
 @jit
-def _balanced_pattern(A, t, d):
-    """Row pattern of B = t diag(d)^-1 A diag(d)."""
-    n = A.shape[0]
-    B = np.empty((n, n))
+def _flow_product(start, cols, vals, X, scale, out, nz):
+    """out = scale * B @ X for a flow block X whose phi rows (>= nz) vanish outside column
+    nz (the unit states): the phi columns of B then act on column nz alone."""
+    n, r = out.shape
     for i in range(n):
-        inv = t / d[i]
-        for j in range(n):
-            B[i, j] = A[i, j] * d[j] * inv
-    return _sparse_rows(B)
+        o = out[i]
+        o[:] = 0.0
+        extra = 0.0
+        for e in range(start[i], start[i + 1]):
+            j = cols[e]
+            a = vals[e] * scale
+            if j < nz:
+                x = X[j]
+                for c in range(r):
+                    o[c] += a * x[c]
+            else:
+                extra += a * X[j, nz]
+        o[nz] += extra
 
 
 @jit
-def _taylor_block(start, cols, vals, X, thetas, X_theta):
+def _balanced_pattern(A, t, d):
+    """Row pattern (start offsets, columns, values) of B = t diag(d)^-1 A diag(d)."""
+    n = A.shape[0]
+    start = np.zeros(n + 1, dtype=np.int64)
+    cols = np.empty(n * n, dtype=np.int64)
+    vals = np.empty(n * n)
+    nnz = 0
+    for i in range(n):
+        inv = t / d[i]
+        for j in range(n):
+            a = A[i, j]
+            if a != 0.0:
+                cols[nnz] = j
+                vals[nnz] = a * d[j] * inv
+                nnz += 1
+        start[i + 1] = nnz
+    return start, cols, vals
+
+
+@jit
+def _taylor_block(start, cols, vals, X, thetas, X_theta, nz=0):
     """e^{B} X for a block of columns by a balanced Taylor series with sub-steps.
 
     The series of B is summed until its terms fall below the unit round-off. When it
@@ -225,7 +243,8 @@ def _taylor_block(start, cols, vals, X, thetas, X_theta):
 
     Without sub-steps the same terms give e^{theta B} X = sum theta^k T_k for fractions
     theta in (0, 1) at the cost of a sum each: written to ``X_theta[i]`` for
-    ``thetas[i]``. Returns s (the fractions are valid only for s = 0).
+    ``thetas[i]``. Returns s (the fractions are valid only for s = 0). ``nz > 0``: X is a
+    flow block of an augmented matrix (see :func:`_flow_product`).
     """
     n, r = X.shape
     n_theta = thetas.shape[0]
@@ -249,7 +268,10 @@ def _taylor_block(start, cols, vals, X, thetas, X_theta):
             total = _norm_fro(S)
             converged = False
             for k in range(1, MAX_TAYLOR_TERMS + 1):
-                _sparse_matmul(start, cols, vals, T, scale / k, T_next)
+                if nz > 0:
+                    _flow_product(start, cols, vals, T, scale / k, T_next, nz)
+                else:
+                    _sparse_matmul(start, cols, vals, T, scale / k, T_next)
                 T, T_next = T_next, T
                 S += T
                 size = _norm_fro(T)  # in balanced coordinates
@@ -278,7 +300,7 @@ def _taylor_block(start, cols, vals, X, thetas, X_theta):
 
 
 @jit
-def segment_flow(A, t, d, nz, phi0, thetas):
+def segment_flow(A, t, d, nz, phi0):
     """e^{t A_k} [I_nz, 0; 0, phi0] of every segment, shape (K, N, nz + 1).
 
     Column j < nz is the flow of the unit state e_j, column nz that of [0; phi(0)]: so
@@ -287,26 +309,21 @@ def segment_flow(A, t, d, nz, phi0, thetas):
     columns, which the compiled products prefer.
 
     Args:
-        A: Augmented matrices (K, N, N).
+        A: Augmented matrices (K, N, N) with a zero lower-left block [0, D].
         t: Segment length h [s].
         d: Balancing diagonal (N,).
         nz: Size of z.
         phi0: phi(0), shape (N - nz,).
-        thetas: Fractions theta of the segment at which the flows are wanted too.
 
     Returns:
-        (F (K, N, nz + 1), F_theta (len(thetas), K, N, nz + 1), valid (K,)): the flows at
-        t and at theta t; ``valid[k]`` is False where segment k needed sub-steps (then
-        F_theta[:, k] is not set: use :func:`propagate`).
+        (F (K, N, nz + 1), s (K,)): the flows and the sub-step exponents used.
     """
     K, N = A.shape[0], A.shape[1]
-    n_theta = thetas.shape[0]
     width = ((nz + 1 + 3) // 4) * 4
     F = np.empty((K, N, nz + 1))
-    F_theta = np.zeros((n_theta, K, N, nz + 1))
-    valid = np.empty(K, dtype=np.bool_)
+    steps = np.empty(K, dtype=np.int64)
     X = np.empty((N, width))
-    X_theta = np.empty((n_theta, N, width))
+    no_thetas, no_states = np.empty(0), np.empty((0, N, width))
     inv_d = 1.0 / d
     for k in range(K):
         start, cols, vals = _balanced_pattern(A[k], t, d)
@@ -315,18 +332,155 @@ def segment_flow(A, t, d, nz, phi0, thetas):
             X[j, j] = 1.0  # balanced coordinates: column j is scaled by 1 / d_j
         for c in range(N - nz):
             X[nz + c, nz] = phi0[c] * inv_d[nz + c]
-        valid[k] = _taylor_block(start, cols, vals, X, thetas, X_theta) == 0
+        steps[k] = _taylor_block(start, cols, vals, X, no_thetas, no_states, nz)
         for i in range(N):
             for j in range(nz):
                 F[k, i, j] = X[i, j] * d[i] * inv_d[j]
             F[k, i, nz] = X[i, nz] * d[i]
-        if valid[k]:
+    return F, steps
+
+
+@jit
+def segment_flow_batched(A, t, d, nz, phi0):
+    """:func:`segment_flow` with the segment index innermost, so that every product of
+    the Taylor series is one loop over all K segments at once (SIMD across segments).
+
+    All segments share the union of their nonzero patterns and the balancing d. The
+    series runs until every segment's term is below the round-off; a segment whose series
+    would need sub-steps (or cancels) is redone alone by :func:`segment_flow`.
+
+    Returns:
+        (F (K, N, nz + 1), s (K,)) as :func:`segment_flow`.
+    """
+    K, N = A.shape[0], A.shape[1]
+    W = nz + 1
+    # Balanced matrices, segment index last, and the union pattern of their rows.
+    B = np.empty((N, N, K))
+    start = np.zeros(N + 1, dtype=np.int64)
+    cols = np.empty(N * N, dtype=np.int64)
+    nnz = 0
+    for i in range(N):
+        for j in range(N):
+            scale = t * d[j] / d[i]
+            used = False
+            for k in range(K):
+                B[i, j, k] = A[k, i, j] * scale
+                used = used or A[k, i, j] != 0.0
+            if used:
+                cols[nnz] = j
+                nnz += 1
+        start[i + 1] = nnz
+    T = np.zeros((N, W, K))
+    for j in range(nz):
+        T[j, j, :] = 1.0  # unit states (balanced coordinates)
+    for c in range(N - nz):
+        T[nz + c, nz, :] = phi0[c] / d[nz + c]
+    S = T.copy()
+    T_next = np.empty((N, W, K))
+    size = np.empty(K)
+    total = np.empty(K)
+    biggest = np.zeros(K)
+    converged = np.zeros(K, dtype=np.bool_)
+    b_row = np.empty(K)
+    for term in range(1, MAX_TAYLOR_TERMS + 1):
+        inv = 1.0 / term
+        T_next[:, :, :] = 0.0
+        for i in range(N):
+            for e in range(start[i], start[i + 1]):
+                j = cols[e]
+                for k in range(K):
+                    b_row[k] = B[i, j, k] * inv
+                for c in range(W):
+                    for k in range(K):
+                        T_next[i, c, k] += b_row[k] * T[j, c, k]
+        T, T_next = T_next, T
+        size[:] = 0.0
+        total[:] = 0.0
+        for i in range(N):
+            for c in range(W):
+                for k in range(K):
+                    x = T[i, c, k]
+                    S[i, c, k] += x
+                    size[k] += x * x
+                    total[k] += S[i, c, k] * S[i, c, k]
+        done = True
+        for k in range(K):
+            biggest[k] = max(biggest[k], size[k])
+            converged[k] = size[k] <= TAYLOR_TOL**2 * total[k]
+            done = done and converged[k]
+        if done:
+            break
+    F = np.empty((K, N, W))
+    steps = np.zeros(K, dtype=np.int64)
+    for i in range(N):
+        for j in range(nz):
+            ratio = d[i] / d[j]
+            for k in range(K):
+                F[k, i, j] = S[i, j, k] * ratio
+        for k in range(K):
+            F[k, i, nz] = S[i, nz, k] * d[i]
+    for k in range(K):  # segments that need sub-steps or cancel are redone alone
+        if not (converged[k] and biggest[k] <= TAYLOR_GROWTH_MAX**2 * total[k]):
+            Fk, sk = segment_flow(A[k : k + 1], t, d, nz, phi0)
+            F[k] = Fk[0]
+            steps[k] = sk[0]
+    return F, steps
+
+
+@jit
+def states_within(A, starts, t, d, thetas):
+    """w_k(theta t) of every segment for fractions theta in (0, 1]: shape (n_theta, K, N).
+
+    One vector series per segment serves all fractions (its terms B^k w / k! are shared);
+    a segment whose series would need sub-steps (see :func:`_taylor_block`) is propagated
+    separately for each fraction.
+    """
+    K, N = starts.shape
+    n_theta = thetas.shape[0]
+    out = np.empty((n_theta, K, N))
+    term = np.empty(N)
+    nxt = np.empty(N)
+    total = np.empty(N)
+    power = np.empty(n_theta)
+    for k in range(K):
+        start, cols, vals = _balanced_pattern(A[k], t, d)
+        for i in range(N):
+            term[i] = starts[k, i] / d[i]
+            total[i] = term[i]
+        for m in range(n_theta):
+            power[m] = 1.0
+            for i in range(N):
+                out[m, k, i] = term[i]
+        biggest, size, norm = 0.0, 0.0, 0.0
+        converged = False
+        for j in range(1, MAX_TAYLOR_TERMS + 1):
+            size, norm = 0.0, 0.0
+            for i in range(N):
+                acc = 0.0
+                for e in range(start[i], start[i + 1]):
+                    acc += vals[e] * term[cols[e]]
+                nxt[i] = acc / j
+                size += nxt[i] * nxt[i]
+                total[i] += nxt[i]
+                norm += total[i] * total[i]
+            term, nxt = nxt, term
+            for m in range(n_theta):
+                power[m] *= thetas[m]
+                pm = power[m]
+                for i in range(N):
+                    out[m, k, i] += pm * term[i]
+            biggest = max(biggest, size)
+            if size <= TAYLOR_TOL**2 * norm:
+                converged = True
+                break
+        if converged and biggest <= TAYLOR_GROWTH_MAX**2 * norm:
             for m in range(n_theta):
                 for i in range(N):
-                    for j in range(nz):
-                        F_theta[m, k, i, j] = X_theta[m, i, j] * d[i] * inv_d[j]
-                    F_theta[m, k, i, nz] = X_theta[m, i, nz] * d[i]
-    return F, F_theta, valid
+                    out[m, k, i] *= d[i]
+        else:
+            for m in range(n_theta):
+                out[m, k] = propagate(A[k], starts[k], thetas[m] * t, d)
+    return out
 
 
 @jit
@@ -434,14 +588,21 @@ def linear_models(Dq, Dv, M, ID, R, J, Y, V, Acc, Tm, Tu, w_r, w_tau, r_fit, one
 @jit
 def _tmm(X, Y):
     """X^T Y for 2-D arrays."""
-    out = np.zeros((X.shape[1], Y.shape[1]))
+    out = np.empty((X.shape[1], Y.shape[1]))
+    _tmm_into(X, Y, out)
+    return out
+
+
+@jit
+def _tmm_into(X, Y, out):
+    """out = X^T Y for 2-D arrays (no allocation)."""
+    out[:, :] = 0.0
     for e in range(X.shape[0]):
         for i in range(X.shape[1]):
             x = X[e, i]
             if x != 0.0:
                 for j in range(Y.shape[1]):
                     out[i, j] += x * Y[e, j]
-    return out
 
 
 # -- Euler-Lagrange system, Eqs. (32)-(40), and boundary rows, Eq. (47) ----------------------
@@ -466,12 +627,23 @@ def euler_lagrange(aE, bE, cE, PE, ag, bg, cg, Pg, D):
     Cr = np.zeros((K, nz, n))
     DD = D @ D
     q = f + p
+    grams = np.empty((6, f, f))
+    aa, ab, ac, bb, bc, cc = grams[0], grams[1], grams[2], grams[3], grams[4], grams[5]
+    aP, bP, cP = np.empty((f, n)), np.empty((f, n)), np.empty((f, n))
+    Aho = np.empty((q, q))
+    rhs = np.empty((q, nz + n))
     for k in range(K):
-        aa, ab, ac = _tmm(aE[k], aE[k]), _tmm(aE[k], bE[k]), _tmm(aE[k], cE[k])
-        bb, bc, cc = _tmm(bE[k], bE[k]), _tmm(bE[k], cE[k]), _tmm(cE[k], cE[k])
-        aP, bP, cP = _tmm(aE[k], PE[k]), _tmm(bE[k], PE[k]), _tmm(cE[k], PE[k])
-        Aho = np.zeros((q, q))
-        rhs = np.zeros((q, nz + n))
+        _tmm_into(aE[k], aE[k], aa)
+        _tmm_into(aE[k], bE[k], ab)
+        _tmm_into(aE[k], cE[k], ac)
+        _tmm_into(bE[k], bE[k], bb)
+        _tmm_into(bE[k], cE[k], bc)
+        _tmm_into(cE[k], cE[k], cc)
+        _tmm_into(aE[k], PE[k], aP)
+        _tmm_into(bE[k], PE[k], bP)
+        _tmm_into(cE[k], PE[k], cP)
+        Aho[:, :] = 0.0
+        rhs[:, :] = 0.0
         for i in range(f):
             for j in range(f):
                 Aho[i, j] = 2.0 * aa[i, j]
@@ -756,3 +928,86 @@ def solve_junctions(X, Y, b, rows):
             if not np.isfinite(Z[k, j]):
                 ok = False
     return Z, ok
+
+
+# -- One section ----------------------------------------------------------------------------
+@jit
+def plan_section(
+    Dq, Dv, M, ID, R, J, axes, Y, V, Acc, Tm, Tu, w_r, w_tau, r_d, fit, ones, D,
+    h, phi0, phih, v0, terminal_gain, thetas,
+):  # fmt: skip
+    """The whole multi-segment section after the Pinocchio pass, in one compiled call.
+
+    Args:
+        Dq, Dv, M, ID: Inverse-dynamics derivatives, mass matrix (upper triangle) and value
+            at the K points, (K, f, f) and (K, f).
+        R, J: Output frame position and translational Jacobian, (K, 3), (K, 3, f).
+        axes: World axes of the task outputs (l,).
+        Y, V, Acc: The points as (y, q', q''), (K, f).
+        Tm, Tu: Torque map (m, f) and T_u (p, f).
+        w_r, w_tau: Weights of Eq. (9).
+        r_d: Reference r_d at the basis' fit times of each segment, (K, N_fit, l).
+        fit: Least-squares fit matrix of the basis (N_fit, n); ones: fit of 1 (n,).
+        D: Basis derivative matrix (n, n).
+        h: Segment length [s]; phi0, phih: phi(0), phi(h).
+        v0: Measured velocity q'_s (f,).
+        terminal_gain: 2 x terminal weight [s] (0: no terminal cost).
+        thetas: Fractions of a segment at which every segment's state is wanted too.
+
+    Returns:
+        (status, segment, aug, flow, starts, states, d, aE, bE, cE, PE): status
+        :data:`OK`, :data:`SINGULAR_KKT` (with the segment) or :data:`SINGULAR_JUNCTION`;
+        ``states[m, k]`` is w_k(thetas[m] h); ``d`` the balancing diagonal.
+    """
+    K, f = Y.shape
+    l = axes.shape[0]
+    n = ones.shape[0]
+    p = Tu.shape[0]
+    nz = 4 * f + 2 * p
+    Rl = np.empty((K, l))
+    Jl = np.empty((K, l, f))
+    r_fit = np.zeros((K, l, n))
+    for k in range(K):
+        for i in range(l):
+            Rl[k, i] = R[k, axes[i]]
+            for j in range(f):
+                Jl[k, i, j] = J[k, axes[i], j]
+            for e in range(r_d.shape[1]):
+                x = w_r * r_d[k, e, i]
+                for c in range(n):
+                    r_fit[k, i, c] += x * fit[e, c]
+    aE, bE, cE, PE, ag, bg, cg, Pg = linear_models(
+        Dq, Dv, M, ID, Rl, Jl, Y, V, Acc, Tm, Tu, w_r, w_tau, r_fit, ones
+    )
+    N = nz + n
+    n_theta = thetas.shape[0]
+    starts = np.empty((K, N))
+    states = np.empty((n_theta, K, N))
+    aug, Rr, Cr, status, bad = euler_lagrange(aE, bE, cE, PE, ag, bg, cg, Pg, D)
+    if status != OK:
+        return (
+            status,
+            bad,
+            aug,
+            np.empty((K, N, nz + 1)),
+            starts,
+            states,
+            np.ones(N),
+            aE,
+            bE,
+            cE,
+            PE,
+        )
+    d = balance(aug[0])
+    flow, _ = segment_flow_batched(aug, h, d, nz, phi0)
+    X, Yb, b, rows = junction_blocks(
+        flow, Rr, Cr, phi0, phih, v0, f, p, terminal_gain, cE[K - 1], PE[K - 1], l
+    )
+    Z, ok = solve_junctions(X, Yb, b, rows)
+    if not ok:
+        return SINGULAR_JUNCTION, -1, aug, flow, starts, states, d, aE, bE, cE, PE
+    for k in range(K):
+        starts[k, :nz] = Z[k]
+        starts[k, nz:] = phi0
+    states = states_within(aug, starts, h, d, thetas)
+    return OK, -1, aug, flow, starts, states, d, aE, bE, cE, PE

@@ -81,8 +81,9 @@ class MultiSegmentPlan:
         self.nz = layout.size
         self._reference = reference
         self._step_cache: dict[float, list[np.ndarray]] = {}
-        self.flows_at: dict[float, np.ndarray] = {}
-        """Flows like :attr:`flow` to other local times sigma [s] (from the same series)."""
+        self.states_at: dict[float, np.ndarray] = {}
+        """w_k(sigma) of every segment at some local times sigma [s] (from the series of
+        the flows), shape (K, nz + n) each."""
 
     @cached_property
     def reference(self) -> ReferenceSolve:
@@ -135,9 +136,9 @@ class MultiSegmentPlan:
     def states_in_segments(self, sigma: float) -> np.ndarray:
         """z_k(sigma) of every segment for one local time sigma in [0, h], shape (K, nz)."""
         K, nz = self.n_segments, self.nz
-        for s, F in self.flows_at.items():
+        for s, W in self.states_at.items():
             if abs(s - sigma) <= 1e-12 * self.segment_s:
-                return np.einsum("kij,kj->ki", F[:, :nz, :nz], self.starts[:, :nz]) + F[:, :nz, nz]
+                return W[:, :nz]
         w = kernels.states_in_segments(self.augmented, self.starts, np.full(K, sigma), self.balance)
         return w[:, : self.nz]
 
@@ -320,53 +321,29 @@ def solve_multisegment(
     basis = settings.basis.on(h)
     Q, V, Acc = stack_points(points)
     Dq, Dv, M, ID, R, J = dynamics.linearise_many(Q, V, Acc, task.frame(dynamics))
-    axes = task.axes
-    R, J = R[:, axes], J[:, axes]
-    Y = deviations(dynamics.model, q, Q)
-    w_r, w_tau = settings.w_r, settings.w_tau
     times = t + (np.arange(K) * h)[:, None] + basis.fit_times[None, :]  # (K, N)
     r_d = np.asarray(task.trajectory.position(times.ravel())).reshape(K, times.shape[1], -1)
-    r_fit = w_r * np.swapaxes(r_d, 1, 2) @ basis.fit_matrix
-    ones = basis.constant_coefficients
+    sigmas = [s for s in (0.5 * h, 0.5 * h + settings.dt_apply_s) if s <= h]
     Tm, Tu = dynamics.torque_map, dynamics.T_u
-    aE, bE, cE, PE, ag, bg, cg, Pg = kernels.linear_models(
-        Dq, Dv, M, ID, R, J, Y, V, Acc, Tm, Tu, w_r, w_tau, r_fit, ones
-    )
-    aug, Rr, Cr, status, bad = kernels.euler_lagrange(aE, bE, cE, PE, ag, bg, cg, Pg, basis.D)
-    if status != kernels.OK:
+    Y, axes = deviations(dynamics.model, q, Q), np.asarray(task.axes, dtype=np.int64)
+    status, bad, aug, flow, starts, states, balance, aE, bE, cE, PE = kernels.plan_section(
+        Dq, Dv, M, ID, R, J, axes, Y, V, Acc, Tm, Tu, float(settings.w_r),
+        float(settings.w_tau), r_d, basis.fit_matrix, basis.constant_coefficients, basis.D,
+        h, basis.at_start, basis.at_end, np.asarray(v, dtype=float),
+        2.0 * settings.terminal_weight_s, np.array(sigmas) / h,
+    )  # fmt: skip
+    if status == kernels.SINGULAR_KKT:
         raise SingularSystemError(
             f"A_z,ho (Eq. (36)) of segment {bad} is singular",
             time_s=t,
             hint="check that M_u has full row rank and that w_tau > 0",
         )
-    f, p = dynamics.nv, Tu.shape[0]
-    nz = 4 * f + 2 * p
-    phi0, phih = basis.at_start, basis.at_end
-    balance = kernels.balance(aug[0])
-    sigmas = [s for s in (0.5 * h, 0.5 * h + settings.dt_apply_s) if s <= h]
-    flow, flow_at, valid = kernels.segment_flow(aug, h, balance, nz, phi0, np.array(sigmas) / h)
-    X, Yb, b, rows = kernels.junction_blocks(
-        flow,
-        Rr,
-        Cr,
-        phi0,
-        phih,
-        np.asarray(v, dtype=float),
-        f,
-        p,
-        2.0 * settings.terminal_weight_s,
-        cE[K - 1],
-        PE[K - 1],
-        task.dim,
-    )
-    Z, ok = kernels.solve_junctions(X, Yb, b, rows)
-    if not ok:
+    if status != kernels.OK:
         raise SingularSystemError(
             "the multi-segment junction system is singular or gave a non-finite solution",
             time_s=t,
             hint="use fewer segments or a longer application interval",
         )
-    starts = np.hstack([Z, np.repeat(phi0[None, :], K, axis=0)])
 
     def reference() -> ReferenceSolve:
         return ReferenceSolve(dynamics, task, settings, t, q, v, (Q, V, Acc))
@@ -377,15 +354,14 @@ def solve_multisegment(
         starts,
         h,
         q,
-        StateLayout(f, p),
+        StateLayout(dynamics.nv, Tu.shape[0]),
         (aE, bE, cE, PE),
         basis,
         balance,
         slice(task.dim, task.dim + Tm.shape[0]),
         reference,
     )
-    if np.all(valid):
-        plan.flows_at = dict(zip(sigmas, flow_at))
+    plan.states_at = dict(zip(sigmas, states))
     return plan
 
 

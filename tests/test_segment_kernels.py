@@ -79,9 +79,9 @@ def flow_of(E: np.ndarray, nz: int, phi0: np.ndarray) -> np.ndarray:
 
 
 def test_flows_equal_the_exact_exponential(arm):
-    """segment_flow = e^{h [[A, P], [0, D]]} [I, 0; 0, phi(0)] to rounding, at the segment
-    end and at the intermediate fractions; scipy.linalg.expm (unbalanced Pade with ~15
-    squarings) is an order of magnitude or more further from the exact value."""
+    """segment_flow = e^{h [[A, P], [0, D]]} [I, 0; 0, phi(0)] to rounding (scipy's expm,
+    unbalanced Pade with ~15 squarings, is further from the exact value), and the states
+    within the segments from their shared vector series."""
     bench, dyn, task = arm
     K = 16
     st = MultiSegmentSettings(segments=K, horizon_s=0.4)
@@ -89,17 +89,21 @@ def test_flows_equal_the_exact_exponential(arm):
     plan = solve_multisegment(dyn, task, st, t, q, v, points)
     h, nz, d = st.segment_s, plan.nz, plan.balance
     phi0 = plan.starts[0, nz:]
-    thetas = np.array([0.5, 0.7])
-    F, F_theta, valid = kernels.segment_flow(plan.augmented, h, d, nz, phi0, thetas)
-    assert valid.all()
+    F, steps = kernels.segment_flow(plan.augmented, h, d, nz, phi0)
+    assert np.all(steps == 0)
     for k in (0, 7, 15):
-        for frac, flow in [(1.0, F[k]), *zip(thetas, F_theta[:, k])]:
-            exact = flow_of(expm_exact(frac * h * plan.augmented[k]), nz, phi0)
-            ours = balanced((flow - exact)[None], d) / balanced(exact[None], d)
-            assert ours[0] < EXPM_TOL, (k, frac, ours)
         exact = flow_of(expm_exact(h * plan.augmented[k]), nz, phi0)
+        ours = balanced((F[k] - exact)[None], d)[0] / balanced(exact[None], d)[0]
+        assert ours < EXPM_TOL, (k, ours)
         scipy_err = flow_of(sla.expm(h * plan.augmented[k]), nz, phi0) - exact
         assert balanced(scipy_err[None], d)[0] >= balanced((F[k] - exact)[None], d)[0]
+    thetas = np.array([0.5, 0.7])
+    W = kernels.states_within(plan.augmented, plan.starts, h, d, thetas)
+    for m, theta in enumerate(thetas):
+        for k in (0, 15):
+            want = expm_exact(theta * h * plan.augmented[k]) @ plan.starts[k]
+            err = np.linalg.norm((W[m, k] - want) / d) / np.linalg.norm(want / d)
+            assert err < EXPM_TOL, (theta, k, err)
 
 
 def test_long_segment_uses_substeps(arm):
@@ -110,8 +114,8 @@ def test_long_segment_uses_substeps(arm):
     plan = solve_multisegment(dyn, task, st, t, q, v, points)
     nz, d, A = plan.nz, plan.balance, plan.augmented[0]
     phi0 = plan.starts[0, nz:]
-    F, _, valid = kernels.segment_flow(plan.augmented, 0.4, d, nz, phi0, np.array([0.5]))
-    assert not valid[0]
+    F, steps = kernels.segment_flow(plan.augmented, 0.4, d, nz, phi0)
+    assert steps[0] > 0
     exact = flow_of(expm_exact(0.4 * A), nz, phi0)
     assert balanced((F[0] - exact)[None], d)[0] < 1e-9 * balanced(exact[None], d)[0]
     # One state: its error is bounded by the conditioning of e^{sigma A} w (on the 4DoF
@@ -125,18 +129,17 @@ def test_long_segment_uses_substeps(arm):
 
 
 def test_taylor_needs_substeps_for_a_stiff_matrix():
-    """A matrix whose series would need far more than 30 terms is cut into sub-steps and
-    still matches scipy."""
+    """An augmented matrix whose series would need far more than 30 terms is cut into
+    sub-steps and still matches scipy."""
     rng = np.random.default_rng(3)
-    A = rng.normal(size=(6, 6)) * 8.0
+    A = np.zeros((6, 6))
+    A[:5, :] = rng.normal(size=(5, 6)) * 8.0  # [[A, P], [0, D]] with D = 0 (phi = 1)
     d = kernels.balance(A)
-    X = np.eye(6)
-    F, _, valid = kernels.segment_flow(A[None], 1.0, d, 5, np.ones(1), np.array([0.5]))
-    assert not valid[0]
+    F, steps = kernels.segment_flow(A[None], 1.0, d, 5, np.ones(1))
+    assert steps[0] > 0
     E = sla.expm(A)
     ref = np.concatenate([E[:, :5], E[:, 5:] @ np.ones((1, 1))], axis=1)
     assert np.max(np.abs(F[0] - ref)) < EXPM_TOL * np.max(np.abs(ref))
-    assert X.shape == (6, 6)
 
 
 def test_balance_is_an_exact_similarity():
@@ -156,7 +159,7 @@ def test_states_from_the_series_equal_propagation(arm):
     t, q, v, points = moving_points(bench, 16, 0.4)
     plan = solve_multisegment(dyn, task, st, t, q, v, points)
     sigma = 0.5 * st.segment_s
-    assert sigma in plan.flows_at
+    assert sigma in plan.states_at
     cached = plan.states_in_segments(sigma)
     direct = np.array([plan.state(k * st.segment_s + sigma) for k in range(16)])
     assert np.max(np.abs(cached - direct)) < 1e-10 * np.max(np.abs(direct))
