@@ -1,7 +1,9 @@
 """Speed figures of the controllers, written as JSON with the machine's description.
 
-* per-section solve time t_opt (median / mean / max over a closed-loop run) and the whole
-  simulation's wall time for the benchmark arms, paper's method and multi-segment;
+* per-section solve time t_opt (median / mean / max over a closed-loop run, several runs)
+  and the whole simulation's wall time for the benchmark arms, paper's method and
+  multi-segment (0.4 s / K = 16 and 0.8 s / K = 32);
+* the compiled section solve against the numpy reference, timed alternately;
 * scaling: t_opt against the number of DoF f for planar chains of 2 to 12 links with
   alternating passive joints, and for spatial arms of example-robot-data, with the fitted
   growth exponent (t_opt ~ f^p) and the largest f that stays real-time at Delta t_a = 5 ms.
@@ -33,8 +35,9 @@ from predictive_control import (
     load_robot,
 )
 from predictive_control.benchmark import BenchmarkConfig, machine_description, run_case
+from predictive_control.benchmark_arms import load_benchmark
 from predictive_control.controller import VariationalPredictiveController
-from predictive_control.multisegment import MultiSegmentController
+from predictive_control.multisegment import MultiSegmentController, solve_multisegment
 from predictive_control.passive_joints import PassiveJoint
 from predictive_control.planar_chain import alternating_chain, planar_chain_urdf
 from predictive_control.simulator import SimulationSettings
@@ -43,34 +46,103 @@ REAL_TIME_BUDGET_S = 0.005
 """A controller is real-time when its mean t_opt stays below Delta t_a = 5 ms."""
 
 
-def closed_loop_figures(duration_s: float) -> list[dict]:
-    """t_opt and t_sim of the benchmark arms (closed loop, ``duration_s`` simulated)."""
+CLOSED_LOOP_CASES = (
+    ("3dof", "vpc-paper", None),
+    ("3dof", "vpc-multisegment", MultiSegmentSettings()),
+    ("3dof", "vpc-multisegment", MultiSegmentSettings(horizon_s=0.8, segments=32)),
+    ("4dof", "vpc-paper", None),
+    ("4dof", "vpc-multisegment", MultiSegmentSettings()),
+)
+"""(arm, method, multi-segment settings): the benchmark cases of issue 7's floors."""
+
+
+def closed_loop_figures(duration_s: float, repeats: int) -> list[dict]:
+    """t_opt and t_sim of the benchmark cases, each run ``repeats`` times (closed loop,
+    ``duration_s`` simulated): per run the mean, median and max t_opt, and over the runs
+    the median of the means (this machine's timings drift by +-20 % between runs)."""
     rows = []
-    config = BenchmarkConfig(simulation=SimulationSettings(duration_s=duration_s))
-    for arm in ("3dof", "4dof"):
-        for method in ("vpc-paper", "vpc-multisegment"):
+    for arm, method, multi in CLOSED_LOOP_CASES:
+        config = BenchmarkConfig(simulation=SimulationSettings(duration_s=duration_s))
+        label = method
+        if multi is not None:
+            config = BenchmarkConfig(
+                simulation=SimulationSettings(duration_s=duration_s), multisegment=multi
+            )
+            label = f"{method} H={multi.horizon_s:g}s K={multi.segments}"
+        runs = []
+        for _ in range(repeats):
             result = run_case(arm, method, config)
             t = result.t_opt
-            rows.append(
+            runs.append(
                 {
-                    "arm": arm,
-                    "method": method,
-                    "duration_s": duration_s,
-                    "sections": int(t.size),
-                    "t_opt_median_s": float(np.median(t)),
                     "t_opt_mean_s": float(np.mean(t)),
+                    "t_opt_median_s": float(np.median(t)),
                     "t_opt_max_s": float(np.max(t)),
                     "t_sim_s": result.t_sim_s,
-                    "rms_error_m": result.rms_error(),
-                    "status": result.status,
                 }
             )
-            print(
-                f"{arm} {method:17}: t_opt median {1e3 * rows[-1]['t_opt_median_s']:.3f} ms, "
-                f"mean {1e3 * rows[-1]['t_opt_mean_s']:.3f} ms, max "
-                f"{1e3 * rows[-1]['t_opt_max_s']:.2f} ms; t_sim {result.t_sim_s:.2f} s "
-                f"for {duration_s:g} s"
-            )
+        means = [r["t_opt_mean_s"] for r in runs]
+        rows.append(
+            {
+                "arm": arm,
+                "method": method,
+                "horizon_s": multi.horizon_s if multi else PredictiveSettings().horizon_s,
+                "segments": multi.segments if multi else 1,
+                "duration_s": duration_s,
+                "sections": int(result.t_opt.size),
+                "runs": runs,
+                "t_opt_mean_s": float(np.median(means)),
+                "t_opt_mean_range_s": [float(min(means)), float(max(means))],
+                "t_opt_median_s": float(np.median([r["t_opt_median_s"] for r in runs])),
+                "t_opt_max_s": float(max(r["t_opt_max_s"] for r in runs)),
+                "t_sim_s": float(np.median([r["t_sim_s"] for r in runs])),
+                "rms_error_m": result.rms_error(),
+                "status": result.status,
+            }
+        )
+        r = rows[-1]
+        print(
+            f"{arm} {label:36}: t_opt mean {1e3 * r['t_opt_mean_s']:.3f} ms (runs "
+            f"{1e3 * min(means):.3f}-{1e3 * max(means):.3f}), median "
+            f"{1e3 * r['t_opt_median_s']:.3f} ms, max {1e3 * r['t_opt_max_s']:.2f} ms; "
+            f"t_sim {r['t_sim_s']:.2f} s for {duration_s:g} s"
+        )
+    return rows
+
+
+def kernel_speedup(repeats: int) -> list[dict]:
+    """Compiled section solve against the numpy reference on the same sections, timed
+    alternately in this process (a ratio that machine drift does not move)."""
+    rows = []
+    bench = load_benchmark("3dof")
+    dyn, task = PartitionedDynamics(bench.robot), TrackingTask(bench.trajectory)
+    for settings in (MultiSegmentSettings(), MultiSegmentSettings(horizon_s=0.8, segments=32)):
+        K, h = settings.segments, settings.segment_s
+        q, v = bench.q0 + 0.1, np.full(bench.robot.nv, 0.2)
+        s = (np.arange(K) + 0.5) * h
+        points = (q + np.outer(s, v), np.repeat(v[None], K, 0), np.zeros((K, bench.robot.nv)))
+        times = {"compiled": [], "banded": []}
+        for solver in times:  # load / compile first
+            solve_multisegment(dyn, task, settings, 1.0, q, v, points, solver=solver)
+        for _ in range(repeats):
+            for solver, log in times.items():
+                t0 = time.perf_counter()
+                solve_multisegment(dyn, task, settings, 1.0, q, v, points, solver=solver)
+                log.append(time.perf_counter() - t0)
+        fast, ref = (statistics.median(times[k]) for k in ("compiled", "banded"))
+        rows.append(
+            {
+                "horizon_s": settings.horizon_s,
+                "segments": K,
+                "compiled_median_s": fast,
+                "numpy_reference_median_s": ref,
+                "speedup": ref / fast,
+            }
+        )
+        print(
+            f"section solve H={settings.horizon_s:g}s K={K}: compiled {1e3 * fast:.3f} ms, "
+            f"numpy reference {1e3 * ref:.3f} ms (x{ref / fast:.1f})"
+        )
     return rows
 
 
@@ -189,10 +261,12 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--json", type=Path, default=Path("speed.json"))
     parser.add_argument("--plot", type=Path, default=None, help="scaling plot (PNG)")
     parser.add_argument("--quick", action="store_true", help="short runs (smoke test)")
+    parser.add_argument("--repeats", type=int, default=3, help="closed-loop runs per case")
     args = parser.parse_args(argv)
     with threadpool_limits(limits=1):
         duration = 0.3 if args.quick else 10.0
-        closed = closed_loop_figures(duration)
+        closed = closed_loop_figures(duration, 1 if args.quick else args.repeats)
+        kernels = kernel_speedup(5 if args.quick else 200)
         rows = scaling(repeats=5 if args.quick else 40, max_links=4 if args.quick else 12)
     fits = {k: fit_exponent(rows, k) for k in ("t_opt_paper_s", "t_opt_multisegment_s")}
     for k, fit in fits.items():
@@ -201,7 +275,13 @@ def main(argv: list[str] | None = None) -> dict:
             f"{fit['largest_measured_real_time_f']} measured, "
             f"{fit['extrapolated_real_time_f']} extrapolated"
         )
-    doc = {"machine": machine_description(), "closed_loop": closed, "scaling": rows, "fits": fits}
+    doc = {
+        "machine": machine_description(),
+        "closed_loop": closed,
+        "section_solve": kernels,
+        "scaling": rows,
+        "fits": fits,
+    }
     args.json.write_text(json.dumps(doc, indent=2) + "\n")
     print(f"wrote {args.json}")
     if args.plot is not None:

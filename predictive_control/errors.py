@@ -198,3 +198,14 @@ class OutputExistsError(OutputError):
             "output directory already holds results",
             "pass --overwrite to replace them or choose another --out",
         )
+
+
+def caused_by_interrupt(exc: BaseException) -> bool:
+    """Whether a KeyboardInterrupt is among the causes (or contexts) of ``exc``."""
+    seen = set()
+    while exc is not None and id(exc) not in seen:
+        if isinstance(exc, KeyboardInterrupt):
+            return True
+        seen.add(id(exc))
+        exc = exc.__cause__ or exc.__context__
+    return False

@@ -341,20 +341,10 @@ def segment_flow(A, t, d, nz, phi0):
 
 
 @jit
-def segment_flow_batched(A, t, d, nz, phi0):
-    """:func:`segment_flow` with the segment index innermost, so that every product of
-    the Taylor series is one loop over all K segments at once (SIMD across segments).
-
-    All segments share the union of their nonzero patterns and the balancing d. The
-    series runs until every segment's term is below the round-off; a segment whose series
-    would need sub-steps (or cancels) is redone alone by :func:`segment_flow`.
-
-    Returns:
-        (F (K, N, nz + 1), s (K,)) as :func:`segment_flow`.
-    """
+def balanced_stack(A, t, d):
+    """t diag(d)^-1 A_k diag(d) of every segment with the segment index last, (N, N, K),
+    and the union of the rows' nonzero patterns (start offsets, columns)."""
     K, N = A.shape[0], A.shape[1]
-    W = nz + 1
-    # Balanced matrices, segment index last, and the union pattern of their rows.
     B = np.empty((N, N, K))
     start = np.zeros(N + 1, dtype=np.int64)
     cols = np.empty(N * N, dtype=np.int64)
@@ -370,6 +360,26 @@ def segment_flow_batched(A, t, d, nz, phi0):
                 cols[nnz] = j
                 nnz += 1
         start[i + 1] = nnz
+    return B, start, cols
+
+
+@jit
+def segment_flow_batched(A, t, d, nz, phi0, stack):
+    """:func:`segment_flow` with the segment index innermost, so that every product of
+    the Taylor series is one loop over all K segments at once (SIMD across segments).
+
+    All segments share the union of their nonzero patterns and the balancing d
+    (``stack`` from :func:`balanced_stack`). The phi rows of the block vanish outside
+    column nz, so the phi columns of B act on that column alone. The series runs until
+    every segment's term is below the round-off; a segment whose series would need
+    sub-steps (or cancels) is redone alone by :func:`segment_flow`.
+
+    Returns:
+        (F (K, N, nz + 1), s (K,)) as :func:`segment_flow`.
+    """
+    K, N = A.shape[0], A.shape[1]
+    W = nz + 1
+    B, start, cols = stack
     T = np.zeros((N, W, K))
     for j in range(nz):
         T[j, j, :] = 1.0  # unit states (balanced coordinates)
@@ -390,9 +400,13 @@ def segment_flow_batched(A, t, d, nz, phi0):
                 j = cols[e]
                 for k in range(K):
                     b_row[k] = B[i, j, k] * inv
-                for c in range(W):
+                if j < nz:
+                    for c in range(W):
+                        for k in range(K):
+                            T_next[i, c, k] += b_row[k] * T[j, c, k]
+                else:
                     for k in range(K):
-                        T_next[i, c, k] += b_row[k] * T[j, c, k]
+                        T_next[i, nz, k] += b_row[k] * T[j, nz, k]
         T, T_next = T_next, T
         size[:] = 0.0
         total[:] = 0.0
@@ -425,6 +439,70 @@ def segment_flow_batched(A, t, d, nz, phi0):
             F[k] = Fk[0]
             steps[k] = sk[0]
     return F, steps
+
+
+@jit
+def states_within_batched(A, starts, t, d, thetas, stack):
+    """:func:`states_within` with the segment index innermost (one vector series for all
+    segments and fractions; ``stack`` from :func:`balanced_stack`)."""
+    K, N = starts.shape
+    n_theta = thetas.shape[0]
+    B, start, cols = stack
+    term = np.empty((N, K))
+    nxt = np.empty((N, K))
+    total = np.empty((N, K))
+    acc = np.empty((n_theta, N, K))
+    for i in range(N):
+        for k in range(K):
+            term[i, k] = starts[k, i] / d[i]
+    total[:, :] = term
+    for m in range(n_theta):
+        acc[m] = term
+    size = np.empty(K)
+    norm = np.empty(K)
+    biggest = np.zeros(K)
+    converged = np.zeros(K, dtype=np.bool_)
+    power = np.ones(n_theta)
+    for j in range(1, MAX_TAYLOR_TERMS + 1):
+        inv = 1.0 / j
+        nxt[:, :] = 0.0
+        for i in range(N):
+            for e in range(start[i], start[i + 1]):
+                c = cols[e]
+                for k in range(K):
+                    nxt[i, k] += B[i, c, k] * term[c, k]
+        nxt *= inv
+        term, nxt = nxt, term
+        total += term
+        for m in range(n_theta):
+            power[m] *= thetas[m]
+            pm = power[m]
+            for i in range(N):
+                for k in range(K):
+                    acc[m, i, k] += pm * term[i, k]
+        size[:] = 0.0
+        norm[:] = 0.0
+        for i in range(N):
+            for k in range(K):
+                size[k] += term[i, k] * term[i, k]
+                norm[k] += total[i, k] * total[i, k]
+        done = True
+        for k in range(K):
+            biggest[k] = max(biggest[k], size[k])
+            converged[k] = size[k] <= TAYLOR_TOL**2 * norm[k]
+            done = done and converged[k]
+        if done:
+            break
+    out = np.empty((n_theta, K, N))
+    for m in range(n_theta):
+        for i in range(N):
+            for k in range(K):
+                out[m, k, i] = acc[m, i, k] * d[i]
+    for k in range(K):
+        if not (converged[k] and biggest[k] <= TAYLOR_GROWTH_MAX**2 * norm[k]):
+            for m in range(n_theta):
+                out[m, k] = propagate(A[k], starts[k], thetas[m] * t, d)
+    return out
 
 
 @jit
@@ -845,24 +923,26 @@ def solve_junctions(X, Y, b, rows):
                 X[k, i, j] *= inv
                 Y[k, i, j] *= inv
             b[k, i] *= inv
-    # Column equilibration: z_k's columns appear in X_k and Y_{k-1}.
-    col = np.empty((K, nz))
+    # Column equilibration: z_k's columns appear in X_k and Y_{k-1} (rows scanned in
+    # storage order).
+    col = np.zeros((K, nz))
+    for k in range(K):
+        for i in range(rows[k]):
+            for j in range(nz):
+                col[k, j] = max(col[k, j], abs(X[k, i, j]))
+                if k + 1 < K:
+                    col[k + 1, j] = max(col[k + 1, j], abs(Y[k, i, j]))
     for k in range(K):
         for j in range(nz):
-            big = 0.0
-            for i in range(rows[k]):
-                big = max(big, abs(X[k, i, j]))
-            if k > 0:
-                for i in range(rows[k - 1]):
-                    big = max(big, abs(Y[k - 1, i, j]))
-            if not big > 0.0:
+            if not col[k, j] > 0.0:
                 return np.zeros((K, nz)), False
-            col[k, j] = 1.0 / big
-            for i in range(rows[k]):
+            col[k, j] = 1.0 / col[k, j]
+    for k in range(K):
+        for i in range(rows[k]):
+            for j in range(nz):
                 X[k, i, j] *= col[k, j]
-            if k > 0:
-                for i in range(rows[k - 1]):
-                    Y[k - 1, i, j] *= col[k, j]
+                if k + 1 < K:
+                    Y[k, i, j] *= col[k + 1, j]
     U = np.empty((K, nz, nz))
     F = np.empty((K, nz, nz))
     r = np.empty((K, nz))
@@ -999,7 +1079,8 @@ def plan_section(
             PE,
         )
     d = balance(aug[0])
-    flow, _ = segment_flow_batched(aug, h, d, nz, phi0)
+    stack = balanced_stack(aug, h, d)
+    flow, _ = segment_flow_batched(aug, h, d, nz, phi0, stack)
     X, Yb, b, rows = junction_blocks(
         flow, Rr, Cr, phi0, phih, v0, f, p, terminal_gain, cE[K - 1], PE[K - 1], l
     )
@@ -1009,5 +1090,5 @@ def plan_section(
     for k in range(K):
         starts[k, :nz] = Z[k]
         starts[k, nz:] = phi0
-    states = states_within(aug, starts, h, d, thetas)
+    states = states_within_batched(aug, starts, h, d, thetas, stack)
     return OK, -1, aug, flow, starts, states, d, aE, bE, cE, PE

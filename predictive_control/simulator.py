@@ -25,7 +25,7 @@ import pinocchio as pin
 from threadpoolctl import threadpool_limits
 
 from .dynamics import PartitionedDynamics
-from .errors import PredictiveControlError, SettingsError
+from .errors import PredictiveControlError, SettingsError, caused_by_interrupt
 from .result import SimulationResult
 from .trajectory import Trajectory
 
@@ -197,6 +197,12 @@ def simulate(
         status, reason = "diverged", f"numerical failure in the controller ({exc})"
         diverged_at = float(T[max(k_done, 0)])
     except KeyboardInterrupt:
+        status, reason = "interrupted", "interrupted by the user (Ctrl-C)"
+    except SystemError as exc:
+        # Ctrl-C inside a compiled kernel's call into Python surfaces as a SystemError
+        # caused by the KeyboardInterrupt.
+        if not caused_by_interrupt(exc):
+            raise
         status, reason = "interrupted", "interrupted by the user (Ctrl-C)"
     finally:
         errstate.__exit__(None, None, None)

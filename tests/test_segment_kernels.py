@@ -182,3 +182,21 @@ def test_singular_junction_system_is_reported():
     t, q, v, (Q, V, A) = moving_points(bench, 4, 0.4)
     with pytest.raises(SingularSystemError):
         solve_multisegment(dyn, task, st, t, q, v * np.nan, (Q, V, A))
+
+
+def test_batched_kernels_equal_per_segment_ones(arm):
+    """The kernels with the segment index innermost give the per-segment results."""
+    bench, dyn, task = arm
+    st = MultiSegmentSettings(segments=16, horizon_s=0.4)
+    t, q, v, points = moving_points(bench, 16, 0.4)
+    plan = solve_multisegment(dyn, task, st, t, q, v, points)
+    h, nz, d, A = st.segment_s, plan.nz, plan.balance, plan.augmented
+    phi0 = plan.starts[0, nz:]
+    stack = kernels.balanced_stack(A, h, d)
+    F1, _ = kernels.segment_flow(A, h, d, nz, phi0)
+    F2, _ = kernels.segment_flow_batched(A, h, d, nz, phi0, stack)
+    assert balanced(F1 - F2, d).max() < 1e-14 * balanced(F1, d).max()
+    thetas = np.array([0.5, 0.7, 1.0])
+    W1 = kernels.states_within(A, plan.starts, h, d, thetas)
+    W2 = kernels.states_within_batched(A, plan.starts, h, d, thetas, stack)
+    assert np.max(np.abs((W1 - W2) / d)) < 1e-13 * np.max(np.abs(W1 / d))

@@ -11,7 +11,7 @@ import argparse
 import sys
 from collections.abc import Sequence
 
-from ..errors import PredictiveControlError
+from ..errors import PredictiveControlError, caused_by_interrupt
 
 EXIT_INTERRUPTED = 130
 
@@ -46,6 +46,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"predictive-control: error: {exc}", file=sys.stderr)
         return exc.exit_code
     except KeyboardInterrupt:
+        print("predictive-control: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except SystemError as exc:  # Ctrl-C inside a compiled kernel
+        if not caused_by_interrupt(exc):
+            raise
         print("predictive-control: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
 
