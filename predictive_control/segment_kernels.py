@@ -947,6 +947,9 @@ def solve_junctions(X, Y, b, rows):
     F = np.empty((K, nz, nz))
     r = np.empty((K, nz))
     W = np.empty((width + nz, 2 * nz + 1))
+    # Whether a row of W has a nonzero z_{k+1} part: rows without one (the carried rows,
+    # g = g' = 0, the end conditions) need no update of those columns.
+    coupled = np.zeros(width + nz, dtype=np.bool_)
     carry = 0
     for k in range(K):
         m = carry + rows[k]
@@ -955,6 +958,10 @@ def solve_junctions(X, Y, b, rows):
             W[carry + i, :nz] = X[k, i]
             W[carry + i, nz : 2 * nz] = Y[k, i]
             W[carry + i, 2 * nz] = b[k, i]
+            nonzero = False
+            for c in range(nz):
+                nonzero = nonzero or Y[k, i, c] != 0.0
+            coupled[carry + i] = nonzero
         if m < nz:
             return np.zeros((K, nz)), False
         for j in range(nz):
@@ -967,12 +974,16 @@ def solve_junctions(X, Y, b, rows):
             if piv != j:
                 for c in range(j, 2 * nz + 1):
                     W[j, c], W[piv, c] = W[piv, c], W[j, c]
+                coupled[j], coupled[piv] = coupled[piv], coupled[j]
             inv = 1.0 / W[j, j]
+            end = 2 * nz if coupled[j] else nz
             for i in range(j + 1, m):
                 fac = W[i, j] * inv
                 if fac != 0.0:
-                    for c in range(j + 1, 2 * nz + 1):
+                    for c in range(j + 1, end):
                         W[i, c] -= fac * W[j, c]
+                    W[i, 2 * nz] -= fac * W[j, 2 * nz]
+                    coupled[i] = coupled[i] or coupled[j]
         U[k] = W[:nz, :nz]
         F[k] = W[:nz, nz : 2 * nz]
         r[k] = W[:nz, 2 * nz]
@@ -982,6 +993,7 @@ def solve_junctions(X, Y, b, rows):
             W[i, :nz] = W[nz + i, nz : 2 * nz]
             W[i, nz:] = 0.0
             W[i, 2 * nz] = W[nz + i, 2 * nz]
+            coupled[i] = False
     if carry != 0:
         return np.zeros((K, nz)), False
     Z = np.empty((K, nz))
