@@ -21,6 +21,7 @@ import json
 import statistics
 import tempfile
 import time
+import timeit
 from pathlib import Path
 
 import numpy as np
@@ -56,6 +57,19 @@ CLOSED_LOOP_CASES = (
 """(arm, method, multi-segment settings): the benchmark cases of issue 7's floors."""
 
 
+def reference_workload_s() -> float:
+    """Wall time of a fixed workload (10,000 products of 17x17 matrices, best of 5):
+    recorded beside every figure, since this shared machine's speed drifts by up to 2x
+    within an hour. Divide a figure by it to compare runs."""
+    a = np.random.default_rng(0).random((17, 17))
+
+    def work():
+        for _ in range(10_000):
+            a @ a
+
+    return min(timeit.repeat(work, number=1, repeat=5))
+
+
 def closed_loop_figures(duration_s: float, repeats: int) -> list[dict]:
     """t_opt and t_sim of the benchmark cases, each run ``repeats`` times (closed loop,
     ``duration_s`` simulated): per run the mean, median and max t_opt, and over the runs
@@ -71,10 +85,12 @@ def closed_loop_figures(duration_s: float, repeats: int) -> list[dict]:
             label = f"{method} H={multi.horizon_s:g}s K={multi.segments}"
         runs = []
         for _ in range(repeats):
+            reference = reference_workload_s()
             result = run_case(arm, method, config)
             t = result.t_opt
             runs.append(
                 {
+                    "reference_workload_s": reference,
                     "t_opt_mean_s": float(np.mean(t)),
                     "t_opt_median_s": float(np.median(t)),
                     "t_opt_max_s": float(np.max(t)),
@@ -105,7 +121,9 @@ def closed_loop_figures(duration_s: float, repeats: int) -> list[dict]:
             f"{arm} {label:36}: t_opt mean {1e3 * r['t_opt_mean_s']:.3f} ms (runs "
             f"{1e3 * min(means):.3f}-{1e3 * max(means):.3f}), median "
             f"{1e3 * r['t_opt_median_s']:.3f} ms, max {1e3 * r['t_opt_max_s']:.2f} ms; "
-            f"t_sim {r['t_sim_s']:.2f} s for {duration_s:g} s"
+            f"t_sim {r['t_sim_s']:.2f} s for {duration_s:g} s; reference workload "
+            f"{1e3 * min(x['reference_workload_s'] for x in runs):.1f}-"
+            f"{1e3 * max(x['reference_workload_s'] for x in runs):.1f} ms"
         )
     return rows
 

@@ -10,7 +10,10 @@ Per segment, w = [z; phi] obeys w' = [[A_k, P_k], [0, D]] w, so one matrix expon
 (Van Loan) gives z_k(sigma) = Phi_k(sigma) z_k(0) + Gamma_k(sigma) phi(0) exactly: no
 Sylvester equation. The segments are joined by the Weierstrass-Erdmann corner conditions
 (q, q', p1 = dL/dq'', p0 = dL/dq' - (dL/dq'')' continuous; g = g' = 0 at every segment end)
-in a banded system solved in O(K) (:mod:`predictive_control.block_system`).
+in a banded system solved in O(K) by block elimination. The section solve runs in the
+compiled kernels of :mod:`predictive_control.segment_kernels`; the numpy modules
+(:mod:`~predictive_control.euler_lagrange`, :mod:`~predictive_control.block_system`) are
+its reference (:func:`~predictive_control.segment_plan.solve_multisegment`).
 
 K = 1 with ``linearisation="measured"`` is exactly the paper's method.
 """

@@ -300,43 +300,84 @@ def _taylor_block(start, cols, vals, X, thetas, X_theta, nz=0):
 
 
 @jit
+def expm_balanced(A, t, d):
+    """e^{t A} by balanced Taylor series with scaling and squaring (the whole matrix).
+
+    B = t diag(d)^-1 A diag(d); the series of B / 2^s is summed until its terms fall
+    below the round-off, then squared s times. s starts from ||B||_1 / 2^s <= 4 and grows
+    when the series needs more than :data:`MAX_TAYLOR_TERMS` terms or cancels.
+
+    Returns:
+        (e^{t A}, s).
+    """
+    n = A.shape[0]
+    start, cols, vals = _balanced_pattern(A, t, d)
+    col_sums = np.zeros(n)  # ||B||_1 from the pattern
+    for i in range(n):
+        for e in range(start[i], start[i + 1]):
+            col_sums[cols[e]] += abs(vals[e])
+    norm = np.max(col_sums)
+    s = 0
+    while norm > 4.0 * 2.0**s and s < MAX_SUBSTEP_EXPONENT:
+        s += 1
+    S = np.empty((n, n))
+    T = np.empty((n, n))
+    T_next = np.empty((n, n))
+    while True:
+        scale = 2.0 ** (-s)
+        S[:, :] = 0.0
+        for i in range(n):
+            S[i, i] = 1.0
+        T[:, :] = S
+        biggest, total = 0.0, 1.0
+        converged = False
+        for k in range(1, MAX_TAYLOR_TERMS + 1):
+            _sparse_matmul(start, cols, vals, T, scale / k, T_next)
+            T, T_next = T_next, T
+            S += T
+            size = _norm_fro(T)
+            total = _norm_fro(S)
+            biggest = max(biggest, size)
+            if size <= TAYLOR_TOL * total:
+                converged = True
+                break
+        if (converged and biggest <= TAYLOR_GROWTH_MAX * total) or s >= MAX_SUBSTEP_EXPONENT:
+            break
+        s += 1
+    for _ in range(s):
+        _matmul(S, S, T_next)
+        S, T_next = T_next, S
+    E = np.empty((n, n))
+    for i in range(n):
+        for j in range(n):
+            E[i, j] = S[i, j] * d[i] / d[j]
+    return E, s
+
+
+@jit
 def segment_flow(A, t, d, nz, phi0):
-    """e^{t A_k} [I_nz, 0; 0, phi0] of every segment, shape (K, N, nz + 1).
+    """e^{t A_k} [I_nz, 0; 0, phi0] of every segment, shape (K, N, nz + 1), one segment at
+    a time by :func:`expm_balanced` (the path for segments whose series needs scaling).
 
     Column j < nz is the flow of the unit state e_j, column nz that of [0; phi(0)]: so
     w_k(t) = F_k[:, :nz] z_k(0) + F_k[:, nz] (Van Loan: z_k(t) = Phi_k z_k(0) +
-    Gamma_k phi(0) and phi(t) below). The block is padded to a multiple of four
-    columns, which the compiled products prefer.
-
-    Args:
-        A: Augmented matrices (K, N, N) with a zero lower-left block [0, D].
-        t: Segment length h [s].
-        d: Balancing diagonal (N,).
-        nz: Size of z.
-        phi0: phi(0), shape (N - nz,).
+    Gamma_k phi(0) and phi(t) below).
 
     Returns:
-        (F (K, N, nz + 1), s (K,)): the flows and the sub-step exponents used.
+        (F (K, N, nz + 1), s (K,)): the flows and the squarings used.
     """
     K, N = A.shape[0], A.shape[1]
-    width = ((nz + 1 + 3) // 4) * 4
     F = np.empty((K, N, nz + 1))
     steps = np.empty(K, dtype=np.int64)
-    X = np.empty((N, width))
-    no_thetas, no_states = np.empty(0), np.empty((0, N, width))
-    inv_d = 1.0 / d
     for k in range(K):
-        start, cols, vals = _balanced_pattern(A[k], t, d)
-        X[:, :] = 0.0
-        for j in range(nz):
-            X[j, j] = 1.0  # balanced coordinates: column j is scaled by 1 / d_j
-        for c in range(N - nz):
-            X[nz + c, nz] = phi0[c] * inv_d[nz + c]
-        steps[k] = _taylor_block(start, cols, vals, X, no_thetas, no_states, nz)
+        E, steps[k] = expm_balanced(A[k], t, d)
         for i in range(N):
             for j in range(nz):
-                F[k, i, j] = X[i, j] * d[i] * inv_d[j]
-            F[k, i, nz] = X[i, nz] * d[i]
+                F[k, i, j] = E[i, j]
+            acc = 0.0
+            for c in range(N - nz):
+                acc += E[i, nz + c] * phi0[c]
+            F[k, i, nz] = acc
     return F, steps
 
 
@@ -391,6 +432,8 @@ def segment_flow_batched(A, t, d, nz, phi0, stack):
     total = np.empty(K)
     biggest = np.zeros(K)
     converged = np.zeros(K, dtype=np.bool_)
+    hopeless = np.zeros(K, dtype=np.bool_)
+    previous = np.full(K, np.inf)
     b_row = np.empty(K)
     for term in range(1, MAX_TAYLOR_TERMS + 1):
         inv = 1.0 / term
@@ -421,7 +464,10 @@ def segment_flow_batched(A, t, d, nz, phi0, stack):
         for k in range(K):
             biggest[k] = max(biggest[k], size[k])
             converged[k] = size[k] <= TAYLOR_TOL**2 * total[k]
-            done = done and converged[k]
+            # A series still growing after a dozen terms needs scaling: give it up here.
+            hopeless[k] = hopeless[k] or (term >= 12 and size[k] > previous[k])
+            previous[k] = size[k]
+            done = done and (converged[k] or hopeless[k])
         if done:
             break
     F = np.empty((K, N, W))

@@ -36,6 +36,12 @@ if TYPE_CHECKING:
 
 SOLVERS = ("compiled", "banded", "dense")
 
+COMPILED_MAX_SIZE = 48
+"""Largest augmented state size nz + n solved by the compiled kernels; above it the numpy
+path (BLAS-backed exponentials and banded LU) is as fast or faster (planar chains with
+alternating passive joints: f = 9, size 47: 15.0 vs 15.0 ms; f = 12, size 63: 21.7 vs
+16.6 ms per section)."""
+
 
 class MultiSegmentPlan:
     """The optimal motion of one section, K segments; evaluate at any s in [0, H].
@@ -308,13 +314,17 @@ def solve_multisegment(
         v: Measured velocity, shape (f,).
         points: Linearisation point (q_k, q'_k, q''_k) of each segment: a list of tuples
             or a tuple of arrays (Q, V, A) of shapes (K, nq), (K, f), (K, f).
-        solver: "compiled" (default), "banded" or "dense" (numpy reference; the
+        solver: "compiled" (default; "banded" for states larger than
+            :data:`COMPILED_MAX_SIZE`), "banded" or "dense" (numpy reference; the
             torque-rate variant always uses "banded").
         tau_start: With a torque-rate penalty: the torque applied just before the section
             [N m], which the plan starts from (torque continuity); default zero.
     """
     if solver not in SOLVERS:
         raise ValueError(f"solver must be one of {SOLVERS}, not {solver!r}")
+    size = 4 * dynamics.nv + 2 * dynamics.n_constraints + settings.basis.size
+    if solver == "compiled" and size > COMPILED_MAX_SIZE:
+        solver = "banded"
     if settings.w_torque_rate > 0 or solver != "compiled":
         return _solve_reference(dynamics, task, settings, t, q, v, points, solver, tau_start)
     K, h = settings.segments, settings.segment_s

@@ -79,9 +79,9 @@ def flow_of(E: np.ndarray, nz: int, phi0: np.ndarray) -> np.ndarray:
 
 
 def test_flows_equal_the_exact_exponential(arm):
-    """segment_flow = e^{h [[A, P], [0, D]]} [I, 0; 0, phi(0)] to rounding (scipy's expm,
-    unbalanced Pade with ~15 squarings, is further from the exact value), and the states
-    within the segments from their shared vector series."""
+    """The flows e^{h [[A, P], [0, D]]} [I, 0; 0, phi(0)] of the batched series and of
+    scaling and squaring equal the exact ones to rounding (scipy's expm, unbalanced Pade
+    with ~15 squarings, is further off), and so do the states within the segments."""
     bench, dyn, task = arm
     K = 16
     st = MultiSegmentSettings(segments=K, horizon_s=0.4)
@@ -89,12 +89,14 @@ def test_flows_equal_the_exact_exponential(arm):
     plan = solve_multisegment(dyn, task, st, t, q, v, points)
     h, nz, d = st.segment_s, plan.nz, plan.balance
     phi0 = plan.starts[0, nz:]
-    F, steps = kernels.segment_flow(plan.augmented, h, d, nz, phi0)
-    assert np.all(steps == 0)
+    stack = kernels.balanced_stack(plan.augmented, h, d)
+    F, _ = kernels.segment_flow_batched(plan.augmented, h, d, nz, phi0, stack)
+    F_scaled, _ = kernels.segment_flow(plan.augmented, h, d, nz, phi0)
     for k in (0, 7, 15):
         exact = flow_of(expm_exact(h * plan.augmented[k]), nz, phi0)
-        ours = balanced((F[k] - exact)[None], d)[0] / balanced(exact[None], d)[0]
-        assert ours < EXPM_TOL, (k, ours)
+        for flow in (F[k], F_scaled[k]):
+            ours = balanced((flow - exact)[None], d)[0] / balanced(exact[None], d)[0]
+            assert ours < EXPM_TOL, (k, ours)
         scipy_err = flow_of(sla.expm(h * plan.augmented[k]), nz, phi0) - exact
         assert balanced(scipy_err[None], d)[0] >= balanced((F[k] - exact)[None], d)[0]
     thetas = np.array([0.5, 0.7])
@@ -200,3 +202,36 @@ def test_batched_kernels_equal_per_segment_ones(arm):
     W1 = kernels.states_within(A, plan.starts, h, d, thetas)
     W2 = kernels.states_within_batched(A, plan.starts, h, d, thetas, stack)
     assert np.max(np.abs((W1 - W2) / d)) < 1e-13 * np.max(np.abs(W1 / d))
+
+
+@pytest.mark.parametrize("links", [3, 12])
+def test_stiff_and_large_chains_equal_the_reference(tmp_path, links):
+    """A light planar chain (rho(h A) ~ 5: every segment's series needs scaling and
+    squaring) and a large one (state size 63: solved by the numpy path) give the
+    reference plan."""
+    from predictive_control import HalfCircle, load_robot
+    from predictive_control.planar_chain import alternating_chain, planar_chain_urdf
+
+    path = tmp_path / "chain.urdf"
+    path.write_text(planar_chain_urdf(alternating_chain(links)))
+    robot = load_robot(path)
+    dyn = PartitionedDynamics(robot)
+    q = robot.neutral() + 0.1
+    start = dyn.tcp_position(q)
+    task = TrackingTask(HalfCircle(center=(start[0] - 0.05, start[1]), radius=0.05))
+    st = MultiSegmentSettings()
+    K, f = st.segments, robot.nv
+    v = np.full(f, 0.1)
+    points = (np.repeat(q[None], K, 0), np.repeat(v[None], K, 0), np.zeros((K, f)))
+    fast = solve_multisegment(dyn, task, st, 0.0, q, v, points)
+    ref = solve_multisegment(dyn, task, st, 0.0, q, v, points, solver="dense")
+    if links == 3:
+        _, steps = kernels.segment_flow(
+            fast.augmented, st.segment_s, fast.balance, fast.nz, fast.starts[0, fast.nz :]
+        )
+        assert np.all(steps > 0)
+    # (f = 12: banded against dense LU of a system with cond ~1e10)
+    tol = 1e-7 if links == 3 else 1e-5
+    for part in (fast.layout.y0, fast.layout.y1, fast.layout.y2):
+        zf, zr = fast.starts[:, part], ref.starts[:, part]
+        assert np.max(np.abs(zf - zr)) <= tol * np.max(np.abs(zr)), part
