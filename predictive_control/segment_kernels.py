@@ -17,10 +17,11 @@ are badly scaled (|h A|_1 ~ 5e4 with a spectral radius ~0.4 on the 3DoF arm) and
 (below the f + p rows of Eq. (36) only shifted identities, Eq. (39)). They are balanced
 by a diagonal similarity in powers of two (Parlett-Reinsch, exact in floating point); then
 the Taylor series of e^{B} is summed on just the columns the junction system needs
-(Phi_k and Gamma_k phi(0)), each product costing only the nonzeros of B, with sub-steps
-when the series would need many terms or cancel (:func:`_taylor_block`). As with
+(Phi_k and Gamma_k phi(0)), each product costing only the nonzeros of B, for all
+segments at once (:func:`segment_flow_batched`); a segment whose series would need many
+terms or cancel gets scaling and squaring of its whole matrix (:func:`expm_balanced`). As with
 Al-Mohy and Higham's expm_multiply, it is the growth of the powers B^k X, not ||B||,
-that decides: here ||B||_1 ~ 3 but the series converges in ~14 terms without sub-steps.
+that decides: here ||B||_1 ~ 3 but the series converges in ~14 terms without scaling.
 """
 
 from __future__ import annotations
@@ -42,13 +43,13 @@ KKT_GROWTH_MAX = 1e13
 (the value of :data:`predictive_control.euler_lagrange.KKT_GROWTH_MAX`)."""
 
 TAYLOR_GROWTH_MAX = 100.0
-"""A Taylor term larger than this times the sum means cancellation: use sub-steps."""
+"""A Taylor term larger than this times the sum means cancellation: scale and square."""
 
 TAYLOR_TOL = 1.1e-16
 """The series stops when a term's norm is below this times the sum's (balanced coordinates)."""
 
 MAX_TAYLOR_TERMS = 30
-"""More terms than this: use sub-steps."""
+"""More terms than this: scale and square."""
 
 MAX_SUBSTEP_EXPONENT = 20
 
@@ -190,27 +191,6 @@ def _norm_fro(X):
 
 
 @jit
-def _flow_product(start, cols, vals, X, scale, out, nz):
-    """out = scale * B @ X for a flow block X whose phi rows (>= nz) vanish outside column
-    nz (the unit states): the phi columns of B then act on column nz alone."""
-    n, r = out.shape
-    for i in range(n):
-        o = out[i]
-        o[:] = 0.0
-        extra = 0.0
-        for e in range(start[i], start[i + 1]):
-            j = cols[e]
-            a = vals[e] * scale
-            if j < nz:
-                x = X[j]
-                for c in range(r):
-                    o[c] += a * x[c]
-            else:
-                extra += a * X[j, nz]
-        o[nz] += extra
-
-
-@jit
 def _balanced_pattern(A, t, d):
     """Row pattern (start offsets, columns, values) of B = t diag(d)^-1 A diag(d)."""
     n = A.shape[0]
@@ -228,75 +208,6 @@ def _balanced_pattern(A, t, d):
                 nnz += 1
         start[i + 1] = nnz
     return start, cols, vals
-
-
-@jit
-def _taylor_block(start, cols, vals, X, thetas, X_theta, nz=0):
-    """e^{B} X for a block of columns by a balanced Taylor series with sub-steps.
-
-    The series of B is summed until its terms fall below the unit round-off. When it
-    needs more than :data:`MAX_TAYLOR_TERMS` terms, or a term exceeds
-    :data:`TAYLOR_GROWTH_MAX` times the sum (cancellation), it is tried again with 2^s
-    sub-steps of B / 2^s, s = 1, 2, ... (the matrices here are far from normal: the first
-    powers of B grow although its spectral radius is small, and only this test, not
-    ||B||, tells whether the series is safe). X is overwritten.
-
-    Without sub-steps the same terms give e^{theta B} X = sum theta^k T_k for fractions
-    theta in (0, 1) at the cost of a sum each: written to ``X_theta[i]`` for
-    ``thetas[i]``. Returns s (the fractions are valid only for s = 0). ``nz > 0``: X is a
-    flow block of an augmented matrix (see :func:`_flow_product`).
-    """
-    n, r = X.shape
-    n_theta = thetas.shape[0]
-    S = np.empty((n, r))
-    T = np.empty((n, r))
-    T_next = np.empty((n, r))
-    Y = np.empty((n, r))
-    power = np.empty(n_theta)
-    for s in range(MAX_SUBSTEP_EXPONENT + 1):
-        scale = 2.0 ** (-s)
-        Y[:, :] = X
-        ok = True
-        for _ in range(2**s):
-            S[:, :] = Y
-            T[:, :] = Y
-            if s == 0:
-                for m in range(n_theta):
-                    X_theta[m] = Y
-                    power[m] = 1.0
-            biggest = 0.0
-            total = _norm_fro(S)
-            converged = False
-            for k in range(1, MAX_TAYLOR_TERMS + 1):
-                if nz > 0:
-                    _flow_product(start, cols, vals, T, scale / k, T_next, nz)
-                else:
-                    _sparse_matmul(start, cols, vals, T, scale / k, T_next)
-                T, T_next = T_next, T
-                S += T
-                size = _norm_fro(T)  # in balanced coordinates
-                if k <= 4 or size <= TAYLOR_TOL * total:
-                    total = _norm_fro(S)
-                if s == 0:
-                    for m in range(n_theta):
-                        power[m] *= thetas[m]
-                        pm = power[m]
-                        for i in range(n):
-                            for c in range(r):
-                                X_theta[m, i, c] += pm * T[i, c]
-                biggest = max(biggest, size)
-                if size <= TAYLOR_TOL * total:
-                    converged = True
-                    break
-            if not (converged and biggest <= TAYLOR_GROWTH_MAX * total):
-                ok = False
-                break
-            Y[:, :] = S
-        if ok:
-            X[:, :] = Y
-            return s
-    X[:, :] = np.nan  # not reached for finite input: 2^-20 of any finite B converges
-    return -1
 
 
 @jit
@@ -413,7 +324,7 @@ def segment_flow_batched(A, t, d, nz, phi0, stack):
     (``stack`` from :func:`balanced_stack`). The phi rows of the block vanish outside
     column nz, so the phi columns of B act on that column alone. The series runs until
     every segment's term is below the round-off; a segment whose series would need
-    sub-steps (or cancels) is redone alone by :func:`segment_flow`.
+    scaling (or cancels) is redone alone by :func:`segment_flow`.
 
     Returns:
         (F (K, N, nz + 1), s (K,)) as :func:`segment_flow`.
@@ -479,7 +390,7 @@ def segment_flow_batched(A, t, d, nz, phi0, stack):
                 F[k, i, j] = S[i, j, k] * ratio
         for k in range(K):
             F[k, i, nz] = S[i, nz, k] * d[i]
-    for k in range(K):  # segments that need sub-steps or cancel are redone alone
+    for k in range(K):  # segments that need scaling or cancel are redone alone
         if not (converged[k] and biggest[k] <= TAYLOR_GROWTH_MAX**2 * total[k]):
             Fk, sk = segment_flow(A[k : k + 1], t, d, nz, phi0)
             F[k] = Fk[0]
@@ -546,8 +457,7 @@ def states_within_batched(A, starts, t, d, thetas, stack):
                 out[m, k, i] = acc[m, i, k] * d[i]
     for k in range(K):
         if not (converged[k] and biggest[k] <= TAYLOR_GROWTH_MAX**2 * norm[k]):
-            for m in range(n_theta):
-                out[m, k] = propagate(A[k], starts[k], thetas[m] * t, d)
+            out[:, k] = states_within(A[k : k + 1], starts[k : k + 1], t, d, thetas)[:, 0]
     return out
 
 
@@ -556,8 +466,8 @@ def states_within(A, starts, t, d, thetas):
     """w_k(theta t) of every segment for fractions theta in (0, 1]: shape (n_theta, K, N).
 
     One vector series per segment serves all fractions (its terms B^k w / k! are shared);
-    a segment whose series would need sub-steps (see :func:`_taylor_block`) is propagated
-    separately for each fraction.
+    where it needs more than :data:`MAX_TAYLOR_TERMS` terms or cancels, the state comes
+    from the scaled and squared exponential (:func:`expm_balanced`).
     """
     K, N = starts.shape
     n_theta = thetas.shape[0]
@@ -601,9 +511,10 @@ def states_within(A, starts, t, d, thetas):
             for m in range(n_theta):
                 for i in range(N):
                     out[m, k, i] *= d[i]
-        else:
+        else:  # the series needs scaling: exponentials of the whole matrix
             for m in range(n_theta):
-                out[m, k] = propagate(A[k], starts[k], thetas[m] * t, d)
+                E, _ = expm_balanced(A[k], thetas[m] * t, d)
+                out[m, k] = E @ starts[k]
     return out
 
 
@@ -611,15 +522,8 @@ def states_within(A, starts, t, d, thetas):
 def propagate(A, w0, sigma, d):
     """e^{sigma A} w0 (balanced Taylor series of sparse matrix-vector products)."""
     n = A.shape[0]
-    start, cols, vals = _balanced_pattern(A, sigma, d)
-    X = np.empty((n, 1))
-    for i in range(n):
-        X[i, 0] = w0[i] / d[i]
-    _taylor_block(start, cols, vals, X, np.empty(0), np.empty((0, n, 1)))
-    out = np.empty(n)
-    for i in range(n):
-        out[i] = X[i, 0] * d[i]
-    return out
+    one = states_within(A.reshape(1, n, n), w0.reshape(1, n), sigma, d, np.ones(1))
+    return one[0, 0]
 
 
 @jit

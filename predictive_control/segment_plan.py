@@ -268,7 +268,8 @@ class ReferenceSolve:
             self.system = EulerLagrangeSystem(problems, time_s=t)
         system = self.system
         self.augmented = system.augmented()
-        self.transition = sla.expm(h * self.augmented)
+        self.half_step = sla.expm(0.5 * h * self.augmented)  # mid-segment states too
+        self.transition = self.half_step @ self.half_step
         self.balance = kernels.balance(self.augmented[0])
         f = system.layout.f
         phi0, phih = basis.values(0.0), basis.values(h)
@@ -382,7 +383,13 @@ def _solve_reference(dynamics, task, settings, t, q, v, points, solver, tau_star
     starts = np.hstack([Z.reshape(K, nz), np.repeat(ref.phi0[None, :], K, axis=0)])
     pb, T = ref.problems, ref.transition
     flow = np.concatenate([T[:, :, :nz], T[:, :, nz:] @ ref.phi0[:, None]], axis=2)
-    return MultiSegmentPlan(
+    h = settings.segment_s
+    mid = np.einsum("kij,kj->ki", ref.half_step, starts)
+    states_at = {0.5 * h: mid}
+    if settings.dt_apply_s <= 0.5 * h:  # the next section's points: dt_a past the middle
+        late = sla.expm(settings.dt_apply_s * ref.augmented)
+        states_at[0.5 * h + settings.dt_apply_s] = np.einsum("kij,kj->ki", late, mid)
+    plan = MultiSegmentPlan(
         ref.augmented,
         flow,
         starts,
@@ -395,3 +402,5 @@ def _solve_reference(dynamics, task, settings, t, q, v, points, solver, tau_star
         pb.torque_rows,
         ref,
     )
+    plan.states_at = states_at
+    return plan
