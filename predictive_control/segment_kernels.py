@@ -56,6 +56,17 @@ MAX_SUBSTEP_EXPONENT = 20
 
 # -- Small dense helpers -------------------------------------------------------------------
 @jit
+def _pivot(A, j, m):
+    """Row of the largest |A[i, j]|, j <= i < m (partial pivoting); -1 when that entry is
+    zero or not finite."""
+    piv, best = j, abs(A[j, j])
+    for i in range(j + 1, m):
+        if abs(A[i, j]) > best:
+            piv, best = i, abs(A[i, j])
+    return piv if (best > 0.0 and best < np.inf) else -1
+
+
+@jit
 def _gauss_solve(A, B):
     """Solve A X = B in place by Gaussian elimination with partial pivoting.
 
@@ -64,11 +75,8 @@ def _gauss_solve(A, B):
     """
     n, r = A.shape[0], B.shape[1]
     for j in range(n):
-        piv, best = j, abs(A[j, j])
-        for i in range(j + 1, n):
-            if abs(A[i, j]) > best:
-                piv, best = i, abs(A[i, j])
-        if not (best > 0.0 and best < np.inf):
+        piv = _pivot(A, j, n)
+        if piv < 0:
             return False
         if piv != j:
             for c in range(n):
@@ -538,6 +546,24 @@ def states_in_segments(A, starts, sigma, d):
 
 # -- Linear models, Eqs. (20)-(27) ----------------------------------------------------------
 @jit
+def _project(row, scale, M, Dv, Dq, const, ones, a_out, b_out, c_out, P_out):
+    """One row of T applied to the linearised inverse dynamics: scale * row @ (M, D_v,
+    D_q) into a_out, b_out, c_out, and the constant scale * row @ const on the basis."""
+    f = M.shape[0]
+    off = 0.0
+    for j in range(f):
+        a, b, g = 0.0, 0.0, 0.0
+        for e in range(f):
+            a += row[e] * M[e, j]
+            b += row[e] * Dv[e, j]
+            g += row[e] * Dq[e, j]
+        a_out[j], b_out[j], c_out[j] = scale * a, scale * b, scale * g
+        off += row[j] * const[j]
+    for c in range(ones.shape[0]):
+        P_out[c] = scale * off * ones[c]
+
+
+@jit
 def linear_models(Dq, Dv, M, ID, R, J, Y, V, Acc, Tm, Tu, w_r, w_tau, r_fit, ones):
     """Coefficients of Eqs. (26)-(27) for K linearisation points.
 
@@ -583,33 +609,12 @@ def linear_models(Dq, Dv, M, ID, R, J, Y, V, Acc, Tm, Tu, w_r, w_tau, r_fit, one
                 off -= J[k, i, j] * Y[k, j]
             for c in range(n):
                 PE[k, i, c] = -w_r * off * ones[c] + r_fit[k, i, c]
-        for i in range(m):
-            row = l + i
-            off = 0.0
-            for j in range(f):
-                a, b, g = 0.0, 0.0, 0.0
-                for e in range(f):
-                    a += Tm[i, e] * Ms[e, j]
-                    b += Tm[i, e] * Dv[k, e, j]
-                    g += Tm[i, e] * Dq[k, e, j]
-                aE[k, row, j] = w_tau * a
-                bE[k, row, j] = w_tau * b
-                cE[k, row, j] = w_tau * g
-                off += Tm[i, j] * const[j]
-            for c in range(n):
-                PE[k, row, c] = w_tau * off * ones[c]
-        for i in range(p):
-            off = 0.0
-            for j in range(f):
-                a, b, g = 0.0, 0.0, 0.0
-                for e in range(f):
-                    a += Tu[i, e] * Ms[e, j]
-                    b += Tu[i, e] * Dv[k, e, j]
-                    g += Tu[i, e] * Dq[k, e, j]
-                ag[k, i, j], bg[k, i, j], cg[k, i, j] = a, b, g
-                off += Tu[i, j] * const[j]
-            for c in range(n):
-                Pg[k, i, c] = off * ones[c]
+        for i in range(m):  # torque rows: w_tau H_a^+ T_a (M y'' + D_v y' + D_q y + c)
+            _project(Tm[i], w_tau, Ms, Dv[k], Dq[k], const, ones, aE[k, l + i], bE[k, l + i],
+                     cE[k, l + i], PE[k, l + i])  # fmt: skip
+        for i in range(p):  # constraint rows g = T_u (...)
+            _project(Tu[i], 1.0, Ms, Dv[k], Dq[k], const, ones, ag[k, i], bg[k, i], cg[k, i],
+                     Pg[k, i])  # fmt: skip
     return aE, bE, cE, PE, ag, bg, cg, Pg
 
 
@@ -915,11 +920,8 @@ def solve_junctions(X, Y, b, rows):
         if m < nz:
             return np.zeros((K, nz)), False
         for j in range(nz):
-            piv, best = j, abs(W[j, j])
-            for i in range(j + 1, m):
-                if abs(W[i, j]) > best:
-                    piv, best = i, abs(W[i, j])
-            if not (best > 0.0 and best < np.inf):
+            piv = _pivot(W, j, m)
+            if piv < 0:
                 return np.zeros((K, nz)), False
             if piv != j:
                 for c in range(j, 2 * nz + 1):
