@@ -35,7 +35,7 @@ vectorise; "nnan" and "ninf" stay off, so the finiteness checks remain valid."""
 
 jit = nb.njit(cache=True, nogil=True, fastmath=FAST_MATH)
 
-OK, SINGULAR_KKT, SINGULAR_JUNCTION, NOT_FINITE = 0, 1, 2, 3
+OK, SINGULAR_KKT, SINGULAR_JUNCTION = 0, 1, 2
 """Status codes returned by :func:`plan_section`."""
 
 KKT_GROWTH_MAX = 1e13
@@ -116,19 +116,6 @@ def _matmul(A, B, out):
 
 
 @jit
-def _norm1(A):
-    """Largest absolute column sum."""
-    best = 0.0
-    for j in range(A.shape[1]):
-        s = 0.0
-        for i in range(A.shape[0]):
-            s += abs(A[i, j])
-        best = max(best, s)
-    return best
-
-
-# -- Matrix exponential ---------------------------------------------------------------------
-@jit
 def balance(A):
     """Diagonal d (powers of two) such that diag(d)^-1 A diag(d) has balanced rows/columns.
 
@@ -171,13 +158,6 @@ def balance(A):
 def _sparse_matmul(start, cols, vals, X, scale, out):
     """out = scale * B @ X with B given by its row pattern."""
     n, r = out.shape
-    if r == 1:  # a vector: plain scalar loops (row views would dominate)
-        for i in range(n):
-            acc = 0.0
-            for e in range(start[i], start[i + 1]):
-                acc += vals[e] * X[cols[e], 0]
-            out[i, 0] = scale * acc
-        return
     for i in range(n):
         o = out[i]
         o[:] = 0.0

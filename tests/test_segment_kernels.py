@@ -108,8 +108,8 @@ def test_flows_equal_the_exact_exponential(arm):
             assert err < EXPM_TOL, (theta, k, err)
 
 
-def test_long_segment_uses_substeps(arm):
-    """One 0.4 s segment (K = 1): the series is cut into sub-steps and still exact."""
+def test_long_segment_is_scaled_and_squared(arm):
+    """One 0.4 s segment (K = 1): scaled and squared, and still exact."""
     bench, dyn, task = arm
     st = MultiSegmentSettings(segments=1, horizon_s=0.4)
     t, q, v, points = moving_points(bench, 1, 0.4)
@@ -130,9 +130,9 @@ def test_long_segment_uses_substeps(arm):
     assert np.linalg.norm((got - want) / d) < 1e-13 * cond
 
 
-def test_taylor_needs_substeps_for_a_stiff_matrix():
-    """An augmented matrix whose series would need far more than 30 terms is cut into
-    sub-steps and still matches scipy."""
+def test_stiff_matrix_is_scaled_and_squared():
+    """An augmented matrix whose series would need far more than 30 terms is scaled and
+    squared and still matches scipy."""
     rng = np.random.default_rng(3)
     A = np.zeros((6, 6))
     A[:5, :] = rng.normal(size=(5, 6)) * 8.0  # [[A, P], [0, D]] with D = 0 (phi = 1)
