@@ -26,6 +26,8 @@ that decides: here ||B||_1 ~ 3 but the series converges in ~14 terms without sca
 
 from __future__ import annotations
 
+import os
+
 import numba as nb
 import numpy as np
 
@@ -1036,3 +1038,16 @@ def plan_section(
         starts[k, nz:] = phi0
     states = states_within_batched(aug, starts, h, d, thetas, stack)
     return OK, -1, aug, flow, starts, states, d, aE, bE, cE, PE
+
+
+def compiled_here() -> bool:
+    """Whether numba's cache holds this module's kernels already (else the first call
+    compiles them, ~20-40 s)."""
+    cache = getattr(plan_section, "_cache", None)
+    path = getattr(cache, "_cache_path", None)
+    if path is None or not os.path.isdir(path):
+        return False
+    return any(
+        name.startswith("segment_kernels.plan_section") and name.endswith(".nbi")
+        for name in os.listdir(path)
+    )

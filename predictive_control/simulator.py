@@ -159,6 +159,7 @@ def simulate(
     errstate.__enter__()
     try:
         controller.reset(0.0, q, v)
+        wall0 = time.perf_counter()  # t_sim: the loop, not loading the controller
         for k in range(n_steps + 1):
             t = T[k]
             tau_before = np.zeros(m) if k == 0 else None

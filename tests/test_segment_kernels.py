@@ -235,3 +235,13 @@ def test_stiff_and_large_chains_equal_the_reference(tmp_path, links):
     for part in (fast.layout.y0, fast.layout.y1, fast.layout.y2):
         zf, zr = fast.starts[:, part], ref.starts[:, part]
         assert np.max(np.abs(zf - zr)) <= tol * np.max(np.abs(zr)), part
+
+
+def test_kernels_are_cached_after_a_solve(arm):
+    """After a section has been solved, numba's cache holds the kernels (later imports
+    load them instead of compiling), and the controller's warning stays off."""
+    bench, dyn, task = arm
+    st = MultiSegmentSettings(segments=4, horizon_s=0.4)
+    t, q, v, points = moving_points(bench, 4, 0.4)
+    solve_multisegment(dyn, task, st, t, q, v, points)
+    assert kernels.compiled_here()
