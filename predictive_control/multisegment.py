@@ -20,14 +20,12 @@ K = 1 with ``linearisation="measured"`` is exactly the paper's method.
 
 from __future__ import annotations
 
-import logging
 import math
 from dataclasses import dataclass, field
 
 import numpy as np
 import pinocchio as pin
 
-from . import segment_kernels
 from .basis import TimeBasis
 from .controller import RecedingHorizonController, check_receding_horizon
 from .dynamics import PartitionedDynamics
@@ -35,8 +33,6 @@ from .errors import NumericalError, SettingsError
 from .linearisation import Weights
 from .segment_plan import MultiSegmentPlan, solve_multisegment
 from .task import TrackingTask
-
-_log = logging.getLogger(__name__)
 
 LINEARISATION_POINTS = ("previous_plan", "end_average", "measured")
 UNUSABLE_PLAN_GAP_RAD = 5.0
@@ -153,8 +149,6 @@ class MultiSegmentController(RecedingHorizonController):
         if self._warmed_up:
             return
         self._warmed_up = True
-        if not segment_kernels.compiled_here():
-            _log.warning("compiling the multi-segment kernels for this machine (once, about 30 s)")
         q, v = np.asarray(q, dtype=float), np.asarray(v, dtype=float)
         try:
             self._plan(t0, q, v, np.zeros_like(v))

@@ -16,6 +16,7 @@ torque-rate variant). Both share the Pinocchio pass and the matrix exponential.
 
 from __future__ import annotations
 
+import logging
 from functools import cached_property
 from typing import TYPE_CHECKING
 
@@ -35,6 +36,9 @@ if TYPE_CHECKING:
     from .multisegment import MultiSegmentSettings
 
 SOLVERS = ("compiled", "banded", "dense")
+
+_log = logging.getLogger(__name__)
+_announced = False
 
 COMPILED_MAX_SIZE = 48
 """Largest augmented state size nz + n solved by the compiled kernels; above it the numpy
@@ -328,6 +332,11 @@ def solve_multisegment(
         solver = "banded"
     if settings.w_torque_rate > 0 or solver != "compiled":
         return _solve_reference(dynamics, task, settings, t, q, v, points, solver, tau_start)
+    global _announced
+    if not _announced:
+        _announced = True
+        if not kernels.compiled_here():
+            _log.warning("compiling the multi-segment kernels for this machine (once, ~30 s)")
     K, h = settings.segments, settings.segment_s
     basis = settings.basis.on(h)
     Q, V, Acc = stack_points(points)
