@@ -131,13 +131,11 @@ class PartitionedDynamics:
     def linearise(self, q: np.ndarray, v: np.ndarray, a: np.ndarray) -> Linearisation:
         """ID(x) = M q'' + h and its analytical Jacobians (for Eqs. (20)-(21)).
 
-        Uses ``computeRNEADerivatives`` plus the spring-damper derivatives.
+        Uses ``computeRNEADerivatives`` plus the spring-damper derivatives (one point of
+        :meth:`linearise_many`).
         """
-        dq, dv, M = pin.computeRNEADerivatives(self.model, self.data, q, v, a)
-        tau = self.data.tau - self.robot.passive_torque(q, v)
-        if self._symmetrise:
-            M = np.triu(M) + np.triu(M, 1).T
-        return Linearisation(tau, dq - self._dK, dv - self._dC, M.copy())
+        Dq, Dv, M, ID, _, _ = self.linearise_many(q[None], v[None], a[None], self._tcp)
+        return Linearisation(ID[0], Dq[0], Dv[0], M[0])
 
     def linearise_many(
         self, Q: np.ndarray, V: np.ndarray, A: np.ndarray, frame_id: int
@@ -149,8 +147,8 @@ class PartitionedDynamics:
             frame_id: Output frame.
 
         Returns:
-            (d_dq, d_dv, M, ID, r, J): shapes (K, f, f) x 3 (M: the upper triangle is
-            exact, the lower one may be empty), (K, f), (K, 3), (K, 3, f) [m/rad].
+            (d_dq, d_dv, M, ID, r, J): shapes (K, f, f) x 3, (K, f), (K, 3),
+            (K, 3, f) [m/rad].
         """
         K = V.shape[0]
         model, pool = self.model, self._data_pool
@@ -173,16 +171,9 @@ class PartitionedDynamics:
                 ID[k] -= self.robot.passive_torque(Q[k], V[k])
         Dq -= self._dK
         Dv -= self._dC
+        if self._symmetrise:  # older Pinocchio fills only the upper triangle of M
+            M = np.triu(M) + np.swapaxes(np.triu(M, 1), 1, 2)
         return Dq, Dv, M, ID, R, J
-
-    def frame_position_jacobian(
-        self, q: np.ndarray, frame_id: int
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """(position, translational Jacobian in world axes) of a frame, one pass."""
-        J = pin.computeFrameJacobian(
-            self.model, self.data, q, frame_id, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
-        )
-        return self.data.oMf[frame_id].translation.copy(), J[:3].copy()
 
     # -- TCP ----------------------------------------------------------------------------
     def tcp_position(self, q: np.ndarray) -> np.ndarray:

@@ -212,7 +212,6 @@ def linearise_segments(
     l, m = task.dim, Tm.shape[0]
     nE = l + m
     D_q, D_v, M, ID, R, J = dynamics.linearise_many(Q, V, Acc, task.frame(dynamics))
-    M = np.triu(M) + np.swapaxes(np.triu(M, 1), 1, 2)  # the upper triangle is exact
     R, J = R[:, task.axes], J[:, task.axes]
     Y = deviations(dynamics.model, q_ref, Q)
 

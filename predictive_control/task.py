@@ -43,10 +43,3 @@ class TrackingTask:
     def output(self, dynamics: PartitionedDynamics, q: np.ndarray) -> np.ndarray:
         """r(q) on the task axes [m], shape (l,)."""
         return dynamics.frame_position(q, self.frame(dynamics))[self.axes]
-
-    def output_jacobian(
-        self, dynamics: PartitionedDynamics, q: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """(r(q), dr/dq) on the task axes: shapes (l,), (l, f)."""
-        p, J = dynamics.frame_position_jacobian(q, self.frame(dynamics))
-        return p[self.axes], J[self.axes]
