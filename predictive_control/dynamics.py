@@ -25,6 +25,7 @@ import numpy as np
 import pinocchio as pin
 
 from .robot import Robot
+from .stacked_model import STACKED_MAX_DOF, StackedModel, stackable
 
 RANK_TOL = 1e-10
 """Relative singular-value threshold for the rank of H."""
@@ -68,6 +69,8 @@ class PartitionedDynamics:
         self._dK, self._dC = robot.passive_torque_derivatives()
         self._tcp = robot.tcp_frame_id
         self._data_pool: list[pin.Data] = []
+        self._stacked: dict[tuple[int, int], StackedModel] = {}
+        self._stackable = stackable(self.model)
         M0 = pin.crba(self.model, self.data, pin.neutral(self.model))
         self._symmetrise = not np.allclose(M0, M0.T)
         """Older Pinocchio versions fill only the upper triangle of M."""
@@ -140,7 +143,11 @@ class PartitionedDynamics:
     def linearise_many(
         self, Q: np.ndarray, V: np.ndarray, A: np.ndarray, frame_id: int
     ) -> tuple[np.ndarray, ...]:
-        """:meth:`linearise` and the frame kinematics at K points, one Pinocchio pass each.
+        """:meth:`linearise` and the frame kinematics at K points in one Pinocchio pass.
+
+        The K points go through one :class:`~predictive_control.stacked_model.StackedModel`
+        (K copies of the robot side by side), or, for K f above
+        :data:`~predictive_control.stacked_model.STACKED_MAX_DOF`, one pass each.
 
         Args:
             Q, V, A: The points (q, q', q''), shapes (K, nq), (K, f), (K, f).
@@ -151,20 +158,14 @@ class PartitionedDynamics:
             (K, 3, f) [m/rad].
         """
         K = V.shape[0]
-        model, pool = self.model, self._data_pool
-        while len(pool) < K:  # one Data per point: Pinocchio's results are views of it
-            pool.append(model.createData())
-        frame = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
-        rnea_derivatives, frame_jacobian = pin.computeRNEADerivatives, pin.getFrameJacobian
-        out = []
-        for q, v, a, data in zip(Q, V, A, pool):
-            dq, dv, M = rnea_derivatives(model, data, q, v, a)
-            # The joint Jacobians and placements of that pass serve the frame too.
-            J = frame_jacobian(model, data, frame_id, frame)
-            out.append((dq, dv, M, data.tau, data.oMf[frame_id].translation, J))
-        Dq, Dv, M, ID, R, J = (np.array(x) for x in zip(*out))
-        J = J[:, :3]
-        if model.nq == model.nv:
+        if K * self.model.nv <= STACKED_MAX_DOF and self._stackable:
+            stacked = self._stacked.get((K, frame_id))
+            if stacked is None:
+                stacked = self._stacked[K, frame_id] = StackedModel(self.model, frame_id, K)
+            Dq, Dv, M, ID, R, J = stacked.evaluate(Q, V, A)
+        else:
+            Dq, Dv, M, ID, R, J = self._linearise_each(Q, V, A, frame_id)
+        if self.model.nq == self.model.nv:
             ID -= self.robot.passive_torque(Q, V)
         else:
             for k in range(K):
@@ -174,6 +175,19 @@ class PartitionedDynamics:
         if self._symmetrise:  # older Pinocchio fills only the upper triangle of M
             M = np.triu(M) + np.swapaxes(np.triu(M, 1), 1, 2)
         return Dq, Dv, M, ID, R, J
+
+    def _linearise_each(self, Q, V, A, frame_id):
+        """The outputs of :meth:`StackedModel.evaluate`, one Pinocchio pass per point."""
+        model, pool = self.model, self._data_pool
+        while len(pool) < V.shape[0]:  # one Data per point: Pinocchio's results are views
+            pool.append(model.createData())
+        frame = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+        out = []
+        for q, v, a, data in zip(Q, V, A, pool):
+            dq, dv, M = pin.computeRNEADerivatives(model, data, q, v, a)
+            J = pin.getFrameJacobian(model, data, frame_id, frame)[:3]
+            out.append((dq, dv, M, data.tau, data.oMf[frame_id].translation, J))
+        return tuple(np.array(x) for x in zip(*out))
 
     # -- TCP ----------------------------------------------------------------------------
     def tcp_position(self, q: np.ndarray) -> np.ndarray:

@@ -341,6 +341,77 @@ def test_frame_kinematics_matches_finite_differences(key):
             assert_close(drift, expected, FD2_RTOL, f"{what}: drift")
 
 
+STACKED_ATOL = 1e-12
+"""Stacked-model pass vs one pass per point, relative to max(1, largest entry): the same
+recursions on the same numbers (observed 0 to 1e-15); any wrong block, copy or frame
+offset is an error of order one."""
+
+
+def points_of(dyn: PartitionedDynamics, n: int):
+    """n random points stacked as (Q, V, A)."""
+    Q, V, A = zip(*random_states(dyn, n))
+    return np.array(Q), np.array(V), np.array(A)
+
+
+def one_point(dyn: PartitionedDynamics, q, v, a, frame_id: int):
+    """d_dq, d_dv, M, ID, r, J at one point, straight from Pinocchio on the robot's model."""
+    model, data = dyn.model, dyn.model.createData()
+    dq, dv, M = (x.copy() for x in pin.computeRNEADerivatives(model, data, q, v, a))
+    M = np.triu(M) + np.triu(M, 1).T
+    ID = pin.rnea(model, data, q, v, a) - dyn.robot.passive_torque(q, v)
+    dK, dC = dyn.robot.passive_torque_derivatives()
+    J = pin.computeFrameJacobian(model, data, q, frame_id, pin.LOCAL_WORLD_ALIGNED)[:3]
+    r = data.oMf[frame_id].translation.copy()
+    return dq - dK, dv - dC, M, ID, r, J
+
+
+@pytest.mark.parametrize("key", FD_ROBOTS)
+def test_stacked_pass_equals_one_pass_per_point(key):
+    """linearise_many (K copies in one model) equals K separate Pinocchio passes, for the
+    TCP and for a frame halfway along the chain (which fewer joints move)."""
+    dyn = dynamics_of(key)
+    K = 5
+    Q, V, A = points_of(dyn, K)
+    halfway = dyn.model.frames[dyn.robot.tcp_frame_id].parentJoint // 2 + 1
+    frames = {dyn.robot.tcp_frame_id, dyn.model.getFrameId(dyn.model.names[halfway])}
+    names = ("d_dq", "d_dv", "M", "ID", "r", "J")
+    for frame_id in frames:
+        got = dyn.linearise_many(Q, V, A, frame_id)
+        for k in range(K):
+            expected = one_point(dyn, Q[k], V[k], A[k], frame_id)
+            for name, x, y in zip(names, got, expected):
+                assert_close(x[k], y, STACKED_ATOL, f"{name} of point {k}, frame {frame_id}")
+
+
+def test_stacked_pass_keeps_the_armature():
+    """Rotor inertia (model.armature) enters M and ID of every copy, as in the robot."""
+    robot = load_robot("planar_3dof", load_visuals=False)
+    robot.model.armature = np.array([0.3, 0.0, 0.7])
+    dyn = PartitionedDynamics(robot)
+    Q, V, A = points_of(dyn, 3)
+    got = dyn.linearise_many(Q, V, A, robot.tcp_frame_id)
+    for k in range(3):
+        expected = one_point(dyn, Q[k], V[k], A[k], robot.tcp_frame_id)
+        assert_close(got[2][k], expected[2], STACKED_ATOL, "M with armature")
+        assert_close(got[3][k], expected[3], STACKED_ATOL, "ID with armature")
+        without = dynamics_of("planar_3dof").mass_matrix(Q[k])
+        assert_close(np.diag(got[2][k] - without), robot.model.armature, STACKED_ATOL, "M_jj")
+
+
+def test_many_points_fall_back_to_one_pass_each():
+    """Above STACKED_MAX_DOF the per-point passes give the same numbers."""
+    from predictive_control.stacked_model import STACKED_MAX_DOF
+
+    dyn = dynamics_of("ur5_passive_elbow")
+    K = STACKED_MAX_DOF // dyn.nv + 1
+    Q, V, A = points_of(dyn, K)
+    got = dyn.linearise_many(Q, V, A, dyn.robot.tcp_frame_id)
+    assert (K, dyn.robot.tcp_frame_id) not in dyn._stacked
+    stacked = dyn.linearise_many(Q[:4], V[:4], A[:4], dyn.robot.tcp_frame_id)
+    for x, y in zip(got, stacked):
+        assert_close(x[:4], y, STACKED_ATOL, "per-point vs stacked")
+
+
 # -- d. Eq. (5) round trip ---------------------------------------------------------------------
 def random_torques(dyn: PartitionedDynamics):
     """Seeded random torques [N m] (|tau_j| <= 50) paired with the random states."""
