@@ -25,7 +25,7 @@ import numpy as np
 import pinocchio as pin
 
 from .robot import Robot
-from .stacked_model import STACKED_MAX_DOF, StackedModel, stackable
+from .stacked_model import StackedPasses
 
 RANK_TOL = 1e-10
 """Relative singular-value threshold for the rank of H."""
@@ -68,9 +68,7 @@ class PartitionedDynamics:
         """``H_a^+ T_a``: maps ``M q'' + h`` to the torque of Eq. (5), shape (m, f)."""
         self._dK, self._dC = robot.passive_torque_derivatives()
         self._tcp = robot.tcp_frame_id
-        self._data_pool: list[pin.Data] = []
-        self._stacked: dict[tuple[int, int], StackedModel] = {}
-        self._stackable = stackable(self.model)
+        self._passes: dict[int, StackedPasses] = {}
         M0 = pin.crba(self.model, self.data, pin.neutral(self.model))
         self._symmetrise = not np.allclose(M0, M0.T)
         """Older Pinocchio versions fill only the upper triangle of M."""
@@ -145,9 +143,8 @@ class PartitionedDynamics:
     ) -> tuple[np.ndarray, ...]:
         """:meth:`linearise` and the frame kinematics at K points in one Pinocchio pass.
 
-        The K points go through one :class:`~predictive_control.stacked_model.StackedModel`
-        (K copies of the robot side by side), or, for K f above
-        :data:`~predictive_control.stacked_model.STACKED_MAX_DOF`, one pass each.
+        The K points go through stacked copies of the robot
+        (:class:`~predictive_control.stacked_model.StackedPasses`).
 
         Args:
             Q, V, A: The points (q, q', q''), shapes (K, nq), (K, f), (K, f).
@@ -157,37 +154,20 @@ class PartitionedDynamics:
             (d_dq, d_dv, M, ID, r, J): shapes (K, f, f) x 3, (K, f), (K, 3),
             (K, 3, f) [m/rad].
         """
-        K = V.shape[0]
-        if K * self.model.nv <= STACKED_MAX_DOF and self._stackable:
-            stacked = self._stacked.get((K, frame_id))
-            if stacked is None:
-                stacked = self._stacked[K, frame_id] = StackedModel(self.model, frame_id, K)
-            Dq, Dv, M, ID, R, J = stacked.evaluate(Q, V, A)
-        else:
-            Dq, Dv, M, ID, R, J = self._linearise_each(Q, V, A, frame_id)
+        passes = self._passes.get(frame_id)
+        if passes is None:
+            passes = self._passes[frame_id] = StackedPasses(self.model, frame_id)
+        Dq, Dv, M, ID, R, J = passes.evaluate(Q, V, A)
         if self.model.nq == self.model.nv:
             ID -= self.robot.passive_torque(Q, V)
         else:
-            for k in range(K):
+            for k in range(V.shape[0]):
                 ID[k] -= self.robot.passive_torque(Q[k], V[k])
         Dq -= self._dK
         Dv -= self._dC
         if self._symmetrise:  # older Pinocchio fills only the upper triangle of M
             M = np.triu(M) + np.swapaxes(np.triu(M, 1), 1, 2)
         return Dq, Dv, M, ID, R, J
-
-    def _linearise_each(self, Q, V, A, frame_id):
-        """The outputs of :meth:`StackedModel.evaluate`, one Pinocchio pass per point."""
-        model, pool = self.model, self._data_pool
-        while len(pool) < V.shape[0]:  # one Data per point: Pinocchio's results are views
-            pool.append(model.createData())
-        frame = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
-        out = []
-        for q, v, a, data in zip(Q, V, A, pool):
-            dq, dv, M = pin.computeRNEADerivatives(model, data, q, v, a)
-            J = pin.getFrameJacobian(model, data, frame_id, frame)[:3]
-            out.append((dq, dv, M, data.tau, data.oMf[frame_id].translation, J))
-        return tuple(np.array(x) for x in zip(*out))
 
     # -- TCP ----------------------------------------------------------------------------
     def tcp_position(self, q: np.ndarray) -> np.ndarray:

@@ -398,18 +398,19 @@ def test_stacked_pass_keeps_the_armature():
         assert_close(np.diag(got[2][k] - without), robot.model.armature, STACKED_ATOL, "M_jj")
 
 
-def test_many_points_fall_back_to_one_pass_each():
-    """Above STACKED_MAX_DOF the per-point passes give the same numbers."""
-    from predictive_control.stacked_model import STACKED_MAX_DOF
-
-    dyn = dynamics_of("ur5_passive_elbow")
-    K = STACKED_MAX_DOF // dyn.nv + 1
+def test_many_points_go_in_chunks():
+    """More points than one stacked model holds: full chunks and a remainder, same numbers
+    as one pass per point (UR5: 8 copies of 6 DoF per chunk, 19 points = 8 + 8 + 3)."""
+    dyn = PartitionedDynamics(load_robot("ur5", load_visuals=False, passive=UR5_PASSIVE))
+    K = 19
     Q, V, A = points_of(dyn, K)
     got = dyn.linearise_many(Q, V, A, dyn.robot.tcp_frame_id)
-    assert (K, dyn.robot.tcp_frame_id) not in dyn._stacked
-    stacked = dyn.linearise_many(Q[:4], V[:4], A[:4], dyn.robot.tcp_frame_id)
-    for x, y in zip(got, stacked):
-        assert_close(x[:4], y, STACKED_ATOL, "per-point vs stacked")
+    passes = dyn._passes[dyn.robot.tcp_frame_id]
+    assert passes.chunk == 8 and sorted(passes._stacks) == [3, 8]
+    for k in range(K):
+        expected = one_point(dyn, Q[k], V[k], A[k], dyn.robot.tcp_frame_id)
+        for x, y in zip(got, expected):
+            assert_close(x[k], y, STACKED_ATOL, f"point {k}")
 
 
 # -- d. Eq. (5) round trip ---------------------------------------------------------------------
