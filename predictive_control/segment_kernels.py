@@ -322,55 +322,57 @@ def segment_flow_batched(A, t, d, nz, phi0, stack):
     K, N = A.shape[0], A.shape[1]
     W = nz + 1
     B, start, cols = stack
-    T = np.zeros((N, W, K))
+    # Two slots for the terms (alternating) and one for the sum: the loops below touch
+    # two arrays only, few enough for LLVM to vectorise them with its runtime alias checks.
+    X = np.zeros((3, N, W, K))
     for j in range(nz):
-        T[j, j, :] = 1.0  # unit states (balanced coordinates)
+        X[0, j, j, :] = 1.0  # unit states (balanced coordinates)
     for c in range(N - nz):
-        T[nz + c, nz, :] = phi0[c] / d[nz + c]
-    S = T.copy()
-    T_next = np.empty((N, W, K))
-    size = np.empty(K)
-    total = np.empty(K)
+        X[0, nz + c, nz, :] = phi0[c] / d[nz + c]
+    X[2] = X[0]
+    # Rows 0..W-1: one row of the next term; rows W, W + 1: |term|^2 and |sum|^2.
+    acc = np.empty((W + 2, K))
     biggest = np.zeros(K)
     converged = np.zeros(K, dtype=np.bool_)
     hopeless = np.zeros(K, dtype=np.bool_)
     previous = np.full(K, np.inf)
-    b_row = np.empty(K)
     for term in range(1, MAX_TAYLOR_TERMS + 1):
         inv = 1.0 / term
-        T_next[:, :, :] = 0.0
+        old, new = (term - 1) & 1, term & 1
+        acc[W:, :] = 0.0
         for i in range(N):
+            acc[:W, :] = 0.0
             for e in range(start[i], start[i + 1]):
                 j = cols[e]
-                for k in range(K):
-                    b_row[k] = B[i, j, k] * inv
+                b = B[i, j]
                 if j < nz:
                     for c in range(W):
                         for k in range(K):
-                            T_next[i, c, k] += b_row[k] * T[j, c, k]
+                            acc[c, k] += b[k] * X[old, j, c, k]
                 else:
                     for k in range(K):
-                        T_next[i, nz, k] += b_row[k] * T[j, nz, k]
-        T, T_next = T_next, T
-        size[:] = 0.0
-        total[:] = 0.0
-        for i in range(N):
+                        acc[nz, k] += b[k] * X[old, j, nz, k]
             for c in range(W):
                 for k in range(K):
-                    x = T[i, c, k]
-                    S[i, c, k] += x
-                    size[k] += x * x
-                    total[k] += S[i, c, k] * S[i, c, k]
+                    x = acc[c, k] * inv
+                    X[new, i, c, k] = x
+                    x_sum = X[2, i, c, k] + x
+                    X[2, i, c, k] = x_sum
+                    acc[W, k] += x * x
+                    acc[W + 1, k] += x_sum * x_sum
         done = True
         for k in range(K):
-            biggest[k] = max(biggest[k], size[k])
-            converged[k] = size[k] <= TAYLOR_TOL**2 * total[k]
+            size, total = acc[W, k], acc[W + 1, k]
+            biggest[k] = max(biggest[k], size)
+            converged[k] = size <= TAYLOR_TOL**2 * total
             # A series still growing after a dozen terms needs scaling: give it up here.
-            hopeless[k] = hopeless[k] or (term >= 12 and size[k] > previous[k])
-            previous[k] = size[k]
+            hopeless[k] = hopeless[k] or (term >= 12 and size > previous[k])
+            previous[k] = size
             done = done and (converged[k] or hopeless[k])
         if done:
             break
+    S = X[2]
+    total = acc[W + 1]
     F = np.empty((K, N, W))
     steps = np.zeros(K, dtype=np.int64)
     for i in range(N):
