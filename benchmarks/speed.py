@@ -38,9 +38,10 @@ from predictive_control import (
 from predictive_control.benchmark import BenchmarkConfig, machine_description, run_case
 from predictive_control.benchmark_arms import load_benchmark
 from predictive_control.controller import VariationalPredictiveController
-from predictive_control.multisegment import MultiSegmentController, solve_multisegment
+from predictive_control.multisegment import MultiSegmentController
 from predictive_control.passive_joints import PassiveJoint
 from predictive_control.planar_chain import alternating_chain, planar_chain_urdf
+from predictive_control.segment_plan import solve_multisegment
 from predictive_control.simulator import SimulationSettings
 
 REAL_TIME_BUDGET_S = 0.005

@@ -31,7 +31,7 @@ from .controller import RecedingHorizonController, check_receding_horizon
 from .dynamics import PartitionedDynamics
 from .errors import NumericalError, SettingsError
 from .linearisation import Weights
-from .segment_plan import MultiSegmentPlan, solve_multisegment
+from .segment_plan import MultiSegmentPlan, SectionSolver
 from .task import TrackingTask
 
 LINEARISATION_POINTS = ("previous_plan", "end_average", "measured")
@@ -130,6 +130,7 @@ class MultiSegmentController(RecedingHorizonController):
     ):
         super().__init__(dynamics, task, settings.dt_apply_s, plant_step_s)
         self.settings = settings
+        self.solver = SectionSolver(dynamics, task, settings)
         self.relinearisations = 0
         """How many extra linearisations were needed (see consistency_tol_rad)."""
         self._last_gap = 0.0
@@ -177,8 +178,9 @@ class MultiSegmentController(RecedingHorizonController):
         tau0 = None
         if st.w_torque_rate > 0 and self.plan is not None:  # the torque applied until now
             tau0 = self._planned_torque(t - self._t_start)
-        plan = solve_multisegment(self.dynamics, self.task, st, t, q, v, points, tau_start=tau0)
-        gap = self._consistency_gap(plan, points)
+        solve = self.solver.solve
+        plan = solve(t, q, v, points, tau0)
+        gap = plan.consistency_gap
         for _ in range(st.max_relinearisations):
             if gap <= st.consistency_tol_rad:
                 break
@@ -188,15 +190,13 @@ class MultiSegmentController(RecedingHorizonController):
             self.plan = plan
             new_points = self._points_on(plan, 0.0)
             try:
-                candidate = solve_multisegment(
-                    self.dynamics, self.task, st, t, q, v, new_points, tau_start=tau0
-                )
+                candidate = solve(t, q, v, new_points, tau0)
             except NumericalError:
                 break
-            new_gap = self._consistency_gap(candidate, new_points)
+            new_gap = candidate.consistency_gap
             if not new_gap < gap:
                 break
-            plan, points, gap = candidate, new_points, new_gap
+            plan, gap = candidate, new_gap
         self.plan = plan
         self._last_gap = gap
 
@@ -231,14 +231,3 @@ class MultiSegmentController(RecedingHorizonController):
         else:
             Q = np.array([pin.integrate(model, plan.q_start, z[lay.y0]) for z in Z])
         return Q, Z[:, lay.y1], Z[:, lay.y2]
-
-    @staticmethod
-    def _consistency_gap(plan: MultiSegmentPlan, points) -> float:
-        """max_k |q_plan(mid of segment k) - q_k| [rad]: how far the plan strays from the
-        configurations its linear models were built at."""
-        mids = plan.states_in_segments(0.5 * plan.segment_s)[:, plan.layout.y0]
-        q_lin = points[0]
-        q_plan = plan.q_start[None, :] + mids if q_lin.shape == mids.shape else None
-        if q_plan is None:  # non-Euclidean configuration: compare in the tangent space
-            return 0.0
-        return float(np.max(np.abs(q_plan - q_lin)))

@@ -980,12 +980,14 @@ def plan_section(
         h: Segment length [s]; phi0, phih: phi(0), phi(h).
         v0: Measured velocity q'_s (f,).
         terminal_gain: 2 x terminal weight [s] (0: no terminal cost).
-        thetas: Fractions of a segment at which every segment's state is wanted too.
+        thetas: Fractions of a segment at which every segment's state is wanted too;
+            the first must be 1/2.
 
     Returns:
-        (status, segment, aug, flow, starts, states, d, aE, bE, cE, PE): status
+        (status, segment, aug, flow, starts, states, d, aE, bE, cE, PE, gap): status
         :data:`OK`, :data:`SINGULAR_KKT` (with the segment) or :data:`SINGULAR_JUNCTION`;
-        ``states[m, k]`` is w_k(thetas[m] h); ``d`` the balancing diagonal.
+        ``states[m, k]`` is w_k(thetas[m] h); ``d`` the balancing diagonal; ``gap`` the
+        largest |y_k(h / 2) - Y_k| (the plan against its linearisation points).
     """
     K, f = Y.shape
     l = axes.shape[0]
@@ -1025,6 +1027,7 @@ def plan_section(
             bE,
             cE,
             PE,
+            np.nan,
         )
     d = balance(aug[0])
     stack = balanced_stack(aug, h, d)
@@ -1034,12 +1037,17 @@ def plan_section(
     )
     Z, ok = solve_junctions(X, Yb, b, rows)
     if not ok:
-        return SINGULAR_JUNCTION, -1, aug, flow, starts, states, d, aE, bE, cE, PE
+        return SINGULAR_JUNCTION, -1, aug, flow, starts, states, d, aE, bE, cE, PE, np.nan
     for k in range(K):
         starts[k, :nz] = Z[k]
         starts[k, nz:] = phi0
     states = states_within_batched(aug, starts, h, d, thetas, stack)
-    return OK, -1, aug, flow, starts, states, d, aE, bE, cE, PE
+    # How far the plan's mid-segment configurations are from the points (thetas[0] = 1/2).
+    gap, y0 = 0.0, 3 * f + 2 * p
+    for k in range(K):
+        for i in range(f):
+            gap = max(gap, abs(states[0, k, y0 + i] - Y[k, i]))
+    return OK, -1, aug, flow, starts, states, d, aE, bE, cE, PE, gap
 
 
 def compiled_here() -> bool:

@@ -17,6 +17,7 @@ torque-rate variant). Both share the Pinocchio pass and the matrix exponential.
 from __future__ import annotations
 
 import logging
+import math
 from functools import cached_property
 from typing import TYPE_CHECKING
 
@@ -94,6 +95,9 @@ class MultiSegmentPlan:
         self.states_at: dict[float, np.ndarray] = {}
         """w_k(sigma) of every segment at some local times sigma [s] (from the series of
         the flows), shape (K, nz + n) each."""
+        self.consistency_gap = math.nan
+        """max_k |y_plan(middle of segment k) - y_k| [rad]: how far the plan strays from
+        the points its linear models were built at (tangent space)."""
 
     @cached_property
     def reference(self) -> ReferenceSolve:
@@ -297,6 +301,101 @@ class ReferenceSolve:
         self.basis, self.phi0 = basis, phi0
 
 
+class SectionSolver:
+    """Plans the sections of one controller: what every section shares (basis, torque
+    map, fit times, kernel arguments) is prepared once, so that a section costs its
+    Pinocchio pass, the reference samples and one compiled call.
+
+    Args:
+        dynamics: Partitioned dynamics.
+        task: Tracking task.
+        settings: Controller settings.
+        solver: "compiled" (default; "banded" for states larger than
+            :data:`COMPILED_MAX_SIZE`), "banded" or "dense" (numpy reference; the
+            torque-rate variant always uses "banded").
+    """
+
+    def __init__(self, dynamics, task, settings, solver: str = "compiled"):
+        if solver not in SOLVERS:
+            raise ValueError(f"solver must be one of {SOLVERS}, not {solver!r}")
+        size = 4 * dynamics.nv + 2 * dynamics.n_constraints + settings.basis.size
+        if solver == "compiled" and (size > COMPILED_MAX_SIZE or settings.w_torque_rate > 0):
+            solver = "banded"
+        self.dynamics, self.task, self.settings, self.solver = dynamics, task, settings, solver
+        K, h = settings.segments, settings.segment_s
+        self.basis = basis = settings.basis.on(h)
+        self.segment_s, self.frame_id = h, task.frame(dynamics)
+        self._fit_offsets = ((np.arange(K) * h)[:, None] + basis.fit_times[None, :]).ravel()
+        self._sigmas = [s for s in (0.5 * h, 0.5 * h + settings.dt_apply_s) if s <= h]
+        self._thetas = np.array(self._sigmas) / h
+        self._axes = np.asarray(task.axes, dtype=np.int64)
+        self.layout = StateLayout(dynamics.nv, dynamics.T_u.shape[0])
+        self._torque_rows = slice(task.dim, task.dim + dynamics.torque_map.shape[0])
+        self._constants = (
+            float(settings.w_r), float(settings.w_tau), basis.fit_matrix,
+            basis.constant_coefficients, basis.D, h, basis.at_start, basis.at_end,
+        )  # fmt: skip
+
+    def solve(self, t, q, v, points, tau_start=None) -> MultiSegmentPlan:
+        """Plan one section from the measured state with given linearisation points.
+
+        Args:
+            t: Section start time [s].
+            q: Measured configuration (section start), shape (nq,).
+            v: Measured velocity, shape (f,).
+            points: Linearisation point (q_k, q'_k, q''_k) of each segment: a list of
+                tuples or a tuple of arrays (Q, V, A) of shapes (K, nq), (K, f), (K, f).
+            tau_start: With a torque-rate penalty: the torque applied just before the
+                section [N m], which the plan starts from (torque continuity); default 0.
+        """
+        dynamics, task, settings = self.dynamics, self.task, self.settings
+        if self.solver != "compiled":
+            return _solve_reference(
+                dynamics, task, settings, t, q, v, points, self.solver, tau_start
+            )
+        global _announced
+        if not _announced:
+            _announced = True
+            if not kernels.compiled_here():
+                _log.warning("compiling the multi-segment kernels for this machine (once, ~30 s)")
+        Q, V, Acc = stack_points(points)
+        Dq, Dv, M, ID, R, J = dynamics.linearise_many(Q, V, Acc, self.frame_id)
+        K, n_fit = Q.shape[0], self.basis.fit_times.size
+        r_d = np.asarray(task.trajectory.position(t + self._fit_offsets)).reshape(K, n_fit, -1)
+        Y = deviations(dynamics.model, q, Q)
+        w_r, w_tau, fit, ones, D, h, phi0, phih = self._constants
+        status, bad, aug, flow, starts, states, balance, aE, bE, cE, PE, gap = (
+            kernels.plan_section(
+                Dq, Dv, M, ID, R, J, self._axes, Y, V, Acc, dynamics.torque_map,
+                dynamics.T_u, w_r, w_tau, r_d, fit, ones, D, h, phi0, phih,
+                np.asarray(v, dtype=float), 2.0 * settings.terminal_weight_s, self._thetas,
+            )
+        )  # fmt: skip
+        if status == kernels.SINGULAR_KKT:
+            raise SingularSystemError(
+                f"A_z,ho (Eq. (36)) of segment {bad} is singular",
+                time_s=t,
+                hint="check that M_u has full row rank and that w_tau > 0",
+            )
+        if status != kernels.OK:
+            raise SingularSystemError(
+                "the multi-segment junction system is singular or gave a non-finite solution",
+                time_s=t,
+                hint="use fewer segments or a longer application interval",
+            )
+
+        def reference() -> ReferenceSolve:
+            return ReferenceSolve(dynamics, task, settings, t, q, v, (Q, V, Acc))
+
+        plan = MultiSegmentPlan(
+            aug, flow, starts, h, q, self.layout, (aE, bE, cE, PE), self.basis, balance,
+            self._torque_rows, reference,
+        )  # fmt: skip
+        plan.states_at = dict(zip(self._sigmas, states))
+        plan.consistency_gap = gap
+        return plan
+
+
 def solve_multisegment(
     dynamics: PartitionedDynamics,
     task: TrackingTask,
@@ -308,81 +407,9 @@ def solve_multisegment(
     solver: str = "compiled",
     tau_start: np.ndarray | None = None,
 ) -> MultiSegmentPlan:
-    """Plan one section from the measured state with given linearisation points.
-
-    Args:
-        dynamics: Partitioned dynamics.
-        task: Tracking task.
-        settings: Controller settings.
-        t: Section start time [s].
-        q: Measured configuration (section start), shape (nq,).
-        v: Measured velocity, shape (f,).
-        points: Linearisation point (q_k, q'_k, q''_k) of each segment: a list of tuples
-            or a tuple of arrays (Q, V, A) of shapes (K, nq), (K, f), (K, f).
-        solver: "compiled" (default; "banded" for states larger than
-            :data:`COMPILED_MAX_SIZE`), "banded" or "dense" (numpy reference; the
-            torque-rate variant always uses "banded").
-        tau_start: With a torque-rate penalty: the torque applied just before the section
-            [N m], which the plan starts from (torque continuity); default zero.
-    """
-    if solver not in SOLVERS:
-        raise ValueError(f"solver must be one of {SOLVERS}, not {solver!r}")
-    size = 4 * dynamics.nv + 2 * dynamics.n_constraints + settings.basis.size
-    if solver == "compiled" and size > COMPILED_MAX_SIZE:
-        solver = "banded"
-    if settings.w_torque_rate > 0 or solver != "compiled":
-        return _solve_reference(dynamics, task, settings, t, q, v, points, solver, tau_start)
-    global _announced
-    if not _announced:
-        _announced = True
-        if not kernels.compiled_here():
-            _log.warning("compiling the multi-segment kernels for this machine (once, ~30 s)")
-    K, h = settings.segments, settings.segment_s
-    basis = settings.basis.on(h)
-    Q, V, Acc = stack_points(points)
-    Dq, Dv, M, ID, R, J = dynamics.linearise_many(Q, V, Acc, task.frame(dynamics))
-    times = t + (np.arange(K) * h)[:, None] + basis.fit_times[None, :]  # (K, N)
-    r_d = np.asarray(task.trajectory.position(times.ravel())).reshape(K, times.shape[1], -1)
-    sigmas = [s for s in (0.5 * h, 0.5 * h + settings.dt_apply_s) if s <= h]
-    Tm, Tu = dynamics.torque_map, dynamics.T_u
-    Y, axes = deviations(dynamics.model, q, Q), np.asarray(task.axes, dtype=np.int64)
-    status, bad, aug, flow, starts, states, balance, aE, bE, cE, PE = kernels.plan_section(
-        Dq, Dv, M, ID, R, J, axes, Y, V, Acc, Tm, Tu, float(settings.w_r),
-        float(settings.w_tau), r_d, basis.fit_matrix, basis.constant_coefficients, basis.D,
-        h, basis.at_start, basis.at_end, np.asarray(v, dtype=float),
-        2.0 * settings.terminal_weight_s, np.array(sigmas) / h,
-    )  # fmt: skip
-    if status == kernels.SINGULAR_KKT:
-        raise SingularSystemError(
-            f"A_z,ho (Eq. (36)) of segment {bad} is singular",
-            time_s=t,
-            hint="check that M_u has full row rank and that w_tau > 0",
-        )
-    if status != kernels.OK:
-        raise SingularSystemError(
-            "the multi-segment junction system is singular or gave a non-finite solution",
-            time_s=t,
-            hint="use fewer segments or a longer application interval",
-        )
-
-    def reference() -> ReferenceSolve:
-        return ReferenceSolve(dynamics, task, settings, t, q, v, (Q, V, Acc))
-
-    plan = MultiSegmentPlan(
-        aug,
-        flow,
-        starts,
-        h,
-        q,
-        StateLayout(dynamics.nv, Tu.shape[0]),
-        (aE, bE, cE, PE),
-        basis,
-        balance,
-        slice(task.dim, task.dim + Tm.shape[0]),
-        reference,
-    )
-    plan.states_at = dict(zip(sigmas, states))
-    return plan
+    """Plan one section from the measured state with given linearisation points (one
+    :meth:`SectionSolver.solve`; see there for the arguments)."""
+    return SectionSolver(dynamics, task, settings, solver).solve(t, q, v, points, tau_start)
 
 
 def _solve_reference(dynamics, task, settings, t, q, v, points, solver, tau_start):
@@ -412,4 +439,6 @@ def _solve_reference(dynamics, task, settings, t, q, v, points, solver, tau_star
         ref,
     )
     plan.states_at = states_at
+    Y = deviations(dynamics.model, q, stack_points(points)[0])
+    plan.consistency_gap = float(np.max(np.abs(mid[:, ref.system.layout.y0] - Y)))
     return plan

@@ -19,9 +19,9 @@ from predictive_control import (
 from predictive_control.benchmark_arms import load_benchmark
 from predictive_control.errors import SylvesterResonanceError
 from predictive_control.linearisation import Weights, linearise
-from predictive_control.multisegment import solve_multisegment
 from predictive_control.planar_chain import PlanarChainSpec, planar_chain_urdf
 from predictive_control.section import SectionStart, solve_section
+from predictive_control.segment_plan import solve_multisegment
 
 RESIDUAL_TOL = 1e-6
 """Relative residuals of the closed form: rounding plus central differences of z(s)."""

@@ -10,7 +10,7 @@ from predictive_control import MultiSegmentSettings, PartitionedDynamics, Tracki
 from predictive_control import segment_kernels as kernels
 from predictive_control.benchmark_arms import load_benchmark
 from predictive_control.errors import SingularSystemError
-from predictive_control.multisegment import solve_multisegment
+from predictive_control.segment_plan import solve_multisegment
 
 SAME_SOLUTION_TOL = 1e-9
 """Two implementations of one exact solution agree to rounding (relative)."""
@@ -64,6 +64,12 @@ def test_compiled_plan_equals_numpy_reference(arm, K, H, terminal):
     res = fast.residuals()  # the kernels' solution in the reference equations
     for key in ("system", "corners", "end", "constraint"):
         assert res[key] < 1e-9, res
+    # The consistency gap: from the kernel, from the reference, and by hand from the plan.
+    mids = fast.states_in_segments(0.5 * fast.segment_s)[:, fast.layout.y0]
+    by_hand = np.max(np.abs(q[None] + mids - points[0]))
+    assert by_hand > 1e-3  # the points are not on the plan: the check has something to see
+    assert abs(fast.consistency_gap - by_hand) <= 1e-9 * by_hand
+    assert abs(ref.consistency_gap - by_hand) <= 1e-6 * by_hand
 
 
 def expm_exact(A: np.ndarray) -> np.ndarray:
