@@ -28,14 +28,9 @@ from __future__ import annotations
 
 import os
 
-import numba as nb
 import numpy as np
 
-FAST_MATH = {"nsz", "arcp", "contract", "afn", "reassoc"}
-"""LLVM fast-math flags: reassociation and fused multiply-adds let the small loops
-vectorise; "nnan" and "ninf" stay off, so the finiteness checks remain valid."""
-
-jit = nb.njit(cache=True, nogil=True, fastmath=FAST_MATH)
+from .compiled import jit
 
 OK, SINGULAR_KKT, SINGULAR_JUNCTION = 0, 1, 2
 """Status codes returned by :func:`plan_section`."""

@@ -24,7 +24,7 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
-from .segment_kernels import jit
+from .compiled import jit
 
 STACKED_MAX_DOF = 48
 """Most DoF in one stacked model (16 copies of a 3DoF arm; memory grows with its cube)."""

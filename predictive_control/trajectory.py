@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .compiled import jit
 from .errors import PathError
 
 PLANES = {"xy": (0, 1), "xz": (0, 2), "yz": (1, 2)}
@@ -30,6 +31,21 @@ def rest_to_rest(u: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     ds = u**4 * (630 - 2520 * u + 3780 * u**2 - 2520 * u**3 + 630 * u**4)
     dds = u**3 * (2520 - 12600 * u + 22680 * u**2 - 17640 * u**3 + 5040 * u**4)
     return s, ds, dds
+
+
+@jit
+def _circle_positions(t, duration, start_angle, sweep, radius, center, i, j):
+    """Points of :class:`HalfCircle` at the times t (one compiled loop: the controller
+    samples the reference at ~100 times per section)."""
+    P = np.empty((t.size, center.size))
+    for e in range(t.size):
+        u = min(max(t[e] / duration, 0.0), 1.0)
+        s = u**5 * (126.0 + u * (-420.0 + u * (540.0 + u * (-315.0 + 70.0 * u))))
+        th = start_angle + sweep * s
+        P[e, :] = center
+        P[e, i] += radius * np.cos(th)
+        P[e, j] += radius * np.sin(th)
+    return P
 
 
 class Trajectory:
@@ -102,18 +118,11 @@ class HalfCircle(Trajectory):
         object.__setattr__(self, "center", tuple(float(c) for c in self.center))
 
     def _positions(self, t: np.ndarray) -> np.ndarray:
-        u = np.clip(t / self.duration_s, 0.0, 1.0)
-        s = u**5 * (126 - 420 * u + 540 * u**2 - 315 * u**3 + 70 * u**4)
-        th = self.start_angle_rad + self.sweep_rad * s
-        c, sn = self.radius * np.cos(th), self.radius * np.sin(th)
-        if len(self.center) == 2:
-            return np.column_stack([self.center[0] + c, self.center[1] + sn])
-        i, j = PLANES[self.plane]
-        P = np.empty((t.size, 3))
-        P[:] = self.center
-        P[:, i] += c
-        P[:, j] += sn
-        return P
+        i, j = PLANES[self.plane] if len(self.center) == 3 else (0, 1)
+        return _circle_positions(
+            t, self.duration_s, self.start_angle_rad, self.sweep_rad, self.radius,
+            np.array(self.center), i, j,
+        )  # fmt: skip
 
     def _evaluate(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         s, ds, dds = rest_to_rest(t / self.duration_s)

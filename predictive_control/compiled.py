@@ -1,0 +1,16 @@
+"""How the toolkit's compiled loops are compiled (numba), in one place.
+
+``cache=True``: the first import on a machine compiles (~20-40 s for all kernels), later
+ones load the cache. ``nogil``: a kernel does not hold Python's lock.
+"""
+
+from __future__ import annotations
+
+import numba as nb
+
+FAST_MATH = {"nsz", "arcp", "contract", "afn", "reassoc"}
+"""LLVM fast-math flags: reassociation and fused multiply-adds let the small loops
+vectorise; "nnan" and "ninf" stay off, so the finiteness checks remain valid."""
+
+jit = nb.njit(cache=True, nogil=True, fastmath=FAST_MATH)
+"""Decorator of every compiled function of the toolkit."""
