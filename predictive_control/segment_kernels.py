@@ -392,51 +392,51 @@ def states_within_batched(A, starts, t, d, thetas, stack):
     K, N = starts.shape
     n_theta = thetas.shape[0]
     B, start, cols = stack
-    term = np.empty((N, K))
-    nxt = np.empty((N, K))
-    total = np.empty((N, K))
-    acc = np.empty((n_theta, N, K))
+    # Slots 0, 1: the terms (alternating); 2: their sum; 3...: the states at the thetas.
+    # (Few arrays in the loops: LLVM vectorises them.)
+    X = np.empty((3 + n_theta, N, K))
     for i in range(N):
         for k in range(K):
-            term[i, k] = starts[k, i] / d[i]
-    total[:, :] = term
-    for m in range(n_theta):
-        acc[m] = term
-    size = np.empty(K)
-    norm = np.empty(K)
+            X[0, i, k] = starts[k, i] / d[i]
+    for s in range(1, 3 + n_theta):
+        X[s] = X[0]
+    norms = np.empty((2, K))  # |term|^2, |sum|^2
     biggest = np.zeros(K)
     converged = np.zeros(K, dtype=np.bool_)
     power = np.ones(n_theta)
     for j in range(1, MAX_TAYLOR_TERMS + 1):
         inv = 1.0 / j
-        nxt[:, :] = 0.0
+        old, new = (j - 1) & 1, j & 1
+        for m in range(n_theta):
+            power[m] *= thetas[m]
+        norms[:, :] = 0.0
         for i in range(N):
+            for k in range(K):
+                X[new, i, k] = 0.0
             for e in range(start[i], start[i + 1]):
                 c = cols[e]
                 for k in range(K):
-                    nxt[i, k] += B[i, c, k] * term[c, k]
-        nxt *= inv
-        term, nxt = nxt, term
-        total += term
-        for m in range(n_theta):
-            power[m] *= thetas[m]
-            pm = power[m]
-            for i in range(N):
-                for k in range(K):
-                    acc[m, i, k] += pm * term[i, k]
-        size[:] = 0.0
-        norm[:] = 0.0
-        for i in range(N):
+                    X[new, i, k] += B[i, c, k] * X[old, c, k]
             for k in range(K):
-                size[k] += term[i, k] * term[i, k]
-                norm[k] += total[i, k] * total[i, k]
+                x = X[new, i, k] * inv
+                X[new, i, k] = x
+                x_sum = X[2, i, k] + x
+                X[2, i, k] = x_sum
+                norms[0, k] += x * x
+                norms[1, k] += x_sum * x_sum
+            for m in range(n_theta):
+                pm = power[m]
+                for k in range(K):
+                    X[3 + m, i, k] += pm * X[new, i, k]
         done = True
         for k in range(K):
-            biggest[k] = max(biggest[k], size[k])
-            converged[k] = size[k] <= TAYLOR_TOL**2 * norm[k]
+            biggest[k] = max(biggest[k], norms[0, k])
+            converged[k] = norms[0, k] <= TAYLOR_TOL**2 * norms[1, k]
             done = done and converged[k]
         if done:
             break
+    acc = X[3:]
+    norm = norms[1]
     out = np.empty((n_theta, K, N))
     for m in range(n_theta):
         for i in range(N):
@@ -928,22 +928,22 @@ def solve_junctions(X, Y, b, rows):
     if carry != 0:
         return np.zeros((K, nz)), False
     Z = np.empty((K, nz))
-    x = np.zeros(nz)
+    x = np.zeros(nz)  # z_{k+1} in equilibrated units
+    rhs = np.empty(nz)
     for k in range(K - 1, -1, -1):
-        rhs = r[k].copy()
-        if k < K - 1:
-            for i in range(nz):
-                acc = 0.0
+        for i in range(nz):
+            acc = r[k, i]
+            if k < K - 1:
                 for j in range(nz):
-                    acc += F[k, i, j] * x[j]
-                rhs[i] -= acc
+                    acc -= F[k, i, j] * x[j]
+            rhs[i] = acc
         for i in range(nz - 1, -1, -1):
             acc = rhs[i]
             for j in range(i + 1, nz):
                 acc -= U[k, i, j] * rhs[j]
             rhs[i] = acc / U[k, i, i]
-        x = rhs
         for j in range(nz):
+            x[j] = rhs[j]
             Z[k, j] = x[j] * col[k, j]
     ok = True
     for k in range(K):
