@@ -99,6 +99,20 @@ def _gauss_solve(A, B):
 
 
 @jit
+def _max_abs(A):
+    """max |A_ij| of a 2-D array (NaN if any entry is NaN), without a temporary."""
+    big = 0.0
+    for i in range(A.shape[0]):
+        for j in range(A.shape[1]):
+            x = abs(A[i, j])
+            if x > big:
+                big = x
+            elif x != x:
+                return np.nan
+    return big
+
+
+@jit
 def _matmul(A, B, out):
     """out = A @ B (loops ordered for contiguous inner access)."""
     n, m, r = A.shape[0], A.shape[1], B.shape[1]
@@ -686,13 +700,13 @@ def euler_lagrange(aE, bE, cE, PE, ag, bg, cg, Pg, D):
                 for e in range(n):
                     acc += Pg[k, i, e] * DD[e, c]
                 rhs[f + i, nz + c] = -acc
-        big_a = np.max(np.abs(Aho))
-        big_b = max(np.max(np.abs(rhs)), 1e-300)
+        big_a = _max_abs(Aho)
+        big_b = max(_max_abs(rhs), 1e-300)
         if not np.isfinite(big_a):
             return aug, Rr, Cr, SINGULAR_KKT, k
         if not _gauss_solve(Aho, rhs):
             return aug, Rr, Cr, SINGULAR_KKT, k
-        big_x = np.max(np.abs(rhs))
+        big_x = _max_abs(rhs)
         if not (np.isfinite(big_x) and big_x * big_a / big_b < KKT_GROWTH_MAX):
             return aug, Rr, Cr, SINGULAR_KKT, k
         aug[k, :q, :] = rhs
