@@ -165,8 +165,6 @@ class PartitionedDynamics:
                 ID[k] -= self.robot.passive_torque(Q[k], V[k])
         Dq -= self._dK
         Dv -= self._dC
-        if self._symmetrise:  # older Pinocchio fills only the upper triangle of M
-            M = np.triu(M) + np.swapaxes(np.triu(M, 1), 1, 2)
         return Dq, Dv, M, ID, R, J
 
     # -- TCP ----------------------------------------------------------------------------

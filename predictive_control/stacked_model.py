@@ -136,11 +136,11 @@ class StackedPasses:
             Q, V, A: The points (q, q', q''), shapes (K, nq), (K, f), (K, f).
 
         Returns:
-            (d_dq, d_dv, M, ID, r, J): dID/dq, dID/dq' [N m/rad, N m s/rad] and the mass
-            matrix [kg m^2] (as Pinocchio fills it: on older versions only the upper
-            triangle), shapes (K, f, f); ID = M q'' + C q' + g_grav [N m], (K, f); frame
-            origin r [m], (K, 3); its translational Jacobian in world axes [m/rad],
-            (K, 3, f). Passive joint torques are not included.
+            (d_dq, d_dv, M, ID, r, J): dID/dq, dID/dq' [N m/rad, N m s/rad] and the
+            (symmetric) mass matrix [kg m^2], shapes (K, f, f); ID = M q'' + C q' +
+            g_grav [N m], (K, f); frame origin r [m], (K, 3); its translational
+            Jacobian in world axes [m/rad], (K, 3, f). Passive joint torques are not
+            included.
         """
         K, f = V.shape
         out = (
@@ -177,7 +177,8 @@ def copy_blocks(d_dq, d_dv, M, tau, J_world, support, o_dq, o_dv, o_M, o_ID, r, 
             for j in range(f):
                 o_dq[row, i, j] = d_dq[o + i, o + j]
                 o_dv[row, i, j] = d_dv[o + i, o + j]
-                o_M[row, i, j] = M[o + i, o + j]
+                # (older Pinocchio versions fill only the upper triangle of M)
+                o_M[row, i, j] = M[o + i, o + j] if j >= i else M[o + j, o + i]
         p0, p1, p2 = r[row, 0], r[row, 1], r[row, 2]
         for j in range(f):
             c = o + j
