@@ -59,16 +59,18 @@ CLOSED_LOOP_CASES = (
 
 
 def reference_workload_s() -> float:
-    """Wall time of a fixed workload (10,000 products of 17x17 matrices, best of 5):
-    recorded beside every figure, since this shared machine's speed drifts by up to 2x
-    within an hour. Divide a figure by it to compare runs."""
+    """Wall time of a fixed single-threaded workload (10,000 products of 17x17 matrices,
+    best of 5): recorded beside every figure, since this shared machine's speed drifts by
+    up to 2x within an hour. Divide a figure by it to compare runs."""
     a = np.random.default_rng(0).random((17, 17))
 
     def work():
         for _ in range(10_000):
             a @ a
 
-    return min(timeit.repeat(work, number=1, repeat=5))
+    # One BLAS thread, as in the simulations.
+    with threadpool_limits(limits=1):
+        return min(timeit.repeat(work, number=1, repeat=5))
 
 
 def closed_loop_figures(duration_s: float, repeats: int) -> list[dict]:

@@ -383,6 +383,55 @@ def test_stacked_pass_equals_one_pass_per_point(key):
                 assert_close(x[k], y, STACKED_ATOL, f"{name} of point {k}, frame {frame_id}")
 
 
+BRANCHED_URDF = """<?xml version="1.0"?>
+<robot name="two_branches">
+  <link name="base"/>
+  {links}
+  <joint name="a1" type="revolute"><parent link="base"/><child link="la1"/>
+    <origin xyz="0 0 0.1"/><axis xyz="0 0 1"/><limit effort="50" velocity="5"/></joint>
+  <joint name="a2" type="revolute"><parent link="la1"/><child link="la2"/>
+    <origin xyz="0.3 0 0" rpy="0.3 0 0"/><axis xyz="0 1 0"/>
+    <limit effort="50" velocity="5"/></joint>
+  <joint name="b1" type="revolute"><parent link="base"/><child link="lb1"/>
+    <origin xyz="0 0.2 0"/><axis xyz="1 0 0"/><limit effort="50" velocity="5"/></joint>
+  <joint name="b2" type="continuous"><parent link="lb1"/><child link="lb2"/>
+    <origin xyz="0 0.25 0"/><axis xyz="0 0 1"/></joint>
+  <joint name="tcp_joint" type="fixed"><parent link="la2"/><child link="tcp"/>
+    <origin xyz="0.2 0.05 -0.1"/></joint>
+  <link name="tcp"/>
+</robot>"""
+"""A tree: branch a (with the TCP, at an offset from its joint) and branch b (whose
+joints do not move the TCP; b2 continuous, nq = 5 > nv = 4)."""
+
+
+def test_stacked_pass_on_a_branched_tree(tmp_path):
+    """On a tree, the TCP Jacobian has zero columns for the other branch, and the stacked
+    pass equals one Pinocchio pass per point (also with nq > nv)."""
+    inertial = (
+        '<inertial><mass value="{m}"/><origin xyz="0.1 0.02 0"/>'
+        '<inertia ixx="0.01" iyy="0.02" izz="0.03" ixy="0.001" ixz="0" iyz="0"/></inertial>'
+    )
+    links = "".join(
+        f'<link name="{name}">{inertial.format(m=m)}</link>'
+        for name, m in (("la1", 1.0), ("la2", 0.7), ("lb1", 1.2), ("lb2", 0.5))
+    )
+    path = tmp_path / "tree.urdf"
+    path.write_text(BRANCHED_URDF.format(links=links))
+    robot = load_robot(path, load_visuals=False, passive=[PassiveJoint("a2", 10.0, 0.5)])
+    dyn = PartitionedDynamics(robot)
+    assert dyn.model.nq == dyn.nv + 1
+    K = 7
+    Q, V, A = points_of(dyn, K)
+    got = dyn.linearise_many(Q, V, A, robot.tcp_frame_id)
+    idx_v = {n: dyn.model.joints[dyn.model.getJointId(n)].idx_v for n in ("a1", "a2", "b1", "b2")}
+    assert np.all(got[5][:, :, [idx_v["b1"], idx_v["b2"]]] == 0.0)
+    assert np.all(np.abs(got[5][:, :, [idx_v["a1"], idx_v["a2"]]]).max(axis=(0, 1)) > 0.05)
+    for k in range(K):
+        expected = one_point(dyn, Q[k], V[k], A[k], robot.tcp_frame_id)
+        for name, x, y in zip(("d_dq", "d_dv", "M", "ID", "r", "J"), got, expected):
+            assert_close(x[k], y, STACKED_ATOL, f"{name} of point {k}")
+
+
 def test_stacked_pass_keeps_the_armature():
     """Rotor inertia (model.armature) enters M and ID of every copy, as in the robot."""
     robot = load_robot("planar_3dof", load_visuals=False)
