@@ -203,7 +203,7 @@ def linearise_segments(
 ) -> LinearisedProblem:
     """:func:`linearise` for K intervals at once; every array gets a leading axis K.
 
-    One Pinocchio derivative and one kinematics call per interval; the algebra is batched.
+    One stacked Pinocchio pass for all intervals; the algebra is batched.
     ``t_start`` of the result is ``t0`` (the section start): use :meth:`segment` for one.
     """
     Q, V, Acc = stack_points(points)

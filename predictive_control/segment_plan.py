@@ -1,17 +1,19 @@
 """The plan of one multi-segment section: K linked segment solutions (design doc).
 
-:func:`solve_multisegment` linearises every segment at its point (one Pinocchio pass
-each), forms each segment's Euler-Lagrange system, propagates it with one augmented matrix
-exponential (Van Loan) and solves the junction system; the resulting
-:class:`MultiSegmentPlan` evaluates the optimal motion anywhere in the section and checks
-its own residuals.
+:class:`SectionSolver` (and :func:`solve_multisegment`, one call of it) linearises every
+segment at its point (one stacked Pinocchio pass for all K,
+:mod:`~predictive_control.stacked_model`), forms each segment's Euler-Lagrange system,
+propagates it with one augmented matrix exponential (Van Loan) and solves the junction
+system; the resulting :class:`MultiSegmentPlan` evaluates the optimal motion anywhere in
+the section and checks its own residuals.
 
 Two implementations of the same equations: ``solver="compiled"`` (default) runs the
 algebra in the kernels of :mod:`~predictive_control.segment_kernels` (~0.2 ms a section
-at K = 16 on the 3DoF arm); ``"banded"`` and ``"dense"`` use the numpy modules
-:mod:`~predictive_control.linearisation`, :mod:`~predictive_control.euler_lagrange` and
-:mod:`~predictive_control.block_system` (the readable reference; also the only path of the
-torque-rate variant). Both share the Pinocchio pass and the matrix exponential.
+at K = 16 on the 3DoF arm, after the ~0.05 ms Pinocchio pass); ``"banded"`` and
+``"dense"`` use the numpy modules :mod:`~predictive_control.linearisation`,
+:mod:`~predictive_control.euler_lagrange` and :mod:`~predictive_control.block_system` (the
+readable reference; also the only path of the torque-rate variant). Both share the
+Pinocchio pass.
 """
 
 from __future__ import annotations
