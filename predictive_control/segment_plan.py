@@ -326,7 +326,7 @@ class SectionSolver:
         self.dynamics, self.task, self.settings, self.solver = dynamics, task, settings, solver
         K, h = settings.segments, settings.segment_s
         self.basis = basis = settings.basis.on(h)
-        self.segment_s, self.frame_id = h, task.frame(dynamics)
+        self.frame_id = task.frame(dynamics)
         self._fit_offsets = ((np.arange(K) * h)[:, None] + basis.fit_times[None, :]).ravel()
         self._sigmas = [s for s in (0.5 * h, 0.5 * h + settings.dt_apply_s) if s <= h]
         self._thetas = np.array(self._sigmas) / h
