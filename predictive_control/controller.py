@@ -18,7 +18,7 @@ import pinocchio as pin
 
 from .basis import TimeBasis
 from .dynamics import PartitionedDynamics
-from .errors import SettingsError
+from .errors import NumericalError, SettingsError
 from .linearisation import Weights, linearise
 from .section import SectionSolution, SectionStart, solve_section
 from .task import TrackingTask
@@ -208,6 +208,18 @@ class VariationalPredictiveController(RecedingHorizonController):
             homogeneous=st.homogeneous,
             time_s=t,
         )
+
+    def reset(self, t0: float, q: np.ndarray, v: np.ndarray) -> None:
+        """Forget the sections of a previous run; plan once at the start state and drop
+        that plan, so that loading (on a new machine: compiling) the compiled parts of the
+        Pinocchio pass and of the reference is not counted in the first t_opt."""
+        super().reset(t0, q, v)
+        try:
+            v = np.asarray(v, dtype=float)
+            self._plan(t0, np.asarray(q, dtype=float), v, np.zeros_like(v))
+        except NumericalError:
+            pass  # the run itself will report it
+        self.plan = None
 
     @property
     def section(self) -> SectionSolution | None:
