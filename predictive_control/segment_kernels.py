@@ -5,7 +5,7 @@ operations per segment: the linear models of Eqs. (20)-(27), the Euler-Lagrange 
 Eqs. (32)-(40), its boundary rows (Eq. (47)), one matrix exponential and one block of the
 junction system. As numpy calls each costs 2-10 us of interpreter and dispatch overhead on
 3x3 to 17x17 matrices; here they are loops compiled once (``cache=True``: the first import
-on a machine compiles for ~20 s, later ones load the cache).
+on a machine compiles for ~40 s, later ones load the cache).
 
 The equations are those of :mod:`~predictive_control.linearisation`,
 :mod:`~predictive_control.euler_lagrange` and :mod:`~predictive_control.block_system`,
@@ -1061,7 +1061,7 @@ def plan_section(
 
 def compiled_here() -> bool:
     """Whether numba's cache holds this module's kernels already (else the first call
-    compiles them, ~20-40 s)."""
+    compiles them, ~40 s)."""
     cache = getattr(plan_section, "_cache", None)
     path = getattr(cache, "_cache_path", None)
     if path is None or not os.path.isdir(path):

@@ -18,7 +18,6 @@ Pinocchio pass.
 
 from __future__ import annotations
 
-import logging
 import math
 from functools import cached_property
 from typing import TYPE_CHECKING
@@ -28,6 +27,7 @@ import scipy.linalg as sla
 
 from . import segment_kernels as kernels
 from .block_system import JunctionSystem, assemble
+from .compiled import warn_if_compiling
 from .dynamics import PartitionedDynamics
 from .errors import SingularSystemError
 from .euler_lagrange import EulerLagrangeSystem, StateLayout
@@ -40,8 +40,6 @@ if TYPE_CHECKING:
 
 SOLVERS = ("compiled", "banded", "dense")
 
-_log = logging.getLogger(__name__)
-_announced = False
 
 COMPILED_MAX_SIZE = 48
 """Largest augmented state size nz + n solved by the compiled kernels; above it the numpy
@@ -355,11 +353,7 @@ class SectionSolver:
             return _solve_reference(
                 dynamics, task, settings, t, q, v, points, self.solver, tau_start
             )
-        global _announced
-        if not _announced:
-            _announced = True
-            if not kernels.compiled_here():
-                _log.warning("compiling the multi-segment kernels for this machine (once, ~30 s)")
+        warn_if_compiling()
         Q, V, Acc = stack_points(points)
         Dq, Dv, M, ID, R, J = dynamics.linearise_many(Q, V, Acc, self.frame_id)
         K, n_fit = Q.shape[0], self.basis.fit_times.size

@@ -10,7 +10,9 @@ from predictive_control import MultiSegmentSettings, PartitionedDynamics, Tracki
 from predictive_control import segment_kernels as kernels
 from predictive_control.benchmark_arms import load_benchmark
 from predictive_control.errors import SingularSystemError
+from predictive_control.multisegment import MultiSegmentController
 from predictive_control.segment_plan import solve_multisegment
+from predictive_control.simulator import SimulationSettings, simulate
 
 SAME_SOLUTION_TOL = 1e-9
 """Two implementations of one exact solution agree to rounding (relative)."""
@@ -251,3 +253,26 @@ def test_kernels_are_cached_after_a_solve(arm):
     t, q, v, points = moving_points(bench, 4, 0.4)
     solve_multisegment(dyn, task, st, t, q, v, points)
     assert kernels.compiled_here()
+
+
+def test_load_kernels_compiles_what_a_run_calls():
+    """The command line's warm-up leaves every entry point a run calls compiled, with the
+    argument types of a run (a later call with them adds no signature)."""
+    from predictive_control import compiled, stacked_model, trajectory
+
+    compiled.load_kernels()
+    entries = [
+        kernels.plan_section, kernels.states_in_segments, kernels.propagate, kernels.balance,
+        stacked_model.copy_blocks, trajectory._circle_positions,
+    ]  # fmt: skip
+    assert all(len(f.signatures) >= 1 for f in entries), [f.__name__ for f in entries]
+    before = [len(f.signatures) for f in entries]
+    bench = load_benchmark("3dof")
+    dyn, task = PartitionedDynamics(bench.robot), TrackingTask(bench.trajectory)
+    st = MultiSegmentSettings()
+    result = simulate(
+        dyn, MultiSegmentController(dyn, task, st), bench.trajectory, bench.q0,
+        settings=SimulationSettings(duration_s=0.05),
+    )  # fmt: skip
+    assert result.status == "ok"
+    assert [len(f.signatures) for f in entries] == before

@@ -17,6 +17,7 @@ from ..benchmark import (
     run_case,
 )
 from ..benchmark_arms import ARMS
+from ..compiled import load_kernels
 from ..result import atomic_write
 from .options import add_controller_options, controller_settings, simulation_settings
 from .progress import progress_bar
@@ -82,6 +83,7 @@ def run(args: argparse.Namespace) -> int:
     todo = list(cases(config))
     peers = args.peer or []
     try:
+        load_kernels()  # here, not inside the first run (see there)
         for arm, method in todo:
             with progress_bar(f"{arm} {method}", 10.0, disable=args.quiet) as progress:
                 result = run_case(arm, method, config, progress)

@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import Any
 
 from ..benchmark_arms import ARMS
+from ..compiled import load_kernels
 from ..errors import SettingsError
 from ..sweeps import (
     DEFAULT_MAX_ERROR_M,
@@ -107,6 +108,7 @@ def run(args: argparse.Namespace) -> int:
     )
     print(f"stability: {criterion.describe(base.simulation.bounds)}")
     try:
+        load_kernels()  # here, not inside the first runs (see there)
         if args.boundary:
             edge = find_boundary(
                 args.boundary,

@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..compiled import load_kernels
 from ..errors import OutputError, OutputExistsError, PathError, SettingsError
 from ..passive_joints import parse_passive_spec
 from ..tracking import TrackingProblem, make_controller, suggest_fix
@@ -193,6 +194,7 @@ def run(args: argparse.Namespace) -> int:
     duration = trajectory.duration_s + args.hold
     sim = simulation_settings(args, duration)
     controller = make_controller(args.method, problem, settings, sim.dt_s)
+    load_kernels()  # here, not inside the run (see there)
     print(problem.describe(), flush=True)
     with progress_bar(f"track {problem.robot.name}", duration, disable=args.quiet) as bar:
         result = problem.simulate(controller, sim, progress=bar)
