@@ -134,30 +134,17 @@ class MultiSegmentController(RecedingHorizonController):
         self.relinearisations = 0
         """How many extra linearisations were needed (see consistency_tol_rad)."""
         self._last_gap = 0.0
-        self._warmed_up = False
 
     def reset(self, t0: float, q: np.ndarray, v: np.ndarray) -> None:
-        """Forget the sections of a previous run (and load the compiled kernels)."""
+        """Forget the sections of a previous run (the first time: load the kernels)."""
         super().reset(t0, q, v)
-        self._warm_up(t0, q, v)
         self.relinearisations = 0
         self._last_gap = 0.0
 
-    def _warm_up(self, t0: float, q: np.ndarray, v: np.ndarray) -> None:
-        """Plan once at the start state and evaluate the plan the ways a run does, so that
-        loading (or, on a new machine, compiling) the kernels of
-        :mod:`~predictive_control.segment_kernels` is not counted in the first t_opt."""
-        if self._warmed_up:
-            return
-        self._warmed_up = True
-        q, v = np.asarray(q, dtype=float), np.asarray(v, dtype=float)
-        try:
-            self._plan(t0, q, v, np.zeros_like(v))
-            self.plan.states_in_segments(0.3 * self.settings.segment_s)
-            self.plan.state_near_start(self.plant_step_s, 0.5 * self.plant_step_s)
-        except NumericalError:
-            pass  # the run itself will report it
-        self.plan = None
+    def _evaluate_plan_once(self) -> None:
+        """In-segment states and the plant's cached propagation (their kernels)."""
+        self.plan.states_in_segments(0.3 * self.settings.segment_s)
+        self.plan.state_near_start(self.plant_step_s, 0.5 * self.plant_step_s)
 
     def linearisation_points(
         self, q: np.ndarray, v: np.ndarray, a: np.ndarray
