@@ -35,14 +35,14 @@ from predictive_control import (
     TrackingTask,
     load_robot,
 )
-from predictive_control.benchmark import BenchmarkConfig, machine_description, run_case
-from predictive_control.benchmark_arms import load_benchmark
-from predictive_control.controller import VariationalPredictiveController
-from predictive_control.multisegment import MultiSegmentController
-from predictive_control.passive_joints import PassiveJoint
-from predictive_control.planar_chain import alternating_chain, planar_chain_urdf
-from predictive_control.segment_plan import solve_multisegment
-from predictive_control.simulator import SimulationSettings
+from predictive_control.control.multisegment import MultiSegmentController
+from predictive_control.control.predictive import VariationalPredictiveController
+from predictive_control.experiments.benchmark import BenchmarkConfig, machine_description, run_case
+from predictive_control.experiments.benchmark_arms import load_benchmark
+from predictive_control.model.passive_joints import PassiveJoint
+from predictive_control.model.planar_chain import alternating_chain, planar_chain_urdf
+from predictive_control.sim.simulator import SimulationSettings
+from predictive_control.solvers.multisegment_plan import solve_multisegment
 
 REAL_TIME_BUDGET_S = 0.005
 """A controller is real-time when its mean t_opt stays below Delta t_a = 5 ms."""

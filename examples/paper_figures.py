@@ -15,9 +15,9 @@ import argparse
 from dataclasses import replace
 from pathlib import Path
 
-from predictive_control import plots
-from predictive_control.benchmark import BenchmarkConfig, run_case
-from predictive_control.simulator import SimulationSettings
+from predictive_control.experiments.benchmark import BenchmarkConfig, run_case
+from predictive_control.sim.simulator import SimulationSettings
+from predictive_control.viz import plots
 
 CASES = {
     "3dof": ("vpc-paper", "ctc-modified", "vpc-multisegment"),

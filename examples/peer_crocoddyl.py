@@ -17,11 +17,15 @@ import sys
 
 import numpy as np
 
-from predictive_control.benchmark_arms import ARMS, load_benchmark
-from predictive_control.dynamics import PartitionedDynamics
-from predictive_control.peers import CrocoddylMPC, CrocoddylMPCSettings, PeerUnavailableError
-from predictive_control.result import PAPER_WINDOW_S, SimulationResult
-from predictive_control.simulator import SimulationSettings, simulate
+from predictive_control.experiments.benchmark_arms import ARMS, load_benchmark
+from predictive_control.experiments.peers import (
+    CrocoddylMPC,
+    CrocoddylMPCSettings,
+    PeerUnavailableError,
+)
+from predictive_control.model.dynamics import PartitionedDynamics
+from predictive_control.sim.result import PAPER_WINDOW_S, SimulationResult
+from predictive_control.sim.simulator import SimulationSettings, simulate
 
 DESIGN_DOC = {
     ("3dof", 0.4): "3.84 / 13.1 mm, J 4069, solve 0.58 ms median",

@@ -16,7 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
-from predictive_control import HalfCircle, PassiveJoint, plots, track
+from predictive_control import HalfCircle, PassiveJoint, track
+from predictive_control.viz import plots
 
 Q0 = np.array([0.0, -1.2, 1.5, -1.8, -1.57, 0.0])
 """Start configuration [rad]; the springs rest there (rest positions below)."""
@@ -46,9 +47,8 @@ def main(argv: list[str] | None = None):
         + " N m"
     )
     if not args.no_viz:
+        from predictive_control.model.robot import load_robot
         from predictive_control.viz import export_html
-
-        from predictive_control.robot import load_robot
 
         page = export_html(load_robot("ur5", passive=PASSIVE), result, args.out / "replay.html")
         print(f"wrote {page}")

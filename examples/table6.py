@@ -23,7 +23,7 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
-from predictive_control.sweeps import (
+from predictive_control.experiments.sweeps import (
     DEFAULT_MAX_ERROR_M,
     BracketError,
     Execution,

@@ -10,10 +10,9 @@ meshcat replay (``predictive_control.viz``).
 The shortest way in is :func:`track`.
 """
 
-from .baselines import ServoConstraintController
-from .basis import TimeBasis
-from .controller import PredictiveSettings, VariationalPredictiveController
-from .dynamics import PartitionedDynamics
+from .control.baselines import ServoConstraintController
+from .control.multisegment import MultiSegmentController, MultiSegmentSettings
+from .control.predictive import PredictiveSettings, VariationalPredictiveController
 from .errors import (
     ModelError,
     NumericalError,
@@ -22,14 +21,15 @@ from .errors import (
     SettingsError,
     SimulationDiverged,
 )
-from .multisegment import MultiSegmentController, MultiSegmentSettings
-from .passive_joints import PassiveJoint
-from .result import SimulationResult
-from .robot import Robot, load_robot
-from .simulator import DivergenceBounds, SimulationSettings, simulate
-from .task import TrackingTask
-from .tracking import TrackingProblem, track
-from .trajectory import HalfCircle, StraightLine, WaypointPath
+from .experiments.tracking import TrackingProblem, track
+from .model.dynamics import PartitionedDynamics
+from .model.passive_joints import PassiveJoint
+from .model.robot import Robot, load_robot
+from .problem.basis import TimeBasis
+from .sim.result import SimulationResult
+from .sim.simulator import DivergenceBounds, SimulationSettings, simulate
+from .task.tracking_task import TrackingTask
+from .task.trajectory import HalfCircle, StraightLine, WaypointPath
 
 __version__ = "0.1.0"
 

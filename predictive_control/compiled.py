@@ -29,7 +29,7 @@ def warn_if_compiling() -> None:
     if _checked:
         return
     _checked = True
-    from .segment_kernels import compiled_here
+    from .solvers.kernels import compiled_here
 
     if not compiled_here():
         _log.warning("compiling the toolkit's kernels for this machine (once, ~45 s)")
@@ -46,12 +46,12 @@ def load_kernels() -> None:
     """
     import numpy as np
 
-    from .benchmark_arms import load_benchmark
-    from .controller import VariationalPredictiveController
-    from .dynamics import PartitionedDynamics
-    from .multisegment import MultiSegmentController
-    from .segment_kernels import balance
-    from .task import TrackingTask
+    from .control.multisegment import MultiSegmentController
+    from .control.predictive import VariationalPredictiveController
+    from .experiments.benchmark_arms import load_benchmark
+    from .model.dynamics import PartitionedDynamics
+    from .solvers.kernels import balance
+    from .task.tracking_task import TrackingTask
 
     warn_if_compiling()
     bench = load_benchmark("3dof")  # its half circle compiles the reference sampler

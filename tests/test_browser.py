@@ -16,12 +16,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 from PIL import Image
-from predictive_control.viz import export_html
 
-from predictive_control.dynamics import PartitionedDynamics
-from predictive_control.robot import load_robot
-from predictive_control.simulator import SimulationSettings, ZeroTorque, simulate
-from predictive_control.trajectory import HalfCircle
+from predictive_control.model.dynamics import PartitionedDynamics
+from predictive_control.model.robot import load_robot
+from predictive_control.sim.simulator import SimulationSettings, ZeroTorque, simulate
+from predictive_control.task.trajectory import HalfCircle
+from predictive_control.viz import export_html
 
 pytestmark = pytest.mark.browser
 

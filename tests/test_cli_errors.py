@@ -23,11 +23,11 @@ import numpy as np
 import pytest
 
 from predictive_control import errors
-from predictive_control import result as result_module
 from predictive_control.cli import EXIT_INTERRUPTED, main
 from predictive_control.cli import benchmark as benchmark_cmd
 from predictive_control.cli import track as track_cmd
-from predictive_control.result import SimulationResult
+from predictive_control.sim import result as result_module
+from predictive_control.sim.result import SimulationResult
 
 SCRIPT = shutil.which("predictive-control", path=str(Path(sys.executable).parent)) or shutil.which(
     "predictive-control"
@@ -261,7 +261,7 @@ def test_interrupt_while_loading(capsys, tmp_path, monkeypatch):
 
 def test_interrupt_while_plotting_keeps_result(capsys, tmp_path, monkeypatch):
     """Ctrl-C while the plots are drawn: exit 130, and the finished result is already saved."""
-    from predictive_control import plots
+    from predictive_control.viz import plots
 
     def interrupted(*args, **kwargs):
         raise KeyboardInterrupt

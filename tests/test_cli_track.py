@@ -8,9 +8,9 @@ import json
 import numpy as np
 
 from predictive_control.cli import main
-from predictive_control.path_files import write_path_csv
-from predictive_control.planar_chain import PlanarChainSpec, planar_chain_urdf
-from predictive_control.result import SimulationResult
+from predictive_control.model.planar_chain import PlanarChainSpec, planar_chain_urdf
+from predictive_control.sim.result import SimulationResult
+from predictive_control.task.path_files import write_path_csv
 
 TRACK_TOL_M = 5e-3
 """A 4-link arm with two springs follows a 10 cm arc within 5 mm."""
@@ -95,7 +95,7 @@ def test_singular_start_is_flagged():
     """A start where the TCP Jacobian loses rank (the stretched planar arm) is flagged in
     the problem's description, with the fix."""
     from predictive_control import HalfCircle
-    from predictive_control.tracking import TrackingProblem
+    from predictive_control.experiments.tracking import TrackingProblem
 
     problem = TrackingProblem.from_source("planar_3dof")
     stretched = problem.with_trajectory(HalfCircle(center=(1.9, 0.0), radius=0.1), q0=np.zeros(3))

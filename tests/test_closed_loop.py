@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 from predictive_control import HalfCircle, MultiSegmentSettings, track
-from predictive_control.benchmark import BenchmarkConfig, benchmark_row, run_case
-from predictive_control.planar_chain import PlanarChainSpec, planar_chain_urdf
-from predictive_control.simulator import SimulationSettings
+from predictive_control.experiments.benchmark import BenchmarkConfig, benchmark_row, run_case
+from predictive_control.model.planar_chain import PlanarChainSpec, planar_chain_urdf
+from predictive_control.sim.simulator import SimulationSettings
 
 PAPER_TOL = 0.03
 """Relative agreement with the paper's Table 4 / Sec. 3.4 figures: they are rounded to

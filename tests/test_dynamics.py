@@ -17,11 +17,11 @@ import pytest
 from planar_reference import PLANAR_3DOF_REFERENCE, PLANAR_4DOF_REFERENCE, PlanarChainReference
 from scipy.integrate import cumulative_simpson
 
-from predictive_control.dynamics import PartitionedDynamics
-from predictive_control.passive_joints import PassiveJoint
-from predictive_control.robot import load_robot
-from predictive_control.simulator import SimulationSettings, ZeroTorque, simulate
-from predictive_control.trajectory import StraightLine
+from predictive_control.model.dynamics import PartitionedDynamics
+from predictive_control.model.passive_joints import PassiveJoint
+from predictive_control.model.robot import load_robot
+from predictive_control.sim.simulator import SimulationSettings, ZeroTorque, simulate
+from predictive_control.task.trajectory import StraightLine
 
 SEED = 20240613
 """Seed of every random state drawn here (failures are reproducible)."""

@@ -39,7 +39,7 @@ def test_spatial_example_tracks_in_3d(tmp_path):
 
 def test_peer_example_reports_when_crocoddyl_is_missing(capsys):
     """examples/peer_crocoddyl.py says how to install the peer when it is unavailable."""
-    from predictive_control.peers import crocoddyl_available
+    from predictive_control.experiments.peers import crocoddyl_available
 
     if crocoddyl_available():
         pytest.skip("crocoddyl is installed: tests/test_peer_crocoddyl.py runs the peer")

@@ -29,10 +29,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from predictive_control import PartitionedDynamics, TimeBasis, TrackingTask
-from predictive_control import result as result_module
-from predictive_control.benchmark import BenchmarkConfig, run_case
-from predictive_control.benchmark_arms import load_benchmark
-from predictive_control.controller import PredictiveSettings
+from predictive_control.control.predictive import PredictiveSettings
 from predictive_control.errors import (
     ActuationError,
     ModelError,
@@ -41,12 +38,15 @@ from predictive_control.errors import (
     SettingsError,
     SingularSystemError,
 )
-from predictive_control.euler_lagrange import EulerLagrangeSystem
-from predictive_control.linearisation import Weights, linearise
-from predictive_control.passive_joints import PassiveJoint
-from predictive_control.result import SimulationResult
-from predictive_control.robot import load_robot
-from predictive_control.section import SectionStart, solve_section
+from predictive_control.experiments.benchmark import BenchmarkConfig, run_case
+from predictive_control.experiments.benchmark_arms import load_benchmark
+from predictive_control.model.passive_joints import PassiveJoint
+from predictive_control.model.robot import load_robot
+from predictive_control.problem.euler_lagrange import EulerLagrangeSystem
+from predictive_control.problem.linearisation import Weights, linearise
+from predictive_control.sim import result as result_module
+from predictive_control.sim.result import SimulationResult
+from predictive_control.solvers.closed_form import SectionStart, solve_section
 
 PLANAR_3DOF = Path(__file__).resolve().parent.parent / "robots" / "planar_3dof.urdf"
 H = 0.4

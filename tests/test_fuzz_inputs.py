@@ -22,14 +22,14 @@ from predictive_control.errors import (
     PathError,
     PredictiveControlError,
 )
-from predictive_control.passive_joints import (
+from predictive_control.model.passive_joints import (
     PassiveJoint,
     parse_passive_spec,
     parse_urdf_xml,
     read_passive_joints,
 )
-from predictive_control.path_files import read_path_csv
-from predictive_control.robot import load_robot
+from predictive_control.model.robot import load_robot
+from predictive_control.task.path_files import read_path_csv
 
 PLANAR_3DOF = Path(__file__).resolve().parent.parent / "robots" / "planar_3dof.urdf"
 BASE = PLANAR_3DOF.read_text(encoding="utf-8")

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from predictive_control.errors import PathError, PredictiveControlError
-from predictive_control.path_files import read_path_csv, write_path_csv
-from predictive_control.trajectory import WaypointPath
+from predictive_control.task.path_files import read_path_csv, write_path_csv
+from predictive_control.task.trajectory import WaypointPath
 
 POSITION_TOL = 1e-12
 """The spline interpolates: at a waypoint only rounding error separates it from the data."""

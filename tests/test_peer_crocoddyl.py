@@ -13,15 +13,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from predictive_control.benchmark_arms import load_benchmark
 from predictive_control.errors import PredictiveControlError, SettingsError
-from predictive_control.peers import (
+from predictive_control.experiments.benchmark_arms import load_benchmark
+from predictive_control.experiments.peers import (
     CrocoddylMPCSettings,
     PeerUnavailableError,
     availability,
     shift_guess,
 )
-from predictive_control.robot import load_robot
+from predictive_control.model.robot import load_robot
 
 FD_STEP = 1e-6
 """Central finite-difference step [rad, rad/s, N m]."""
@@ -136,7 +136,7 @@ def robot(request):
 
 def _actuation(robot):
     crocoddyl = availability.require_crocoddyl()
-    from predictive_control.peers.crocoddyl_problem import PassiveSpringDamperActuation
+    from predictive_control.experiments.peers.crocoddyl_problem import PassiveSpringDamperActuation
 
     state = crocoddyl.StateMultibody(robot.model)
     return crocoddyl, state, PassiveSpringDamperActuation(state, robot)
@@ -204,8 +204,8 @@ def test_running_cost_is_our_integral():
     Checked on a rollout with constant torques, against a fine trapezoid of the same
     integrand (same piecewise-constant reference), with the terminal cost switched off.
     """
-    from predictive_control.dynamics import PartitionedDynamics
-    from predictive_control.peers.crocoddyl_problem import CrocoddylProblem
+    from predictive_control.experiments.peers.crocoddyl_problem import CrocoddylProblem
+    from predictive_control.model.dynamics import PartitionedDynamics
 
     robot = load_robot("planar_3dof", load_visuals=False)
     n, dt, w_r, w_tau = 4, 0.01, 2000.0, 1.0
@@ -241,7 +241,7 @@ def test_running_cost_is_our_integral():
 @needs_crocoddyl
 def test_feedback_torque_equals_plan_on_the_plan():
     """With feedback gains on, the torque at the plan's own state is the plan's u0."""
-    from predictive_control.peers import CrocoddylMPC
+    from predictive_control.experiments.peers import CrocoddylMPC
 
     bench = load_benchmark("3dof")
     mpc = CrocoddylMPC(bench.robot, bench.trajectory, CrocoddylMPCSettings(use_feedback_gains=True))

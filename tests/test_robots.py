@@ -15,21 +15,21 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from predictive_control.dynamics import PartitionedDynamics
 from predictive_control.errors import PassiveJointError
-from predictive_control.passive_joints import PassiveJoint, parse_passive_spec
-from predictive_control.planar_chain import (
+from predictive_control.model.dynamics import PartitionedDynamics
+from predictive_control.model.passive_joints import PassiveJoint, parse_passive_spec
+from predictive_control.model.planar_chain import (
     PLANAR_3DOF,
     PLANAR_4DOF,
     PlanarChainSpec,
     alternating_chain,
     planar_chain_urdf,
 )
-from predictive_control.result import SimulationResult
-from predictive_control.robot import Robot, load_robot
-from predictive_control.robot_sources import bundled_robots
-from predictive_control.simulator import SimulationSettings, ZeroTorque, simulate
-from predictive_control.trajectory import StraightLine
+from predictive_control.model.robot import Robot, load_robot
+from predictive_control.model.sources import bundled_robots
+from predictive_control.sim.result import SimulationResult
+from predictive_control.sim.simulator import SimulationSettings, ZeroTorque, simulate
+from predictive_control.task.trajectory import StraightLine
 
 SEED = 7
 """Seed of the random initial states."""

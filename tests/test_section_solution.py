@@ -16,12 +16,12 @@ from predictive_control import (
     TrackingTask,
     load_robot,
 )
-from predictive_control.benchmark_arms import load_benchmark
 from predictive_control.errors import SylvesterResonanceError
-from predictive_control.linearisation import Weights, linearise
-from predictive_control.planar_chain import PlanarChainSpec, planar_chain_urdf
-from predictive_control.section import SectionStart, solve_section
-from predictive_control.segment_plan import solve_multisegment
+from predictive_control.experiments.benchmark_arms import load_benchmark
+from predictive_control.model.planar_chain import PlanarChainSpec, planar_chain_urdf
+from predictive_control.problem.linearisation import Weights, linearise
+from predictive_control.solvers.closed_form import SectionStart, solve_section
+from predictive_control.solvers.multisegment_plan import solve_multisegment
 
 RESIDUAL_TOL = 1e-6
 """Relative residuals of the closed form: rounding plus central differences of z(s)."""
@@ -122,7 +122,7 @@ def test_resonance_is_reported_with_a_suggestion(arm3):
     t, q, v, a = x
     problem = linearise(dyn, task, Weights(), q, (q, v, a), t, TimeBasis().on(H))
     # Inject a basis whose derivative operator shares a nonzero eigenvalue with A_fof.
-    from predictive_control.euler_lagrange import EulerLagrangeSystem
+    from predictive_control.problem.euler_lagrange import EulerLagrangeSystem
 
     lam = np.linalg.eigvals(EulerLagrangeSystem(problem).A_fof)
     real = lam[np.abs(lam.imag) < 1e-9].real

@@ -7,12 +7,12 @@ import pytest
 import scipy.linalg as sla
 
 from predictive_control import MultiSegmentSettings, PartitionedDynamics, TrackingTask
-from predictive_control import segment_kernels as kernels
-from predictive_control.benchmark_arms import load_benchmark
+from predictive_control.control.multisegment import MultiSegmentController
 from predictive_control.errors import SingularSystemError
-from predictive_control.multisegment import MultiSegmentController
-from predictive_control.segment_plan import solve_multisegment
-from predictive_control.simulator import SimulationSettings, simulate
+from predictive_control.experiments.benchmark_arms import load_benchmark
+from predictive_control.sim.simulator import SimulationSettings, simulate
+from predictive_control.solvers import kernels as kernels
+from predictive_control.solvers.multisegment_plan import solve_multisegment
 
 SAME_SOLUTION_TOL = 1e-9
 """Two implementations of one exact solution agree to rounding (relative)."""
@@ -218,7 +218,7 @@ def test_stiff_and_large_chains_equal_the_reference(tmp_path, links):
     squaring) and a large one (state size 63: solved by the numpy path) give the
     reference plan."""
     from predictive_control import HalfCircle, load_robot
-    from predictive_control.planar_chain import alternating_chain, planar_chain_urdf
+    from predictive_control.model.planar_chain import alternating_chain, planar_chain_urdf
 
     path = tmp_path / "chain.urdf"
     path.write_text(planar_chain_urdf(alternating_chain(links)))
@@ -258,7 +258,9 @@ def test_kernels_are_cached_after_a_solve(arm):
 def test_load_kernels_compiles_what_a_run_calls():
     """The command line's warm-up leaves every entry point a run calls compiled, with the
     argument types of a run (a later call with them adds no signature)."""
-    from predictive_control import compiled, stacked_model, trajectory
+    from predictive_control import compiled
+    from predictive_control.model import stacked_model
+    from predictive_control.task import trajectory
 
     compiled.load_kernels()
     entries = [

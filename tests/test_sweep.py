@@ -16,8 +16,7 @@ import pytest
 
 from predictive_control.cli import main as cli_main
 from predictive_control.errors import SettingsError
-from predictive_control.result import SimulationResult
-from predictive_control.sweeps import (
+from predictive_control.experiments.sweeps import (
     BracketError,
     Execution,
     Parameter,
@@ -32,6 +31,7 @@ from predictive_control.sweeps import (
     run_sweep,
     simulate_point,
 )
+from predictive_control.sim.result import SimulationResult
 
 SHORT_S = 0.3
 """Simulated time of the closed-loop runs in this file [s]: enough to exercise the loop."""

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from predictive_control.trajectory import HalfCircle
+from predictive_control.task.trajectory import HalfCircle
 
 POSITION_TOL = 1e-12
 """|r_d| of the compiled sampler vs numpy's closed form [m]: the same formula in another

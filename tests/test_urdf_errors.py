@@ -12,7 +12,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from predictive_control import robot as robot_module
 from predictive_control.errors import (
     ActuationError,
     FrameNotFoundError,
@@ -20,13 +19,14 @@ from predictive_control.errors import (
     PassiveJointError,
     URDFError,
 )
-from predictive_control.passive_joints import (
+from predictive_control.model import robot as robot_module
+from predictive_control.model.passive_joints import (
     PassiveJoint,
     parse_passive_spec,
     parse_urdf_xml,
     read_passive_joints,
 )
-from predictive_control.robot import load_robot
+from predictive_control.model.robot import load_robot
 
 PLANAR_3DOF = Path(__file__).resolve().parent.parent / "robots" / "planar_3dof.urdf"
 BASE = PLANAR_3DOF.read_text(encoding="utf-8")

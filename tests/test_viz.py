@@ -12,23 +12,23 @@ import pinocchio as pin
 import pytest
 import umsgpack
 from PIL import Image
+
+from predictive_control.errors import PredictiveControlError, SettingsError
+from predictive_control.model.dynamics import PartitionedDynamics
+from predictive_control.model.robot import load_robot
+from predictive_control.sim.simulator import SimulationSettings, ZeroTorque, simulate
+from predictive_control.task.trajectory import HalfCircle
 from predictive_control.viz import (
     SceneRecorder,
     close_viewer,
     export_html,
     open_viewer,
     playback_indices,
+    plots,
     primitive_visual_model,
     replay,
 )
 from predictive_control.viz.scene import N_STROBE_DEFAULT, STROBE_ALPHA
-
-from predictive_control import plots
-from predictive_control.dynamics import PartitionedDynamics
-from predictive_control.errors import PredictiveControlError, SettingsError
-from predictive_control.robot import load_robot
-from predictive_control.simulator import SimulationSettings, ZeroTorque, simulate
-from predictive_control.trajectory import HalfCircle
 
 DURATION_S = 0.5
 Q0 = np.array([0.3, 0.9, -0.6])

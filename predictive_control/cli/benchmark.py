@@ -7,7 +7,8 @@ import json
 import sys
 from pathlib import Path
 
-from ..benchmark import (
+from ..compiled import load_kernels
+from ..experiments.benchmark import (
     METHODS,
     BenchmarkConfig,
     benchmark_row,
@@ -16,9 +17,8 @@ from ..benchmark import (
     machine_description,
     run_case,
 )
-from ..benchmark_arms import ARMS
-from ..compiled import load_kernels
-from ..result import atomic_write
+from ..experiments.benchmark_arms import ARMS
+from ..sim.result import atomic_write
 from .options import add_controller_options, controller_settings, simulation_settings
 from .progress import progress_bar
 
@@ -115,7 +115,7 @@ def run(args: argparse.Namespace) -> int:
         for line in peer_ratios(rows):
             print(line)
     if args.plots is not None and results and not interrupted:
-        from .. import plots
+        from ..viz import plots
 
         args.plots.mkdir(parents=True, exist_ok=True)
         for arm in config.arms:

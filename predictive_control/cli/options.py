@@ -6,11 +6,11 @@ import argparse
 import math
 from dataclasses import replace
 
-from ..basis import TimeBasis
-from ..controller import PredictiveSettings
+from ..control.multisegment import MultiSegmentSettings
+from ..control.predictive import PredictiveSettings
 from ..errors import SettingsError
-from ..multisegment import MultiSegmentSettings
-from ..simulator import SimulationSettings
+from ..problem.basis import TimeBasis
+from ..sim.simulator import SimulationSettings
 
 
 def parse_basis(text: str) -> TimeBasis:

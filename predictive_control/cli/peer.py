@@ -6,11 +6,11 @@ import sys
 from collections.abc import Iterator
 from typing import Any
 
-from ..benchmark import BenchmarkConfig, benchmark_row
-from ..benchmark_arms import load_benchmark
-from ..dynamics import PartitionedDynamics
-from ..result import SimulationResult
-from ..simulator import simulate
+from ..experiments.benchmark import BenchmarkConfig, benchmark_row
+from ..experiments.benchmark_arms import load_benchmark
+from ..model.dynamics import PartitionedDynamics
+from ..sim.result import SimulationResult
+from ..sim.simulator import simulate
 from .progress import progress_bar
 
 
@@ -26,7 +26,7 @@ def peer_rows(
     The peer uses the multi-segment settings' weights, horizon, re-planning interval and
     terminal weight (the same cost), unless ``terminal_weight_s`` is given.
     """
-    from ..peers import CrocoddylMPC, CrocoddylMPCSettings, PeerUnavailableError
+    from ..experiments.peers import CrocoddylMPC, CrocoddylMPCSettings, PeerUnavailableError
 
     st = config.multisegment
     settings = CrocoddylMPCSettings(

@@ -6,8 +6,8 @@ import argparse
 from pathlib import Path
 
 from ..errors import PredictiveControlError
-from ..result import SimulationResult
-from ..robot import load_robot
+from ..model.robot import load_robot
+from ..sim.result import SimulationResult
 
 
 class ResultNotFoundError(PredictiveControlError):

@@ -12,10 +12,10 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from ..benchmark_arms import ARMS
 from ..compiled import load_kernels
 from ..errors import SettingsError
-from ..sweeps import (
+from ..experiments.benchmark_arms import ARMS
+from ..experiments.sweeps import (
     DEFAULT_MAX_ERROR_M,
     PARAMETERS,
     SWEEP_METHODS,

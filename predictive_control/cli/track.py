@@ -11,9 +11,9 @@ import numpy as np
 
 from ..compiled import load_kernels
 from ..errors import OutputError, OutputExistsError, PathError, SettingsError
-from ..passive_joints import parse_passive_spec
-from ..tracking import TrackingProblem, make_controller, suggest_fix
-from ..trajectory import PLANES, HalfCircle, StraightLine
+from ..experiments.tracking import TrackingProblem, make_controller, suggest_fix
+from ..model.passive_joints import parse_passive_spec
+from ..task.trajectory import PLANES, HalfCircle, StraightLine
 from .options import add_controller_options, controller_settings, simulation_settings
 from .progress import progress_bar
 
@@ -112,7 +112,7 @@ def build_path(args: argparse.Namespace, tcp_start: np.ndarray, planar: bool):
     that moves in the chosen plane only (``planar``) the path has 2 coordinates, else 3.
     """
     if args.path_csv is not None:
-        from ..path_files import read_path_csv
+        from ..task.path_files import read_path_csv
 
         return read_path_csv(args.path_csv, plane=args.plane)
     if not (args.path_duration > 0 and math.isfinite(args.path_duration)):
@@ -207,7 +207,7 @@ def run(args: argparse.Namespace) -> int:
     if args.out is not None:
         save_result(result, args.out)  # first, so that nothing computed is lost
         if not args.no_plots and not interrupted and result.t.size > 1:
-            from .. import plots
+            from ..viz import plots
 
             written = plots.write_standard_plots({args.method: result}, args.out)
             print(f"plots: {', '.join(str(p) for p in written)}")

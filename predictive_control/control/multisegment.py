@@ -1,0 +1,220 @@
+"""The multi-segment variational predictive controller (design ``multi-segment-vpc.md``).
+
+The paper's method holds one linearisation over the whole horizon. Here the horizon
+[0, H] is split into K segments of length h = H / K; segment k has its own linearisation
+of E and g (the paper's Eqs. (20)-(27)) at a point x_k taken from the previous section's
+predicted motion (the middle of segment k, shifted by Delta t_a), and its own first-order
+Euler-Lagrange system z' = A_k z + P_k phi(sigma) (Eqs. (36)-(40)).
+
+Per segment, w = [z; phi] obeys w' = [[A_k, P_k], [0, D]] w, so one matrix exponential
+(Van Loan) gives z_k(sigma) = Phi_k(sigma) z_k(0) + Gamma_k(sigma) phi(0) exactly: no
+Sylvester equation. The segments are joined by the Weierstrass-Erdmann corner conditions
+(q, q', p1 = dL/dq'', p0 = dL/dq' - (dL/dq'')' continuous; g = g' = 0 at every segment end)
+in a banded system solved in O(K) by block elimination. The section solve runs in the
+compiled kernels of :mod:`predictive_control.segment_kernels`; the numpy modules
+(:mod:`~predictive_control.euler_lagrange`, :mod:`~predictive_control.block_system`) are
+its reference (:func:`~predictive_control.segment_plan.solve_multisegment`).
+
+K = 1 with ``linearisation="measured"`` is exactly the paper's method.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import pinocchio as pin
+
+from ..errors import NumericalError, SettingsError
+from ..model.dynamics import PartitionedDynamics
+from ..problem.basis import TimeBasis
+from ..problem.linearisation import Weights
+from ..solvers.multisegment_plan import MultiSegmentPlan, SectionSolver
+from ..task.tracking_task import TrackingTask
+from .predictive import RecedingHorizonController, check_receding_horizon
+
+LINEARISATION_POINTS = ("previous_plan", "end_average", "measured")
+UNUSABLE_PLAN_GAP_RAD = 5.0
+"""A plan whose configurations stray this far [rad] from its own linearisation points
+cannot give the next section's points; the measured state is used instead."""
+
+
+@dataclass(frozen=True)
+class MultiSegmentSettings:
+    """Settings of the multi-segment controller.
+
+    Attributes:
+        w_r: Weight of the tracking error [1/m].
+        w_tau: Weight of the actuator torques [1/(N m)].
+        dt_apply_s: Application (re-planning) interval Delta t_a [s].
+        horizon_s: Horizon H [s].
+        segments: Number of segments K.
+        basis: Function system phi on each segment.
+        linearisation: "previous_plan" (middle of each segment on the shifted previous
+            plan), "end_average" (mean of the previous plan's states at the segment's
+            ends, unshifted; cheaper) or "measured" (every segment at the measured state).
+        torque_evaluation: "planned" (Eq. (5) on the planned motion) or "linear".
+        terminal_weight_s: Terminal cost ``terminal_weight_s * |w_r E_r(H)|^2`` [s]. It
+            changes the end condition (17) to p0 + d(terminal)/dy = 0. The default 0.01 s
+            is the end weight of the Crocoddyl peer problem (10 ms nodes, terminal weight
+            multiplied by dt): the same cost as the peer. 0 is the paper's free end.
+        consistency_tol_rad: When the new plan's mid-segment configurations differ from the
+            linearisation points by more than this [rad], the linear models are invalid:
+            the section is linearised again along the new plan (a Gauss-Newton step).
+        max_relinearisations: At most this many such steps per section (0 disables).
+        w_torque_rate: Weight w_d of the torque rate in E [s/(N m)] (0: none). With it the
+            torque is a variable of the section problem that starts from the torque applied
+            so far (:mod:`predictive_control.torque_rate`): no jump at section starts.
+    """
+
+    w_r: float = 2000.0
+    w_tau: float = 1.0
+    dt_apply_s: float = 0.005
+    horizon_s: float = 0.4
+    segments: int = 16
+    basis: TimeBasis = field(default_factory=TimeBasis)
+    linearisation: str = "previous_plan"
+    torque_evaluation: str = "planned"
+    terminal_weight_s: float = 0.01
+    consistency_tol_rad: float = 0.05
+    max_relinearisations: int = 2
+    w_torque_rate: float = 0.0
+
+    def __post_init__(self) -> None:
+        check_receding_horizon(self)
+        if not (isinstance(self.max_relinearisations, int) and self.max_relinearisations >= 0):
+            raise SettingsError("max_relinearisations", self.max_relinearisations, ">= 0")
+        if not self.consistency_tol_rad > 0:
+            raise SettingsError("consistency_tol_rad", self.consistency_tol_rad, "must be > 0")
+        if not isinstance(self.segments, int) or not 1 <= self.segments <= 512:
+            raise SettingsError("segments", self.segments, "an integer in [1, 512]")
+        if self.linearisation not in LINEARISATION_POINTS:
+            raise SettingsError(
+                "linearisation", self.linearisation, f"use one of {LINEARISATION_POINTS}"
+            )
+        for name in ("terminal_weight_s", "w_torque_rate"):
+            w = getattr(self, name)
+            if not (isinstance(w, (int, float)) and math.isfinite(w) and w >= 0):
+                raise SettingsError(name, w, "must be a finite number >= 0")
+
+    @property
+    def segment_s(self) -> float:
+        """Segment length h = H / K [s]."""
+        return self.horizon_s / self.segments
+
+    @property
+    def weights(self) -> Weights:
+        """W of Eq. (9)."""
+        return Weights(self.w_r, self.w_tau)
+
+
+class MultiSegmentController(RecedingHorizonController):
+    """Receding-horizon controller with K linearisations per section.
+
+    Args:
+        dynamics: Partitioned dynamics of the robot.
+        task: The tracking task.
+        settings: Weights, horizon, segments, application interval, basis.
+        plant_step_s: RK4 step of the plant [s] (torque evaluation at its stages).
+    """
+
+    name = "vpc-multisegment"
+
+    def __init__(
+        self,
+        dynamics: PartitionedDynamics,
+        task: TrackingTask,
+        settings: MultiSegmentSettings = MultiSegmentSettings(),
+        plant_step_s: float = 1e-3,
+    ):
+        super().__init__(dynamics, task, settings.dt_apply_s, plant_step_s)
+        self.settings = settings
+        self.solver = SectionSolver(dynamics, task, settings)
+        self.relinearisations = 0
+        """How many extra linearisations were needed (see consistency_tol_rad)."""
+        self._last_gap = 0.0
+
+    def reset(self, t0: float, q: np.ndarray, v: np.ndarray) -> None:
+        """Forget the sections of a previous run (the first time: load the kernels)."""
+        super().reset(t0, q, v)
+        self.relinearisations = 0
+        self._last_gap = 0.0
+
+    def _evaluate_plan_once(self) -> None:
+        """In-segment states and the plant's cached propagation (their kernels)."""
+        self.plan.states_in_segments(0.3 * self.settings.segment_s)
+        self.plan.state_near_start(self.plant_step_s, 0.5 * self.plant_step_s)
+
+    def linearisation_points(
+        self, q: np.ndarray, v: np.ndarray, a: np.ndarray
+    ) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+        """x_k for each segment of the new section (from the previous plan if any)."""
+        st, K = self.settings, self.settings.segments
+        prev = self.plan
+        if prev is None or st.linearisation == "measured" or self._last_gap > UNUSABLE_PLAN_GAP_RAD:
+            # (A previous plan that left its linear models that far means nothing.)
+            return tuple(np.repeat(x[None, :], K, axis=0) for x in (q, v, a))
+        if st.linearisation == "previous_plan":
+            return self._points_on(prev, self.dt_apply_s)
+        return self._as_points(prev, 0.5 * (prev.starts[:, : prev.nz] + prev.ends()[:, : prev.nz]))
+
+    def _plan(self, t: float, q: np.ndarray, v: np.ndarray, a: np.ndarray) -> None:
+        points = self.linearisation_points(q, v, a)
+        st = self.settings
+        tau0 = None
+        if st.w_torque_rate > 0 and self.plan is not None:  # the torque applied until now
+            tau0 = self._planned_torque(t - self._t_start)
+        solve = self.solver.solve
+        plan = solve(t, q, v, points, tau0)
+        gap = plan.consistency_gap
+        for _ in range(st.max_relinearisations):
+            if gap <= st.consistency_tol_rad:
+                break
+            # The plan left its own linear models: linearise again along it (Gauss-Newton),
+            # and keep the new plan only if it agrees better with its linearisation points.
+            self.relinearisations += 1
+            self.plan = plan
+            new_points = self._points_on(plan, 0.0)
+            try:
+                candidate = solve(t, q, v, new_points, tau0)
+            except NumericalError:
+                break
+            new_gap = candidate.consistency_gap
+            if not new_gap < gap:
+                break
+            plan, gap = candidate, new_gap
+        self.plan = plan
+        self._last_gap = gap
+
+    def _planned_torque(self, s: float) -> np.ndarray:
+        """tau of the current plan at section time s (torque-rate variant: a state)."""
+        z = self.plan.state_near_start(s, 0.5 * self.plant_step_s)
+        return z[self.plan.layout.tau]
+
+    def torque(self, t: float, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """Eq. (5) on the plan at time t [N m]; with a torque-rate penalty the plan's own
+        torque variable (continuous across sections)."""
+        if self.settings.w_torque_rate > 0:
+            return self._planned_torque(t - self._t_start)
+        return super().torque(t, q, v)
+
+    def _points_on(self, plan: MultiSegmentPlan, shift_s: float):
+        """Mid-segment states of ``plan`` shifted by ``shift_s`` as linearisation points."""
+        K, h = plan.n_segments, plan.segment_s
+        sigma = shift_s + 0.5 * h
+        Z = (
+            plan.states_in_segments(sigma)
+            if sigma <= h
+            else plan.states(np.minimum(shift_s + (np.arange(K) + 0.5) * h, plan.horizon_s))
+        )
+        return self._as_points(plan, Z)
+
+    def _as_points(self, plan: MultiSegmentPlan, Z: np.ndarray):
+        """States z of ``plan`` as linearisation points (Q, V, A), one row per segment."""
+        lay, model = plan.layout, self.dynamics.model
+        if model.nq == model.nv:
+            Q = plan.q_start[None, :] + Z[:, lay.y0]
+        else:
+            Q = np.array([pin.integrate(model, plan.q_start, z[lay.y0]) for z in Z])
+        return Q, Z[:, lay.y1], Z[:, lay.y2]

@@ -1,0 +1,273 @@
+"""The benchmark runs: paper Tables 4 and 5 reproduced, and our methods beside them.
+
+:func:`run_benchmark` simulates every (arm, method) pair and returns summary rows with the
+paper's figures beside ours. Each paper figure is compared in the window that reproduces
+it (spec ``benchmark.md``): the predictive method over [0, 7] s, the modified CTC over
+[0, 10] s.
+"""
+
+from __future__ import annotations
+
+import platform
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+from ..control.baselines import modified_ctc, original_ctc
+from ..control.multisegment import MultiSegmentController, MultiSegmentSettings
+from ..control.predictive import PredictiveSettings, VariationalPredictiveController
+from ..errors import SettingsError
+from ..model.dynamics import PartitionedDynamics
+from ..sim.result import SimulationResult
+from ..sim.simulator import SimulationSettings, simulate
+from ..task.tracking_task import TrackingTask
+from .benchmark_arms import ARMS, Benchmark, load_benchmark
+
+METHODS = ("vpc-paper", "vpc-multisegment", "ctc-modified", "ctc-original")
+"""Method names: the paper's controller, ours, and the two servo-constraint baselines."""
+
+ERROR_KEYS = ("rms_error_m", "max_error_m", "rms_error_7s_m", "max_error_7s_m")
+
+PAPER = {
+    ("3dof", "vpc-paper"): {
+        "rms_error_m": 0.0191,
+        "max_error_m": 0.0493,
+        "window": "7s",
+        "t_opt_mean_s": 0.00091,
+        "t_opt_max_s": 0.00385,
+        "t_sim_s": 3.554,
+    },
+    ("3dof", "ctc-modified"): {"rms_error_m": 0.0916, "max_error_m": 0.2841, "window": "10s"},
+    ("3dof", "ctc-original"): {"status": "diverged"},
+    ("4dof", "vpc-paper"): {
+        "rms_error_m": 0.0031,
+        "max_error_m": 0.0075,
+        "window": "7s",
+        "t_opt_mean_s": 0.00111,
+        "t_opt_max_s": 0.00340,
+        "t_sim_s": 4.937,
+    },
+}
+"""The paper's figures (Table 4, Sec. 3.4, Table 5) by (arm, method)."""
+
+
+@dataclass(frozen=True)
+class BenchmarkConfig:
+    """What to run.
+
+    Attributes:
+        arms: Arms to run ("3dof", "4dof").
+        methods: Methods to run (see :data:`METHODS`).
+        paper: Settings of the paper's controller.
+        multisegment: Settings of the multi-segment controller.
+        simulation: Plant settings.
+        variant: Benchmark variant ("ccw" default, "cw" alternative).
+    """
+
+    arms: tuple[str, ...] = ARMS
+    methods: tuple[str, ...] = METHODS
+    paper: PredictiveSettings = field(default_factory=PredictiveSettings)
+    multisegment: MultiSegmentSettings = field(default_factory=MultiSegmentSettings)
+    simulation: SimulationSettings = field(default_factory=SimulationSettings)
+    variant: str = "ccw"
+
+    def __post_init__(self) -> None:
+        for arm in self.arms:
+            if arm not in ARMS:
+                raise SettingsError("arm", arm, f"use one of {ARMS}")
+        for method in self.methods:
+            if method not in METHODS:
+                raise SettingsError("method", method, f"use one of {METHODS}")
+
+
+def applicable(arm: str, method: str) -> bool:
+    """The modified CTC is defined for the 3DoF arm only (its G3 output)."""
+    return not (method == "ctc-modified" and arm != "3dof")
+
+
+def build_controller(method: str, dynamics: PartitionedDynamics, bench: Benchmark, config):
+    """The controller of a method, with its settings as a dict for the result."""
+    task = TrackingTask(bench.trajectory)
+    h = config.simulation.dt_s
+    if method == "vpc-paper":
+        st = config.paper
+        return VariationalPredictiveController(dynamics, task, st, h), _settings_dict(st)
+    if method == "vpc-multisegment":
+        st = config.multisegment
+        return MultiSegmentController(dynamics, task, st, h), _settings_dict(st)
+    if method == "ctc-modified":
+        return modified_ctc(dynamics, bench), {"gains": [400.0, 40.0]}
+    if method == "ctc-original":
+        return original_ctc(dynamics, bench), {"gains": [400.0, 40.0]}
+    raise SettingsError("method", method, f"use one of {METHODS}")
+
+
+def _settings_dict(settings) -> dict[str, Any]:
+    out = {}
+    for key, value in settings.__dict__.items():
+        out[key] = value.describe() if hasattr(value, "describe") else value
+    return out
+
+
+def run_case(
+    arm: str,
+    method: str,
+    config: BenchmarkConfig = BenchmarkConfig(),
+    progress: Callable[[float], None] | None = None,
+    duration_s: float | None = None,
+) -> SimulationResult:
+    """Simulate one (arm, method) pair of the benchmark.
+
+    The simulated time is ``duration_s`` if given, else ``config.simulation.duration_s``
+    (10 s by default, the benchmark's window).
+    """
+    bench = load_benchmark(arm, config.variant)
+    dynamics = PartitionedDynamics(bench.robot)
+    controller, settings = build_controller(method, dynamics, bench, config)
+    sim = (
+        config.simulation
+        if duration_s is None
+        else replace(config.simulation, duration_s=duration_s)
+    )
+    w = settings.get("w_r", config.paper.w_r), settings.get("w_tau", config.paper.w_tau)
+    meta = {
+        "arm": arm,
+        "method": method,
+        "robot": bench.robot.name,
+        "w_r": w[0],
+        "w_tau": w[1],
+        "settings": settings,
+        "variant": config.variant,
+        "coordinates": "joint (relative) angles, linearised in the deviation from q_s",
+    }
+    return simulate(
+        dynamics,
+        controller,
+        bench.trajectory,
+        bench.q0,
+        settings=sim,
+        progress=progress,
+        meta=meta,
+    )
+
+
+def benchmark_row(result: SimulationResult) -> dict[str, Any]:
+    """The summary row of a result with the paper's figures and our/paper ratios."""
+    row = result.summary()
+    paper = PAPER.get((row["arm"], row["method"]))
+    row["paper"] = paper
+    if paper and "rms_error_m" in paper:
+        suffix = "_7s" if paper["window"] == "7s" else ""
+        ours_rms, ours_max = row[f"rms_error{suffix}_m"], row[f"max_error{suffix}_m"]
+        row["paper_window"] = "[0, 7] s" if suffix else "[0, 10] s"
+        if ours_rms is not None and row["status"] == "ok":
+            row["ratio_rms"] = ours_rms / paper["rms_error_m"]
+            row["ratio_max"] = ours_max / paper["max_error_m"]
+    return row
+
+
+def run_benchmark(
+    config: BenchmarkConfig = BenchmarkConfig(),
+    on_row: Callable[[dict[str, Any], SimulationResult], None] | None = None,
+    progress_factory: Callable[[str], Callable[[float], None]] | None = None,
+) -> list[dict[str, Any]]:
+    """Run every applicable (arm, method) pair; rows are reported as they finish."""
+    rows = []
+    for arm, method in cases(config):
+        progress = progress_factory(f"{arm} {method}") if progress_factory else None
+        result = run_case(arm, method, config, progress)
+        row = benchmark_row(result)
+        rows.append(row)
+        if on_row is not None:
+            on_row(row, result)
+        if result.status == "interrupted":
+            raise KeyboardInterrupt
+    return rows
+
+
+def cases(config: BenchmarkConfig) -> Iterable[tuple[str, str]]:
+    """The (arm, method) pairs a configuration runs."""
+    return [(a, m) for a in config.arms for m in config.methods if applicable(a, m)]
+
+
+def machine_description() -> dict[str, str]:
+    """Where the figures were measured."""
+    import numpy
+    import pinocchio
+    import scipy
+
+    return {
+        "python": platform.python_version(),
+        "machine": platform.machine(),
+        "processor": platform.processor() or platform.machine(),
+        "system": f"{platform.system()} {platform.release()}",
+        "numpy": numpy.__version__,
+        "scipy": scipy.__version__,
+        "pinocchio": pinocchio.__version__,
+    }
+
+
+def format_table(rows: list[dict[str, Any]]) -> str:
+    """The benchmark rows as a fixed-width text table (errors in mm, times in ms / s)."""
+
+    def mm(x):
+        return "   -   " if x is None else f"{1000 * x:7.2f}"
+
+    header = (
+        f"{'arm':4} {'method':17} {'RMS10':>7} {'max10':>7} {'RMS7':>7} {'max7':>7} "
+        f"{'max|tau| [Nm]':>15} {'t_opt mean/max [ms]':>19} {'t_sim[s]':>8} {'J':>8} "
+        f"{'status':>9}  paper (window): RMS / max [mm], ratio ours/paper"
+    )
+    lines = [header, "-" * len(header)]
+    for r in rows:
+        tau = (
+            "/".join(f"{x:.1f}" for x in r["max_abs_torque_Nm"]) if r["max_abs_torque_Nm"] else "-"
+        )
+        t_opt = (
+            f"{1000 * r['t_opt_mean_s']:.3f}/{1000 * r['t_opt_max_s']:.2f}"
+            if r.get("t_opt_mean_s") is not None
+            else "-"
+        )
+        J = (
+            f"{r['achieved_cost']:.0f}"
+            if r.get("achieved_cost") is not None and r["status"] == "ok"
+            else "-"
+        )
+        status = r["status"]
+        if status == "skipped":
+            lines.append(f"{r['arm']:4} {r['method']:17} skipped: {r.get('message', '')}")
+            continue
+        if status == "diverged":
+            status = f"div@{r['diverged_at_s']:.2f}s"
+        paper = r.get("paper") or {}
+        if "rms_error_m" in paper:
+            ref = (
+                f"{r['paper_window']}: {1000 * paper['rms_error_m']:.1f} / "
+                f"{1000 * paper['max_error_m']:.1f}"
+            )
+            if "ratio_rms" in r:
+                ref += f", ratio {r['ratio_rms']:.3f} / {r['ratio_max']:.3f}"
+            if "t_opt_mean_s" in paper:
+                ref += (
+                    f"; t_opt {1000 * paper['t_opt_mean_s']:.2f}/{1000 * paper['t_opt_max_s']:.2f}"
+                    f" ms, t_sim {paper['t_sim_s']:.2f} s"
+                )
+        elif paper.get("status"):
+            ref = f"paper: {paper['status']}"
+        else:
+            ref = ""
+        ok = r["status"] == "ok"
+        errs = [r[k] if ok else None for k in ERROR_KEYS]
+        if not ok:
+            tau = "-"
+        lines.append(
+            f"{r['arm']:4} {r['method']:17} {mm(errs[0])} {mm(errs[1])} "
+            f"{mm(errs[2])} {mm(errs[3])} {tau:>15} {t_opt:>19} "
+            f"{r['t_sim_s']:8.2f} {J:>8} {status:>9}  {ref}"
+        )
+    lines.append(
+        "RMS10/max10: |E_r| over [0, 10] s; RMS7/max7: over [0, 7] s; errors in mm; "
+        "J: closed-loop cost int(w_r^2 |E_r|^2 + w_tau^2 |tau|^2) dt over [0, 10] s; "
+        "diverged rows show no errors (the JSON keeps the partial run's figures)."
+    )
+    return "\n".join(lines)

@@ -1,0 +1,96 @@
+"""The paper's two benchmark problems (spec ``benchmark.md``): arm, task, initial state.
+
+Both arms track the half circle of radius 1.2 m about (0.2, 0.4) m, counter-clockwise
+from (1.4, 0.4) m, in T = 5 s with the 9th-order rest-to-rest law, then hold; they start
+at rest with the springs relaxed and the TCP on the start point, on the elbow branch of
+the spec (3DoF: absolute angles ~[-39.54, 49.27, 49.27] deg; 4DoF ~[-27.33, -27.33,
+59.23, 59.23] deg). The initial configuration is computed by exact two-link inverse
+kinematics of the arm with relaxed springs, not from the rounded angles.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import PathError, SettingsError
+from ..model.robot import Robot, load_robot
+from ..task.trajectory import HalfCircle, Trajectory
+
+ARMS = ("3dof", "4dof")
+
+
+@dataclass(frozen=True)
+class Benchmark:
+    """One benchmark problem.
+
+    Attributes:
+        arm: "3dof" or "4dof".
+        robot: The loaded arm.
+        trajectory: Reference r_d(t).
+        q0: Initial configuration (joint angles) [rad].
+        duration_s: Simulated time [s].
+    """
+
+    arm: str
+    robot: Robot
+    trajectory: Trajectory
+    q0: np.ndarray
+    duration_s: float = 10.0
+
+
+def two_link_ik(
+    target: np.ndarray, l1: float, l2: float, elbow_sign: float = 1.0
+) -> tuple[float, float]:
+    """Joint angles (q1, q2) [rad] of a planar two-link arm reaching ``target`` [m].
+
+    Raises:
+        PathError: The target is out of reach.
+    """
+    x, y = float(target[0]), float(target[1])
+    c2 = (x * x + y * y - l1 * l1 - l2 * l2) / (2 * l1 * l2)
+    if abs(c2) > 1:
+        raise PathError(f"point ({x:.3f}, {y:.3f}) m is out of reach of the arm")
+    q2 = elbow_sign * math.acos(c2)
+    q1 = math.atan2(y, x) - math.atan2(l2 * math.sin(q2), l1 + l2 * math.cos(q2))
+    return q1, q2
+
+
+def relaxed_start(robot: Robot, trajectory: Trajectory, arm: str, elbow_sign: float = 1.0):
+    """Initial joint angles with relaxed springs and the TCP on r_d(0)."""
+    start = trajectory.position(0.0)
+    if arm == "3dof":
+        q1, q2 = two_link_ik(start, 0.8, 1.2, elbow_sign)
+        return np.array([q1, q2, 0.0])
+    q1, q3 = two_link_ik(start, 1.0, 1.0, elbow_sign)
+    return np.array([q1, 0.0, q3, 0.0])
+
+
+def load_benchmark(arm: str, variant: str = "ccw") -> Benchmark:
+    """The benchmark problem of one arm.
+
+    Args:
+        arm: "3dof" or "4dof".
+        variant: "ccw" (fitted default: upper half counter-clockwise, T = 5 s) or "cw"
+            (the alternative that fits equally well: clockwise, other elbow, T = 5.25 s).
+    """
+    if arm not in ARMS:
+        raise SettingsError("arm", arm, f"use one of {ARMS}")
+    robot = load_robot(f"planar_{arm}")
+    if variant == "ccw":
+        traj = HalfCircle(center=(0.2, 0.4), radius=1.2, duration_s=5.0)
+        elbow = 1.0
+    elif variant == "cw":
+        traj = HalfCircle(
+            center=(0.2, 0.4),
+            radius=1.2,
+            duration_s=5.25,
+            start_angle_rad=math.pi,
+            sweep_rad=-math.pi,
+        )
+        elbow = -1.0
+    else:
+        raise SettingsError("variant", variant, "use 'ccw' or 'cw'")
+    return Benchmark(arm, robot, traj, relaxed_start(robot, traj, arm, elbow))

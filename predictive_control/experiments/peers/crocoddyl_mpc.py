@@ -1,0 +1,294 @@
+"""A Crocoddyl receding-horizon MPC peer, run by our simulator like our own controllers.
+
+Same arm, same plant (our RK4 1 ms simulator), same cost, horizon and re-planning interval
+as the variational predictive controller; only the optimiser differs. Every
+``replan_interval_s`` the controller
+
+1. sets each node's TCP reference to ``r_d`` at the node's *mid-interval*
+   ``t_k + dt/2`` (with node-start references the optimum trails the path by dt/2) and the
+   terminal node's to ``r_d(t + H)`` (its weight is 0 by default: the running nodes
+   integrate the whole cost, see :class:`CrocoddylMPCSettings`);
+2. warm-starts from the previous solution shifted by the re-planning interval
+   (:func:`shift_guess`: the previous plan is interpolated at ``t_k + Delta t_a``, which
+   is an exact shift by whole nodes when the interval is a multiple of ``dt``), with the
+   first state replaced by the measured one;
+3. runs ``iterations`` FDDP iterations (default 1, the real-time-iteration practice).
+
+Between re-plans it applies the plan's piecewise-constant control of the node the time
+falls in, open loop (``u = u_k``: the torque of the plan, as an MPC user of Crocoddyl
+applies ``us[0]``, and as our own controllers apply their section's plan). With
+``use_feedback_gains`` it adds FDDP's Riccati feedback, ``u = u_k - K_k (x - x_plan(t))``,
+with ``x_plan(t)`` the plan's state at t (cubic Hermite interpolation of the node states).
+The very first plan is a cold start (``x`` held, ``u = 0``) solved with
+``initial_iterations``.
+
+``solve_times`` holds the wall time of each re-plan (references, warm start and FDDP);
+``fddp_times`` the FDDP call alone.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from ...errors import NumericalError, SettingsError
+from ...model.dynamics import PartitionedDynamics
+from ...model.robot import Robot
+from ...task.trajectory import Trajectory
+from .availability import require_crocoddyl
+
+STEP_TOL_S = 1e-9
+"""Slack when comparing simulation times with re-planning instants [s]."""
+
+
+@dataclass(frozen=True)
+class CrocoddylMPCSettings:
+    """Settings of the Crocoddyl MPC peer (defaults: the paper's Table 3).
+
+    Attributes:
+        w_r: Tracking weight w_r [1/m].
+        w_tau: Torque weight w_tau [1/(N m)].
+        horizon_s: Prediction horizon H [s] (the paper's Delta t_e).
+        node_dt_s: Duration of one shooting node [s]; H must be a whole number of nodes.
+        replan_interval_s: Time between re-plans [s] (the paper's Delta t_a).
+        iterations: FDDP iterations per re-plan.
+        initial_iterations: FDDP iterations of the cold-started first plan.
+        use_feedback_gains: Apply ``u_k - K_k (x - x_plan(t))`` instead of ``u_k``.
+        terminal_weight_s: Terminal tracking weight expressed as a duration [s]: the
+            terminal cost is ``w_r^2 |E_r(t + H)|^2 * terminal_weight_s`` (Crocoddyl does
+            not integrate the terminal node, so the duration is multiplied in by hand).
+            Default 0: the RK4 running nodes already integrate the cost over the whole
+            horizon [t, t + H], so without a terminal term the discrete cost *is* our
+            section cost (free end, as in the variational controller). ``node_dt_s``
+            adds one node's worth of end weight (a rectangle rule's extra sample), which
+            tracks ~10 % better at H = 0.4 s because it acts like a longer horizon.
+    """
+
+    w_r: float = 2000.0
+    w_tau: float = 1.0
+    horizon_s: float = 0.4
+    node_dt_s: float = 0.01
+    replan_interval_s: float = 0.005
+    iterations: int = 1
+    initial_iterations: int = 100
+    use_feedback_gains: bool = False
+    terminal_weight_s: float = 0.0
+
+    def __post_init__(self) -> None:
+        for name in ("w_r", "w_tau", "horizon_s", "node_dt_s", "replan_interval_s"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                raise SettingsError(name, value, "must be a positive finite number")
+        nodes = self.horizon_s / self.node_dt_s
+        if abs(nodes - round(nodes)) > 1e-6 or round(nodes) < 1:
+            raise SettingsError(
+                "horizon_s",
+                self.horizon_s,
+                f"must be a whole number of nodes of {self.node_dt_s} s",
+            )
+        if self.replan_interval_s > self.horizon_s:
+            raise SettingsError(
+                "replan_interval_s", self.replan_interval_s, "must not exceed the horizon"
+            )
+        for name in ("iterations", "initial_iterations"):
+            value = getattr(self, name)
+            if not (isinstance(value, int) and value >= 1):
+                raise SettingsError(name, value, "must be an integer >= 1")
+        w = self.terminal_weight_s
+        if not (isinstance(w, (int, float)) and math.isfinite(w) and w >= 0):
+            raise SettingsError("terminal_weight_s", w, "must be a finite number >= 0")
+
+    @property
+    def n_nodes(self) -> int:
+        """Number of running nodes N = H / dt."""
+        return round(self.horizon_s / self.node_dt_s)
+
+
+def shift_guess(
+    model: pin.Model, xs: np.ndarray, us: np.ndarray, shift_nodes: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """The previous plan seen from ``shift_nodes`` nodes later, as a warm start.
+
+    New node k starts at old fractional node p = k + shift. States are interpolated
+    linearly between the old nodes (``pin.interpolate`` for q); the new control is the
+    time average of the old piecewise-constant control over the new node. Beyond the old
+    horizon the last state and control are held (FDDP closes the resulting gaps).
+
+    Args:
+        model: Pinocchio model (configuration interpolation).
+        xs: Old states, shape (N+1, nq+nv).
+        us: Old controls, shape (N, m).
+        shift_nodes: The shift in nodes, e.g. 0.5 for 5 ms with 10 ms nodes.
+
+    Returns:
+        (xs, us) of the same shapes.
+    """
+    N, nq = us.shape[0], model.nq
+    p = np.minimum(np.arange(N + 1) + shift_nodes, float(N))
+    j = np.minimum(np.floor(p).astype(int), N - 1)
+    a = (p - j)[:, None]
+    x0, x1 = xs[j], xs[j + 1]
+    new_xs = (1 - a) * x0 + a * x1
+    if model.nq != model.nv:  # non-Euclidean joints: interpolate q on the manifold
+        for k in range(N + 1):
+            new_xs[k, :nq] = pin.interpolate(model, x0[k, :nq], x1[k, :nq], float(a[k, 0]))
+    u_ext = np.vstack([us, us[-1:]])
+    j = np.floor(p[:N]).astype(int)
+    a = (p[:N] - j)[:, None]
+    new_us = (1 - a) * u_ext[j] + a * u_ext[np.minimum(j + 1, N)]
+    return new_xs, new_us
+
+
+class CrocoddylMPC:
+    """Receding-horizon FDDP peer implementing the simulator's ``Controller`` protocol.
+
+    Args:
+        robot: The arm (its ``H`` and passive joints define the actuation model).
+        trajectory: Reference path r_d(t) and the axes it prescribes.
+        settings: Weights, horizon, nodes, re-planning and solver settings.
+
+    Raises:
+        PeerUnavailableError: Crocoddyl is missing or paired with an incompatible Pinocchio.
+    """
+
+    name = "crocoddyl-fddp"
+
+    def __init__(
+        self,
+        robot: Robot,
+        trajectory: Trajectory,
+        settings: CrocoddylMPCSettings = CrocoddylMPCSettings(),
+    ):
+        require_crocoddyl()
+        from .crocoddyl_problem import CrocoddylProblem
+
+        self.robot = robot
+        self.trajectory = trajectory
+        self.settings = settings
+        self.ocp = CrocoddylProblem(
+            robot,
+            trajectory.axes,
+            settings.n_nodes,
+            settings.node_dt_s,
+            settings.w_r,
+            settings.w_tau,
+            settings.terminal_weight_s,
+        )
+        self._dynamics = PartitionedDynamics(robot)
+        self._axes = list(trajectory.axes)
+        self._offsets = (np.arange(settings.n_nodes + 1) + 0.5) * settings.node_dt_s
+        self._offsets[-1] = settings.horizon_s  # the terminal node: the horizon's end
+        self.reset(0.0, robot.neutral(), np.zeros(robot.nv))
+
+    # -- Controller protocol ------------------------------------------------------------
+    def reset(self, t0: float, q: np.ndarray, v: np.ndarray) -> None:
+        """Forget the previous run; the first ``update`` plans from a cold start."""
+        self._xs: np.ndarray | None = None
+        self._us: np.ndarray | None = None
+        self._K: np.ndarray | None = None
+        self._t_plan = t0
+        self._next_plan = t0
+        self._hermite: dict[int, tuple[np.ndarray, ...]] = {}
+        self._section_times: list[float] = []
+        self._solve_times: list[float] = []
+        self.fddp_times: list[float] = []
+        self.plan_costs: list[float] = []
+
+    def update(
+        self, t: float, q: np.ndarray, v: np.ndarray, acceleration: Callable[[], np.ndarray]
+    ) -> None:
+        """Re-plan from the measured state when a re-planning instant is reached."""
+        if t + STEP_TOL_S < self._next_plan:
+            return
+        start = time.perf_counter()
+        s = self.settings
+        x0 = np.concatenate([q, v])
+        references = np.zeros((s.n_nodes + 1, 3))
+        references[:, self._axes] = self.trajectory.position(t + self._offsets)
+        self.ocp.set_references(references)
+        if self._xs is None:
+            xs = np.tile(x0, (s.n_nodes + 1, 1))
+            us = np.zeros((s.n_nodes, self.robot.n_actuators))
+            iterations = s.initial_iterations
+        else:
+            xs, us = shift_guess(
+                self.robot.model, self._xs, self._us, (t - self._t_plan) / s.node_dt_s
+            )
+            iterations = s.iterations
+        xs[0] = x0
+        solve_start = time.perf_counter()
+        self._xs, self._us, self._K = self.ocp.solve(x0, list(xs), list(us), iterations)
+        end = time.perf_counter()
+        if not (np.all(np.isfinite(self._us)) and np.all(np.isfinite(self._xs))):
+            raise NumericalError(
+                "FDDP returned a non-finite plan",
+                time_s=t,
+                hint="check the Crocoddyl/Pinocchio pair and the weights",
+            )
+        self._t_plan = t
+        self._next_plan = t + s.replan_interval_s
+        self._hermite = {}
+        self._section_times.append(t)
+        self._solve_times.append(end - start)
+        self.fddp_times.append(end - solve_start)
+        self.plan_costs.append(self.ocp.cost)
+
+    def torque(self, t: float, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """The plan's control of the node containing t, plus feedback if enabled [N m]."""
+        if self._us is None:
+            raise RuntimeError("torque() called before the first update()")
+        dt = self.settings.node_dt_s
+        local = t - self._t_plan
+        k = min(max(int(math.floor(local / dt + STEP_TOL_S)), 0), self.settings.n_nodes - 1)
+        u = self._us[k]
+        if not self.settings.use_feedback_gains:
+            return u.copy()
+        x_plan = self._plan_state(k, local - k * dt)
+        nq = self.robot.nq
+        dx = np.concatenate([pin.difference(self.robot.model, x_plan[:nq], q), v - x_plan[nq:]])
+        return u - self._K[k] @ dx
+
+    @property
+    def section_times(self) -> list[float]:
+        """Start times of the re-plans so far [s]."""
+        return self._section_times
+
+    @property
+    def solve_times(self) -> list[float]:
+        """Wall time of each re-plan [s] (references + warm start + FDDP)."""
+        return self._solve_times
+
+    # -- helpers ------------------------------------------------------------------------
+    def plan(self) -> tuple[float, np.ndarray, np.ndarray]:
+        """(start time [s], states (N+1, 2f), controls (N, m)) of the current plan."""
+        if self._xs is None:
+            raise RuntimeError("no plan yet: call update() first")
+        return self._t_plan, self._xs.copy(), self._us.copy()
+
+    def _plan_state(self, k: int, tau: float) -> np.ndarray:
+        """The plan's state at ``tau`` [s] into node k by cubic Hermite interpolation.
+
+        Uses (q, v) and (v, a) at both node ends, with ``a`` from the forward dynamics under
+        the node's constant control: O(dt^4) accurate, unlike linear interpolation.
+        """
+        if k not in self._hermite:
+            nq = self.robot.nq
+            ends = []
+            for x in (self._xs[k], self._xs[k + 1]):
+                a = self._dynamics.forward_dynamics(x[:nq], x[nq:], self._us[k])
+                ends.append((x[:nq], x[nq:], a))
+            self._hermite[k] = ends
+        (q0, v0, a0), (q1, v1, a1) = self._hermite[k]
+        dt = self.settings.node_dt_s
+        s = tau / dt
+        h00, h10 = 2 * s**3 - 3 * s**2 + 1, s**3 - 2 * s**2 + s
+        h01, h11 = -2 * s**3 + 3 * s**2, s**3 - s**2
+        dq = pin.difference(self.robot.model, q0, q1)
+        q = pin.integrate(self.robot.model, q0, h10 * dt * v0 + h01 * dq + h11 * dt * v1)
+        v = h00 * v0 + h10 * dt * a0 + h01 * v1 + h11 * dt * a1
+        return np.concatenate([q, v])

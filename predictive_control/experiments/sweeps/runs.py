@@ -1,0 +1,128 @@
+"""The runs of a sweep: fixed settings, one grid point each, and a stable key.
+
+A grid point replaces some settings of a :class:`SweepBase`; :func:`configure` turns the
+pair into a validated benchmark configuration and :func:`run_key` names it. The key hashes
+the resolved settings, not the code version: use a new table after changing the code.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+from collections.abc import Iterable
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+from ...control.multisegment import MultiSegmentSettings
+from ...control.predictive import PredictiveSettings
+from ...errors import SettingsError
+from ...sim.simulator import SimulationSettings
+from ..benchmark import BenchmarkConfig
+from ..benchmark_arms import ARMS
+from .grid import SWEEP_METHODS, Point, format_value
+
+
+@dataclass(frozen=True)
+class SweepBase:
+    """The fixed part of a sweep: arm, method and the settings a grid point replaces.
+
+    Attributes:
+        arm: Benchmark arm ("3dof" or "4dof").
+        method: "vpc-paper" or "vpc-multisegment" (a grid may vary it).
+        paper: Settings of the paper's controller.
+        multisegment: Settings of the multi-segment controller.
+        simulation: Plant settings (RK4 step, divergence bounds, simulated time).
+        duration_s: Simulated time [s]; None for ``simulation.duration_s`` (the
+            benchmark's 10 s by default).
+        variant: Benchmark variant ("ccw" or "cw").
+    """
+
+    arm: str = "3dof"
+    method: str = "vpc-paper"
+    paper: PredictiveSettings = field(default_factory=PredictiveSettings)
+    multisegment: MultiSegmentSettings = field(default_factory=MultiSegmentSettings)
+    simulation: SimulationSettings = field(default_factory=SimulationSettings)
+    duration_s: float | None = None
+    variant: str = "ccw"
+
+    def __post_init__(self) -> None:
+        if self.arm not in ARMS:
+            raise SettingsError("arm", self.arm, f"use one of {ARMS}")
+        if self.method not in SWEEP_METHODS:
+            raise SettingsError("method", self.method, f"use one of {SWEEP_METHODS}")
+        if self.duration_s is not None and not (
+            math.isfinite(self.duration_s) and self.duration_s > 0
+        ):
+            raise SettingsError("duration_s", self.duration_s, "must be positive")
+
+
+@dataclass(frozen=True)
+class Run:
+    """One grid point to simulate.
+
+    Attributes:
+        key: Stable key (:func:`run_key`).
+        point: Swept parameter values.
+        base: Fixed settings.
+        kind: "grid" or "boundary" (who asked for the run).
+    """
+
+    key: str
+    point: dict[str, Any]
+    base: SweepBase
+    kind: str = "grid"
+
+
+def configure(base: SweepBase, point: Point) -> tuple[str, BenchmarkConfig]:
+    """The method and benchmark configuration of a grid point (settings validated).
+
+    Raises:
+        SettingsError: A value is out of range, or ``segments`` is set for vpc-paper.
+    """
+    method = point.get("method", base.method)
+    if method not in SWEEP_METHODS:
+        raise SettingsError("method", method, f"use one of {SWEEP_METHODS}")
+    settings = {k: v for k, v in point.items() if k != "method"}
+    paper, multi = base.paper, base.multisegment
+    if method == "vpc-paper":
+        if "segments" in settings:
+            raise SettingsError("segments", settings["segments"], "vpc-paper has no segments")
+        paper = replace(paper, **settings)
+    else:
+        multi = replace(multi, **settings)
+    config = BenchmarkConfig(
+        arms=(base.arm,),
+        methods=(method,),
+        paper=paper,
+        multisegment=multi,
+        simulation=base.simulation,
+        variant=base.variant,
+    )
+    return method, config
+
+
+def run_key(base: SweepBase, point: Point) -> str:
+    """A key naming the run: readable values plus a hash of every resolved setting.
+
+    Equal settings give equal keys whichever grid or bisection asked for them, so the
+    table doubles as a cache. Safe as a directory name.
+    """
+    method, config = configure(base, point)
+    settings = config.paper if method == "vpc-paper" else config.multisegment
+    described = {
+        "arm": base.arm,
+        "method": method,
+        "variant": base.variant,
+        "duration_s": base.duration_s,
+        "simulation": repr(base.simulation),
+        "settings": repr(settings),
+    }
+    digest = hashlib.sha1(json.dumps(described, sort_keys=True).encode()).hexdigest()[:10]
+    values = "_".join(f"{k}={format_value(point[k])}" for k in sorted(point) if k != "method")
+    return "-".join(p for p in (base.arm, method, values, digest) if p)
+
+
+def plan_runs(base: SweepBase, points: Iterable[Point], kind: str = "grid") -> list[Run]:
+    """The runs of some grid points; bad settings fail here, before anything runs."""
+    return [Run(run_key(base, p), dict(p), base, kind) for p in points]
