@@ -13,7 +13,6 @@ from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field, replace
 from typing import Any
 
-from ..control.baselines import modified_ctc, original_ctc
 from ..control.multisegment import MultiSegmentController, MultiSegmentSettings
 from ..control.predictive import PredictiveSettings, VariationalPredictiveController
 from ..errors import SettingsError
@@ -21,7 +20,7 @@ from ..model.dynamics import PartitionedDynamics
 from ..sim.result import SimulationResult
 from ..sim.simulator import SimulationSettings, simulate
 from ..task.tracking_task import TrackingTask
-from .benchmark_arms import ARMS, Benchmark, load_benchmark
+from .benchmark_arms import ARMS, Benchmark, load_benchmark, modified_ctc, original_ctc
 
 METHODS = ("vpc-paper", "vpc-multisegment", "ctc-modified", "ctc-original")
 """Method names: the paper's controller, ours, and the two servo-constraint baselines."""

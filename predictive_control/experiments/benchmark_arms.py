@@ -15,8 +15,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import PathError, SettingsError
-from ..model.robot import Robot, load_robot
+from ..control.baselines import ServoConstraintController
+from ..errors import SettingsError
+from ..model.dynamics import PartitionedDynamics
+from ..model.robot import Robot, frame_index, load_robot
+from ..task.relaxed_point import RelaxedPointPath, two_link_ik
 from ..task.trajectory import HalfCircle, Trajectory
 
 ARMS = ("3dof", "4dof")
@@ -39,23 +42,6 @@ class Benchmark:
     trajectory: Trajectory
     q0: np.ndarray
     duration_s: float = 10.0
-
-
-def two_link_ik(
-    target: np.ndarray, l1: float, l2: float, elbow_sign: float = 1.0
-) -> tuple[float, float]:
-    """Joint angles (q1, q2) [rad] of a planar two-link arm reaching ``target`` [m].
-
-    Raises:
-        PathError: The target is out of reach.
-    """
-    x, y = float(target[0]), float(target[1])
-    c2 = (x * x + y * y - l1 * l1 - l2 * l2) / (2 * l1 * l2)
-    if abs(c2) > 1:
-        raise PathError(f"point ({x:.3f}, {y:.3f}) m is out of reach of the arm")
-    q2 = elbow_sign * math.acos(c2)
-    q1 = math.atan2(y, x) - math.atan2(l2 * math.sin(q2), l1 + l2 * math.cos(q2))
-    return q1, q2
 
 
 def relaxed_start(robot: Robot, trajectory: Trajectory, arm: str, elbow_sign: float = 1.0):
@@ -94,3 +80,21 @@ def load_benchmark(arm: str, variant: str = "ccw") -> Benchmark:
     else:
         raise SettingsError("variant", variant, "use 'ccw' or 'cw'")
     return Benchmark(arm, robot, traj, relaxed_start(robot, traj, arm, elbow))
+
+
+def original_ctc(dynamics: PartitionedDynamics, bench: Benchmark) -> ServoConstraintController:
+    """The original servo-constraint CTC: the TCP itself is the output (unstable)."""
+    return ServoConstraintController(
+        dynamics, dynamics.robot.tcp_frame_id, bench.trajectory, name="ctc-original"
+    )
+
+
+def modified_ctc(dynamics: PartitionedDynamics, bench: Benchmark) -> ServoConstraintController:
+    """The modified servo-constraint CTC of the 3DoF benchmark: output G3 (stable)."""
+    if bench.arm != "3dof":
+        raise SettingsError("arm", bench.arm, "the modified CTC is defined for the 3DoF arm")
+    model = dynamics.model
+    frame = frame_index(model, "link3_center")
+    elbow = 1.0 if bench.q0[1] >= 0 else -1.0
+    reference = RelaxedPointPath(bench.trajectory, 0.8, 1.2, 0.9, elbow)
+    return ServoConstraintController(dynamics, frame, reference, name="ctc-modified")
