@@ -42,7 +42,7 @@ from predictive_control.experiments.benchmark_arms import load_benchmark
 from predictive_control.model.passive_joints import PassiveJoint
 from predictive_control.model.planar_chain import alternating_chain, planar_chain_urdf
 from predictive_control.sim.simulator import SimulationSettings
-from predictive_control.solvers.multisegment_plan import solve_multisegment
+from predictive_control.solvers.multisegment import solve_multisegment
 
 REAL_TIME_BUDGET_S = 0.005
 """A controller is real-time when its mean t_opt stays below Delta t_a = 5 ms."""

@@ -21,7 +21,7 @@ from predictive_control.experiments.benchmark_arms import load_benchmark
 from predictive_control.model.planar_chain import PlanarChainSpec, planar_chain_urdf
 from predictive_control.problem.linearisation import Weights, linearise
 from predictive_control.solvers.closed_form import SectionStart, solve_section
-from predictive_control.solvers.multisegment_plan import solve_multisegment
+from predictive_control.solvers.multisegment import solve_multisegment
 
 RESIDUAL_TOL = 1e-6
 """Relative residuals of the closed form: rounding plus central differences of z(s)."""

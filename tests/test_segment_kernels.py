@@ -11,8 +11,8 @@ from predictive_control.control.multisegment import MultiSegmentController
 from predictive_control.errors import SingularSystemError
 from predictive_control.experiments.benchmark_arms import load_benchmark
 from predictive_control.sim.simulator import SimulationSettings, simulate
-from predictive_control.solvers import kernels as kernels
-from predictive_control.solvers.multisegment_plan import solve_multisegment
+from predictive_control.solvers import compiled as kernels
+from predictive_control.solvers.multisegment import solve_multisegment
 
 SAME_SOLUTION_TOL = 1e-9
 """Two implementations of one exact solution agree to rounding (relative)."""
@@ -258,14 +258,16 @@ def test_kernels_are_cached_after_a_solve(arm):
 def test_load_kernels_compiles_what_a_run_calls():
     """The command line's warm-up leaves every entry point a run calls compiled, with the
     argument types of a run (a later call with them adds no signature)."""
-    from predictive_control import compiled
+    from predictive_control.experiments.warmup import load_kernels
     from predictive_control.model import stacked_model
+    from predictive_control.problem import linearisation
     from predictive_control.task import trajectory
 
-    compiled.load_kernels()
+    load_kernels()
     entries = [
-        kernels.plan_section, kernels.states_in_segments, kernels.propagate, kernels.balance,
-        stacked_model.copy_blocks, trajectory._circle_positions,
+        kernels.section._plan_section, kernels.states_in_segments, kernels.propagate,
+        kernels.balance, stacked_model.copy_blocks, trajectory._circle_positions,
+        linearisation._linear_models,
     ]  # fmt: skip
     assert all(len(f.signatures) >= 1 for f in entries), [f.__name__ for f in entries]
     before = [len(f.signatures) for f in entries]

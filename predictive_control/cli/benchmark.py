@@ -7,7 +7,6 @@ import json
 import sys
 from pathlib import Path
 
-from ..compiled import load_kernels
 from ..experiments.benchmark import (
     METHODS,
     BenchmarkConfig,
@@ -18,6 +17,7 @@ from ..experiments.benchmark import (
     run_case,
 )
 from ..experiments.benchmark_arms import ARMS
+from ..experiments.warmup import load_kernels
 from ..sim.result import atomic_write
 from .options import add_controller_options, controller_settings, simulation_settings
 from .progress import progress_bar

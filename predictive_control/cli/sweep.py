@@ -12,7 +12,6 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from ..compiled import load_kernels
 from ..errors import SettingsError
 from ..experiments.benchmark_arms import ARMS
 from ..experiments.sweeps import (
@@ -27,6 +26,7 @@ from ..experiments.sweeps import (
     run_sweep,
     write_sweep_plots,
 )
+from ..experiments.warmup import load_kernels
 from .options import add_controller_options, controller_settings, simulation_settings
 
 FIXED_OPTIONS = {

@@ -9,9 +9,9 @@ from pathlib import Path
 
 import numpy as np
 
-from ..compiled import load_kernels
 from ..errors import OutputError, OutputExistsError, PathError, SettingsError
 from ..experiments.tracking import TrackingProblem, make_controller, suggest_fix
+from ..experiments.warmup import load_kernels
 from ..model.passive_joints import parse_passive_spec
 from ..task.trajectory import PLANES, HalfCircle, StraightLine
 from .options import add_controller_options, controller_settings, simulation_settings

@@ -11,9 +11,9 @@ Per segment, w = [z; phi] obeys w' = [[A_k, P_k], [0, D]] w, so one matrix expon
 Sylvester equation. The segments are joined by the Weierstrass-Erdmann corner conditions
 (q, q', p1 = dL/dq'', p0 = dL/dq' - (dL/dq'')' continuous; g = g' = 0 at every segment end)
 in a banded system solved in O(K) by block elimination. The section solve runs in the
-compiled kernels of :mod:`predictive_control.segment_kernels`; the numpy modules
+compiled kernels of :mod:`predictive_control.solvers.compiled`; the numpy modules
 (:mod:`~predictive_control.euler_lagrange`, :mod:`~predictive_control.block_system`) are
-its reference (:func:`~predictive_control.segment_plan.solve_multisegment`).
+its reference (:func:`~predictive_control.solvers.multisegment.solve_multisegment`).
 
 K = 1 with ``linearisation="measured"`` is exactly the paper's method.
 """
@@ -29,8 +29,9 @@ import pinocchio as pin
 from ..errors import NumericalError, SettingsError
 from ..model.dynamics import PartitionedDynamics
 from ..problem.basis import TimeBasis
-from ..problem.linearisation import Weights
-from ..solvers.multisegment_plan import MultiSegmentPlan, SectionSolver
+from ..problem.costs import Weights
+from ..solvers.multisegment import SectionSolver
+from ..solvers.multisegment_plan import MultiSegmentPlan
 from ..task.tracking_task import TrackingTask
 from .predictive import RecedingHorizonController, check_receding_horizon
 
@@ -136,15 +137,10 @@ class MultiSegmentController(RecedingHorizonController):
         self._last_gap = 0.0
 
     def reset(self, t0: float, q: np.ndarray, v: np.ndarray) -> None:
-        """Forget the sections of a previous run (the first time: load the kernels)."""
+        """Forget the sections of a previous run."""
         super().reset(t0, q, v)
         self.relinearisations = 0
         self._last_gap = 0.0
-
-    def _evaluate_plan_once(self) -> None:
-        """In-segment states and the plant's cached propagation (their kernels)."""
-        self.plan.states_in_segments(0.3 * self.settings.segment_s)
-        self.plan.state_near_start(self.plant_step_s, 0.5 * self.plant_step_s)
 
     def linearisation_points(
         self, q: np.ndarray, v: np.ndarray, a: np.ndarray

@@ -16,10 +16,11 @@ from dataclasses import dataclass, field
 import numpy as np
 import pinocchio as pin
 
-from ..errors import NumericalError, SettingsError
+from ..errors import SettingsError
 from ..model.dynamics import PartitionedDynamics
 from ..problem.basis import TimeBasis
-from ..problem.linearisation import Weights, linearise
+from ..problem.costs import Weights
+from ..problem.linearisation import linearise
 from ..solvers.closed_form import SectionSolution, SectionStart, solve_section
 from ..task.tracking_task import TrackingTask
 
@@ -123,7 +124,6 @@ class RecedingHorizonController:
         self._solve_t: list[float] = []
         self._t_start = -math.inf
         self._q_start: np.ndarray | None = None
-        self._warmed_up = False
 
     @property
     def section_times(self) -> list[float]:
@@ -136,30 +136,10 @@ class RecedingHorizonController:
         return self._solve_t
 
     def reset(self, t0: float, q: np.ndarray, v: np.ndarray) -> None:
-        """Forget the sections of a previous run (the first time: warm up, see there)."""
+        """Forget the sections of a previous run."""
         self._section_t, self._solve_t = [], []
         self._t_start = -math.inf
         self.plan = None
-        self._warm_up(t0, q, v)
-
-    def _warm_up(self, t0: float, q: np.ndarray, v: np.ndarray) -> None:
-        """Plan once at the start state, evaluate the plan the ways a run does and drop
-        it, so that loading (on a new machine: compiling) the compiled parts of the
-        Pinocchio pass, the reference and the section solve is not counted in the first
-        t_opt. Once per controller."""
-        if self._warmed_up:
-            return
-        self._warmed_up = True
-        q, v = np.asarray(q, dtype=float), np.asarray(v, dtype=float)
-        try:
-            self._plan(t0, q, v, np.zeros_like(v))
-            self._evaluate_plan_once()
-        except NumericalError:
-            pass  # the run itself will report it
-        self.plan = None
-
-    def _evaluate_plan_once(self) -> None:
-        """Evaluate the current plan the ways a run does (warm-up; nothing to load here)."""
 
     def update(self, t: float, q: np.ndarray, v: np.ndarray, acceleration) -> None:
         """Re-plan when the application interval of the current section has elapsed."""

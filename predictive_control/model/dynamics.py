@@ -72,6 +72,10 @@ class PartitionedDynamics:
         M0 = pin.crba(self.model, self.data, pin.neutral(self.model))
         self._symmetrise = not np.allclose(M0, M0.T)
         """Older Pinocchio versions fill only the upper triangle of M."""
+        self.static_force_varies = _static_torque_varies(self)
+        """Whether the motors' static torque tau_s(q) (gravity and springs on the actuated
+        rows) is not identically zero; False e.g. for a planar arm in a horizontal plane
+        whose springs sit on passive joints only."""
 
     # -- sizes -------------------------------------------------------------------------
     @property
@@ -167,6 +171,43 @@ class PartitionedDynamics:
         Dv -= self._dC
         return Dq, Dv, M, ID, R, J
 
+    # -- Static equilibrium ----------------------------------------------------------------
+    def static_force(self, q: np.ndarray) -> np.ndarray:
+        """g(q) - tau_passive(q, 0): the generalised force [N m] that holds the arm at rest
+        at q (gravity and springs), shape (f,)."""
+        g = pin.computeGeneralizedGravity(self.model, self.data, q)
+        return g - self.robot.passive_torque(q, np.zeros(self.model.nv))
+
+    def static_torque(self, q: np.ndarray) -> np.ndarray:
+        """tau_s(q): least-squares motor torque of static equilibrium, the solution of
+        ``H tau_s = g(q) - tau_passive(q, 0)`` on the actuated rows, i.e.
+        ``H_a^+ T_a (g - tau_passive)`` (Eq. (5) at q' = q'' = 0) [N m], shape (m,)."""
+        return self.torque_map @ self.static_force(q)
+
+    def static_imbalance(self, q: np.ndarray) -> np.ndarray:
+        """T_u (g(q) - tau_passive(q, 0)): the unactuated rows of the static equations,
+        zero when the springs hold the arm at q [N m], shape (f - rank H,)."""
+        return self.T_u @ self.static_force(q)
+
+    def static_force_many(self, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`static_force` and its derivative d/dq (tangent space) at K points.
+
+        Returns:
+            (G, dG): shapes (K, f) [N m], (K, f, f) [N m/rad].
+        """
+        K, f = Q.shape[0], self.model.nv
+        G, dG = np.empty((K, f)), np.empty((K, f, f))
+        for k in range(K):
+            dG[k] = pin.computeGeneralizedGravityDerivatives(self.model, self.data, Q[k])
+            G[k] = self.data.g
+        zero = np.zeros(f)
+        if self.model.nq == f:
+            G -= self.robot.passive_torque(Q, zero[None, :])
+        else:
+            G -= np.array([self.robot.passive_torque(q, zero) for q in Q])
+        dG -= self._dK
+        return G, dG
+
     # -- TCP ----------------------------------------------------------------------------
     def tcp_position(self, q: np.ndarray) -> np.ndarray:
         """r(q): TCP position in the world frame [m], shape (3,)."""
@@ -222,6 +263,21 @@ class PartitionedDynamics:
         gravity = float(pin.computePotentialEnergy(self.model, self.data, q))
         deflection = pin.difference(self.model, self.robot.neutral(), q)
         return gravity + float(0.5 * deflection @ (-self._dK) @ deflection)
+
+
+def _static_torque_varies(dynamics: PartitionedDynamics, samples: int = 4) -> bool:
+    """Whether tau_s(q) differs from zero at some of a few random configurations."""
+    model = dynamics.model
+    lower = np.where(np.isfinite(model.lowerPositionLimit), model.lowerPositionLimit, -np.pi)
+    upper = np.where(np.isfinite(model.upperPositionLimit), model.upperPositionLimit, np.pi)
+    for _ in range(samples):
+        q = pin.randomConfiguration(model, np.maximum(lower, -np.pi), np.minimum(upper, np.pi))
+        force = dynamics.static_force(q)
+        if np.max(np.abs(dynamics.torque_map @ force), initial=0.0) > 1e-9 * (
+            1.0 + np.max(np.abs(force), initial=0.0)
+        ):
+            return True
+    return False
 
 
 def _transformation(H: np.ndarray) -> tuple[np.ndarray, int]:

@@ -189,3 +189,13 @@ def copy_blocks(d_dq, d_dv, M, tau, J_world, support, o_dq, o_dv, o_M, o_ID, r, 
                 o_J[row, 2, j] = J_world[2, c] + w0 * p1 - w1 * p0
             else:
                 o_J[row, 0, j] = o_J[row, 1, j] = o_J[row, 2, j] = 0.0
+
+
+def warm_up() -> None:
+    """Load (the first time on a machine: compile) this module's compiled block copy, by
+    a stacked pass of Pinocchio's sample manipulator at two points (the same argument
+    types as every run: Pinocchio's own result arrays)."""
+    model = pin.buildSampleModelManipulator()
+    passes = StackedPasses(model, model.nframes - 1)
+    Q = np.tile(pin.neutral(model), (2, 1))
+    passes.evaluate(Q, np.zeros((2, model.nv)), np.zeros((2, model.nv)))

@@ -93,7 +93,8 @@ class TorqueRateSystem:
         H: Distribution matrix, shape (f, m).
         w_tau: Torque weight [1/(N m)].
         w_rate: Torque-rate weight w_d [s/(N m)], > 0.
-        n_outputs: Number of tracking rows l of E.
+        state_rows: Rows of E that depend on y only (tracking, posture): E_x of the cost
+            above (``gamma_r`` and ``P_r`` are these rows).
     """
 
     start_keys = ("y", "dy", "tau")
@@ -107,7 +108,7 @@ class TorqueRateSystem:
         H: np.ndarray,
         w_tau: float,
         w_rate: float,
-        n_outputs: int,
+        state_rows: np.ndarray,
     ):
         self.problem = problem
         M, Dv, Dq = problem.mass, problem.d_dv, problem.d_dq
@@ -116,8 +117,7 @@ class TorqueRateSystem:
         self.layout = lay = RateLayout(f, m)
         basis = problem.basis
         D, n = basis.D, basis.size
-        l = n_outputs
-        gam_r, P_r = problem.gamma_E[:, :l], problem.P_E[:, :l]
+        gam_r, P_r = problem.gamma_E[:, state_rows], problem.P_E[:, state_rows]
         G, Gp = _t(gam_r) @ gam_r, _t(gam_r) @ P_r
         Cc = problem.id_const[:, :, None] * basis.constant_coefficients[None, None, :]
         Minv = np.linalg.inv(M)

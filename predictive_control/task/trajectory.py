@@ -120,8 +120,8 @@ class HalfCircle(Trajectory):
     def _positions(self, t: np.ndarray) -> np.ndarray:
         i, j = PLANES[self.plane] if len(self.center) == 3 else (0, 1)
         return _circle_positions(
-            t, self.duration_s, self.start_angle_rad, self.sweep_rad, self.radius,
-            np.array(self.center), i, j,
+            t, float(self.duration_s), float(self.start_angle_rad), float(self.sweep_rad),
+            float(self.radius), np.array(self.center), i, j,
         )  # fmt: skip
 
     def _evaluate(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -245,3 +245,8 @@ class WaypointPath(Trajectory):
         tc = np.clip(t, self._t0, self.duration_s)  # type: ignore[attr-defined]
         inside = ((t >= self._t0) & (t <= self.duration_s))[:, None]  # type: ignore[attr-defined]
         return spline(tc), spline(tc, 1) * inside, spline(tc, 2) * inside
+
+
+def warm_up() -> None:
+    """Load (the first time on a machine: compile) this module's compiled sampler."""
+    _circle_positions(np.linspace(0.0, 1.0, 3), 1.0, 0.0, np.pi, 1.0, np.zeros(3), 0, 1)

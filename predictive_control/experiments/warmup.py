@@ -1,0 +1,36 @@
+"""Loading the compiled kernels before a run (the application layer's job).
+
+A kernel compiled inside a run would count in that run's first solve time, and numba's
+compiler can swallow a Ctrl-C that arrives during compilation (in llvmlite's callbacks),
+so that the run would go on. The command line therefore calls :func:`load_kernels` before
+a run starts (and the test suite once, in a session fixture); the controllers themselves
+do no hidden work.
+"""
+
+from __future__ import annotations
+
+import logging
+
+from ..model import stacked_model
+from ..problem import linearisation
+from ..solvers import compiled as solver_kernels
+from ..task import trajectory
+
+_log = logging.getLogger(__name__)
+_loaded = False
+
+KERNEL_MODULES = (trajectory, stacked_model, linearisation, solver_kernels)
+"""Every module with compiled kernels, each with its ``warm_up()``."""
+
+
+def load_kernels() -> None:
+    """Load every compiled function of the toolkit, compiling it the first time on a
+    machine (~40 s, with one warning); later calls in the same process do nothing."""
+    global _loaded
+    if _loaded:
+        return
+    if not solver_kernels.compiled_here():
+        _log.warning("compiling the toolkit's kernels for this machine (once, ~45 s)")
+    for module in KERNEL_MODULES:
+        module.warm_up()
+    _loaded = True

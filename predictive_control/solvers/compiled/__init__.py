@@ -1,0 +1,69 @@
+"""The compiled multi-segment section solve (numba), split by concern: small dense
+algebra (:mod:`.dense`), segment exponentials (:mod:`.expm`), the Euler-Lagrange system
+(:mod:`.euler_lagrange`), the junction system (:mod:`.junction`) and the whole section
+(:mod:`.section`). :func:`warm_up` loads (or, the first time on a machine, compiles) them.
+"""
+
+from .euler_lagrange import OK, SINGULAR_JUNCTION, SINGULAR_KKT, euler_lagrange
+from .expm import (
+    balance,
+    balanced_stack,
+    expm_balanced,
+    propagate,
+    segment_flow,
+    segment_flow_batched,
+    states_in_segments,
+    states_within,
+    states_within_batched,
+)
+from .junction import junction_blocks, solve_junctions
+from .section import CompiledPlan, SegmentData, compiled_here, plan_section
+
+__all__ = [
+    "OK",
+    "SINGULAR_JUNCTION",
+    "SINGULAR_KKT",
+    "CompiledPlan",
+    "SegmentData",
+    "balance",
+    "balanced_stack",
+    "compiled_here",
+    "euler_lagrange",
+    "expm_balanced",
+    "junction_blocks",
+    "plan_section",
+    "propagate",
+    "segment_flow",
+    "segment_flow_batched",
+    "solve_junctions",
+    "states_in_segments",
+    "states_within",
+    "states_within_batched",
+]
+
+
+def warm_up() -> None:
+    """Load (the first time on a machine: compile) the section kernels and the plan's
+    evaluation kernels, on a small synthetic section (the argument types of a run:
+    C-contiguous float64 arrays, Python floats)."""
+    import numpy as np
+
+    from ...problem.linearisation import SectionArrays
+
+    K, f, p, n, nE = 2, 2, 1, 3, 3
+    rng = np.random.default_rng(1)
+
+    def r(*shape):
+        return rng.standard_normal(shape)
+
+    aE = np.zeros((K, nE, f))
+    aE[:, 2:, :] = 1.0
+    arrays = SectionArrays(aE, r(K, nE, f), r(K, nE, f), r(K, nE, n), r(K, p, f),
+                           r(K, p, f), r(K, p, f), r(K, p, n), r(K, nE), r(K, p), r(K, f),
+                           r(2, f), r(2, n))  # fmt: skip
+    D = np.diag(np.arange(1.0, n), -1)
+    seg = SegmentData(D, 0.1, r(n), r(n), r(f), np.array([0.5, 0.55]), r(K, f))
+    plan = plan_section(arrays, seg)
+    states_in_segments(plan.aug, plan.starts, np.full(K, 0.01), plan.balance)
+    propagate(plan.aug[0], plan.starts[0], 0.01, plan.balance)
+    balance(np.eye(3))

@@ -1,0 +1,135 @@
+"""One multi-segment section solved in one compiled call (numba).
+
+:func:`plan_section` takes the section's coefficients
+(:class:`~predictive_control.problem.linearisation.SectionArrays`, built by the problem
+stage from every cost term) and the segment constants (:class:`SegmentData`), and returns
+a :class:`CompiledPlan`: the Euler-Lagrange system of every segment
+(:mod:`.euler_lagrange`), the segment flows (:mod:`.expm`), the junction solve
+(:mod:`.junction`) and the states inside the segments that the next section's
+linearisation points and the consistency check need. The numpy modules
+(:mod:`~predictive_control.problem.euler_lagrange`,
+:mod:`~predictive_control.solvers.junction_system`) are the reference it is tested
+against, stage by stage.
+"""
+
+from __future__ import annotations
+
+import os
+from typing import NamedTuple
+
+import numpy as np
+
+from ...compiled import jit
+from .euler_lagrange import OK, SINGULAR_JUNCTION, euler_lagrange
+from .expm import balance, balanced_stack, segment_flow_batched, states_within_batched
+from .junction import junction_blocks, solve_junctions
+
+
+class SegmentData(NamedTuple):
+    """What every segment of a section shares, and the section's start.
+
+    Attributes:
+        D: Basis derivative matrix (n, n); h: segment length [s].
+        phi0, phih: phi(0), phi(h), (n,).
+        v0: Measured velocity q'_s at the section start [rad/s], (f,).
+        thetas: Fractions of a segment at which every segment's state is wanted too;
+            the first must be 1/2.
+        Y: Deviations y_k of the linearisation points, (K, f) (for the consistency gap).
+    """
+
+    D: np.ndarray
+    h: float
+    phi0: np.ndarray
+    phih: np.ndarray
+    v0: np.ndarray
+    thetas: np.ndarray
+    Y: np.ndarray
+
+
+class CompiledPlan(NamedTuple):
+    """The result of :func:`plan_section`.
+
+    Attributes:
+        status: :data:`~.euler_lagrange.OK`, ``SINGULAR_KKT`` (with ``segment``) or
+            ``SINGULAR_JUNCTION``.
+        segment: The failing segment of a singular A_ho, else -1.
+        aug: [[A_k, P_k], [0, D]] per segment, (K, N, N) with N = nz + n.
+        flow: e^{h aug_k} on [I; 0] and [0; phi(0)], (K, N, nz + 1).
+        starts: Segment start states w_k(0) = [z_k(0); phi(0)], (K, N).
+        states: w_k(thetas[m] h), (n_theta, K, N).
+        balance: Balancing diagonal of the exponentials, (N,).
+        gap: max |y_k(h / 2) - Y_k| [rad]: the plan against its linearisation points.
+    """
+
+    status: int
+    segment: int
+    aug: np.ndarray
+    flow: np.ndarray
+    starts: np.ndarray
+    states: np.ndarray
+    balance: np.ndarray
+    gap: float
+
+
+def plan_section(arrays, seg) -> CompiledPlan:
+    """The multi-segment section from its coefficients, in one compiled call.
+
+    Args:
+        arrays: :class:`~predictive_control.problem.linearisation.SectionArrays`.
+        seg: :class:`SegmentData`.
+
+    Returns:
+        :class:`CompiledPlan`.
+    """
+    return CompiledPlan(*_plan_section(arrays, seg))
+
+
+@jit
+def _plan_section(arrays, seg):
+    """:func:`plan_section`'s compiled body. It returns a plain tuple: boxing a named
+    tuple calls its Python constructor, and a Ctrl-C arriving just then crashed numba's
+    boxing code (segmentation fault, numba 0.68)."""
+    K, p, f = arrays.ag.shape
+    n = seg.D.shape[0]
+    nz = 4 * f + 2 * p
+    N = nz + n
+    n_theta = seg.thetas.shape[0]
+    starts = np.empty((K, N))
+    states = np.empty((n_theta, K, N))
+    aug, Rr, Cr, status, bad = euler_lagrange(
+        arrays.aE, arrays.bE, arrays.cE, arrays.PE, arrays.ag, arrays.bg, arrays.cg,
+        arrays.Pg, seg.D,
+    )  # fmt: skip
+    if status != OK:
+        return status, bad, aug, np.empty((K, N, nz + 1)), starts, states, np.ones(N), np.nan
+    d = balance(aug[0])
+    stack = balanced_stack(aug, seg.h, d)
+    flow, _ = segment_flow_batched(aug, seg.h, d, nz, seg.phi0, stack)
+    X, Yb, b, rows = junction_blocks(flow, Rr, Cr, seg.phi0, seg.phih, seg.v0, f, p,
+                                     arrays.terminal_c, arrays.terminal_P)  # fmt: skip
+    Z, ok = solve_junctions(X, Yb, b, rows)
+    if not ok:
+        return SINGULAR_JUNCTION, -1, aug, flow, starts, states, d, np.nan
+    for k in range(K):
+        starts[k, :nz] = Z[k]
+        starts[k, nz:] = seg.phi0
+    states = states_within_batched(aug, starts, seg.h, d, seg.thetas, stack)
+    # How far the plan's mid-segment configurations are from the points (thetas[0] = 1/2).
+    gap, y0 = 0.0, 3 * f + 2 * p
+    for k in range(K):
+        for i in range(f):
+            gap = max(gap, abs(states[0, k, y0 + i] - seg.Y[k, i]))
+    return OK, -1, aug, flow, starts, states, d, gap
+
+
+def compiled_here() -> bool:
+    """Whether numba's cache holds the section kernel already (else its first call
+    compiles it and the kernels it calls, ~40 s)."""
+    cache = getattr(_plan_section, "_cache", None)
+    path = getattr(cache, "_cache_path", None)
+    if path is None or not os.path.isdir(path):
+        return False
+    return any(
+        name.startswith("section._plan_section") and name.endswith(".nbi")
+        for name in os.listdir(path)
+    )

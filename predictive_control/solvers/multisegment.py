@@ -1,0 +1,278 @@
+"""The multi-segment section solve: K linearised segments joined at their corners.
+
+:class:`SectionSolver` plans the sections of one controller. Each section: the problem
+stage linearises every segment at its point and fills the coefficients of every cost term
+(:class:`~predictive_control.problem.linearisation.SectionLinearisation`, one stacked
+Pinocchio pass and one compiled call); then a solver turns them into a
+:class:`~predictive_control.solvers.multisegment_plan.MultiSegmentPlan`:
+
+* ``"compiled"`` (default): the Euler-Lagrange systems, the segment flows and the junction
+  solve in one compiled call (:func:`~predictive_control.solvers.compiled.plan_section`,
+  ~0.2 ms a section at K = 16 on the 3DoF arm);
+* ``"banded"`` / ``"dense"``: the numpy reference (:class:`ReferenceSolve`:
+  :mod:`~predictive_control.problem.euler_lagrange`, scipy's expm,
+  :mod:`~predictive_control.solvers.junction_system` with banded or dense LU); also the
+  path of the torque-rate variant and of states larger than :data:`COMPILED_MAX_SIZE`.
+
+Both consume the same coefficients, so a cost term is written once (problem stage).
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+import scipy.linalg as sla
+
+from ..errors import SettingsError, SingularSystemError
+from ..model.dynamics import PartitionedDynamics
+from ..problem.costs import SectionCost, Weights
+from ..problem.euler_lagrange import EulerLagrangeSystem, StateLayout
+from ..problem.linearisation import LinearisedProblem, SectionLinearisation, as_problem
+from ..problem.torque_rate import TorqueRateSystem
+from ..task.tracking_task import TrackingTask
+from . import compiled as kernels
+from .junction_system import assemble
+from .multisegment_plan import MultiSegmentPlan
+
+if TYPE_CHECKING:
+    from ..control.multisegment import MultiSegmentSettings
+
+SOLVERS = ("compiled", "banded", "dense")
+
+COMPILED_MAX_SIZE = 48
+"""Largest augmented state size nz + n solved by the compiled kernels; above it the numpy
+path (BLAS-backed exponentials and banded LU) is as fast or faster (planar chains with
+alternating passive joints: f = 9, size 47: 15.0 vs 15.0 ms; f = 12, size 63: 21.7 vs
+16.6 ms per section)."""
+
+
+def default_cost(dynamics: PartitionedDynamics, settings) -> SectionCost:
+    """The paper's two terms and the settings' terminal weight (no regularisation)."""
+    weights = Weights(
+        settings.w_r, settings.w_tau, terminal_weight_s=getattr(settings, "terminal_weight_s", 0)
+    )
+    return SectionCost.uniform(weights, dynamics.nv)
+
+
+class ReferenceSolve:
+    """One section by the numpy modules: systems, exponentials, junction system.
+
+    Args:
+        problem: The section's coefficients (leading axis K).
+        dynamics: Partitioned dynamics (H, sizes).
+        settings: Controller settings (segments, basis, torque-rate weight).
+        v: Measured velocity at the section start, shape (f,).
+        tau_start: With a torque-rate penalty: the torque the plan starts from.
+
+    Attributes:
+        problems: The stacked linearised problems (leading axis K).
+        system: Their Euler-Lagrange (or torque-rate) systems.
+        junction: The assembled junction system.
+        terminal: (R_t, c_t) of the terminal cost's gradient, or None.
+    """
+
+    def __init__(
+        self,
+        problem: LinearisedProblem,
+        dynamics: PartitionedDynamics,
+        settings,
+        v: np.ndarray,
+        tau_start: np.ndarray | None = None,
+    ):
+        self.problems = problem
+        h = settings.segment_s
+        basis = problem.basis
+        t = problem.t_start
+        if settings.w_torque_rate > 0:
+            state_rows = _state_rows(problem)
+            self.system = TorqueRateSystem(
+                problem, dynamics.robot.H, settings.w_tau, settings.w_torque_rate, state_rows
+            )
+        else:
+            self.system = EulerLagrangeSystem(problem, time_s=t)
+        system = self.system
+        self.augmented = system.augmented()
+        self.half_step = sla.expm(0.5 * h * self.augmented)  # mid-segment states too
+        self.transition = self.half_step @ self.half_step
+        self.balance = kernels.balance(self.augmented[0])
+        f = system.layout.f
+        phi0, phih = basis.values(0.0), basis.values(h)
+        rows = system.boundary_rows()
+        start_values = {"y": np.zeros(f), "dy": v}
+        if "tau" in system.start_keys:
+            start_values["tau"] = np.zeros(dynamics.n_inputs) if tau_start is None else tau_start
+        start_rows = (
+            np.vstack([rows.R[key][0] for key in system.start_keys]),
+            np.concatenate([start_values[key] for key in system.start_keys]),
+        )
+        self.terminal = None
+        c_T, P_T = problem.terminal_c, problem.terminal_P
+        if c_T is not None and np.any(c_T != 0):  # gradient of |c y(H) + P phi(h)|^2
+            K = problem.alpha_E.shape[0]
+            self.terminal = (2.0 * c_T.T @ c_T @ rows.R["y"][K - 1], 2.0 * c_T.T @ P_T @ phih)
+        self.junction = assemble(start_rows, system, self.transition, phi0, phih, self.terminal)
+        self.basis, self.phi0 = basis, phi0
+
+
+def _state_rows(problem: LinearisedProblem) -> np.ndarray:
+    """Rows of E that the torque-rate variant keeps as they are (tracking and posture:
+    they depend on y only); the effort term becomes its own torque variable."""
+    rows = problem.rows
+    kept = [rows[name] for name in ("tracking", "posture") if name in rows]
+    return np.concatenate([np.arange(r.start, r.stop) for r in kept])
+
+
+class SectionSolver:
+    """Plans the sections of one controller: what every section shares (basis, cost
+    coefficients, fit times, kernel constants) is prepared once, so that a section costs
+    its Pinocchio pass, the reference samples and one compiled call.
+
+    Args:
+        dynamics: Partitioned dynamics.
+        task: Tracking task.
+        settings: Controller settings (``MultiSegmentSettings`` of
+            :mod:`predictive_control.control.multisegment`).
+        solver: "compiled" (default; "banded" for states larger than
+            :data:`COMPILED_MAX_SIZE` and for the torque-rate variant), "banded" or
+            "dense" (numpy reference).
+        cost: The cost terms; default the paper's two terms and the terminal weight.
+    """
+
+    def __init__(
+        self,
+        dynamics: PartitionedDynamics,
+        task: TrackingTask,
+        settings: MultiSegmentSettings,
+        solver: str = "compiled",
+        cost: SectionCost | None = None,
+    ):
+        if solver not in SOLVERS:
+            raise SettingsError("solver", solver, f"use one of {SOLVERS}")
+        size = 4 * dynamics.nv + 2 * dynamics.n_constraints + settings.basis.size
+        if solver == "compiled" and (size > COMPILED_MAX_SIZE or settings.w_torque_rate > 0):
+            solver = "banded"
+        self.dynamics, self.task, self.settings, self.solver = dynamics, task, settings, solver
+        self.cost = cost if cost is not None else default_cost(dynamics, settings)
+        K, h = settings.segments, settings.segment_s
+        self.basis = basis = settings.basis.on(h)
+        self.linearisation = SectionLinearisation(dynamics, task, self.cost, basis, K)
+        unsupported = [n for n in ("velocity", "limits") if n in self.rows]
+        if self.linearisation.static_effort:
+            unsupported.append("static effort")
+        if settings.w_torque_rate > 0 and unsupported:
+            raise SettingsError(
+                "w_torque_rate",
+                settings.w_torque_rate,
+                "the torque-rate variant supports the tracking and posture terms only, "
+                f"not {', '.join(unsupported)} (set w_torque_rate = 0 or drop those terms)",
+            )
+        self._sigmas = [s for s in (0.5 * h, 0.5 * h + settings.dt_apply_s) if s <= h]
+        self._thetas = np.array(self._sigmas) / h
+        self.layout = StateLayout(dynamics.nv, dynamics.n_constraints)
+        self._segment = (basis.D, h, basis.at_start, basis.at_end)
+
+    @property
+    def rows(self) -> dict[str, slice]:
+        """Slices of E of each cost term."""
+        return self.linearisation.rows
+
+    def solve(self, t, q, v, points, tau_start=None, **terms) -> MultiSegmentPlan:
+        """Plan one section from the measured state with given linearisation points.
+
+        Args:
+            t: Section start time [s].
+            q: Measured configuration (section start), shape (nq,).
+            v: Measured velocity, shape (f,).
+            points: Linearisation point (q_k, q'_k, q''_k) of each segment: a list of
+                tuples or a tuple of arrays (Q, V, A) of shapes (K, nq), (K, f), (K, f).
+            tau_start: With a torque-rate penalty: the torque applied just before the
+                section [N m], which the plan starts from (torque continuity); default 0.
+            terms: Per-section data of the cost terms (``posture_offset``, ``limit_w``,
+                ``limit_target``; see
+                :meth:`~predictive_control.problem.linearisation.SectionLinearisation.arrays`).
+        """
+        section = self.linearisation
+        arrays, lin = section.arrays(t, q, points, **terms)
+        v = np.asarray(v, dtype=float)
+        if self.solver != "compiled":
+            problem = as_problem(arrays, lin, section, t)
+            return self._reference_plan(problem, q, v, tau_start)
+        D, h, phi0, phih = self._segment
+        out = kernels.plan_section(
+            arrays, kernels.SegmentData(D, h, phi0, phih, v, self._thetas, lin.Y)
+        )
+        if out.status == kernels.SINGULAR_KKT:
+            raise SingularSystemError(
+                f"A_z,ho (Eq. (36)) of segment {out.segment} is singular",
+                time_s=t,
+                hint="check that M_u has full row rank and that w_tau > 0",
+            )
+        if out.status != kernels.OK:
+            raise SingularSystemError(
+                "the multi-segment junction system is singular or gave a non-finite solution",
+                time_s=t,
+                hint="use fewer segments or a longer application interval",
+            )
+        dynamics, settings = self.dynamics, self.settings
+
+        def reference() -> ReferenceSolve:
+            return ReferenceSolve(as_problem(arrays, lin, section, t), dynamics, settings, v)
+
+        return self._plan(
+            augmented=out.aug, flow=out.flow, starts=out.starts, q_start=q,
+            coefficients=(arrays.aE, arrays.bE, arrays.cE, arrays.PE), balance=out.balance,
+            reference=reference, states_at=dict(zip(self._sigmas, out.states)),
+            consistency_gap=out.gap, layout=self.layout,
+        )  # fmt: skip
+
+    def _reference_plan(self, problem, q, v, tau_start) -> MultiSegmentPlan:
+        settings = self.settings
+        ref = ReferenceSolve(problem, self.dynamics, settings, v, tau_start)
+        junction = ref.junction
+        Z = (
+            junction.solve_dense()
+            if self.solver == "dense"
+            else junction.solve_banded(problem.t_start)
+        )
+        K, nz = settings.segments, ref.system.layout.size
+        starts = np.hstack([Z.reshape(K, nz), np.repeat(ref.phi0[None, :], K, axis=0)])
+        T = ref.transition
+        flow = np.concatenate([T[:, :, :nz], T[:, :, nz:] @ ref.phi0[:, None]], axis=2)
+        h = settings.segment_s
+        mid = np.einsum("kij,kj->ki", ref.half_step, starts)
+        states_at = {0.5 * h: mid}
+        if settings.dt_apply_s <= 0.5 * h:  # the next section's points: dt_a past the middle
+            late = sla.expm(settings.dt_apply_s * ref.augmented)
+            states_at[0.5 * h + settings.dt_apply_s] = np.einsum("kij,kj->ki", late, mid)
+        gap = float(np.max(np.abs(mid[:, ref.system.layout.y0] - problem.points_y)))
+        return self._plan(
+            augmented=ref.augmented, flow=flow, starts=starts, q_start=q,
+            coefficients=(problem.alpha_E, problem.beta_E, problem.gamma_E, problem.P_E),
+            balance=ref.balance, reference=ref, states_at=states_at, consistency_gap=gap,
+            layout=ref.system.layout,
+        )  # fmt: skip
+
+    def _plan(self, **parts) -> MultiSegmentPlan:
+        """The one place a plan is made."""
+        return MultiSegmentPlan(
+            segment_s=self.settings.segment_s, basis=self.basis,
+            torque_rows=self.rows["effort"], **parts,
+        )  # fmt: skip
+
+
+def solve_multisegment(
+    dynamics: PartitionedDynamics,
+    task: TrackingTask,
+    settings: MultiSegmentSettings,
+    t: float,
+    q: np.ndarray,
+    v: np.ndarray,
+    points,
+    solver: str = "compiled",
+    tau_start: np.ndarray | None = None,
+    cost: SectionCost | None = None,
+) -> MultiSegmentPlan:
+    """Plan one section from the measured state with given linearisation points (one
+    :meth:`SectionSolver.solve`; see there for the arguments)."""
+    return SectionSolver(dynamics, task, settings, solver, cost).solve(t, q, v, points, tau_start)
