@@ -94,6 +94,21 @@ class ActuationError(ModelError):
     """The actuation cannot be controlled (e.g. every joint is passive)."""
 
 
+class UnsupportedModelError(ModelError):
+    """The robot file describes something the toolkit cannot model (a floating base, a
+    spring on a motor-driven MJCF joint, an MJCF ``<include>``); the message says what to
+    do instead."""
+
+
+class ModelWarning(UserWarning):
+    """Content of a robot file that changes the dynamics but that the toolkit does not model
+    (``<dynamics friction>``, transmission reductions, locked mimic joints, ...).
+
+    :func:`~predictive_control.model.robot.load_robot` issues one such warning per robot,
+    naming everything it leaves out; the same lines are in ``Robot.notes``.
+    """
+
+
 class PathError(PredictiveControlError):
     """A reference path (CSV file or shape parameters) is invalid."""
 
@@ -116,6 +131,11 @@ class PathError(PredictiveControlError):
             parts.append(f"column '{column}'")
         where = ", ".join(parts)
         super().__init__(f"{where}: {message}" if where else message, hint)
+
+
+class InfeasiblePathError(PathError):
+    """The robot cannot follow the path (it leaves the TCP's plane or the workspace, or it
+    starts away from the TCP); raised before the run."""
 
 
 class SettingsError(PredictiveControlError):

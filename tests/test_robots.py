@@ -15,7 +15,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from predictive_control.errors import PassiveJointError
+from predictive_control.errors import PassiveJointError, URDFError
 from predictive_control.model.dynamics import PartitionedDynamics
 from predictive_control.model.passive_joints import PassiveJoint, parse_passive_spec
 from predictive_control.model.planar_chain import (
@@ -215,9 +215,11 @@ def test_alternating_chain_loads_with_even_joints_passive(tmp_path, n_links):
 
 
 # -- example-robot-data robots, passive overrides, locked joints -----------------------------
-@pytest.mark.parametrize(("name", "nv", "tcp"), [("ur5", 6, "tool0"), ("panda", 9, None)])
+@pytest.mark.parametrize(("name", "nv", "tcp"), [("ur5", 6, "tool0"), ("panda", 7, None)])
+@pytest.mark.filterwarnings("ignore::predictive_control.errors.ModelWarning")
 def test_example_robot_data_robot_loads_by_name_fully_actuated(name, nv, tcp):
-    """ur5 and panda load by name; without <pc:passive> every joint has its own motor."""
+    """ur5 and panda load by name; without a spring every joint has its own motor (the
+    panda's fingers, a mimic pair, are locked: 7 DoF)."""
     robot = load_robot(name, load_visuals=False)
     assert robot.nv == nv and robot.passive_joints == ()
     np.testing.assert_array_equal(robot.H, np.eye(nv))
@@ -279,21 +281,33 @@ def test_passive_argument_for_unknown_joint_names_it():
     assert "elbow_joint" in str(info.value)
 
 
-def test_locked_joints_give_a_reduced_model_with_the_same_kinematics():
-    """Locking panda's fingers leaves 7 DoF; the TCP matches the full model at the locked values."""
-    locked = {"panda_finger_joint1": 0.02, "panda_finger_joint2": 0.03}
-    full = load_robot("panda", load_visuals=False)
-    reduced = load_robot("panda", locked_joints=locked, load_visuals=False)
-    assert reduced.nv == full.nv - 2 == 7
-    assert not set(locked) & set(reduced.joint_names)
-    assert reduced.tcp_frame == full.tcp_frame
+@pytest.mark.filterwarnings("ignore::predictive_control.errors.ModelWarning")
+def test_locked_mimic_pair_follows_its_leader():
+    """Locking the panda's finger 1 at 0.02 m locks finger 2 (its mimic) at 0.02 m too: the
+    TCP equals Pinocchio's 9-DoF model (mimic ignored) at (q7, 0.02, 0.02)."""
+    reduced = load_robot("panda", locked_joints={"panda_finger_joint1": 0.02}, load_visuals=False)
+    assert reduced.nv == 7
+    assert not {"panda_finger_joint1", "panda_finger_joint2"} & set(reduced.joint_names)
+    full = pin.buildModelFromUrdf(reduced.source)  # mimic=False: both fingers free
+    assert full.nv == 9
+    data = full.createData()
     q7 = np.random.default_rng(SEED).uniform(-1.0, 1.0, 7)
-    q9 = np.concatenate([q7, [0.02, 0.03]])
+    pin.framesForwardKinematics(full, data, np.concatenate([q7, [0.02, 0.02]]))
     np.testing.assert_allclose(
         PartitionedDynamics(reduced).tcp_position(q7),
-        PartitionedDynamics(full).tcp_position(q9),
+        data.oMf[full.getFrameId(reduced.tcp_frame)].translation,
         atol=POSITION_TOL,
     )
+
+
+def test_mimic_pair_locked_apart_is_an_error():
+    """--lock values that break finger2 = finger1 raise URDFError naming the relation."""
+    with pytest.raises(URDFError, match="break the mimic relation"):
+        load_robot(
+            "panda",
+            locked_joints={"panda_finger_joint1": 0.02, "panda_finger_joint2": 0.03},
+            load_visuals=False,
+        )
 
 
 def test_locked_joints_keep_passive_indices_consistent():

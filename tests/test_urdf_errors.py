@@ -16,7 +16,9 @@ from predictive_control.errors import (
     ActuationError,
     FrameNotFoundError,
     ModelError,
+    ModelWarning,
     PassiveJointError,
+    UnsupportedModelError,
     URDFError,
 )
 from predictive_control.model import robot as robot_module
@@ -278,12 +280,12 @@ def test_passive_argument_on_fixed_joint():
     assert f"movable joints: {MOVABLE}" in str(info.value)
 
 
-def test_passive_argument_on_floating_joint(tmp_path):
-    """A passive joint given for a floating (6-DoF) joint raises PassiveJointError."""
+def test_floating_joint_in_file_is_refused_as_floating_base(tmp_path):
+    """A URDF with a floating joint raises UnsupportedModelError naming the joint and the fix."""
     text = _set_joint_type(BASE, "A1", "floating")
-    err = _load_error(tmp_path, text, PassiveJointError, passive=[PassiveJoint("A1", 1.0)])
-    assert err.joint == "A1"
-    assert "1-DoF" in str(err)
+    err = _load_error(tmp_path, text, UnsupportedModelError, passive=[PassiveJoint("A1", 1.0)])
+    assert "floating-base" in str(err) and "'A1'" in str(err)
+    assert "--fixed-base" in str(err)
 
 
 @pytest.mark.parametrize(
@@ -376,7 +378,8 @@ def test_missing_mesh_keeps_model_and_says_why(tmp_path):
 
 def test_every_joint_passive_in_file_is_actuation_error(tmp_path):
     """A URDF whose every joint carries <pc:passive> raises ActuationError 'nothing to control'."""
-    text = _add_to_joint(_add_to_joint(BASE, "A1", "<pc:passive/>"), "A2", "<pc:passive/>")
+    spring = '<pc:passive stiffness="1"/>'
+    text = _add_to_joint(_add_to_joint(BASE, "A1", spring), "A2", spring)
     err = _load_error(tmp_path, text, ActuationError)
     assert "nothing to control" in str(err)
 
@@ -389,9 +392,11 @@ def test_every_joint_passive_by_argument_is_actuation_error():
 
 
 def test_no_passive_joint_gives_identity_distribution(tmp_path):
-    """Without <pc:passive> every joint has a motor: H = I, no passive torque."""
+    """Without <pc:passive> every joint has a motor: H = I, no passive torque (and the
+    damping left on A3, now motor-driven, is named in a ModelWarning)."""
     text = _edit(BASE, A3_PASSIVE, "")
-    robot = load_robot(_write(tmp_path, text))
+    with pytest.warns(ModelWarning, match="damping> on the motor-driven joints A3"):
+        robot = load_robot(_write(tmp_path, text))
     np.testing.assert_array_equal(robot.H, np.eye(3))
     assert robot.passive_v.size == 0
     assert robot.passive_joints == ()

@@ -1,4 +1,5 @@
-"""Passive spring-damper joints: the URDF extension and its command-line form.
+"""Passive spring-damper joints: our URDF extension, its command-line form, and the one
+value object (:class:`PassiveJoint`) that every spring reader returns.
 
 URDF has ``<dynamics damping>`` but neither a stiffness nor a spring rest position, and
 Pinocchio's ``rnea``/``aba`` ignore ``model.damping``. The toolkit therefore reads passive
@@ -12,8 +13,15 @@ joints itself (see ``robots/README.md``)::
       </joint>
     </robot>
 
-A joint is passive if and only if it carries ``<pc:passive>``. The torque of a passive joint
-is ``-k (q - q_rest) - c v`` (computed in one place: :meth:`Robot.passive_torque`).
+Other forms of the same declaration have readers of their own, all returning
+:class:`PassiveJoint`: Gazebo's ``<springStiffness>`` (:mod:`.gazebo_springs`), MuJoCo's
+joint ``stiffness`` (:mod:`.mjcf`) and ``--passive`` (:func:`parse_passive_spec`). The
+torque of a passive joint is ``-k (q - q_rest) - c v`` (computed in one place:
+:meth:`Robot.passive_torque`).
+
+Nothing in the ``pc`` namespace is skipped: an unknown element or attribute, a
+``<pc:passive>`` without ``stiffness`` and a namespace that looks like ours with another
+URI are errors that say what to write instead.
 
 The file is parsed with ``defusedxml`` and DTDs forbidden, so entity expansion attacks
 (billion laughs) and external entities are rejected before anything is expanded or read.
@@ -21,9 +29,10 @@ The file is parsed with ``defusedxml`` and DTDs forbidden, so entity expansion a
 
 from __future__ import annotations
 
+import io
 import math
 import re
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from xml.etree.ElementTree import Element
 
@@ -35,7 +44,17 @@ from ..errors import PassiveJointError, URDFError
 PC_NAMESPACE = "urn:predictive-control:urdf:1"
 """XML namespace of the passive-joint extension."""
 
+PC_ATTRIBUTES = ("stiffness", "rest_position")
+"""The attributes of ``<pc:passive>``; ``stiffness`` is required."""
+
 MOVABLE_JOINT_TYPES = ("revolute", "continuous", "prismatic")
+
+UNITS = {
+    "revolute": ("N m/rad", "N m s/rad", "rad"),
+    "continuous": ("N m/rad", "N m s/rad", "rad"),
+    "prismatic": ("N/m", "N s/m", "m"),
+}
+"""Units of (k, c, q_rest) by joint type."""
 
 
 @dataclass(frozen=True)
@@ -43,26 +62,29 @@ class PassiveJoint:
     """A joint driven by a linear spring-damper instead of a motor.
 
     Attributes:
-        name: Joint name in the URDF.
+        name: Joint name in the robot file.
         stiffness: Spring stiffness k [N m/rad] (revolute) or [N/m] (prismatic), >= 0.
         damping: Damping coefficient c [N m s/rad] or [N s/m], >= 0.
         rest_position: Spring rest position q_rest [rad] or [m].
+        source: Where the declaration comes from (e.g. ``<pc:passive> in arm.urdf``);
+            not part of equality, so the same spring read from two forms compares equal.
     """
 
     name: str
     stiffness: float = 0.0
     damping: float = 0.0
     rest_position: float = 0.0
+    source: str = field(default="", compare=False)
 
     def __post_init__(self) -> None:
-        for field, value in (
+        for label, value in (
             ("stiffness", self.stiffness),
             ("damping", self.damping),
             ("rest_position", self.rest_position),
         ):
             if not isinstance(value, (int, float)) or not math.isfinite(value):
                 raise PassiveJointError(
-                    f"{field} must be a finite number, got {value!r}", joint=self.name
+                    f"{label} must be a finite number, got {value!r}", joint=self.name
                 )
         if self.stiffness < 0 or self.damping < 0:
             raise PassiveJointError(
@@ -86,7 +108,25 @@ def parse_urdf_xml(text: str, file: str = "<string>") -> Element:
     """Parse URDF text safely (no DTD, no entities) and check the root element.
 
     Raises:
-        URDFError: Not XML, entity definitions present, or the root is not ``<robot>``.
+        URDFError: Not XML, entity definitions present, the root is not ``<robot>``, or a
+            namespace looks like ours with another URI.
+    """
+    root = parse_xml(text, file)
+    if root.tag != "robot":
+        raise URDFError(
+            f"root element is <{root.tag}>, not <robot>",
+            file=file,
+            hint="a URDF file starts with <robot name='...'>",
+        )
+    check_namespaces(text, file)
+    return root
+
+
+def parse_xml(text: str, file: str = "<string>") -> Element:
+    """Parse XML text safely (no DTD, no entities).
+
+    Raises:
+        URDFError: Not XML or entity definitions present.
     """
     try:
         root = SafeET.fromstring(text, forbid_dtd=True, forbid_entities=True)
@@ -98,13 +138,33 @@ def parse_urdf_xml(text: str, file: str = "<string>") -> Element:
         ) from None
     except SafeET.ParseError as exc:
         raise URDFError(f"not well-formed XML: {exc}", file=file) from None
-    if root.tag != "robot":
-        raise URDFError(
-            f"root element is <{root.tag}>, not <robot>",
-            file=file,
-            hint="a URDF file starts with <robot name='...'>",
-        )
     return root
+
+
+def declared_namespaces(text: str) -> list[tuple[str, str]]:
+    """Every ``xmlns:prefix="uri"`` declaration of a (well-formed) XML text, in order."""
+    events = SafeET.iterparse(
+        io.BytesIO(text.encode("utf-8")), events=("start-ns",), forbid_dtd=True
+    )
+    return [ns for _, ns in events]
+
+
+def check_namespaces(text: str, file: str) -> None:
+    """Refuse a namespace that looks like ours but has another URI (e.g. a wrong version).
+
+    Raises:
+        URDFError: ``xmlns:pc`` bound to another URI, or a ``predictive-control`` URI that
+            is not :data:`PC_NAMESPACE`.
+    """
+    for prefix, uri in declared_namespaces(text):
+        ours_by_name = prefix == "pc" or "predictive-control" in uri or "predictive_control" in uri
+        if ours_by_name and uri != PC_NAMESPACE:
+            raise URDFError(
+                f"namespace xmlns:{prefix}={uri!r} is not the toolkit's, so its elements "
+                "would be ignored",
+                file=file,
+                hint=f'declare xmlns:{prefix or "pc"}="{PC_NAMESPACE}"',
+            )
 
 
 def read_urdf_text(path: str | Path) -> str:
@@ -141,16 +201,16 @@ def urdf_joints(root: Element) -> dict[str, URDFJoint]:
 
 
 def _number(
-    raw: str | None, field: str, joint: str, file: str | None, allow_any: bool = False
+    raw: str | None, label: str, joint: str, file: str | None, allow_any: bool = False
 ) -> float:
     try:
         value = float(raw)  # type: ignore[arg-type]
     except (TypeError, ValueError):
         raise PassiveJointError(
-            f"{field}={raw!r} is not a number", joint=joint, file=file
+            f"{label}={raw!r} is not a number", joint=joint, file=file
         ) from None
     if not allow_any and not math.isfinite(value):
-        raise PassiveJointError(f"{field}={raw!r} is not finite", joint=joint, file=file)
+        raise PassiveJointError(f"{label}={raw!r} is not finite", joint=joint, file=file)
     return value
 
 
@@ -166,16 +226,28 @@ def read_passive_joints(root: Element, file: str = "<string>") -> dict[str, Pass
 
     Raises:
         PassiveJointError: Extension on an unknown, fixed or floating joint, on a
-            continuous joint without axis, or with negative / non-finite numbers.
+            continuous joint without axis, without ``stiffness``, twice on one joint, with
+            an unknown attribute or child, or with negative / non-finite numbers.
+        URDFError: Another element or attribute in the ``pc`` namespace, or a plain
+            ``<passive>`` (no namespace) in a joint.
     """
     tag = f"{{{PC_NAMESPACE}}}passive"
     joints = urdf_joints_checked(root, file)
+    _check_pc_content(root, file)
     passive: dict[str, PassiveJoint] = {}
-    for element in root.iter(tag):
-        owner = _owner_joint(root, element)
-        if owner is None:
-            raise PassiveJointError("<pc:passive> must be a child of a <joint> element", file=file)
+    for owner in root.findall("joint"):
+        elements = owner.findall(tag)
+        if not elements:
+            continue
         name = owner.get("name", "")
+        if len(elements) > 1:
+            raise PassiveJointError(
+                f"{len(elements)} <pc:passive> elements in one joint",
+                joint=name,
+                file=file,
+                hint="keep one <pc:passive stiffness='K' rest_position='Q'/>",
+            )
+        element = elements[0]
         info = joints[name]
         if info.type not in MOVABLE_JOINT_TYPES:
             raise PassiveJointError(
@@ -191,17 +263,90 @@ def read_passive_joints(root: Element, file: str = "<string>") -> dict[str, Pass
                 file=file,
                 hint="give the joint an <axis xyz='...'/> so the spring acts about it",
             )
-        stiffness = _number(element.get("stiffness", "0"), "stiffness", name, file)
+        unknown = sorted(a for a in element.attrib if a not in PC_ATTRIBUTES)
+        if unknown:
+            raise PassiveJointError(
+                f"<pc:passive> has unknown attribute(s) {', '.join(unknown)}",
+                joint=name,
+                file=file,
+                hint=f"its attributes are {' and '.join(PC_ATTRIBUTES)} "
+                f"(k [{UNITS[info.type][0]}], q_rest [{UNITS[info.type][2]}])",
+            )
+        if "stiffness" not in element.attrib:
+            raise PassiveJointError(
+                "<pc:passive> without stiffness",
+                joint=name,
+                file=file,
+                hint=f"write stiffness='K' in {UNITS[info.type][0]} "
+                "(stiffness='0' for a pure damper)",
+            )
+        if len(element):
+            raise PassiveJointError(
+                f"<pc:passive> has child element <{_local(element[0].tag)}>",
+                joint=name,
+                file=file,
+                hint="<pc:passive> takes attributes only",
+            )
+        stiffness = _number(element.get("stiffness"), "stiffness", name, file)
         rest = _number(element.get("rest_position", "0"), "rest_position", name, file)
         if not math.isfinite(info.damping):
             raise PassiveJointError(
                 f"<dynamics damping> = {info.damping} is not finite", joint=name, file=file
             )
         try:
-            passive[name] = PassiveJoint(name, stiffness, info.damping, rest)
+            passive[name] = PassiveJoint(
+                name, stiffness, info.damping, rest, source=f"<pc:passive> in {file}"
+            )
         except PassiveJointError as exc:
             raise PassiveJointError(exc.reason, joint=name, file=file, hint=exc.hint) from None
     return passive
+
+
+def _local(tag: str) -> str:
+    return tag.rsplit("}", 1)[-1]
+
+
+def _check_pc_content(root: Element, file: str) -> None:
+    """Refuse ``pc`` elements other than ``<pc:passive>`` in a joint, ``pc`` attributes,
+    and a ``<passive>`` without namespace in a joint."""
+    prefix = f"{{{PC_NAMESPACE}}}"
+    parents = {child: parent for parent in root.iter() for child in parent}
+    for element in root.iter():
+        tag = element.tag if isinstance(element.tag, str) else ""
+        parent = parents.get(element)
+        in_joint = parent is not None and parent.tag == "joint"
+        where = f"joint '{parent.get('name', '')}'" if in_joint else None
+        if tag.startswith(prefix):
+            if _local(tag) == "passive" and not in_joint:
+                raise PassiveJointError(
+                    "<pc:passive> must be a child of a <joint> element",
+                    file=file,
+                    hint="move it into the <joint> whose spring it describes",
+                )
+            if _local(tag) != "passive":
+                raise URDFError(
+                    f"unknown element <pc:{_local(tag)}>",
+                    file=file,
+                    element=where,
+                    hint="the pc namespace has one element, <pc:passive stiffness='K' "
+                    "rest_position='Q'/>, as a child of a movable <joint>",
+                )
+        elif tag == "passive" and in_joint:
+            raise URDFError(
+                "<passive> without the pc namespace is ignored by every URDF reader",
+                file=file,
+                element=where,
+                hint=f'write <pc:passive .../> and declare xmlns:pc="{PC_NAMESPACE}" on <robot>',
+            )
+        for attribute in element.attrib:
+            if attribute.startswith(prefix):
+                raise URDFError(
+                    f"unknown attribute pc:{_local(attribute)} on <{_local(tag)}>",
+                    file=file,
+                    element=where,
+                    hint="springs are declared with a <pc:passive stiffness='K' "
+                    "rest_position='Q'/> child of the joint",
+                )
 
 
 def urdf_joints_checked(root: Element, file: str) -> dict[str, URDFJoint]:
@@ -212,13 +357,6 @@ def urdf_joints_checked(root: Element, file: str) -> dict[str, URDFJoint]:
         raise PassiveJointError(exc.reason, joint=exc.joint, file=file, hint=exc.hint) from None
 
 
-def _owner_joint(root: Element, element: Element) -> Element | None:
-    for j in root.findall("joint"):
-        if element in list(j):
-            return j
-    return None
-
-
 _SPEC = re.compile(r"^\s*([^:\s]+)\s*:(.*)$")
 
 
@@ -227,7 +365,8 @@ def parse_passive_spec(spec: str) -> PassiveJoint:
 
     Args:
         spec: e.g. ``"A3:10:2"`` or ``"elbow_joint:50:1.5:0.2"``; K in [N m/rad],
-            C in [N m s/rad], Q_REST in [rad].
+            C in [N m s/rad], Q_REST in [rad] for a revolute joint, [N/m], [N s/m] and
+            [m] for a prismatic one.
 
     Raises:
         PassiveJointError: Malformed text or invalid numbers.
@@ -248,4 +387,4 @@ def parse_passive_spec(spec: str) -> PassiveJoint:
             raise PassiveJointError(
                 f"{label} {raw!r} in {spec!r} is not a number", joint=name
             ) from None
-    return PassiveJoint(name, *values)
+    return PassiveJoint(name, *values, source=f"--passive {spec.strip()}")

@@ -13,8 +13,10 @@ import io
 import math
 import numbers
 import os
-from collections.abc import Iterable, Mapping, Sequence
-from dataclasses import dataclass, field
+import warnings
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from dataclasses import dataclass, field, replace
+from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
@@ -23,19 +25,25 @@ from ..errors import (
     ActuationError,
     FrameNotFoundError,
     ModelError,
+    ModelWarning,
     PassiveJointError,
     SettingsError,
+    UnsupportedModelError,
     URDFError,
 )
 from . import sources as robot_sources
+from .gazebo_springs import read_gazebo_springs
+from .mjcf import is_mjcf, read_mjcf
 from .passive_joints import (
     MOVABLE_JOINT_TYPES,
     PassiveJoint,
     parse_urdf_xml,
+    parse_xml,
     read_passive_joints,
     read_urdf_text,
     urdf_joints_checked,
 )
+from .urdf_content import floating_base, ignored_dynamics, mimic_locks
 
 
 @dataclass(frozen=True, eq=False)
@@ -54,6 +62,7 @@ class Robot:
         H: Distribution matrix of Eq. (1), shape (f, m).
         tcp_frame: Name of the frame whose origin is the tool centre point.
         tcp_frame_id: Its Pinocchio frame index.
+        notes: Content of the robot file that is not modelled, or locked (one line each).
     """
 
     name: str
@@ -67,6 +76,7 @@ class Robot:
     H: np.ndarray
     tcp_frame: str
     tcp_frame_id: int
+    notes: tuple[str, ...]
     _stiffness: np.ndarray = field(repr=False)
     _damping: np.ndarray = field(repr=False)
     _q_rest: np.ndarray = field(repr=False)
@@ -127,6 +137,31 @@ class Robot:
         """All frame names of the model."""
         return [f.name for f in self.model.frames]
 
+    def describe_passive(self) -> str:
+        """The passive joints with k, c and where each was declared (for ``describe``)."""
+        if not self.passive_joints:
+            return "none"
+        return ", ".join(
+            f"{p.name} (k={p.stiffness:g}, c={p.damping:g}"
+            + (f", q_rest={p.rest_position:g}" if p.rest_position else "")
+            + (f"; {p.source}" if p.source else "")
+            + ")"
+            for p in self.passive_joints
+        )
+
+    def passive_summary(self) -> list[dict[str, object]]:
+        """The passive joints as JSON-ready rows (for ``summary.json``)."""
+        return [
+            {
+                "name": p.name,
+                "stiffness": p.stiffness,
+                "damping": p.damping,
+                "rest_position": p.rest_position,
+                "source": p.source,
+            }
+            for p in self.passive_joints
+        ]
+
 
 def load_robot(
     source: str | os.PathLike[str],
@@ -138,11 +173,20 @@ def load_robot(
     package_dirs: Sequence[str] = (),
     gravity: Sequence[float] | None = None,
     load_visuals: bool = True,
+    fixed_base: bool = False,
 ) -> Robot:
-    """Load a robot with passive spring-damper joints.
+    """Load a robot with passive spring-damper joints from a URDF or MJCF file.
+
+    Springs are read in every form the ecosystem uses, each ending in the same
+    :class:`PassiveJoint` (whose ``source`` says where it came from): ``<pc:passive>`` and
+    Gazebo's ``<springStiffness>`` in a URDF, joint ``stiffness``/``damping``/``springref``
+    in MJCF (where ``<motor>`` elements say which joints are actuated), and ``passive``.
+    Two declarations of one joint in the file that disagree are an error. Content that
+    changes the dynamics and is not modelled is named in one :class:`ModelWarning` (and
+    in ``Robot.notes``); mimic joints are locked consistently, with a note.
 
     Args:
-        source: A URDF path, a bundled robot name (``planar_3dof``, ``planar_4dof``) or an
+        source: A URDF or MJCF path, a bundled robot name (``planar_3dof``, ...) or an
             ``example-robot-data`` robot name (``ur5``, ``panda``, ...).
         tcp_frame: Frame whose origin is the TCP; default ``tcp`` if present, else the
             model's last frame.
@@ -151,59 +195,104 @@ def load_robot(
             joint the file marks passive may be locked (it is then no longer passive); a
             joint given in ``passive`` may not.
         actuation_matrix: Custom constant distribution matrix H of shape (f, m) with
-            rank >= 1; default: one motor per non-passive DoF.
+            rank >= 1; default: one motor per non-passive DoF (with MJCF, the motors'
+            gears).
         package_dirs: Extra directories for ``package://`` mesh URIs.
         gravity: Gravity vector [m/s^2] in the world frame; default the model's.
         load_visuals: Load the visual geometry (meshes) for the viewer.
+        fixed_base: Weld the base of a floating-base robot to the world (a free joint in
+            the file is locked at the identity); without it such a robot is refused.
 
     Returns:
         The immutable :class:`Robot`.
 
     Raises:
-        URDFError, PassiveJointError, FrameNotFoundError, ActuationError, ModelError: with
-        the file, the element and the fix in the message.
+        URDFError, PassiveJointError, FrameNotFoundError, ActuationError, ModelError,
+        UnsupportedModelError: with the file, the element and the fix in the message.
         SettingsError: ``gravity`` is not a finite 3-vector.
     """
     gravity_vec = _gravity_vector(gravity)
     path, extra_dirs = robot_sources.resolve(source)
     file = str(path)
     text = read_urdf_text(path)
-    root = parse_urdf_xml(text, file)
-    passive_by_name = read_passive_joints(root, file)
-    given = {pj.name for pj in passive}
-    for pj in passive:
-        passive_by_name[pj.name] = pj
-    for name in locked_joints or {}:
-        if name not in given:  # locked wins over the file's <pc:passive>
-            passive_by_name.pop(name, None)
-
-    try:
-        model = pin.buildModelFromXML(text)
-    except Exception as exc:  # Pinocchio raises plain RuntimeError/ValueError
-        raise URDFError(f"Pinocchio cannot build a model: {exc}", file=file) from None
+    root = parse_xml(text, file)
+    content = _read_mjcf(path, root, file) if is_mjcf(root) else _read_urdf(path, text, file)
+    model = content.model
     if model.nv == 0:
         raise URDFError("the robot has no movable joint", file=file)
+    if content.floating is not None and not fixed_base:
+        raise UnsupportedModelError(
+            f"'{content.name}' is a floating-base robot ({content.floating}); the toolkit "
+            "tracks paths with fixed-base arms",
+            file=file,
+            hint="pass --fixed-base (fixed_base=True) to weld its base to the world, or "
+            "pick a fixed-base model",
+        )
+    notes: list[str] = []
+
+    passive_by_name = dict(content.passive)
+    given: dict[str, PassiveJoint] = {}
+    for pj in passive:
+        pj = pj if pj.source else replace(pj, source="passive= argument")
+        if pj.name in given and given[pj.name] != pj:
+            raise PassiveJointError(
+                f"declared twice with different values ({given[pj.name].source}: "
+                f"{_show(given[pj.name])}; {pj.source}: {_show(pj)})",
+                joint=pj.name,
+                file=file,
+                hint="give each passive joint once",
+            )
+        given[pj.name] = pj
+    for name, pj in given.items():
+        old = passive_by_name.get(name)
+        if old is not None and old != pj:
+            pj = replace(pj, source=f"{pj.source} (replaces {old.source})")
+        passive_by_name[name] = pj
+
+    user_locks = dict(locked_joints or {})
+    for name in user_locks:
+        if name not in given:  # locked wins over the file's declaration
+            passive_by_name.pop(name, None)
+    mimic_positions = content.mimic_locks(user_locks)
+    for name in mimic_positions:
+        if name in passive_by_name:
+            raise PassiveJointError(
+                "is a mimic joint (locked with its group): it cannot be passive",
+                joint=name,
+                file=file,
+                hint="remove its spring declaration or its <mimic>",
+            )
+    if mimic_positions:
+        notes.append(content.mimic_note)
+    locks: dict[str, float | None] = {**user_locks, **mimic_positions}
+    ignored = content.ignored(set(passive_by_name), set(locks))
+    if ignored:
+        notes.insert(0, f"not modelled: {'; '.join(ignored)}")
+    if fixed_base and content.floating is not None:
+        for jid in range(1, model.njoints):
+            if model.joints[jid].shortname() in _FLOATING_JOINTS:
+                locks[model.names[jid]] = None
+        notes.append(f"the floating base is welded to the world (fixed_base): {content.floating}")
 
     dirs = [*package_dirs, *extra_dirs, str(path.parent)]
     visual_model, visual_note = (None, "visuals not loaded")
     if load_visuals:
-        visual_model, visual_note = _load_visuals(model, text, dirs)
+        visual_model, visual_note = content.visuals(model, dirs)
 
-    if locked_joints:
-        model, visual_model = _lock_joints(model, visual_model, locked_joints, file)
+    if locks:
+        model, visual_model = _lock_joints(model, visual_model, locks, file)
     if gravity_vec is not None:
         model.gravity.linear = gravity_vec
 
     joint_names = [model.names[j] for j in range(1, model.njoints)]
-    urdf_types = {n: j.type for n, j in urdf_joints_checked(root, file).items()}
     for name in passive_by_name:
         if name in joint_names:
             continue
-        if locked_joints and name in locked_joints:
+        if name in locks:
             reason = "is locked, it cannot also be passive"
             hint = "give the joint either as passive or as locked, not both"
-        elif urdf_types.get(name) not in (None, *MOVABLE_JOINT_TYPES):
-            reason = f"is a {urdf_types[name]} joint, it cannot be passive"
+        elif content.joint_types.get(name) not in (None, *MOVABLE_JOINT_TYPES):
+            reason = f"is a {content.joint_types[name]} joint, it cannot be passive"
             hint = "only revolute, continuous and prismatic joints can carry a spring; "
             hint += f"movable joints: {', '.join(joint_names)}"
         else:
@@ -232,11 +321,13 @@ def load_robot(
     if actuation_matrix is None:
         H = np.zeros((nv, actuated_v_arr.size))
         H[actuated_v_arr, np.arange(actuated_v_arr.size)] = 1.0
+        for col, iv in enumerate(actuated_v_arr):
+            H[iv, col] = content.gear(_joint_of_v(model, iv))
         if H.shape[1] == 0:
             raise ActuationError(
                 "every joint is passive: there is nothing to control",
                 file=file,
-                hint="leave at least one joint without <pc:passive> (or --passive)",
+                hint="leave at least one joint without a spring declaration (or --passive)",
             )
     else:
         H = _actuation_matrix(actuation_matrix, nv, file)
@@ -245,8 +336,12 @@ def load_robot(
     if not model.existFrame(frame):
         raise FrameNotFoundError(frame, [f.name for f in model.frames], file=file)
 
+    if notes:
+        warnings.warn(
+            ModelWarning(f"{content.name or path.stem}: {' | '.join(notes)}"), stacklevel=2
+        )
     return Robot(
-        name=root.get("name", path.stem),
+        name=content.name or path.stem,
         source=file,
         model=model,
         visual_model=visual_model,
@@ -257,10 +352,143 @@ def load_robot(
         H=H,
         tcp_frame=frame,
         tcp_frame_id=frame_index(model, frame),
+        notes=tuple(notes),
         _stiffness=stiffness,
         _damping=damping,
         _q_rest=q_rest,
     )
+
+
+_FLOATING_JOINTS = ("JointModelFreeFlyer", "JointModelPlanar")
+
+
+def _show(pj: PassiveJoint) -> str:
+    return f"k={pj.stiffness:g}, c={pj.damping:g}, q_rest={pj.rest_position:g}"
+
+
+def _joint_of_v(model: pin.Model, iv: int) -> str:
+    for jid in range(1, model.njoints):
+        joint = model.joints[jid]
+        if joint.idx_v <= iv < joint.idx_v + joint.nv:
+            return model.names[jid]
+    return ""
+
+
+@dataclass
+class _FileContent:
+    """What one robot file gives: the model and everything read beside it."""
+
+    name: str
+    model: pin.Model
+    passive: dict[str, PassiveJoint]
+    joint_types: dict[str, str]
+    ignored: Callable[[set[str], set[str]], list[str]]
+    """(passive joints, locked joints) -> what the file has that is not modelled."""
+    floating: str | None
+    visuals: Callable[[pin.Model, list[str]], tuple[pin.GeometryModel | None, str]]
+    gears: dict[str, float] = field(default_factory=dict)
+    mimic_locks: Callable[[dict[str, float]], dict[str, float]] = lambda locked: {}
+    mimic_note: str = ""
+
+    def gear(self, joint: str) -> float:
+        """Joint torque per unit input of the joint's motor (1 when the file gives none)."""
+        return self.gears.get(joint, 1.0)
+
+
+def _read_urdf(path: Path, text: str, file: str) -> _FileContent:
+    """A URDF's model, springs (``<pc:passive>``, Gazebo), mimic locks and notes."""
+    root = parse_urdf_xml(text, file)
+    declared = merge_declarations(
+        [read_passive_joints(root, file), read_gazebo_springs(root, file)], file
+    )
+    try:
+        model = pin.buildModelFromXML(text)
+    except Exception as exc:  # Pinocchio raises plain RuntimeError/ValueError
+        raise URDFError(f"Pinocchio cannot build a model: {exc}", file=file) from None
+    content = _FileContent(
+        name=root.get("name", path.stem),
+        model=model,
+        passive=declared,
+        joint_types={n: j.type for n, j in urdf_joints_checked(root, file).items()},
+        ignored=lambda passive, locked: ignored_dynamics(root, passive, locked),
+        floating=floating_base(root, path),
+        visuals=lambda m, dirs: _load_visuals(m, text, dirs),
+    )
+    note: list[str] = []
+
+    def locks(locked: dict[str, float]) -> dict[str, float]:
+        positions, line = mimic_locks(root, file, locked)
+        note[:] = [line] if line else []
+        content.mimic_note = line or ""
+        return positions
+
+    content.mimic_locks = locks
+    return content
+
+
+def _read_mjcf(path: Path, root, file: str) -> _FileContent:
+    """An MJCF file's model (Pinocchio), springs, motors and notes (:mod:`.mjcf`)."""
+    description = read_mjcf(root, file)
+    try:
+        model = pin.buildModelFromMJCF(str(path))
+    except Exception as exc:  # Pinocchio raises plain RuntimeError/ValueError
+        raise URDFError(f"Pinocchio cannot build a model: {exc}", file=file) from None
+    names = {model.names[j]: model.joints[j].shortname() for j in range(1, model.njoints)}
+    for name in [*description.passive, *description.gears]:
+        if name not in names:
+            raise URDFError(
+                f"Pinocchio's model has no joint '{name}'",
+                file=file,
+                hint=f"joints: {', '.join(names)}",
+            )
+
+    def visuals(m: pin.Model, dirs: list[str]) -> tuple[pin.GeometryModel | None, str]:
+        captured = io.StringIO()
+        try:
+            with contextlib.redirect_stderr(captured):
+                return pin.buildGeomFromMJCF(m, str(path), pin.GeometryType.VISUAL), ""
+        except Exception as exc:
+            first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+            return None, f"visual geometry could not be loaded ({first}); the viewer draws frames"
+
+    return _FileContent(
+        name=description.name or path.stem,
+        model=model,
+        passive=description.passive,
+        joint_types={},
+        ignored=lambda passive, locked: list(description.notes),
+        floating=description.floating,
+        visuals=visuals,
+        gears=description.gears,
+    )
+
+
+def merge_declarations(
+    forms: Sequence[Mapping[str, PassiveJoint]], file: str
+) -> dict[str, PassiveJoint]:
+    """One :class:`PassiveJoint` per joint from several forms of declaration in one file.
+
+    Raises:
+        PassiveJointError: Two forms declare one joint with different values; the message
+            names both.
+    """
+    merged: dict[str, PassiveJoint] = {}
+    for form in forms:
+        for name, pj in form.items():
+            old = merged.get(name)
+            if old is None:
+                merged[name] = pj
+            elif old == pj:
+                merged[name] = replace(old, source=f"{old.source} and {pj.source}")
+            else:
+                raise PassiveJointError(
+                    f"two spring declarations disagree ({old.source}: {_show(old)}; "
+                    f"{pj.source}: {_show(pj)})",
+                    joint=name,
+                    file=file,
+                    hint="keep one of them",
+                )
+    return merged
 
 
 def _gravity_vector(gravity: Sequence[float] | None) -> np.ndarray | None:
@@ -322,9 +550,10 @@ def _load_visuals(
 def _lock_joints(
     model: pin.Model,
     visual_model: pin.GeometryModel | None,
-    locked: Mapping[str, float],
+    locked: Mapping[str, float | None],
     file: str,
 ) -> tuple[pin.Model, pin.GeometryModel | None]:
+    """The reduced model with ``locked`` joints frozen (None: at the neutral position)."""
     q_ref = pin.neutral(model)
     ids = []
     for name, value in locked.items():
@@ -336,6 +565,9 @@ def _lock_joints(
                 element=f"joint '{name}'",
                 hint=f"movable joints: {', '.join(names)}",
             )
+        if value is None:
+            ids.append(model.getJointId(name))
+            continue
         if isinstance(value, bool) or not isinstance(value, numbers.Real):
             value = math.nan
         if not math.isfinite(value):
