@@ -3,10 +3,13 @@
 from __future__ import annotations
 
 import argparse
+import signal
+import warnings
 from pathlib import Path
 
-from ..errors import PredictiveControlError
+from ..errors import ModelWarning, PredictiveControlError
 from ..model.robot import load_robot
+from ..sim.preflight import check_writable_file
 from ..sim.result import SimulationResult
 
 
@@ -42,13 +45,21 @@ def load_for_replay(directory: Path, robot_source: str | None = None):
     meta = result.meta
     source = robot_source or meta.get("robot_source") or meta.get("robot")
     locked = meta.get("locked_joints") or None
-    robot = load_robot(source, tcp_frame=meta.get("tcp_frame"), locked_joints=locked)
+    with warnings.catch_warnings():  # track printed them already
+        warnings.simplefilter("ignore", ModelWarning)
+        robot = load_robot(
+            source,
+            tcp_frame=meta.get("tcp_frame"),
+            locked_joints=locked,
+            fixed_base=bool(meta.get("fixed_base", False)),
+        )
     return robot, result
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..viz import default_strobe_times, export_html, open_viewer, replay
+    from ..viz import close_viewer, default_strobe_times, export_html, open_viewer, replay
 
+    check_writable_file(args.html, "--html")
     robot, result = load_for_replay(args.directory, args.robot)
     times = default_strobe_times(result.t, args.strobe) if args.strobe > 0 else ()
     if args.html is not None:
@@ -56,5 +67,15 @@ def run(args: argparse.Namespace) -> int:
         print(f"replay page written to {args.html}")
         return 0
     viewer = open_viewer()
-    replay(robot, result, viewer=viewer, speed=args.speed, strobe_times=times, loop=True)
+    previous = signal.signal(signal.SIGTERM, _interrupt)
+    try:  # SIGTERM stops the server as Ctrl-C does (the server is our child process)
+        replay(robot, result, viewer=viewer, speed=args.speed, strobe_times=times, loop=True)
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+        close_viewer(viewer)
     return 0
+
+
+def _interrupt(signum, frame) -> None:
+    """SIGTERM handler: end the replay loop like Ctrl-C."""
+    raise KeyboardInterrupt

@@ -5,14 +5,18 @@ from __future__ import annotations
 import argparse
 import math
 import sys
+import warnings
 from pathlib import Path
 
 import numpy as np
 
 from ..compiled import load_kernels
-from ..errors import OutputError, OutputExistsError, PathError, SettingsError
+from ..errors import ModelWarning, OutputError, OutputExistsError, PathError, SettingsError
 from ..experiments.tracking import TrackingProblem, make_controller, suggest_fix
 from ..model.passive_joints import parse_passive_spec
+from ..model.robot import load_robot
+from ..sim.preflight import check_writable_dir, check_writable_file
+from ..task.feasibility import START_TOLERANCE_M, check_path_feasible, error_tolerance
 from ..task.trajectory import PLANES, HalfCircle, StraightLine
 from .options import add_controller_options, controller_settings, simulation_settings
 from .progress import progress_bar
@@ -32,7 +36,8 @@ def add_parser(sub) -> None:
         action="append",
         default=[],
         metavar="JOINT:K:C[:Q_REST]",
-        help="make a joint passive: stiffness K [Nm/rad], damping C [Nms/rad], rest [rad]",
+        help="make a joint passive: stiffness K [N m/rad] (prismatic: [N/m]), damping C "
+        "[N m s/rad] ([N s/m]), rest position Q_REST [rad] ([m])",
     )
     p.add_argument(
         "--lock",
@@ -42,6 +47,11 @@ def add_parser(sub) -> None:
         help="freeze a joint at VALUE [rad or m] (Pinocchio reduced model)",
     )
     p.add_argument("--no-gravity", action="store_true", help="switch gravity off")
+    p.add_argument(
+        "--fixed-base",
+        action="store_true",
+        help="weld the base of a floating-base robot (legged, humanoid) to the world",
+    )
     g = p.add_argument_group("path")
     g.add_argument("--path-csv", type=Path, help="CSV of waypoints with columns t,x,y[,z]")
     g.add_argument(
@@ -57,7 +67,21 @@ def add_parser(sub) -> None:
     g.add_argument("--plane", choices=sorted(PLANES), default="xy", help="plane of 2D paths")
     g.add_argument("--path-duration", type=float, default=5.0, help="travel time T [s]")
     g.add_argument("--hold", type=float, default=2.0, help="time the end point is held [s]")
-    g.add_argument("--q0", help="initial joint positions, comma separated [rad]")
+    g.add_argument("--q0", help="initial joint positions, comma separated [rad or m]")
+    g.add_argument("--v0", help="initial joint velocities, comma separated [rad/s or m/s]")
+    g.add_argument(
+        "--start-tolerance",
+        type=float,
+        default=START_TOLERANCE_M,
+        help="largest distance between the path start and the TCP at q0 [m] (0.01)",
+    )
+    g.add_argument(
+        "--max-error",
+        type=float,
+        default=None,
+        help="max tracking error [m] above which the run ends 'poor' with exit code "
+        f"{EXIT_POOR} (default 5%% of the path's extent, at least 1 mm)",
+    )
     p.add_argument(
         "--method",
         choices=("vpc-multisegment", "vpc-paper"),
@@ -145,6 +169,8 @@ RESULT_FILES = ("summary.json", "result.npz")
 """Files whose presence in --out means it holds results."""
 
 EXIT_DIVERGED = 7
+EXIT_POOR = 10
+"""A run that ended but whose max tracking error exceeds the tolerance (``--max-error``)."""
 EXIT_INTERRUPTED = 130
 
 
@@ -168,40 +194,104 @@ def save_result(result, out: Path) -> None:
         ) from None
 
 
-def run(args: argparse.Namespace) -> int:
-    """Track the path; exit 0 (ok), 7 (diverged) or 130 (interrupted, partial result kept)."""
+def parse_vector(text: str | None, option: str, unit: str) -> np.ndarray | None:
+    """``"0.1,-0.2"`` -> array; a value that is not a finite number is a SettingsError."""
+    if text is None:
+        return None
+    try:
+        values = np.array([float(x) for x in text.split(",")])
+    except ValueError:
+        raise SettingsError(option, text, f"comma-separated numbers in {unit}") from None
+    if not np.all(np.isfinite(values)):
+        raise SettingsError(option, text, f"every value must be a finite number in {unit}")
+    return values
+
+
+def check_length(values: np.ndarray | None, size: int, option: str, names: list[str]) -> None:
+    """Refuse a --q0/--v0 whose length is not the robot's."""
+    if values is not None and values.shape != (size,):
+        raise SettingsError(
+            option,
+            ",".join(f"{v:g}" for v in values),
+            f"needs {size} values (one per coordinate: {', '.join(names)}), got {values.size}",
+        )
+
+
+def preflight(args: argparse.Namespace) -> None:
+    """Every check that needs no robot: outputs writable, settings in range."""
     check_output_dir(args.out, args.overwrite)
+    check_writable_dir(args.out, "--out")
+    check_writable_file(args.html, "--html")
     if not (args.hold >= 0 and math.isfinite(args.hold)):
         raise SettingsError("--hold", args.hold, "must be >= 0")
+    if not (args.path_duration > 0 and math.isfinite(args.path_duration)):
+        raise SettingsError("--path-duration", args.path_duration, "must be positive")
+    if args.radius is not None and not (args.radius > 0 and math.isfinite(args.radius)):
+        raise SettingsError("--radius", args.radius, "must be a positive number in m")
+    if not (args.start_tolerance > 0 and math.isfinite(args.start_tolerance)):
+        raise SettingsError("--start-tolerance", args.start_tolerance, "must be positive (m)")
+    if args.max_error is not None and not (args.max_error > 0 and math.isfinite(args.max_error)):
+        raise SettingsError("--max-error", args.max_error, "must be a positive number in m")
+    simulation_settings(args, 1.0)  # the plant step
+
+
+def load_with_warnings(args: argparse.Namespace, passive, locks):
+    """The robot, with each ModelWarning printed once as a one-line warning."""
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", ModelWarning)
+        robot = load_robot(
+            args.robot,
+            tcp_frame=args.tcp,
+            passive=passive,
+            locked_joints=locks,
+            gravity=(0.0, 0.0, 0.0) if args.no_gravity else None,
+            fixed_base=args.fixed_base,
+        )
+    for w in caught:
+        if issubclass(w.category, ModelWarning):
+            print(f"predictive-control: warning: {w.message}", file=sys.stderr, flush=True)
+        else:
+            warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+    return robot
+
+
+def run(args: argparse.Namespace) -> int:
+    """Track the path; exit 0 (ok), 10 (poor), 7 (diverged) or 130 (interrupted, partial
+    result kept). Everything that can be checked before the run is checked first."""
+    preflight(args)
     paper, multi = controller_settings(args)  # bad settings fail before the robot loads
     settings = multi if args.method == "vpc-multisegment" else paper
     passive = [parse_passive_spec(s) for s in args.passive]
-    problem = TrackingProblem.from_source(
-        args.robot,
-        tcp_frame=args.tcp,
-        passive=passive,
-        locked_joints=parse_lock(args.lock),
-        gravity=(0.0, 0.0, 0.0) if args.no_gravity else None,
-    )
-    q0 = None
-    if args.q0:
-        try:
-            q0 = np.array([float(x) for x in args.q0.split(",")])
-        except ValueError:
-            raise SettingsError("--q0", args.q0, "comma-separated joint values in rad") from None
+    locks = parse_lock(args.lock)
+    q0 = parse_vector(args.q0, "--q0", "rad or m")
+    v0 = parse_vector(args.v0, "--v0", "rad/s or m/s")
+    robot = load_with_warnings(args, passive, locks)
+    check_length(q0, robot.nq, "--q0", robot.joint_names)
+    check_length(v0, robot.nv, "--v0", robot.joint_names)
+    problem = TrackingProblem.from_source(robot)
     trajectory = build_path(args, problem.tcp_position(q0), problem.is_planar(args.plane))
-    problem = problem.with_trajectory(trajectory, q0=q0)
+    problem = problem.with_trajectory(trajectory, q0=q0, v0=v0)
+    check_path_feasible(problem.dynamics, trajectory, problem.q0, args.start_tolerance)
+    tolerance_m = error_tolerance(trajectory, args.max_error)
     duration = trajectory.duration_s + args.hold
     sim = simulation_settings(args, duration)
     controller = make_controller(args.method, problem, settings, sim.dt_s)
     load_kernels()  # here, not inside the run (see there)
     print(problem.describe(), flush=True)
     with progress_bar(f"track {problem.robot.name}", duration, disable=args.quiet) as bar:
-        result = problem.simulate(controller, sim, progress=bar)
-    # What replay needs to rebuild the same kinematic model:
+        result = problem.simulate(controller, sim, progress=bar, check_reachable=False)
+    # What replay needs to rebuild the same model, and where each spring came from:
     result.meta.update(
-        {"tcp_frame": problem.robot.tcp_frame, "locked_joints": parse_lock(args.lock) or None}
+        {
+            "tcp_frame": problem.robot.tcp_frame,
+            "locked_joints": locks or None,
+            "fixed_base": bool(args.fixed_base),
+            "passive_joints": problem.robot.passive_summary(),
+            "model_notes": list(problem.robot.notes),
+            "path_reachable": True,  # checked before the run
+        }
     )
+    poor = result.apply_error_tolerance(tolerance_m)
     summary = result.summary()
     interrupted = result.status == "interrupted"
     if args.out is not None:
@@ -220,25 +310,19 @@ def run(args: argparse.Namespace) -> int:
         if args.viz:
             viewer = open_viewer()
             replay(problem.robot, result, viewer=viewer)
-    reach = result.meta.get("path_reachable")
     line = (
         f"{result.status}: RMS |E_r| {1000 * summary['rms_error_m']:.3f} mm, "
         f"max {1000 * summary['max_error_m']:.3f} mm over [0, {result.t[-1]:.2f}] s"
         if summary["rms_error_m"] is not None
         else f"{result.status}: no samples"
     )
-    if reach is False:
-        line += f"; the path is not reachable (from t = {result.meta['unreachable_from_s']:.2f} s)"
+    if poor:
+        line += f" > tolerance {1000 * tolerance_m:.3f} mm (--max-error)"
     if args.out is not None:
         line += f"; results in {args.out}"
     print(line, flush=True)
     if result.status == "diverged":
         tip = suggest_fix(settings)
-        if reach is False:
-            tip = (
-                "Suggestion: bring the path into the robot's workspace (it is not reachable "
-                f"from t = {result.meta['unreachable_from_s']:.2f} s)."
-            )
         print(
             f"predictive-control: diverged at t = {result.diverged_at_s:.3f} s: "
             f"{result.message}.\n{tip}",
@@ -250,4 +334,7 @@ def run(args: argparse.Namespace) -> int:
         t_end = f" at t = {result.t[-1]:.3f} s" if result.t.size else ""
         print(f"predictive-control: interrupted{t_end}{kept}", file=sys.stderr)
         return EXIT_INTERRUPTED
+    if poor:
+        print(f"predictive-control: poor: {result.message}", file=sys.stderr)
+        return EXIT_POOR
     return 0

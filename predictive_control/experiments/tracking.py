@@ -124,12 +124,9 @@ class TrackingProblem:
     def describe(self) -> str:
         """One paragraph on the problem."""
         r = self.robot
-        passive = ", ".join(
-            f"{p.name} (k={p.stiffness:g}, c={p.damping:g})" for p in r.passive_joints
-        )
         return (
             f"robot {r.name}: f = {r.nv} DoF, m = {r.n_actuators} actuators, "
-            f"passive: {passive or 'none'}; TCP frame '{r.tcp_frame}'; "
+            f"passive: {r.describe_passive()}; TCP frame '{r.tcp_frame}'; "
             f"path with l = {self.trajectory.dim if self.trajectory else 0} outputs; "
             f"start: {self.start_note}"
         )
@@ -149,6 +146,7 @@ class TrackingProblem:
             "robot_source": self.robot.source,
             "method": getattr(controller, "name", type(controller).__name__),
             "start": self.start_note,
+            "passive_joints": self.robot.passive_summary(),
         }
         st = getattr(controller, "settings", None)
         if st is not None:

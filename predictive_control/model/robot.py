@@ -274,7 +274,8 @@ def load_robot(
                 locks[model.names[jid]] = None
         notes.append(f"the floating base is welded to the world (fixed_base): {content.floating}")
 
-    dirs = [*package_dirs, *extra_dirs, str(path.parent)]
+    inferred = robot_sources.package_dirs_for(path, text)
+    dirs = [*package_dirs, *extra_dirs, *inferred, str(path.parent)]
     visual_model, visual_note = (None, "visuals not loaded")
     if load_visuals:
         visual_model, visual_note = content.visuals(model, dirs)

@@ -8,6 +8,7 @@ Bundled robots live in the top-level ``robots/`` folder, installed as the packag
 from __future__ import annotations
 
 import os
+import re
 import sys
 from functools import lru_cache
 from importlib import metadata, resources
@@ -28,8 +29,9 @@ def bundled_dir() -> Path:
 
 
 def bundled_robots() -> dict[str, Path]:
-    """Bundled robot names and their URDF files."""
-    return {p.stem: p for p in sorted(bundled_dir().glob("*.urdf"))}
+    """Bundled robot names and their URDF or MJCF (``.xml``) files."""
+    files = [*bundled_dir().glob("*.urdf"), *bundled_dir().glob("*.xml")]
+    return {p.stem: p for p in sorted(files)}
 
 
 @lru_cache(maxsize=1)
@@ -87,3 +89,22 @@ def resolve(source: str | os.PathLike[str]) -> tuple[Path, list[str]]:
         file=text,
         hint=f"bundled robots: {names}; example-robot-data robots include: {erd_names}",
     )
+
+
+_PACKAGE_URI = re.compile(r"package://([^/\"'\s]+)/")
+
+
+def package_dirs_for(path: Path, text: str) -> list[str]:
+    """Directories that resolve the ``package://NAME/...`` URIs of a robot file at ``path``.
+
+    A file inside its package (``.../NAME/urdf/robot.urdf``, or example-robot-data's
+    ``share/example-robot-data/robots/...``) finds its meshes when the directory holding
+    ``NAME`` is a package directory; so a robot loaded by its path (e.g. by ``replay``)
+    gets the same meshes as when loaded by name.
+    """
+    names = set(_PACKAGE_URI.findall(text))
+    dirs = []
+    for parent in path.resolve().parents:
+        if parent.name in names and str(parent.parent) not in dirs:
+            dirs.append(str(parent.parent))
+    return dirs

@@ -38,7 +38,8 @@ class SimulationResult:
         section_t: Start times of the controller's sections (re-plans), shape (S,) [s].
         t_opt: Solve time of each section, shape (S,) [s].
         t_sim_s: Wall time of the whole simulation [s].
-        status: "ok", "diverged" or "interrupted".
+        status: "ok", "poor" (the run ended but its max error exceeds the tolerance set by
+            :meth:`apply_error_tolerance`), "diverged" or "interrupted".
         diverged_at_s: Time of divergence [s] or None.
         message: Human-readable note on the status.
         meta: Settings, robot and method names that produced the run.
@@ -142,6 +143,22 @@ class SimulationResult:
         row["torque_jump_max_Nm"] = float(np.max(jumps)) if jumps.size else None
         return {k: _finite_or_none(v) for k, v in row.items()}
 
+    def apply_error_tolerance(self, tolerance_m: float) -> bool:
+        """Mark an ``ok`` run ``poor`` when its max |E_r| exceeds ``tolerance_m`` [m].
+
+        The tolerance is kept in ``meta["max_error_tolerance_m"]``. Returns True when the
+        run is (now) ``poor``.
+        """
+        self.meta["max_error_tolerance_m"] = float(tolerance_m)
+        worst = self.max_error()
+        if self.status == "ok" and math.isfinite(worst) and worst > tolerance_m:
+            self.status = "poor"
+            self.message = (
+                f"max tracking error {1000 * worst:.1f} mm exceeds the tolerance "
+                f"{1000 * tolerance_m:.1f} mm"
+            )
+        return self.status == "poor"
+
     # -- files --------------------------------------------------------------------------
     def save(self, directory: str | os.PathLike[str]) -> Path:
         """Write ``result.npz`` and ``summary.json`` atomically into ``directory``."""
@@ -197,10 +214,29 @@ def atomic_write(path: Path, write) -> None:
         raise
 
 
+def _umask() -> int:
+    """The process's file-creation mask (read without changing it where the OS allows)."""
+    try:
+        with open("/proc/self/status", encoding="ascii") as status:
+            for line in status:
+                if line.startswith("Umask:"):
+                    return int(line.split()[1], 8)
+    except (OSError, ValueError):
+        pass
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
 def _write_temp(path: Path, write) -> str:
-    """Write and fsync a temporary sibling of ``path``; return its name."""
+    """Write and fsync a temporary sibling of ``path``; return its name.
+
+    ``mkstemp`` creates the file with mode 0600; it is given the mode an ordinary
+    ``open`` would (0666 less the umask) before it replaces ``path``.
+    """
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
+        os.fchmod(fd, 0o666 & ~_umask())
         with os.fdopen(fd, "wb") as f:
             write(f)
             f.flush()
