@@ -32,8 +32,13 @@ from predictive_control.sim.result import SimulationResult
 SCRIPT = shutil.which("predictive-control", path=str(Path(sys.executable).parent)) or shutil.which(
     "predictive-control"
 )
-SHORT_RUN = ["--method", "vpc-paper", "--path-duration", "0.3", "--hold", "0", "--quiet"]
-"""A 0.3 s run of the default path (the paper's controller: cheapest per step)."""
+SHORT_RUN = [
+    "--method", "vpc-paper", "--path-duration", "0.3", "--hold", "0", "--quiet",
+    "--max-error", "1",
+]  # fmt: skip
+"""A 0.3 s run of the default path (the paper's controller: cheapest per step); a half circle
+in 0.3 s is tracked with ~90 mm error, so the tolerance is raised: these tests are about
+files and exit codes, not accuracy."""
 SUBPROCESS_TIMEOUT_S = 120.0
 """Upper bound for one console-script run on a busy 2-core machine."""
 SIGINT_AFTER_START_S = 1.5
@@ -331,44 +336,35 @@ def _assert_finite_result(out: Path) -> SimulationResult:
     return res
 
 
-def test_path_partly_outside_workspace_finishes(tmp_path):
-    """A line leaving the 2 m workspace of planar_3dof: the run finishes with finite torques
-    (best effort), summary.json says path_reachable: false, and the last line says so."""
+def test_path_partly_outside_workspace_is_refused_before_the_run(tmp_path):
+    """A line leaving the 2 m workspace of planar_3dof: exit 4 before the run, one line
+    naming the first unreachable point and its time, nothing written."""
     out = tmp_path / "run"
     proc = run_script(
         "track", "planar_3dof", "--method", "vpc-paper", "--shape", "line",
         "--start", "1.0,0.5", "--end", "2.4,0.5", "--path-duration", "1", "--hold", "0.5",
         "--out", out, "--no-plots", "--quiet",
     )  # fmt: skip
-    assert proc.returncode == 0, proc.stderr
+    assert proc.returncode == 4, proc.stderr
     assert "Traceback" not in proc.stderr
-    summary = _summary(out)
-    assert summary["path_reachable"] is False
-    assert 0.0 < summary["unreachable_from_s"] < 1.0
-    assert summary["status"] == "ok"
-    _assert_finite_result(out)
-    assert "the path is not reachable" in proc.stdout.strip().splitlines()[-1]
+    line = error_line(proc.stderr)
+    assert "leaves the workspace of planar_3dof" in line and "t = 0." in line
+    assert not (out / "summary.json").exists()
+    assert "robot planar_3dof:" not in proc.stdout, "the run must not start"
 
 
-def test_path_far_outside_workspace_is_reported(tmp_path):
-    """A half circle of radius 5 m around planar_3dof (reach 2 m): no traceback, finite
-    samples saved, path_reachable: false, the last line says the path is not reachable and
-    a divergence (exit 7) suggests moving the path into the workspace."""
+def test_path_far_outside_workspace_is_refused_before_the_run(tmp_path):
+    """A half circle of radius 5 m around planar_3dof (reach 2 m): exit 4 before the run,
+    the start 3 m from the TCP named, no traceback."""
     out = tmp_path / "run"
     proc = run_script(
         "track", "planar_3dof", "--center", "0,0", "--radius", "5", "--path-duration", "1",
         "--hold", "0.5", "--out", out, "--no-plots", "--quiet",
     )  # fmt: skip
     assert "Traceback" not in proc.stderr, proc.stderr
-    assert proc.returncode in (0, 7), proc.stderr
-    summary = _summary(out)
-    assert summary["path_reachable"] is False
-    assert summary["unreachable_from_s"] == 0.0
-    _assert_finite_result(out)
-    assert "the path is not reachable" in proc.stdout.strip().splitlines()[-1]
-    if proc.returncode == 7:
-        assert summary["status"] == "diverged"
-        assert "workspace" in proc.stderr
+    assert proc.returncode == 4, proc.stderr
+    assert "starts 3000.0 mm from the TCP" in error_line(proc.stderr)
+    assert not (out / "summary.json").exists()
 
 
 def test_divergence_is_saved_and_explained(tmp_path):

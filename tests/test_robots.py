@@ -104,9 +104,10 @@ def assert_finite_run(result: SimulationResult, duration_s: float = 1.0) -> None
 BUNDLED = sorted(bundled_robots())
 
 
-def test_bundled_robots_are_the_urdf_files_of_robots_folder():
-    """bundled_robots() lists exactly the *.urdf files of the source tree's robots/."""
-    assert sorted(p.stem for p in ROBOTS_DIR.glob("*.urdf")) == BUNDLED
+def test_bundled_robots_are_the_robot_files_of_robots_folder():
+    """bundled_robots() lists exactly the *.urdf and *.xml (MJCF) files of robots/."""
+    files = [*ROBOTS_DIR.glob("*.urdf"), *ROBOTS_DIR.glob("*.xml")]
+    assert sorted(p.stem for p in files) == BUNDLED
     assert set(GENERATED) <= set(BUNDLED)
 
 

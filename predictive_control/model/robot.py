@@ -250,6 +250,16 @@ def load_robot(
         passive_by_name[name] = pj
 
     user_locks = dict(locked_joints or {})
+    for name, value in user_locks.items():
+        if isinstance(value, bool) or not isinstance(value, numbers.Real):
+            value = math.nan
+        if not math.isfinite(value):
+            raise ModelError(
+                f"cannot lock the joint at {user_locks[name]!r}: not a finite number",
+                file=file,
+                element=f"joint '{name}'",
+                hint="give the locked position in rad (or m for a prismatic joint)",
+            )
     for name in user_locks:
         if name not in given:  # locked wins over the file's declaration
             passive_by_name.pop(name, None)
