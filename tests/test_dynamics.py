@@ -71,6 +71,9 @@ higher-order terms and the quadrature."""
 
 
 # -- robots under test ---------------------------------------------------------------------
+pytestmark = pytest.mark.filterwarnings("ignore::predictive_control.errors.ModelWarning")
+"""example-robot-data's pendulums carry <dynamics damping> on motor-driven joints, which
+load_robot names in a ModelWarning (tested in test_spring_forms.py); here it is expected."""
 UR5_PASSIVE = (PassiveJoint("elbow_joint", 50.0, 1.5),)
 PENDULUM_PASSIVE = (PassiveJoint("joint2", 5.0, 0.3, 0.4),)
 """A spring with rest position 0.4 rad on a continuous joint (nq = 2 > nv = 1 for it), to
