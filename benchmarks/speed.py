@@ -36,7 +36,7 @@ from predictive_control import (
     load_robot,
 )
 from predictive_control.control.multisegment import MultiSegmentController
-from predictive_control.control.predictive import VariationalPredictiveController
+from predictive_control.control.paper import VariationalPredictiveController
 from predictive_control.experiments.benchmark import BenchmarkConfig, machine_description, run_case
 from predictive_control.experiments.benchmark_arms import load_benchmark
 from predictive_control.model.passive_joints import PassiveJoint

@@ -12,7 +12,7 @@ The shortest way in is :func:`track`.
 
 from .control.baselines import ServoConstraintController
 from .control.multisegment import MultiSegmentController, MultiSegmentSettings
-from .control.predictive import PredictiveSettings, VariationalPredictiveController
+from .control.paper import PredictiveSettings, VariationalPredictiveController
 from .errors import (
     ModelError,
     NumericalError,

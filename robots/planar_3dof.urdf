@@ -16,7 +16,7 @@
     <child link="link1"/>
     <origin xyz="0 0 0" rpy="0 0 0"/>
     <axis xyz="0 0 1"/>
-    <limit lower="-3.1416" upper="3.1416" effort="1000" velocity="20"/>
+    <limit lower="-3.1416" upper="3.1416" effort="0" velocity="20"/>
   </joint>
   <link name="link1">
     <inertial>
@@ -45,7 +45,7 @@
     <child link="link2"/>
     <origin xyz="0.8 0 0" rpy="0 0 0"/>
     <axis xyz="0 0 1"/>
-    <limit lower="-3.1416" upper="3.1416" effort="1000" velocity="20"/>
+    <limit lower="-3.1416" upper="3.1416" effort="0" velocity="20"/>
   </joint>
   <link name="link2">
     <inertial>

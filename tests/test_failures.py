@@ -29,7 +29,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from predictive_control import PartitionedDynamics, TimeBasis, TrackingTask
-from predictive_control.control.predictive import PredictiveSettings
+from predictive_control.control.paper import PredictiveSettings
 from predictive_control.errors import (
     ActuationError,
     ModelError,

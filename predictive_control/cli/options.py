@@ -7,7 +7,7 @@ import math
 from dataclasses import replace
 
 from ..control.multisegment import MultiSegmentSettings
-from ..control.predictive import PredictiveSettings
+from ..control.paper import PredictiveSettings
 from ..errors import SettingsError
 from ..problem.basis import TimeBasis
 from ..sim.simulator import SimulationSettings

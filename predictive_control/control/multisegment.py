@@ -21,19 +21,18 @@ K = 1 with ``linearisation="measured"`` is exactly the paper's method.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, replace
 
 import numpy as np
 import pinocchio as pin
 
 from ..errors import NumericalError, SettingsError
 from ..model.dynamics import PartitionedDynamics
-from ..problem.basis import TimeBasis
-from ..problem.costs import Weights
 from ..solvers.multisegment import SectionSolver
 from ..solvers.multisegment_plan import MultiSegmentPlan
 from ..task.tracking_task import TrackingTask
-from .predictive import RecedingHorizonController, check_receding_horizon
+from .receding_horizon import RecedingHorizonController, RecedingHorizonSettings
+from .torque_limits import ActiveSet
 
 LINEARISATION_POINTS = ("previous_plan", "end_average", "measured")
 UNUSABLE_PLAN_GAP_RAD = 5.0
@@ -42,20 +41,16 @@ cannot give the next section's points; the measured state is used instead."""
 
 
 @dataclass(frozen=True)
-class MultiSegmentSettings:
-    """Settings of the multi-segment controller.
+class MultiSegmentSettings(RecedingHorizonSettings):
+    """Settings of the multi-segment controller; the shared ones (weights, horizon H,
+    application interval, basis on each segment, regularisation, torque limits) are those
+    of :class:`~predictive_control.control.receding_horizon.RecedingHorizonSettings`.
 
     Attributes:
-        w_r: Weight of the tracking error [1/m].
-        w_tau: Weight of the actuator torques [1/(N m)].
-        dt_apply_s: Application (re-planning) interval Delta t_a [s].
-        horizon_s: Horizon H [s].
         segments: Number of segments K.
-        basis: Function system phi on each segment.
         linearisation: "previous_plan" (middle of each segment on the shifted previous
             plan), "end_average" (mean of the previous plan's states at the segment's
             ends, unshifted; cheaper) or "measured" (every segment at the measured state).
-        torque_evaluation: "planned" (Eq. (5) on the planned motion) or "linear".
         terminal_weight_s: Terminal cost ``terminal_weight_s * |w_r E_r(H)|^2`` [s]. It
             changes the end condition (17) to p0 + d(terminal)/dy = 0. The default 0.01 s
             is the end weight of the Crocoddyl peer problem (10 ms nodes, terminal weight
@@ -66,26 +61,29 @@ class MultiSegmentSettings:
         max_relinearisations: At most this many such steps per section (0 disables).
         w_torque_rate: Weight w_d of the torque rate in E [s/(N m)] (0: none). With it the
             torque is a variable of the section problem that starts from the torque applied
-            so far (:mod:`predictive_control.torque_rate`): no jump at section starts.
+            so far (:mod:`predictive_control.problem.torque_rate`): no jump at section
+            starts. Torque limits are then applied by clipping only.
+        limit_weight: Penalty weight w_lim [1/(N m)] of an active torque limit
+            (:mod:`~predictive_control.control.torque_limits`).
+        max_limit_iterations: At most this many re-plans per section to update the
+            active set of the torque limits.
     """
 
-    w_r: float = 2000.0
-    w_tau: float = 1.0
-    dt_apply_s: float = 0.005
-    horizon_s: float = 0.4
     segments: int = 16
-    basis: TimeBasis = field(default_factory=TimeBasis)
     linearisation: str = "previous_plan"
-    torque_evaluation: str = "planned"
     terminal_weight_s: float = 0.01
     consistency_tol_rad: float = 0.05
     max_relinearisations: int = 2
     w_torque_rate: float = 0.0
+    limit_weight: float = 30.0
+    max_limit_iterations: int = 3
 
     def __post_init__(self) -> None:
-        check_receding_horizon(self)
-        if not (isinstance(self.max_relinearisations, int) and self.max_relinearisations >= 0):
-            raise SettingsError("max_relinearisations", self.max_relinearisations, ">= 0")
+        super().__post_init__()
+        for name in ("max_relinearisations", "max_limit_iterations"):
+            value = getattr(self, name)
+            if not (isinstance(value, int) and not isinstance(value, bool) and value >= 0):
+                raise SettingsError(name, value, "an integer >= 0")
         if not self.consistency_tol_rad > 0:
             raise SettingsError("consistency_tol_rad", self.consistency_tol_rad, "must be > 0")
         if not isinstance(self.segments, int) or not 1 <= self.segments <= 512:
@@ -98,16 +96,13 @@ class MultiSegmentSettings:
             w = getattr(self, name)
             if not (isinstance(w, (int, float)) and math.isfinite(w) and w >= 0):
                 raise SettingsError(name, w, "must be a finite number >= 0")
+        if not (isinstance(self.limit_weight, (int, float)) and self.limit_weight > 0):
+            raise SettingsError("limit_weight", self.limit_weight, "must be > 0")
 
     @property
     def segment_s(self) -> float:
         """Segment length h = H / K [s]."""
         return self.horizon_s / self.segments
-
-    @property
-    def weights(self) -> Weights:
-        """W of Eq. (9)."""
-        return Weights(self.w_r, self.w_tau)
 
 
 class MultiSegmentController(RecedingHorizonController):
@@ -129,18 +124,33 @@ class MultiSegmentController(RecedingHorizonController):
         settings: MultiSegmentSettings = MultiSegmentSettings(),
         plant_step_s: float = 1e-3,
     ):
-        super().__init__(dynamics, task, settings.dt_apply_s, plant_step_s)
-        self.settings = settings
-        self.solver = SectionSolver(dynamics, task, settings)
+        super().__init__(dynamics, task, settings, plant_step_s, settings.terminal_weight_s)
+        self.solver = SectionSolver(dynamics, task, settings, cost=self.cost)
+        self.limited_solver: SectionSolver | None = None
+        """The solver with the torque-limit rows (used while limits are active)."""
+        self.active: ActiveSet | None = None
+        """The active set of the torque limits (None without limits)."""
+        if self.limits.any and settings.w_torque_rate == 0:
+            limited = replace(self.cost, limit_weight=float(settings.limit_weight))
+            self.solver = SectionSolver(dynamics, task, settings, cost=self.cost, torque_model=True)
+            self.limited_solver = SectionSolver(
+                dynamics, task, settings, cost=limited, torque_model=True
+            )
+            self.active = ActiveSet(self.limits, settings.segments, settings.limit_weight)
         self.relinearisations = 0
         """How many extra linearisations were needed (see consistency_tol_rad)."""
+        self.limit_replans = 0
+        """How many extra plans the torque limits' active set needed."""
         self._last_gap = 0.0
 
     def reset(self, t0: float, q: np.ndarray, v: np.ndarray) -> None:
         """Forget the sections of a previous run."""
         super().reset(t0, q, v)
         self.relinearisations = 0
+        self.limit_replans = 0
         self._last_gap = 0.0
+        if self.active is not None:
+            self.active.sign[:] = 0.0
 
     def linearisation_points(
         self, q: np.ndarray, v: np.ndarray, a: np.ndarray
@@ -161,8 +171,19 @@ class MultiSegmentController(RecedingHorizonController):
         tau0 = None
         if st.w_torque_rate > 0 and self.plan is not None:  # the torque applied until now
             tau0 = self._planned_torque(t - self._t_start)
-        solve = self.solver.solve
-        plan = solve(t, q, v, points, tau0)
+        posture = self.posture_offset(q)
+
+        def solve(points):
+            active = self.active
+            if active is None or active.empty:
+                return self.solver.solve(t, q, v, points, tau0, posture_offset=posture)
+            limit_w, target = active.rows()
+            return self.limited_solver.solve(
+                t, q, v, points, tau0, posture_offset=posture, limit_w=limit_w,
+                limit_target=target,
+            )  # fmt: skip
+
+        plan = solve(points)
         gap = plan.consistency_gap
         for _ in range(st.max_relinearisations):
             if gap <= st.consistency_tol_rad:
@@ -173,13 +194,24 @@ class MultiSegmentController(RecedingHorizonController):
             self.plan = plan
             new_points = self._points_on(plan, 0.0)
             try:
-                candidate = solve(t, q, v, new_points, tau0)
+                candidate = solve(new_points)
             except NumericalError:
                 break
             new_gap = candidate.consistency_gap
             if not new_gap < gap:
                 break
-            plan, gap = candidate, new_gap
+            plan, gap, points = candidate, new_gap, new_points
+        if self.active is not None:
+            # Torque limits: re-plan while the active set changes (module torque_limits).
+            for _ in range(st.max_limit_iterations):
+                if not self.active.update(plan.torque_samples()):
+                    break
+                self.limit_replans += 1
+                try:
+                    plan = solve(points)
+                except NumericalError:
+                    break
+            gap = plan.consistency_gap
         self.plan = plan
         self._last_gap = gap
 

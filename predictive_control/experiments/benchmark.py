@@ -14,7 +14,7 @@ from dataclasses import dataclass, field, replace
 from typing import Any
 
 from ..control.multisegment import MultiSegmentController, MultiSegmentSettings
-from ..control.predictive import PredictiveSettings, VariationalPredictiveController
+from ..control.paper import PredictiveSettings, VariationalPredictiveController
 from ..errors import SettingsError
 from ..model.dynamics import PartitionedDynamics
 from ..sim.result import SimulationResult

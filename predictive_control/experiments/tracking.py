@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..control.multisegment import MultiSegmentController, MultiSegmentSettings
-from ..control.predictive import PredictiveSettings, VariationalPredictiveController
+from ..control.paper import PredictiveSettings, VariationalPredictiveController
 from ..errors import PathError, SettingsError
 from ..model.dynamics import PartitionedDynamics
 from ..model.initial_state import path_reachable, relaxed_configuration_at

@@ -128,7 +128,7 @@ def planar_chain_urdf(spec: PlanarChainSpec) -> str:
                 f'    <pc:passive stiffness="{_f(k)}" rest_position="0.0"/>',
             ]
         else:
-            out += ['    <limit lower="-3.1416" upper="3.1416" effort="1000" velocity="20"/>']
+            out += ['    <limit lower="-3.1416" upper="3.1416" effort="0" velocity="20"/>']
         out += ["  </joint>"]
         material = "passive" if i in spec.passive else "link"
         out += [

@@ -101,6 +101,14 @@ class Robot:
         return self.H.shape[1]
 
     @property
+    def joint_names_by_velocity(self) -> list[str]:
+        """The name of the joint of each velocity index (f entries)."""
+        names = []
+        for j in range(1, self.model.njoints):
+            names += [self.model.names[j]] * self.model.joints[j].nv
+        return names
+
+    @property
     def joint_names(self) -> list[str]:
         """Names of the movable joints in velocity order (one per DoF for 1-DoF joints)."""
         return [self.model.names[j] for j in range(1, self.model.njoints)]

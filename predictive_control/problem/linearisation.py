@@ -460,12 +460,12 @@ def as_problem(
         basis=section.basis, rows=section.rows, E_offset=arrays.E_const,
         g_offset=arrays.g_const, w_r=float(section.cost.weights.w_r), t_start=t0,
         trajectory=section.task.trajectory, s_offsets=section.s_offsets,
-        mass=_symmetric(lin.M), d_dv=lin.Dv, d_dq=lin.Dq, id_const=arrays.id_const,
+        mass=symmetric_mass(lin.M), d_dv=lin.Dv, d_dq=lin.Dq, id_const=arrays.id_const,
         terminal_c=arrays.terminal_c, terminal_P=arrays.terminal_P, points_y=lin.Y,
     )  # fmt: skip
 
 
-def _symmetric(M: np.ndarray) -> np.ndarray:
+def symmetric_mass(M: np.ndarray) -> np.ndarray:
     upper = np.triu(M)
     return upper + np.swapaxes(np.triu(M, 1), -1, -2)
 

@@ -28,7 +28,12 @@ from ..errors import SettingsError, SingularSystemError
 from ..model.dynamics import PartitionedDynamics
 from ..problem.costs import SectionCost, Weights
 from ..problem.euler_lagrange import EulerLagrangeSystem, StateLayout
-from ..problem.linearisation import LinearisedProblem, SectionLinearisation, as_problem
+from ..problem.linearisation import (
+    LinearisedProblem,
+    SectionLinearisation,
+    as_problem,
+    symmetric_mass,
+)
 from ..problem.torque_rate import TorqueRateSystem
 from ..task.tracking_task import TrackingTask
 from . import compiled as kernels
@@ -137,6 +142,8 @@ class SectionSolver:
             :data:`COMPILED_MAX_SIZE` and for the torque-rate variant), "banded" or
             "dense" (numpy reference).
         cost: The cost terms; default the paper's two terms and the terminal weight.
+        torque_model: Give every plan the linear model of its torque (Eq. (5) linearised
+            on each segment), which the torque limits' active set reads.
     """
 
     def __init__(
@@ -146,6 +153,7 @@ class SectionSolver:
         settings: MultiSegmentSettings,
         solver: str = "compiled",
         cost: SectionCost | None = None,
+        torque_model: bool = False,
     ):
         if solver not in SOLVERS:
             raise SettingsError("solver", solver, f"use one of {SOLVERS}")
@@ -171,6 +179,7 @@ class SectionSolver:
         self._thetas = np.array(self._sigmas) / h
         self.layout = StateLayout(dynamics.nv, dynamics.n_constraints)
         self._segment = (basis.D, h, basis.at_start, basis.at_end)
+        self.torque_model = torque_model
 
     @property
     def rows(self) -> dict[str, slice]:
@@ -197,7 +206,7 @@ class SectionSolver:
         v = np.asarray(v, dtype=float)
         if self.solver != "compiled":
             problem = as_problem(arrays, lin, section, t)
-            return self._reference_plan(problem, q, v, tau_start)
+            return self._reference_plan(problem, lin, q, v, tau_start)
         D, h, phi0, phih = self._segment
         out = kernels.plan_section(
             arrays, kernels.SegmentData(D, h, phi0, phih, v, self._thetas, lin.Y)
@@ -220,13 +229,13 @@ class SectionSolver:
             return ReferenceSolve(as_problem(arrays, lin, section, t), dynamics, settings, v)
 
         return self._plan(
-            augmented=out.aug, flow=out.flow, starts=out.starts, q_start=q,
+            lin, arrays.id_const, augmented=out.aug, flow=out.flow, starts=out.starts, q_start=q,
             coefficients=(arrays.aE, arrays.bE, arrays.cE, arrays.PE), balance=out.balance,
             reference=reference, states_at=dict(zip(self._sigmas, out.states)),
             consistency_gap=out.gap, layout=self.layout,
         )  # fmt: skip
 
-    def _reference_plan(self, problem, q, v, tau_start) -> MultiSegmentPlan:
+    def _reference_plan(self, problem, lin, q, v, tau_start) -> MultiSegmentPlan:
         settings = self.settings
         ref = ReferenceSolve(problem, self.dynamics, settings, v, tau_start)
         junction = ref.junction
@@ -247,17 +256,21 @@ class SectionSolver:
             states_at[0.5 * h + settings.dt_apply_s] = np.einsum("kij,kj->ki", late, mid)
         gap = float(np.max(np.abs(mid[:, ref.system.layout.y0] - problem.points_y)))
         return self._plan(
-            augmented=ref.augmented, flow=flow, starts=starts, q_start=q,
+            lin, problem.id_const, augmented=ref.augmented, flow=flow, starts=starts, q_start=q,
             coefficients=(problem.alpha_E, problem.beta_E, problem.gamma_E, problem.P_E),
             balance=ref.balance, reference=ref, states_at=states_at, consistency_gap=gap,
             layout=ref.system.layout,
         )  # fmt: skip
 
-    def _plan(self, **parts) -> MultiSegmentPlan:
+    def _plan(self, lin, id_const, **parts) -> MultiSegmentPlan:
         """The one place a plan is made."""
+        model = None
+        if self.torque_model:  # tau = T_m (M y'' + D_v y' + D_q y + c) on each segment
+            Tm = self.dynamics.torque_map
+            model = (Tm @ symmetric_mass(lin.M), Tm @ lin.Dv, Tm @ lin.Dq, id_const @ Tm.T)
         return MultiSegmentPlan(
             segment_s=self.settings.segment_s, basis=self.basis,
-            torque_rows=self.rows["effort"], **parts,
+            torque_rows=self.rows["effort"], torque_model=model, **parts,
         )  # fmt: skip
 
 

@@ -55,6 +55,7 @@ class MultiSegmentPlan:
         reference,
         states_at: dict[float, np.ndarray],
         consistency_gap: float,
+        torque_model: tuple[np.ndarray, ...] | None = None,
     ):
         self.augmented = augmented
         self.flow = flow
@@ -73,6 +74,9 @@ class MultiSegmentPlan:
         """w_k(sigma) of every segment at some local times sigma [s] (from the series of
         the flows), shape (K, nz + n) each."""
         self.consistency_gap = consistency_gap
+        self.torque_model = torque_model
+        """(A, B, C, c) with tau ~ A y'' + B y' + C y + c on each segment, shapes
+        (K, m, f) x 3, (K, m) (Eq. (5) linearised), or None."""
         """max_k |y_plan(middle of segment k) - y_k| [rad]: how far the plan strays from
         the points its linear models were built at (tangent space)."""
 
@@ -132,6 +136,19 @@ class MultiSegmentPlan:
                 return W[:, :nz]
         w = kernels.states_in_segments(self.augmented, self.starts, np.full(K, sigma), self.balance)
         return w[:, : self.nz]
+
+    def torque_samples(self) -> np.ndarray:
+        """The linearised torque at the start, middle and end of every segment [N m],
+        shape (K, 3, m) (needs :attr:`torque_model`)."""
+        A, B, C, c = self.torque_model
+        nz, lay, h = self.nz, self.layout, self.segment_s
+        samples = []
+        for Z in (self.starts[:, :nz], self.states_in_segments(0.5 * h), self.ends()[:, :nz]):
+            tau = c.copy()
+            for coeff, part in ((A, lay.y2), (B, lay.y1), (C, lay.y0)):
+                tau += np.einsum("kmf,kf->km", coeff, Z[:, part])
+            samples.append(tau)
+        return np.stack(samples, axis=1)
 
     def state(self, s: float) -> np.ndarray:
         """z(s)."""

@@ -15,7 +15,7 @@ from dataclasses import dataclass, field, replace
 from typing import Any
 
 from ...control.multisegment import MultiSegmentSettings
-from ...control.predictive import PredictiveSettings
+from ...control.paper import PredictiveSettings
 from ...errors import SettingsError
 from ...sim.simulator import SimulationSettings
 from ..benchmark import BenchmarkConfig

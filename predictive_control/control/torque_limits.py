@@ -1,0 +1,144 @@
+"""Actuator torque limits: the box |tau_j| <= tau_max,j, hard for the applied torque, known
+to the plan through an active set.
+
+The limits come from the robot file's ``<limit effort>`` of each motor-driven joint (0 or
+absent: unlimited) and may be overridden per joint (settings ``torque_limits``, the
+command line's ``--torque-limit JOINT=N``). The applied torque is clipped to the box, so
+it never leaves it, by construction.
+
+The multi-segment plan sees the box through an active set (:class:`ActiveSet`): where a
+plan's torque of motor j leaves the box on segment k, the next plan of the section adds
+the penalty rows ``w_lim (tau_j - tau_target)`` with the target on the box's edge to that
+segment (:mod:`~predictive_control.problem.costs`, limit rows), and drops them again where
+the penalised torque comes back inside (for a binding bound the penalised optimum lies
+just beyond the edge: the sign of tau - target is that of the bound's multiplier).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import SettingsError
+from ..model.robot import Robot
+
+ENTER_TOL = 1e-3
+"""A planned torque counts as beyond the limit when it exceeds it by this fraction."""
+LEAVE_TOL = 1e-3
+"""An active segment is released when its mean penalised torque is this fraction inside."""
+
+
+@dataclass(frozen=True, eq=False)
+class TorqueLimits:
+    """|tau_i| <= upper_i per motor [N m] (inf: unlimited).
+
+    Attributes:
+        upper: Limit of each motor (column of H) [N m], shape (m,).
+        joints: The joint each motor drives (None for a motor of a general H).
+    """
+
+    upper: np.ndarray
+    joints: tuple[str | None, ...]
+
+    @classmethod
+    def of(cls, robot: Robot, overrides: Mapping[str, float] | None = None) -> TorqueLimits:
+        """The robot file's efforts, overridden by joint name.
+
+        Raises:
+            SettingsError: An override names no motor-driven joint.
+        """
+        H = robot.H
+        names = robot.joint_names_by_velocity
+        joints, upper = [], np.full(H.shape[1], math.inf)
+        for i in range(H.shape[1]):
+            rows = np.flatnonzero(H[:, i])
+            if rows.size == 1 and abs(H[rows[0], i]) == 1.0:
+                joints.append(names[rows[0]])
+                effort = float(robot.model.effortLimit[rows[0]])
+                if effort > 0 and math.isfinite(effort):
+                    upper[i] = effort
+            else:
+                joints.append(None)
+        for joint, value in (overrides or {}).items():
+            if joint not in joints:
+                driven = ", ".join(j for j in joints if j) or "none"
+                raise SettingsError(
+                    "torque_limits",
+                    f"{joint}={value}",
+                    f"{joint!r} is not a motor-driven joint (motor-driven: {driven})",
+                )
+            upper[joints.index(joint)] = float(value)
+        upper.setflags(write=False)
+        return cls(upper, tuple(joints))
+
+    @property
+    def any(self) -> bool:
+        """Whether some motor is limited."""
+        return bool(np.any(np.isfinite(self.upper)))
+
+    def clip(self, tau: np.ndarray) -> np.ndarray:
+        """tau clipped to the box [N m]."""
+        if not self.any:
+            return tau
+        return np.clip(tau, -self.upper, self.upper)
+
+    def describe(self) -> str:
+        """e.g. ``A1 33 N m, A2 26 N m``."""
+        items = [f"{j or f'motor {i}'} {u:g} N m" for i, (j, u) in
+                 enumerate(zip(self.joints, self.upper)) if math.isfinite(u)]  # fmt: skip
+        return ", ".join(items) or "none"
+
+
+class ActiveSet:
+    """Which (segment, motor) pairs of a section carry the limit penalty, and its target.
+
+    Args:
+        limits: The torque limits.
+        segments: Number of segments K.
+        weight: Penalty weight w_lim [1/(N m)].
+    """
+
+    def __init__(self, limits: TorqueLimits, segments: int, weight: float):
+        self.limits = limits
+        m = limits.upper.size
+        self.sign = np.zeros((segments, m))
+        """+1 (upper bound active), -1 (lower) or 0 per segment and motor."""
+        self.weight = weight
+        self._upper = np.where(np.isfinite(limits.upper), limits.upper, 0.0)
+
+    @property
+    def empty(self) -> bool:
+        return not np.any(self.sign)
+
+    def rows(self) -> tuple[np.ndarray, np.ndarray]:
+        """(weight, target) of the limit rows, shapes (K, m)."""
+        active = self.sign != 0
+        return self.weight * active, self.sign * self._upper[None, :]
+
+    def update(self, samples: np.ndarray) -> bool:
+        """Add the pairs whose planned torque leaves the box, drop the active ones whose
+        penalised torque is back inside; True when the set changed.
+
+        Args:
+            samples: The plan's torque at a few times of each segment, shape (K, S, m).
+        """
+        upper = self.limits.upper[None, :]
+        finite = np.isfinite(upper)
+        high = np.max(samples, axis=1)
+        low = np.min(samples, axis=1)
+        mean = np.mean(samples, axis=1)
+        new = self.sign.copy()
+        enter_hi = finite & (new == 0) & (high > upper * (1 + ENTER_TOL))
+        enter_lo = finite & (new == 0) & (low < -upper * (1 + ENTER_TOL))
+        new[enter_hi] = 1.0
+        new[enter_lo & ~enter_hi] = -1.0
+        leave = ((self.sign > 0) & (mean < upper * (1 - LEAVE_TOL))) | (
+            (self.sign < 0) & (mean > -upper * (1 - LEAVE_TOL))
+        )
+        new[leave] = 0.0
+        changed = bool(np.any(new != self.sign))
+        self.sign = new
+        return changed
