@@ -51,6 +51,15 @@ def add_parser(sub) -> None:
         "multi-segment controller's terminal_weight_s (0.01 s = one node, the same cost)",
     )
     p.add_argument(
+        "--front",
+        action="store_true",
+        help="with --peer crocoddyl: the accuracy/speed front of both controllers over "
+        "their configurations, in one process (--json, --plots DIR for front.png)",
+    )
+    p.add_argument(
+        "--front-repeats", type=int, default=3, help="interleaved repeats of the front (3)"
+    )
+    p.add_argument(
         "--variant", choices=("ccw", "cw"), default="ccw", help="benchmark variant (spec)"
     )
     p.add_argument("--quiet", action="store_true", help="no progress bars")
@@ -69,6 +78,8 @@ def run(args: argparse.Namespace) -> int:
         simulation=simulation_settings(args, 10.0),
         variant=args.variant,
     )
+    if args.front:
+        return run_front_command(args, config)
     rows, results = [], {}
     interrupted = False
 
@@ -127,5 +138,26 @@ def run(args: argparse.Namespace) -> int:
         print(f"rows written to {args.json}")
     if interrupted:
         print("interrupted: the finished rows are kept", file=sys.stderr)
+        return 130
+    return 0
+
+
+def run_front_command(args: argparse.Namespace, config: BenchmarkConfig) -> int:
+    """``benchmark --peer crocoddyl --front``: the front on the first arm (default 3DoF)."""
+    from ..errors import SettingsError
+    from ..experiments.front import FrontConfig
+    from ..experiments.front_report import run_and_write
+
+    if "crocoddyl" not in (args.peer or []):
+        raise SettingsError("--front", True, "needs --peer crocoddyl")
+    front = FrontConfig(
+        arm=config.arms[0], multisegment=config.multisegment, repeats=args.front_repeats
+    )
+    load_kernels()
+    plot = None if args.plots is None else args.plots / "front.png"
+    try:
+        run_and_write(front, args.json, plot, quiet=args.quiet)
+    except KeyboardInterrupt:
+        print("interrupted: the front was not finished", file=sys.stderr)
         return 130
     return 0

@@ -8,9 +8,12 @@ that the installed Crocoddyl/Pinocchio pair is usable (:class:`PeerUnavailableEr
 """
 
 from .availability import PeerUnavailableError, crocoddyl_available, require_crocoddyl
-from .crocoddyl_mpc import CrocoddylMPC, CrocoddylMPCSettings, shift_guess
+from .crocoddyl_mpc import CrocoddylMPC, shift_guess
+from .crocoddyl_settings import ACTUATIONS, INTEGRATORS, CrocoddylMPCSettings
 
 __all__ = [
+    "ACTUATIONS",
+    "INTEGRATORS",
     "CrocoddylMPC",
     "CrocoddylMPCSettings",
     "PeerUnavailableError",

@@ -4,21 +4,25 @@ Same arm, same plant (our RK4 1 ms simulator), same cost, horizon and re-plannin
 as the variational predictive controller; only the optimiser differs. Every
 ``replan_interval_s`` the controller
 
-1. sets each node's TCP reference to ``r_d`` at the node's *mid-interval*
-   ``t_k + dt/2`` (with node-start references the optimum trails the path by dt/2) and the
-   terminal node's to ``r_d(t + H)`` (its weight is 0 by default: the running nodes
-   integrate the whole cost, see :class:`CrocoddylMPCSettings`);
+1. sets each RK4 node's TCP reference to ``r_d`` at the node's *mid-interval*
+   ``t_k + dt/2`` (the best constant over the node: with node-start references the
+   optimum trails the path by dt/2), each Euler node's to ``r_d(t_k)`` (the sample point
+   of its rectangle rule ``dt * l(x_k, u_k)``), and the terminal node's to ``r_d(t + H)``
+   (see :class:`CrocoddylMPCSettings`);
 2. warm-starts from the previous solution shifted by the re-planning interval
    (:func:`shift_guess`: the previous plan is interpolated at ``t_k + Delta t_a``, which
    is an exact shift by whole nodes when the interval is a multiple of ``dt``), with the
    first state replaced by the measured one;
-3. runs ``iterations`` FDDP iterations (default 1, the real-time-iteration practice).
+3. runs ``iterations`` FDDP iterations (default 1, the real-time-iteration practice;
+   Box-FDDP when ``torque_limits`` are set).
 
 Between re-plans it applies the plan's piecewise-constant control of the node the time
 falls in, open loop (``u = u_k``: the torque of the plan, as an MPC user of Crocoddyl
 applies ``us[0]``, and as our own controllers apply their section's plan). With
 ``use_feedback_gains`` it adds FDDP's Riccati feedback, ``u = u_k - K_k (x - x_plan(t))``,
 with ``x_plan(t)`` the plan's state at t (cubic Hermite interpolation of the node states).
+With ``torque_limits`` the applied torque is clipped to the box (the plan's controls are
+inside it already; feedback may push them out).
 The very first plan is a cold start (``x`` held, ``u = 0``) solved with
 ``initial_iterations``.
 
@@ -31,7 +35,6 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
@@ -41,72 +44,12 @@ from ...model.dynamics import PartitionedDynamics
 from ...model.robot import Robot
 from ...task.trajectory import Trajectory
 from .availability import require_crocoddyl
+from .crocoddyl_settings import CrocoddylMPCSettings
+
+__all__ = ["CrocoddylMPC", "CrocoddylMPCSettings", "shift_guess"]
 
 STEP_TOL_S = 1e-9
 """Slack when comparing simulation times with re-planning instants [s]."""
-
-
-@dataclass(frozen=True)
-class CrocoddylMPCSettings:
-    """Settings of the Crocoddyl MPC peer (defaults: the paper's Table 3).
-
-    Attributes:
-        w_r: Tracking weight w_r [1/m].
-        w_tau: Torque weight w_tau [1/(N m)].
-        horizon_s: Prediction horizon H [s] (the paper's Delta t_e).
-        node_dt_s: Duration of one shooting node [s]; H must be a whole number of nodes.
-        replan_interval_s: Time between re-plans [s] (the paper's Delta t_a).
-        iterations: FDDP iterations per re-plan.
-        initial_iterations: FDDP iterations of the cold-started first plan.
-        use_feedback_gains: Apply ``u_k - K_k (x - x_plan(t))`` instead of ``u_k``.
-        terminal_weight_s: Terminal tracking weight expressed as a duration [s]: the
-            terminal cost is ``w_r^2 |E_r(t + H)|^2 * terminal_weight_s`` (Crocoddyl does
-            not integrate the terminal node, so the duration is multiplied in by hand).
-            Default 0: the RK4 running nodes already integrate the cost over the whole
-            horizon [t, t + H], so without a terminal term the discrete cost *is* our
-            section cost (free end, as in the variational controller). ``node_dt_s``
-            adds one node's worth of end weight (a rectangle rule's extra sample), which
-            tracks ~10 % better at H = 0.4 s because it acts like a longer horizon.
-    """
-
-    w_r: float = 2000.0
-    w_tau: float = 1.0
-    horizon_s: float = 0.4
-    node_dt_s: float = 0.01
-    replan_interval_s: float = 0.005
-    iterations: int = 1
-    initial_iterations: int = 100
-    use_feedback_gains: bool = False
-    terminal_weight_s: float = 0.0
-
-    def __post_init__(self) -> None:
-        for name in ("w_r", "w_tau", "horizon_s", "node_dt_s", "replan_interval_s"):
-            value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-                raise SettingsError(name, value, "must be a positive finite number")
-        nodes = self.horizon_s / self.node_dt_s
-        if abs(nodes - round(nodes)) > 1e-6 or round(nodes) < 1:
-            raise SettingsError(
-                "horizon_s",
-                self.horizon_s,
-                f"must be a whole number of nodes of {self.node_dt_s} s",
-            )
-        if self.replan_interval_s > self.horizon_s:
-            raise SettingsError(
-                "replan_interval_s", self.replan_interval_s, "must not exceed the horizon"
-            )
-        for name in ("iterations", "initial_iterations"):
-            value = getattr(self, name)
-            if not (isinstance(value, int) and value >= 1):
-                raise SettingsError(name, value, "must be an integer >= 1")
-        w = self.terminal_weight_s
-        if not (isinstance(w, (int, float)) and math.isfinite(w) and w >= 0):
-            raise SettingsError("terminal_weight_s", w, "must be a finite number >= 0")
-
-    @property
-    def n_nodes(self) -> int:
-        """Number of running nodes N = H / dt."""
-        return round(self.horizon_s / self.node_dt_s)
 
 
 def shift_guess(
@@ -150,7 +93,8 @@ class CrocoddylMPC:
     Args:
         robot: The arm (its ``H`` and passive joints define the actuation model).
         trajectory: Reference path r_d(t) and the axes it prescribes.
-        settings: Weights, horizon, nodes, re-planning and solver settings.
+        settings: Weights, horizon, nodes, re-planning and solver settings (default
+            :class:`CrocoddylMPCSettings`).
 
     Raises:
         PeerUnavailableError: Crocoddyl is missing or paired with an incompatible Pinocchio.
@@ -162,32 +106,41 @@ class CrocoddylMPC:
         self,
         robot: Robot,
         trajectory: Trajectory,
-        settings: CrocoddylMPCSettings = CrocoddylMPCSettings(),
+        settings: CrocoddylMPCSettings | None = None,
     ):
+        if settings is None:
+            settings = CrocoddylMPCSettings()
+        if not isinstance(settings, CrocoddylMPCSettings):
+            raise SettingsError("settings", type(settings).__name__, "must be CrocoddylMPCSettings")
+        limits = settings.torque_limits
+        if limits is not None and len(limits) != robot.n_actuators:
+            raise SettingsError(
+                "torque_limits",
+                limits,
+                f"needs one limit per actuator ({robot.n_actuators} for {robot.name})",
+            )
         require_crocoddyl()
         from .crocoddyl_problem import CrocoddylProblem
 
         self.robot = robot
         self.trajectory = trajectory
         self.settings = settings
-        self.ocp = CrocoddylProblem(
-            robot,
-            trajectory.axes,
-            settings.n_nodes,
-            settings.node_dt_s,
-            settings.w_r,
-            settings.w_tau,
-            settings.terminal_weight_s,
-        )
+        self.ocp = CrocoddylProblem(robot, trajectory.axes, settings)
+        self._limits = None if limits is None else np.asarray(limits, dtype=float)
         self._dynamics = PartitionedDynamics(robot)
         self._axes = list(trajectory.axes)
-        self._offsets = (np.arange(settings.n_nodes + 1) + 0.5) * settings.node_dt_s
+        sample = 0.0 if settings.integrator == "euler" else 0.5  # within the node
+        self._offsets = (np.arange(settings.n_nodes + 1) + sample) * settings.node_dt_s
         self._offsets[-1] = settings.horizon_s  # the terminal node: the horizon's end
         self.reset(0.0, robot.neutral(), np.zeros(robot.nv))
 
     # -- Controller protocol ------------------------------------------------------------
     def reset(self, t0: float, q: np.ndarray, v: np.ndarray) -> None:
-        """Forget the previous run; the first ``update`` plans from a cold start."""
+        """Forget the previous run; the first ``update`` plans from a cold start.
+
+        The state regularisation (if any) pulls towards (q, 0), the start posture at rest.
+        """
+        self.ocp.set_state_reference(np.concatenate([q, np.zeros(self.robot.nv)]))
         self._xs: np.ndarray | None = None
         self._us: np.ndarray | None = None
         self._K: np.ndarray | None = None
@@ -245,13 +198,15 @@ class CrocoddylMPC:
         dt = self.settings.node_dt_s
         local = t - self._t_plan
         k = min(max(int(math.floor(local / dt + STEP_TOL_S)), 0), self.settings.n_nodes - 1)
-        u = self._us[k]
-        if not self.settings.use_feedback_gains:
-            return u.copy()
-        x_plan = self._plan_state(k, local - k * dt)
-        nq = self.robot.nq
-        dx = np.concatenate([pin.difference(self.robot.model, x_plan[:nq], q), v - x_plan[nq:]])
-        return u - self._K[k] @ dx
+        u = self._us[k].copy()
+        if self.settings.use_feedback_gains:
+            x_plan = self._plan_state(k, local - k * dt)
+            nq = self.robot.nq
+            dx = np.concatenate([pin.difference(self.robot.model, x_plan[:nq], q), v - x_plan[nq:]])
+            u = u - self._K[k] @ dx
+        if self._limits is not None:
+            u = np.clip(u, -self._limits, self._limits)
+        return u
 
     @property
     def section_times(self) -> list[float]:

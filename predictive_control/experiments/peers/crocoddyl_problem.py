@@ -6,20 +6,24 @@ State -> actuation -> cost -> dynamics -> problem -> solver, one object each:
 * actuation: :class:`PassiveSpringDamperActuation`, the joint torque of Eq. (1)
   ``tau_joint = H u + tau_passive(q, v)`` (the motors enter through ``H``, the springs and
   dampers of the passive joints are part of the actuation map);
-* cost per unit time ``w_r^2 |r_d - r_tcp(q)|^2 + w_tau^2 |u|^2`` on the planar axes;
+  (or its compiled twin, :mod:`.native_actuation`);
+* cost per unit time ``w_r^2 |r_d - r_tcp(q)|^2 + w_tau^2 |u|^2`` on the tracked axes,
+  optionally ``+ w_x^2 |x - x_s|^2`` (state regularisation) and with ``|u|^2`` replaced
+  by ``|tau(x, u) - g(q)|^2`` (gravity-control regularisation);
 * dynamics: ``DifferentialActionModelFreeFwdDynamics`` (ABA with that joint torque),
-  integrated by ``IntegratedActionModelRK`` of order four over nodes of ``node_dt_s``;
-* solver: ``SolverFDDP``.
+  integrated over nodes of ``node_dt_s`` by ``IntegratedActionModelRK`` of order four or
+  by ``IntegratedActionModelEuler``;
+* solver: ``SolverFDDP``, or ``SolverBoxFDDP`` with torque limits (control bounds).
 
 Weights. Crocoddyl's residual cost is ``weight * 1/2 sum_i a_i r_i^2``
-(``ActivationModelWeightedQuad``), and the RK4 node integrates the differential cost with
-the RK4 quadrature, ``dt/6 (l_1 + 2 l_2 + 2 l_3 + l_4)``. With ``weight = 2 w_r^2`` (and
-``2 w_tau^2`` for the torque) the running costs of the N nodes sum to
-``int_0^H (w_r^2 |E_r|^2 + w_tau^2 |tau|^2) dt``, the integral our controllers minimise.
-The terminal node is not integrated (Crocoddyl uses its differential cost as it is), so a
-terminal weight is multiplied by hand: ``2 w_r^2 * terminal_weight_s``. The benchmark uses
-``terminal_weight_s = 0``: the running nodes alone already equal our integral (checked in
-``tests/test_peer_crocoddyl.py``).
+(``ActivationModelWeightedQuad``). An RK4 node integrates the differential cost with the
+RK4 quadrature, ``dt/6 (l_1 + 2 l_2 + 2 l_3 + l_4)``; an Euler node with the left
+rectangle rule, ``dt * l(x_k, u_k)``. With ``weight = 2 w_r^2`` (and ``2 w_tau^2`` for the
+torque) the running costs of the N nodes therefore sum to the quadrature of
+``int_0^H (w_r^2 |E_r|^2 + w_tau^2 |tau|^2) dt``, the integral our controllers minimise,
+for both integrators. The terminal node is not integrated (Crocoddyl uses its
+differential cost as it is), so a terminal weight is multiplied by hand:
+``2 w_r^2 * terminal_weight_s`` (checked in ``tests/test_peer_crocoddyl.py``).
 
 This module imports Crocoddyl at import time; import it only through
 :func:`predictive_control.peers.availability.require_crocoddyl` having succeeded.
@@ -33,11 +37,14 @@ import crocoddyl
 import numpy as np
 
 from ...model.robot import Robot
+from .crocoddyl_settings import CrocoddylMPCSettings
 
 TRACK_COST = "track"
 """Name of the TCP tracking cost in every node's ``CostModelSum``."""
 EFFORT_COST = "effort"
 """Name of the motor-torque cost in every running node's ``CostModelSum``."""
+STATE_COST = "state"
+"""Name of the state regularisation (towards the start posture at rest), if any."""
 
 
 class PassiveSpringDamperActuation(crocoddyl.ActuationModelAbstract):
@@ -107,82 +114,108 @@ class PassiveSpringDamperActuation(crocoddyl.ActuationModelAbstract):
 
 
 class CrocoddylProblem:
-    """The receding-horizon problem: N RK4 nodes plus a terminal node, and its FDDP solver.
+    """The receding-horizon problem: N running nodes plus a terminal node, and its solver.
 
     Args:
         robot: The arm.
         axes: World axes of the TCP that are tracked, e.g. (0, 1).
-        n_nodes: Number of running nodes N.
-        node_dt_s: Node duration [s].
-        w_r: Tracking weight [1/m].
-        w_tau: Torque weight [1/(N m)].
-        terminal_weight_s: Terminal tracking weight as a duration [s] (0: no terminal cost).
+        settings: Weights, nodes, integrator, actuation, torque limits, regularisation.
+        x_reference: Target state x_s of the state regularisation, shape (nq + nv,);
+            default the neutral configuration at rest (set later with
+            :meth:`set_state_reference`).
     """
 
     def __init__(
         self,
         robot: Robot,
         axes: Sequence[int],
-        n_nodes: int,
-        node_dt_s: float,
-        w_r: float,
-        w_tau: float,
-        terminal_weight_s: float,
+        settings: CrocoddylMPCSettings,
+        x_reference: np.ndarray | None = None,
     ):
         self.robot = robot
-        self.n_nodes = n_nodes
-        self.node_dt_s = node_dt_s
+        self.settings = settings
+        self.n_nodes = settings.n_nodes
+        self.node_dt_s = settings.node_dt_s
         self.state = crocoddyl.StateMultibody(robot.model)
-        self.actuation = PassiveSpringDamperActuation(self.state, robot)
+        if settings.actuation == "native":
+            from .native_actuation import native_spring_damper_actuation
+
+            self.actuation = native_spring_damper_actuation(self.state, robot)
+        else:
+            self.actuation = PassiveSpringDamperActuation(self.state, robot)
         self._axis_weights = np.zeros(3)
         self._axis_weights[list(axes)] = 1.0
-        nu = robot.n_actuators
-        self.running_models = []
+        if x_reference is None:
+            x_reference = np.concatenate([robot.neutral(), np.zeros(robot.nv)])
+        self._x_reference = np.array(x_reference, dtype=float)
         self.residuals = []  # the TCP residual of every node, running then terminal
-        for _ in range(n_nodes):
-            costs = self._tracking_costs(2.0 * w_r**2)
-            effort = crocoddyl.ResidualModelControl(self.state, nu)
-            costs.addCost(
-                EFFORT_COST, crocoddyl.CostModelResidual(self.state, effort), 2 * w_tau**2
-            )
-            dam = crocoddyl.DifferentialActionModelFreeFwdDynamics(
-                self.state, self.actuation, costs
-            )
-            self.running_models.append(
-                crocoddyl.IntegratedActionModelRK(dam, crocoddyl.RKType.four, node_dt_s)
-            )
-        terminal_costs = self._tracking_costs(2.0 * w_r**2 * terminal_weight_s)
-        terminal_dam = crocoddyl.DifferentialActionModelFreeFwdDynamics(
-            self.state, self.actuation, terminal_costs
+        self.state_residuals = []
+        w = settings
+        self.running_models = [
+            self._node(2.0 * w.w_r**2, 2.0 * w.w_tau**2, 2.0 * w.state_weight**2, w.node_dt_s)
+            for _ in range(self.n_nodes)
+        ]
+        tw = w.terminal_weight_s
+        self.terminal_model = self._node(
+            2.0 * w.w_r**2 * tw, 0.0, 2.0 * w.state_weight**2 * tw, 0.0
         )
-        self.terminal_model = crocoddyl.IntegratedActionModelRK(
-            terminal_dam, crocoddyl.RKType.four, 0.0
+        if settings.torque_limits is not None:
+            limits = np.asarray(settings.torque_limits, dtype=float)
+            for model in self.running_models:
+                model.u_lb = -limits
+                model.u_ub = limits
+        self.problem = crocoddyl.ShootingProblem(
+            self._x_reference.copy(), self.running_models, self.terminal_model
         )
-        x0 = np.concatenate([robot.neutral(), np.zeros(robot.nv)])
-        self.problem = crocoddyl.ShootingProblem(x0, self.running_models, self.terminal_model)
-        self.solver = crocoddyl.SolverFDDP(self.problem)
+        if settings.torque_limits is None:
+            self.solver = crocoddyl.SolverFDDP(self.problem)
+        else:
+            self.solver = crocoddyl.SolverBoxFDDP(self.problem)
 
-    def _tracking_costs(self, weight: float) -> crocoddyl.CostModelSum:
-        costs = crocoddyl.CostModelSum(self.state, self.robot.n_actuators)
+    def _node(
+        self, w_track: float, w_effort: float, w_state: float, dt: float
+    ) -> crocoddyl.ActionModelAbstract:
+        """One node with the given Crocoddyl cost weights (0: term left out)."""
+        nu = self.robot.n_actuators
+        costs = crocoddyl.CostModelSum(self.state, nu)
         residual = crocoddyl.ResidualModelFrameTranslation(
-            self.state, self.robot.tcp_frame_id, np.zeros(3), self.robot.n_actuators
+            self.state, self.robot.tcp_frame_id, np.zeros(3), nu
         )
         activation = crocoddyl.ActivationModelWeightedQuad(self._axis_weights.copy())
         costs.addCost(
-            TRACK_COST, crocoddyl.CostModelResidual(self.state, activation, residual), weight
+            TRACK_COST, crocoddyl.CostModelResidual(self.state, activation, residual), w_track
         )
         self.residuals.append(residual)
-        return costs
+        if w_effort > 0:
+            if self.settings.effort_residual == "control-grav":
+                effort = crocoddyl.ResidualModelControlGrav(self.state, nu)
+            else:
+                effort = crocoddyl.ResidualModelControl(self.state, nu)
+            costs.addCost(EFFORT_COST, crocoddyl.CostModelResidual(self.state, effort), w_effort)
+        if w_state > 0:
+            posture = crocoddyl.ResidualModelState(self.state, self._x_reference.copy(), nu)
+            costs.addCost(STATE_COST, crocoddyl.CostModelResidual(self.state, posture), w_state)
+            self.state_residuals.append(posture)
+        dam = crocoddyl.DifferentialActionModelFreeFwdDynamics(self.state, self.actuation, costs)
+        if self.settings.integrator == "euler":
+            return crocoddyl.IntegratedActionModelEuler(dam, dt)
+        return crocoddyl.IntegratedActionModelRK(dam, crocoddyl.RKType.four, dt)
 
     def set_references(self, references: np.ndarray) -> None:
         """TCP references of the N running nodes and the terminal node [m], shape (N+1, 3)."""
         for residual, reference in zip(self.residuals, references):
             residual.reference = reference
 
+    def set_state_reference(self, x_reference: np.ndarray) -> None:
+        """Target state x_s of the state regularisation, shape (nq + nv,)."""
+        self._x_reference = np.array(x_reference, dtype=float)
+        for residual in self.state_residuals:
+            residual.reference = self._x_reference.copy()
+
     def solve(
         self, x0: np.ndarray, xs: list[np.ndarray], us: list[np.ndarray], iterations: int
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Run FDDP from the guess (xs, us) with the initial state x0.
+        """Run FDDP (Box-FDDP with limits) from the guess (xs, us) with the initial state x0.
 
         Returns:
             (xs, us, K): states (N+1, 2f), controls (N, m) and feedback gains (N, m, 2f) of

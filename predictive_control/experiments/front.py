@@ -1,0 +1,389 @@
+"""The accuracy/speed front: our multi-segment controller against the Crocoddyl peer.
+
+One process runs every configuration of both controllers on the same arm, plant and cost
+(issue 16): ours over (H, K), the peer over integrator x node duration x FDDP iterations
+x horizon (and, optionally, over its two spring-damper actuation models). The runs are
+interleaved and repeated (``repeats``): this shared machine's speed drifts by up to 5x, so
+solve times are only compared as ratios measured in the same repeat, and every figure is
+a median over the repeats. Errors and costs are deterministic (checked: the repeats must
+agree).
+
+For each of our configurations the ratios are taken against the fastest peer
+configuration that reaches equal or better accuracy (RMS error over [0, 10] s).
+
+:func:`callback_share` measures how much of a peer node is the spring-damper actuation
+callback: the same problem solved with the Python actuation model and with its compiled
+twin, alternately (their plans are identical, so the difference is the callback).
+"""
+
+from __future__ import annotations
+
+import statistics
+import time
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import numpy as np
+
+from ..control.multisegment import MultiSegmentSettings
+from ..errors import PredictiveControlError, SettingsError
+from ..model.dynamics import PartitionedDynamics
+from ..sim.result import SimulationResult
+from ..sim.simulator import SimulationSettings, simulate
+from .benchmark import BenchmarkConfig, run_case
+from .benchmark_arms import load_benchmark
+from .peers.crocoddyl_settings import ACTUATIONS, INTEGRATORS, CrocoddylMPCSettings
+
+OURS_FRONT = ((0.4, 8), (0.4, 16), (0.6, 24), (0.8, 32), (1.2, 48))
+"""Our (horizon H [s], segments K) configurations."""
+PEER_INTEGRATORS = ("euler", "rk4")
+PEER_NODE_DTS_S = (0.01, 0.005)
+PEER_ITERATIONS = (1, 3)
+PEER_HORIZONS_S = (0.4, 0.8)
+OURS = "vpc-multisegment"
+PEER = "crocoddyl-fddp"
+
+
+@dataclass(frozen=True)
+class FrontConfig:
+    """What the front runs.
+
+    Attributes:
+        arm: Benchmark arm ("3dof" or "4dof").
+        ours: Our (H [s], K) pairs.
+        peer_integrators, peer_node_dts_s, peer_iterations, peer_horizons_s: The peer's
+            grid (all combinations).
+        peer_actuations: Spring-damper actuation models of the peer ("native" is the
+            compiled one, the fastest; "python" the Python callback).
+        repeats: Interleaved repeats of the whole set (medians over them).
+        duration_s: Simulated time per run [s] (the benchmark's 10 s).
+        multisegment: Our base settings (H and K are replaced; the weights, re-planning
+            interval and terminal weight are shared with the peer: the same cost).
+    """
+
+    arm: str = "3dof"
+    ours: tuple[tuple[float, int], ...] = OURS_FRONT
+    peer_integrators: tuple[str, ...] = PEER_INTEGRATORS
+    peer_node_dts_s: tuple[float, ...] = PEER_NODE_DTS_S
+    peer_iterations: tuple[int, ...] = PEER_ITERATIONS
+    peer_horizons_s: tuple[float, ...] = PEER_HORIZONS_S
+    peer_actuations: tuple[str, ...] = ("native", "python")
+    repeats: int = 3
+    duration_s: float = 10.0
+    multisegment: MultiSegmentSettings = field(default_factory=MultiSegmentSettings)
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.repeats, int) and self.repeats >= 1):
+            raise SettingsError("repeats", self.repeats, "must be an integer >= 1")
+        if not self.duration_s > 0:
+            raise SettingsError("duration_s", self.duration_s, "must be positive")
+        for name, allowed in (
+            ("peer_integrators", INTEGRATORS),
+            ("peer_actuations", ACTUATIONS),
+        ):
+            for value in getattr(self, name):
+                if value not in allowed:
+                    raise SettingsError(name, value, f"use values of {allowed}")
+
+    def peer_settings(self) -> list[CrocoddylMPCSettings]:
+        """Every peer configuration, with the multi-segment controller's cost."""
+        st = self.multisegment
+        out = []
+        for actuation in self.peer_actuations:
+            for integrator in self.peer_integrators:
+                for horizon in self.peer_horizons_s:
+                    for dt in self.peer_node_dts_s:
+                        for iterations in self.peer_iterations:
+                            out.append(
+                                CrocoddylMPCSettings(
+                                    w_r=st.w_r,
+                                    w_tau=st.w_tau,
+                                    horizon_s=horizon,
+                                    node_dt_s=dt,
+                                    replan_interval_s=st.dt_apply_s,
+                                    iterations=iterations,
+                                    terminal_weight_s=st.terminal_weight_s,
+                                    integrator=integrator,
+                                    actuation=actuation,
+                                )
+                            )
+        return out
+
+    def our_settings(self) -> list[MultiSegmentSettings]:
+        """Every configuration of ours."""
+        return [replace(self.multisegment, horizon_s=h, segments=k) for h, k in self.ours]
+
+
+def quick_config() -> FrontConfig:
+    """A short smoke run: one configuration of each kind per controller, 0.3 s, 1 repeat."""
+    return FrontConfig(
+        ours=((0.4, 8),),
+        peer_integrators=("euler",),
+        peer_node_dts_s=(0.01,),
+        peer_iterations=(1,),
+        peer_horizons_s=(0.4,),
+        peer_actuations=("python",),
+        repeats=1,
+        duration_s=0.3,
+    )
+
+
+def our_label(st: MultiSegmentSettings) -> str:
+    """e.g. "vpc-multisegment H 0.4 s, K 16"."""
+    return f"{OURS} H {st.horizon_s:g} s, K {st.segments}"
+
+
+def peer_label(st: CrocoddylMPCSettings) -> str:
+    """e.g. "crocoddyl-fddp rk4 40 x 10 ms, 1 it, native"."""
+    return f"{PEER} {st.describe()}, {st.actuation}"
+
+
+def _run_ours(config: FrontConfig, st: MultiSegmentSettings, progress) -> SimulationResult:
+    bench_config = BenchmarkConfig(arms=(config.arm,), methods=(OURS,), multisegment=st)
+    return run_case(config.arm, OURS, bench_config, progress, duration_s=config.duration_s)
+
+
+def _run_peer(config: FrontConfig, st: CrocoddylMPCSettings, progress) -> SimulationResult:
+    from .peers.crocoddyl_mpc import CrocoddylMPC
+
+    bench = load_benchmark(config.arm)
+    controller = CrocoddylMPC(bench.robot, bench.trajectory, st)
+    meta = {"arm": config.arm, "method": PEER, "w_r": st.w_r, "w_tau": st.w_tau}
+    return simulate(
+        PartitionedDynamics(bench.robot),
+        controller,
+        bench.trajectory,
+        bench.q0,
+        settings=SimulationSettings(duration_s=config.duration_s),
+        progress=progress,
+        meta=meta,
+    )
+
+
+def _cases(config: FrontConfig) -> Iterator[tuple[str, dict[str, Any], Callable]]:
+    for st in config.our_settings():
+        settings = {"horizon_s": st.horizon_s, "segments": st.segments}
+        yield (
+            our_label(st),
+            {"controller": OURS, **settings},
+            lambda p, st=st: _run_ours(config, st, p),
+        )
+    for st in config.peer_settings():
+        settings = {
+            "horizon_s": st.horizon_s,
+            "integrator": st.integrator,
+            "node_dt_s": st.node_dt_s,
+            "n_nodes": st.n_nodes,
+            "iterations": st.iterations,
+            "actuation": st.actuation,
+        }
+        yield (
+            peer_label(st),
+            {"controller": PEER, **settings},
+            lambda p, st=st: _run_peer(config, st, p),
+        )
+
+
+def run_front(
+    config: FrontConfig = FrontConfig(),
+    on_run: Callable[[str, int, dict[str, Any]], None] | None = None,
+    progress_factory: Callable[[str], Callable[[float], None]] | None = None,
+) -> list[dict[str, Any]]:
+    """Run every configuration ``repeats`` times, interleaved; one row per configuration.
+
+    Row keys: ``label``, ``controller`` and its settings, ``status``, ``rms_error_m``,
+    ``max_error_m``, ``achieved_cost`` (J), ``t_opt_mean_s`` / ``t_opt_max_s`` /
+    ``t_opt_median_s`` (medians over the repeats of each run's figure) and per repeat
+    ``runs`` (mean / max t_opt, t_sim).
+
+    Raises:
+        PeerUnavailableError: Crocoddyl (or the compiled actuation) is unusable here.
+        PredictiveControlError: Repeats disagree on the error (a non-deterministic run).
+    """
+    cases = list(_cases(config))
+    rows: dict[str, dict[str, Any]] = {}
+    for repeat in range(config.repeats):
+        for label, settings, run in cases:
+            progress = (
+                progress_factory(f"{repeat + 1}/{config.repeats} {label}")
+                if (progress_factory)
+                else None
+            )
+            summary = run(progress).summary()
+            run_figures = {
+                "t_opt_mean_s": summary["t_opt_mean_s"],
+                "t_opt_median_s": summary["t_opt_median_s"],
+                "t_opt_max_s": summary["t_opt_max_s"],
+                "t_sim_s": summary["t_sim_s"],
+            }
+            row = rows.setdefault(
+                label,
+                {
+                    "label": label,
+                    **settings,
+                    "status": summary["status"],
+                    "rms_error_m": summary["rms_error_m"],
+                    "max_error_m": summary["max_error_m"],
+                    "achieved_cost": summary.get("achieved_cost"),
+                    "max_abs_torque_Nm": summary["max_abs_torque_Nm"],
+                    "runs": [],
+                },
+            )
+            if summary["rms_error_m"] != row["rms_error_m"]:
+                raise PredictiveControlError(
+                    f"{label}: repeat {repeat + 1} gave RMS {summary['rms_error_m']} m, "
+                    f"repeat 1 {row['rms_error_m']} m; the runs are not deterministic"
+                )
+            row["runs"].append(run_figures)
+            if on_run is not None:
+                on_run(label, repeat, row)
+    out = []
+    for row in rows.values():
+        for key in ("t_opt_mean_s", "t_opt_median_s", "t_opt_max_s", "t_sim_s"):
+            values = [r[key] for r in row["runs"] if r[key] is not None]
+            row[key] = statistics.median(values) if values else None
+        out.append(row)
+    return out
+
+
+def _ok(row: dict[str, Any]) -> bool:
+    return row["status"] == "ok" and row["rms_error_m"] is not None
+
+
+def front_ratios(rows: list[dict[str, Any]], actuation: str | None = None) -> list[dict[str, Any]]:
+    """For each of our rows: the fastest peer row with RMS <= ours, and ours / peer.
+
+    The time ratios are medians over the repeats of the ratio within each repeat (both
+    measured in the same pass over the configurations). ``actuation`` restricts the
+    peer rows to one actuation model (None: all).
+
+    Returns:
+        One dict per row of ours: ``ours``, ``peer`` (label or None when no peer
+        configuration is as accurate), ``ratio_rms``, ``ratio_max``, ``ratio_J``,
+        ``ratio_t_mean`` (median, with ``ratio_t_mean_range``), ``ratio_t_max``.
+    """
+    peers = [
+        r
+        for r in rows
+        if r["controller"] == PEER and _ok(r) and actuation in (None, r.get("actuation"))
+    ]
+    out = []
+    for mine in (r for r in rows if r["controller"] == OURS and _ok(r)):
+        good = [p for p in peers if p["rms_error_m"] <= mine["rms_error_m"]]
+        entry: dict[str, Any] = {"ours": mine["label"], "peer": None}
+        if good:
+            best = min(good, key=lambda p: p["t_opt_mean_s"])
+            per_repeat = [
+                a["t_opt_mean_s"] / b["t_opt_mean_s"] for a, b in zip(mine["runs"], best["runs"])
+            ]
+            per_repeat_max = [
+                a["t_opt_max_s"] / b["t_opt_max_s"] for a, b in zip(mine["runs"], best["runs"])
+            ]
+            entry.update(
+                peer=best["label"],
+                ratio_rms=mine["rms_error_m"] / best["rms_error_m"],
+                ratio_max=mine["max_error_m"] / best["max_error_m"],
+                ratio_J=mine["achieved_cost"] / best["achieved_cost"],
+                ratio_t_mean=statistics.median(per_repeat),
+                ratio_t_mean_range=[min(per_repeat), max(per_repeat)],
+                ratio_t_max=statistics.median(per_repeat_max),
+            )
+        out.append(entry)
+    return out
+
+
+def callback_share(
+    arm: str = "3dof",
+    integrators: tuple[str, ...] = PEER_INTEGRATORS,
+    node_dts_s: tuple[float, ...] = PEER_NODE_DTS_S,
+    horizon_s: float = 0.4,
+    repeats: int = 200,
+    t_s: float = 2.5,
+) -> list[dict[str, Any]]:
+    """The Python actuation callback's share of a peer node, per integrator and node dt.
+
+    The same OCP (the benchmark's cost, references of the path at ``t_s``, the plan from
+    a converged solve as the guess) is solved with one FDDP iteration ``repeats`` times
+    with the Python actuation model and with the compiled one, alternately. Both give the
+    same plan, so ``1 - t_native / t_python`` is the share of the node's time spent in the
+    callback (its calls through Boost.Python and its numpy work). The Python ``calc`` /
+    ``calcDiff`` calls per node are counted too.
+
+    Returns:
+        One dict per (integrator, node dt): times per node and iteration [s] of both, the
+        share, and the callback calls per node.
+
+    Raises:
+        PeerUnavailableError: Crocoddyl or the compiled actuation is unusable here.
+    """
+    from .peers.crocoddyl_problem import CrocoddylProblem, PassiveSpringDamperActuation
+    from .peers.native_actuation import load_native_actuation
+
+    load_native_actuation()
+    bench = load_benchmark(arm)
+    out = []
+    for integrator in integrators:
+        for dt in node_dts_s:
+            base = CrocoddylMPCSettings(
+                horizon_s=horizon_s, node_dt_s=dt, integrator=integrator, terminal_weight_s=0.01
+            )
+            problems = {
+                a: CrocoddylProblem(bench.robot, bench.trajectory.axes, replace(base, actuation=a))
+                for a in ACTUATIONS
+            }
+            offsets = (np.arange(base.n_nodes + 1) + (0.0 if integrator == "euler" else 0.5)) * dt
+            offsets[-1] = horizon_s
+            refs = np.zeros((base.n_nodes + 1, 3))
+            refs[:, list(bench.trajectory.axes)] = bench.trajectory.position(t_s + offsets)
+            x0 = np.concatenate([bench.q0, np.zeros(bench.robot.nv)])
+            guess = None
+            for ocp in problems.values():
+                ocp.set_references(refs)
+                xs = [x0] * (base.n_nodes + 1)
+                us = [np.zeros(bench.robot.n_actuators)] * base.n_nodes
+                xs_, us_, _ = ocp.solve(x0, xs, us, 100)
+                guess = guess or (list(xs_), list(us_))
+            times = {a: [] for a in ACTUATIONS}
+            for _ in range(repeats):
+                for a, ocp in problems.items():
+                    start = time.perf_counter()
+                    ocp.solve(x0, guess[0], guess[1], 1)
+                    times[a].append(time.perf_counter() - start)
+            calls = _count_calls(PassiveSpringDamperActuation, problems["python"], guess)
+            t_py = statistics.median(times["python"]) / base.n_nodes
+            t_cpp = statistics.median(times["native"]) / base.n_nodes
+            out.append(
+                {
+                    "integrator": integrator,
+                    "node_dt_s": dt,
+                    "n_nodes": base.n_nodes,
+                    "t_node_python_s": t_py,
+                    "t_node_native_s": t_cpp,
+                    "callback_share": 1.0 - t_cpp / t_py,
+                    "calc_calls_per_node": calls[0] / base.n_nodes,
+                    "calcdiff_calls_per_node": calls[1] / base.n_nodes,
+                }
+            )
+    return out
+
+
+def _count_calls(cls, ocp, guess) -> tuple[int, int]:
+    """(calc, calcDiff) calls of the Python actuation in one FDDP iteration."""
+    counts = [0, 0]
+    calc, calc_diff = cls.calc, cls.calcDiff
+
+    def counted_calc(self, data, x, u=None):
+        counts[0] += 1
+        return calc(self, data, x, u)
+
+    def counted_diff(self, data, x, u=None):
+        counts[1] += 1
+        return calc_diff(self, data, x, u)
+
+    cls.calc, cls.calcDiff = counted_calc, counted_diff
+    try:
+        ocp.solve(ocp.problem.x0, guess[0], guess[1], 1)
+    finally:
+        cls.calc, cls.calcDiff = calc, calc_diff
+    return counts[0], counts[1]
