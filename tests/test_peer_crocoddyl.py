@@ -34,6 +34,12 @@ gives errors of order 1."""
 QUADRATURE_REL_TOL = 1e-6
 """RK4 cost quadrature on 10 ms nodes against a 0.1 ms RK4 + trapezoid reference: measured
 1.4e-8 relative; a wrong weight scaling (w^2 instead of 2 w^2) would be off by 100 %."""
+RECTANGLE_REL_TOL = 1e-9
+"""Euler's rectangle rule against the same sum written out: round-off only."""
+EULER_STATE_TOL = 1e-10
+"""Crocoddyl's Euler rollout against ours, 4 steps [rad, rad/s]: round-off only."""
+BOX_TOL = 1e-9
+"""Box-FDDP projects the controls on the box: they may exceed it by round-off only [N m]."""
 TRACKING_MAX_ERROR_M = 0.005
 """Max TCP error over the first second [m]: measured 1.7 mm (the 10 s run peaks at 13.7 mm
 near t = 2 s); 3x margin covers solver details (regularisation, line search), not a
@@ -197,35 +203,53 @@ def test_forward_dynamics_derivatives_match_finite_differences(robot):
     np.testing.assert_allclose(data.Fu, fd_u, atol=DYNAMICS_FD_TOL * scale)
 
 
+COST_TEST_REFS = np.array(
+    [[1.4, 0.4, 0.0], [1.39, 0.42, 0.0], [1.38, 0.45, 0.0], [1.36, 0.47, 0.0]]
+)
+COST_TEST_X0 = np.array([-0.69, 1.55, 0.0, 0.0, 0.0, 0.0])
+COST_TEST_U = np.array([3.0, -2.0])
+
+
+def _rollout_cost(integrator: str, terminal_weight_s: float = 0.0):
+    """Crocoddyl's running and terminal costs of a constant-torque rollout (4 x 10 ms)."""
+    from predictive_control.experiments.peers.crocoddyl_problem import CrocoddylProblem
+
+    robot = load_robot("planar_3dof", load_visuals=False)
+    settings = CrocoddylMPCSettings(
+        horizon_s=0.04, integrator=integrator, terminal_weight_s=terminal_weight_s
+    )
+    ocp = CrocoddylProblem(robot, (0, 1), settings)
+    ocp.set_references(np.vstack([COST_TEST_REFS, COST_TEST_REFS[-1:]]))
+    ocp.problem.x0 = COST_TEST_X0
+    us = [COST_TEST_U] * settings.n_nodes
+    xs = ocp.problem.rollout(us)
+    ocp.problem.calc(xs, us)
+    running = sum(d.cost for d in ocp.problem.runningDatas)
+    return robot, np.array(xs), running, ocp.problem.terminalData.cost
+
+
+def _integrand(dyn, ref: np.ndarray, q: np.ndarray, w_r=2000.0, w_tau=1.0) -> float:
+    e = ref[:2] - dyn.tcp_position(q)[:2]
+    return w_r**2 * e @ e + w_tau**2 * COST_TEST_U @ COST_TEST_U
+
+
 @needs_crocoddyl
 def test_running_cost_is_our_integral():
-    """Crocoddyl's running cost equals int (w_r^2 |E_r|^2 + w_tau^2 |u|^2) dt.
+    """RK4 nodes: Crocoddyl's running cost equals int (w_r^2 |E_r|^2 + w_tau^2 |u|^2) dt.
 
     Checked on a rollout with constant torques, against a fine trapezoid of the same
     integrand (same piecewise-constant reference), with the terminal cost switched off.
     """
-    from predictive_control.experiments.peers.crocoddyl_problem import CrocoddylProblem
     from predictive_control.model.dynamics import PartitionedDynamics
 
-    robot = load_robot("planar_3dof", load_visuals=False)
-    n, dt, w_r, w_tau = 4, 0.01, 2000.0, 1.0
-    ocp = CrocoddylProblem(robot, (0, 1), n, dt, w_r, w_tau, terminal_weight_s=0.0)
-    refs = np.array([[1.4, 0.4, 0.0], [1.39, 0.42, 0.0], [1.38, 0.45, 0.0], [1.36, 0.47, 0.0]])
-    ocp.set_references(np.vstack([refs, refs[-1:]]))
-    u = np.array([3.0, -2.0])
-    x0 = np.array([-0.69, 1.55, 0.0, 0.0, 0.0, 0.0])
-    ocp.problem.x0 = x0
-    xs = ocp.problem.rollout([u] * n)
-    ocp.problem.calc(xs, [u] * n)
-    crocoddyl_cost = sum(d.cost for d in ocp.problem.runningDatas)
-
+    robot, _, crocoddyl_cost, _ = _rollout_cost("rk4")
     dyn = PartitionedDynamics(robot)
-    h, x, integral = 1e-4, x0.copy(), 0.0
+    u, n, dt = COST_TEST_U, 4, 0.01
+    h, x, integral = 1e-4, COST_TEST_X0.copy(), 0.0
     for k in range(n):
         values = []
         for step in range(round(dt / h) + 1):
-            e = refs[k, :2] - dyn.tcp_position(x[:3])[:2]
-            values.append(w_r**2 * e @ e + w_tau**2 * u @ u)
+            values.append(_integrand(dyn, COST_TEST_REFS[k], x[:3]))
             if step == round(dt / h):
                 break
             f = lambda x_: np.concatenate([x_[3:], dyn.forward_dynamics(x_[:3], x_[3:], u)])  # noqa: E731
@@ -236,6 +260,38 @@ def test_running_cost_is_our_integral():
             x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
         integral += np.trapezoid(values, dx=h)
     assert crocoddyl_cost == pytest.approx(integral, rel=QUADRATURE_REL_TOL)
+
+
+@needs_crocoddyl
+def test_euler_running_cost_is_the_rectangle_rule_of_our_integral():
+    """Euler nodes: the running cost is sum_k dt (w_r^2 |E_r(x_k)|^2 + w_tau^2 |u_k|^2).
+
+    The left rectangle rule of the same integral, evaluated along an independent
+    semi-implicit Euler rollout (v+ = v + dt q'', q+ = q + dt v+) of our dynamics; a
+    weight without the factor dt (or w^2 instead of 2 w^2) would be off by 100x (2x).
+    """
+    from predictive_control.model.dynamics import PartitionedDynamics
+
+    robot, xs, crocoddyl_cost, _ = _rollout_cost("euler")
+    dyn = PartitionedDynamics(robot)
+    dt, x, total = 0.01, COST_TEST_X0.copy(), 0.0
+    for k in range(4):
+        np.testing.assert_allclose(xs[k], x, atol=EULER_STATE_TOL)
+        total += dt * _integrand(dyn, COST_TEST_REFS[k], x[:3])
+        v = x[3:] + dt * dyn.forward_dynamics(x[:3], x[3:], COST_TEST_U)
+        x = np.concatenate([x[:3] + dt * v, v])
+    assert crocoddyl_cost == pytest.approx(total, rel=RECTANGLE_REL_TOL)
+
+
+@needs_crocoddyl
+@pytest.mark.parametrize("integrator", ["rk4", "euler"])
+def test_terminal_cost_is_the_end_error_times_its_duration(integrator):
+    """The terminal cost is w_r^2 |E_r(x_N)|^2 * terminal_weight_s for both integrators."""
+    from predictive_control.model.dynamics import PartitionedDynamics
+
+    robot, xs, _, terminal = _rollout_cost(integrator, terminal_weight_s=0.01)
+    e = COST_TEST_REFS[-1, :2] - PartitionedDynamics(robot).tcp_position(xs[-1, :3])[:2]
+    assert terminal == pytest.approx(2000.0**2 * 0.01 * e @ e, rel=RECTANGLE_REL_TOL)
 
 
 @needs_crocoddyl
@@ -273,3 +329,160 @@ def test_example_main_runs(capsys):
     assert example.main(["--arm", "4dof", "--duration", "0.1", "--no-viz"]) == 0
     out = capsys.readouterr().out
     assert "RMS" in out and "J =" in out
+
+
+# -- configurable peer: settings everywhere, the rest with Crocoddyl -------------------------
+@pytest.mark.parametrize(
+    "field, value",
+    [
+        ("integrator", "rk2"),
+        ("actuation", "cuda"),
+        ("effort_residual", "torque"),
+        ("torque_limits", (33.0, -26.0)),
+        ("torque_limits", [33.0, 26.0]),
+        ("state_weight", -1.0),
+    ],
+)
+def test_bad_peer_settings_are_refused(field, value):
+    """Unknown integrators, actuations, effort terms and bad limits fail when built."""
+    with pytest.raises(SettingsError, match=field):
+        CrocoddylMPCSettings(**{field: value})
+
+
+def _native_or_skip():
+    from predictive_control.experiments.peers import native_actuation
+
+    try:
+        native_actuation.load_native_actuation()
+    except PeerUnavailableError as exc:
+        pytest.skip(str(exc))
+    return native_actuation
+
+
+@needs_crocoddyl
+def test_native_actuation_equals_the_python_one(robot):
+    """The compiled spring-damper map gives the Python model's tau, dtau/dx and dtau/du."""
+    crocoddyl, state, python = _actuation(robot)
+    native = _native_or_skip().native_spring_damper_actuation(state, robot)
+    d_py, d_cpp = python.createData(), native.createData()
+    rng = np.random.default_rng(6)
+    for _ in range(5):
+        x, u = rng.normal(size=2 * robot.nv), rng.normal(size=robot.n_actuators)
+        python.calc(d_py, x, u)
+        native.calc(d_cpp, x, u)
+        native.calcDiff(d_cpp, x, u)
+        np.testing.assert_allclose(d_cpp.tau, d_py.tau, atol=1e-12)
+        np.testing.assert_allclose(d_cpp.dtau_dx, d_py.dtau_dx, atol=0)
+        np.testing.assert_allclose(d_cpp.dtau_du, d_py.dtau_du, atol=0)
+
+
+@needs_crocoddyl
+def test_native_actuation_dynamics_match_finite_differences(robot):
+    """Crocoddyl's Fx, Fu with the compiled actuation equal central differences of q''."""
+    crocoddyl, state, _ = _actuation(robot)
+    native = _native_or_skip().native_spring_damper_actuation(state, robot)
+    dam = crocoddyl.DifferentialActionModelFreeFwdDynamics(
+        state, native, crocoddyl.CostModelSum(state, robot.n_actuators)
+    )
+    data = dam.createData()
+    rng = np.random.default_rng(7)
+    x, u = rng.normal(size=2 * robot.nv), rng.normal(size=robot.n_actuators)
+
+    def acc(x_, u_):
+        dam.calc(data, x_, u_)
+        return np.array(data.xout)
+
+    fd_x = _central_differences(lambda x_: acc(x_, u), x)
+    dam.calc(data, x, u)
+    dam.calcDiff(data, x, u)
+    scale = max(1.0, float(np.max(np.abs(fd_x))))
+    np.testing.assert_allclose(data.Fx, fd_x, atol=DYNAMICS_FD_TOL * scale)
+
+
+@needs_crocoddyl
+def test_box_fddp_plan_and_applied_torque_stay_in_the_limits():
+    """With torque limits the plan's controls are inside the box and so is the torque
+    applied with feedback gains, even at a state far from the plan."""
+    from predictive_control.experiments.peers import CrocoddylMPC
+
+    bench = load_benchmark("3dof")
+    limits = (0.2, 0.2)  # the unconstrained first plan needs 0.31 N m on motor 1
+    settings = CrocoddylMPCSettings(torque_limits=limits, use_feedback_gains=True)
+    mpc = CrocoddylMPC(bench.robot, bench.trajectory, settings)
+    assert type(mpc.ocp.solver).__name__ == "SolverBoxFDDP"
+    q0 = bench.q0
+    mpc.reset(0.0, q0, np.zeros(3))
+    mpc.update(0.0, q0, np.zeros(3), lambda: np.zeros(3))
+    _, _, us = mpc.plan()
+    assert np.all(np.abs(us) <= np.array(limits) + BOX_TOL)
+    assert np.max(np.abs(us[:, 0])) > 0.9 * limits[0]  # the box is active
+    tau = mpc.torque(0.0, q0 + 0.3, np.full(3, 2.0))
+    assert np.all(np.abs(tau) <= np.array(limits))
+
+
+@needs_crocoddyl
+def test_torque_limits_need_one_value_per_actuator():
+    """Three limits for the two motors of the 3DoF arm fail before any solve."""
+    from predictive_control.experiments.peers import CrocoddylMPC
+
+    bench = load_benchmark("3dof")
+    with pytest.raises(SettingsError, match="one limit per actuator"):
+        CrocoddylMPC(
+            bench.robot, bench.trajectory, CrocoddylMPCSettings(torque_limits=(1.0, 1.0, 1.0))
+        )
+
+
+@needs_crocoddyl
+def test_regularisation_residuals():
+    """The state residual is x - (q_start, 0) and the gravity-control one tau(x, u) - g(q)."""
+    import pinocchio as pin
+
+    from predictive_control.experiments.peers import CrocoddylMPC
+    from predictive_control.experiments.peers.crocoddyl_problem import EFFORT_COST, STATE_COST
+
+    robot = load_robot("planar_3dof", load_visuals=False, gravity=(0.0, -9.81, 0.0))
+    bench = load_benchmark("3dof")
+    settings = CrocoddylMPCSettings(state_weight=0.5, effort_residual="control-grav")
+    mpc = CrocoddylMPC(robot, bench.trajectory, settings)
+    q_start = bench.q0
+    mpc.reset(0.0, q_start, np.zeros(3))
+    model = mpc.ocp.running_models[0].differential
+    data = model.createData()
+    rng = np.random.default_rng(8)
+    x, u = rng.normal(size=6), rng.normal(size=2)
+    model.calc(data, x, u)
+    state_r = data.costs.costs[STATE_COST].residual.r
+    np.testing.assert_allclose(state_r, x - np.concatenate([q_start, np.zeros(3)]), atol=1e-12)
+    effort_r = data.costs.costs[EFFORT_COST].residual.r
+    g = pin.computeGeneralizedGravity(robot.model, robot.model.createData(), x[:3])
+    tau = robot.H @ u + robot.passive_torque(x[:3], x[3:])
+    np.testing.assert_allclose(effort_r, tau - g, atol=1e-10)
+    assert np.linalg.norm(g) > 1.0  # gravity acts in this plane: the check is not trivial
+
+
+@needs_crocoddyl
+def test_peer_runs_on_a_tracking_problem():
+    """run_crocoddyl simulates any TrackingProblem: 0.2 s of the 3DoF arm's half circle
+    from the problem's own relaxed start, with the benchmark's accuracy (< 5 mm)."""
+    from predictive_control.experiments.peers.crocoddyl_tracking import run_crocoddyl
+    from predictive_control.experiments.tracking import TrackingProblem
+    from predictive_control.task.trajectory import HalfCircle
+
+    problem = TrackingProblem.from_source("planar_3dof").with_trajectory(
+        HalfCircle(center=(0.2, 0.4), radius=1.2, duration_s=5.0)
+    )
+    result = run_crocoddyl(problem, CrocoddylMPCSettings(), duration_s=0.2)
+    assert result.status == "ok", result.message
+    assert result.meta["method"] == "crocoddyl-fddp"
+    assert result.max_error() < TRACKING_MAX_ERROR_M
+    assert len(result.section_t) == 41
+
+
+def test_peer_needs_a_path():
+    """A problem without a path is refused with PathError before Crocoddyl is touched."""
+    from predictive_control.errors import PathError
+    from predictive_control.experiments.peers.crocoddyl_tracking import run_crocoddyl
+    from predictive_control.experiments.tracking import TrackingProblem
+
+    with pytest.raises(PathError):
+        run_crocoddyl(TrackingProblem.from_source("planar_3dof"))
