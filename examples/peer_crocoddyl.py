@@ -102,6 +102,20 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--replan", type=float, default=0.005, help="re-plan interval [s]")
     parser.add_argument("--iterations", type=int, default=1, help="FDDP iterations per re-plan")
     parser.add_argument("--feedback", action="store_true", help="apply FDDP's feedback gains")
+    parser.add_argument("--integrator", choices=("rk4", "euler"), default="rk4")
+    parser.add_argument(
+        "--actuation",
+        choices=("python", "native"),
+        default="python",
+        help="spring-damper actuation model: Python callback or compiled (needs a compiler)",
+    )
+    parser.add_argument(
+        "--torque-limits",
+        type=float,
+        nargs="+",
+        default=None,
+        help="|u_i| <= limit_i [N m], one per motor: Box-FDDP (e.g. 33 26 on the 3DoF arm)",
+    )
     parser.add_argument(
         "--terminal-weight",
         type=float,
@@ -123,6 +137,9 @@ def main(argv: list[str] | None = None) -> int:
                 iterations=args.iterations,
                 use_feedback_gains=args.feedback,
                 terminal_weight_s=args.terminal_weight,
+                integrator=args.integrator,
+                actuation=args.actuation,
+                torque_limits=None if args.torque_limits is None else tuple(args.torque_limits),
             )
             try:
                 result = run(arm, settings, duration_s=args.duration)

@@ -362,7 +362,7 @@ def _native_or_skip():
 @needs_crocoddyl
 def test_native_actuation_equals_the_python_one(robot):
     """The compiled spring-damper map gives the Python model's tau, dtau/dx and dtau/du."""
-    crocoddyl, state, python = _actuation(robot)
+    _, state, python = _actuation(robot)
     native = _native_or_skip().native_spring_damper_actuation(state, robot)
     d_py, d_cpp = python.createData(), native.createData()
     rng = np.random.default_rng(6)

@@ -77,6 +77,7 @@ def run_and_write(
         "machine": machine_description(),
         "config": _config_dict(config),
         "rows": [],
+        "complete": False,
     }
 
     def write() -> None:
@@ -86,7 +87,12 @@ def run_and_write(
         Path(json_path).parent.mkdir(parents=True, exist_ok=True)
         atomic_write(Path(json_path), lambda f: f.write(text.encode()))
 
+    partial: dict[str, dict[str, Any]] = {}
+
     def on_run(label: str, repeat: int, row: dict[str, Any]) -> None:
+        partial[label] = row
+        doc["rows"] = list(partial.values())  # rows so far, times of the repeats so far
+        write()
         if not quiet:
             last = row["runs"][-1]
             mean = last["t_opt_mean_s"]
@@ -98,14 +104,17 @@ def run_and_write(
                 flush=True,
             )
 
+    if callback:  # first: a few seconds, and it needs no finished front
+        doc["callback_share"] = callback_share(config.arm)
+        write()
+        print(format_shares(doc["callback_share"]), flush=True)
     rows = run_front(config, on_run=on_run)
     doc["rows"] = rows
+    doc["complete"] = True
     doc["ratios"] = front_ratios(rows)
     doc["ratios_python_actuation"] = (
         front_ratios(rows, actuation="python") if "python" in config.peer_actuations else None
     )
-    if callback:
-        doc["callback_share"] = callback_share(config.arm)
     write()
     print(format_front(rows))
     print("ours / fastest peer configuration with equal or better RMS:")
@@ -113,8 +122,6 @@ def run_and_write(
     if doc["ratios_python_actuation"]:
         print("the same against the peer with its Python actuation only:")
         print(format_ratios(doc["ratios_python_actuation"]))
-    if callback:
-        print(format_shares(doc["callback_share"]))
     if plot_path is not None:
         from ..viz.front_plot import plot_front
 
