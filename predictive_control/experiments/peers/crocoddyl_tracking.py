@@ -25,9 +25,13 @@ from .crocoddyl_mpc import CrocoddylMPC
 from .crocoddyl_settings import CrocoddylMPCSettings
 
 ARM_STATE_WEIGHT = 0.1
-"""w_x of the state regularisation on the spatial arms [1/rad, 1/(rad/s)]: cost
-0.01 |x - x_s|^2 per second beside 4e6 |E_r|^2 (see ``benchmarks/peer_arms.py`` for the
-weights tried)."""
+"""w_x of the state regularisation on the spatial arms [1/rad, 1/(rad/s)]: a cost of
+0.01 |x - x_s|^2 per second beside 4e6 |E_r|^2. Measured (``benchmarks/peer_arms.py``,
+RMS over the run, gravity-relative torque term): w_x = 0 lets the UR10's first plan whip
+its wrist (joint speed > 100 rad/s at 0.05 s: diverged); w_x = 0.1 gives UR5 0.087 mm,
+UR10 0.032 mm, Panda 0.017 mm; w_x = 1 gives 0.088 / 0.039 / 0.018 mm. With the plain
+``|u|^2`` torque term (our cost) and w_x = 0.1 the arms sag under gravity: UR5 0.42 mm,
+UR10 1.52 mm, Panda 0.60 mm (and with w_x = 0 the UR10 diverges)."""
 
 ARM_SETTINGS = CrocoddylMPCSettings(
     terminal_weight_s=0.01, state_weight=ARM_STATE_WEIGHT, effort_residual="control-grav"
