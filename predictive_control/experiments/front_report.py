@@ -127,7 +127,7 @@ def run_and_write(
 
         title = (
             f"{config.arm}, same cost and plant, {config.repeats} repeat(s) in one process; "
-            "filled: compiled actuation, open: Python"
+            f"peer actuation: {' and '.join(config.peer_actuations)} (open markers: python)"
         )
         print(f"front plot: {plot_front(rows, plot_path, title)}")
     if json_path is not None:
