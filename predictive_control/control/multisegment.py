@@ -75,7 +75,7 @@ class MultiSegmentSettings(RecedingHorizonSettings):
     consistency_tol_rad: float = 0.05
     max_relinearisations: int = 2
     w_torque_rate: float = 0.0
-    limit_weight: float = 30.0
+    limit_weight: float = 20.0
     max_limit_iterations: int = 3
 
     def __post_init__(self) -> None:

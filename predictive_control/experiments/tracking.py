@@ -21,7 +21,12 @@ from ..control.multisegment import MultiSegmentController, MultiSegmentSettings
 from ..control.paper import PredictiveSettings, VariationalPredictiveController
 from ..errors import PathError, SettingsError
 from ..model.dynamics import PartitionedDynamics
-from ..model.initial_state import path_reachable, relaxed_configuration_at
+from ..model.initial_state import (
+    equilibrium_configuration_at,
+    path_reachable,
+    relaxed_configuration_at,
+    static_sag,
+)
 from ..model.passive_joints import PassiveJoint
 from ..model.robot import Robot, load_robot
 from ..sim.result import SimulationResult
@@ -32,6 +37,8 @@ from ..task.trajectory import PLANES, Trajectory
 TRACKING_METHODS = ("vpc-multisegment", "vpc-paper")
 SINGULAR_START_M = 1e-3
 """Smallest/largest singular value of the TCP Jacobian below which a start is singular."""
+SAG_WARNING_RAD = 0.01
+"""A start whose unactuated joints would sag more than this at rest gets a warning."""
 PLANAR_TOL = 1e-9
 """A TCP Jacobian row below this norm means the TCP cannot move along that axis."""
 
@@ -91,23 +98,53 @@ class TrackingProblem:
         return bool(np.linalg.norm(J[normal]) < PLANAR_TOL)
 
     def with_trajectory(
-        self, trajectory: Trajectory, q0: np.ndarray | None = None, v0: np.ndarray | None = None
+        self,
+        trajectory: Trajectory,
+        q0: np.ndarray | None = None,
+        v0: np.ndarray | None = None,
+        balance_springs: bool = False,
     ) -> TrackingProblem:
-        """Attach a path; without q0, start with relaxed springs on the path's start.
+        """Attach a path and a start.
 
-        Falls back to the neutral configuration when no such configuration is found.
+        Without q0: the TCP on the path's start, at rest in static equilibrium (springs,
+        gravity and the motors' tau_s balanced; :func:`equilibrium_configuration_at`),
+        else the relaxed configuration, else the neutral one. With a q0 the springs
+        cannot hold (a sag over :data:`SAG_WARNING_RAD`), the note warns with the sag and
+        the rest positions that would balance it; ``balance_springs`` applies them.
         """
         model = self.robot.model
+        problem = self
         if q0 is not None:
             q0 = np.asarray(q0, dtype=float)
             if q0.shape != (model.nq,) or not np.all(np.isfinite(q0)):
                 raise SettingsError("q0", q0.tolist(), f"needs {model.nq} finite values")
             note = "given initial configuration"
+            sag, rest = static_sag(self.dynamics, q0)
+            if balance_springs and rest:
+                robot = self.robot.with_rest_positions(rest, "balancing rest position at q0")
+                problem = TrackingProblem(robot, PartitionedDynamics(robot))
+                note += "; spring rest positions set to balance it: " + ", ".join(
+                    f"{n}={x:.4f}" for n, x in rest.items()
+                )
+            elif sag.size and np.max(np.abs(sag)) > SAG_WARNING_RAD:
+                worst = int(np.argmax(np.abs(sag)))
+                note += (
+                    f"; WARNING: the springs do not hold it at rest (sag ~{sag[worst]:+.3f} "
+                    f"rad of {self.robot.joint_names_by_velocity[self.robot.passive_v[worst]]}"
+                    f" if the passive rows are the passive joints); rest positions that "
+                    f"balance it: "
+                    + (", ".join(f"{n}={x:.4f}" for n, x in rest.items()) or "none")
+                    + " (--balance-springs / balance_springs=True applies them)"
+                )
         else:
-            q0 = relaxed_configuration_at(
-                self.dynamics, trajectory.position(0.0), list(trajectory.axes)
-            )
-            note = "TCP on the path start, springs relaxed"
+            target, axes = trajectory.position(0.0), list(trajectory.axes)
+            relaxed = relaxed_configuration_at(self.dynamics, target, axes)
+            q0 = None
+            if relaxed is not None:
+                q0 = equilibrium_configuration_at(self.dynamics, target, axes, start=relaxed)
+            note = "TCP on the path start, at rest in static equilibrium"
+            if q0 is None and relaxed is not None:
+                q0, note = relaxed, "TCP on the path start, springs relaxed (no equilibrium found)"
             if q0 is None:
                 q0, note = self.robot.neutral(), "neutral configuration (path start not reached)"
         if v0 is None:
@@ -119,7 +156,7 @@ class TrackingProblem:
                 "; WARNING: the TCP Jacobian is (nearly) singular there (e.g. a stretched "
                 "arm) - pass another start configuration (--q0 / q0=)"
             )
-        return TrackingProblem(self.robot, self.dynamics, trajectory, q0, v0, note)
+        return TrackingProblem(problem.robot, problem.dynamics, trajectory, q0, v0, note)
 
     def describe(self) -> str:
         """One paragraph on the problem."""

@@ -113,6 +113,34 @@ class Robot:
         """Names of the movable joints in velocity order (one per DoF for 1-DoF joints)."""
         return [self.model.names[j] for j in range(1, self.model.njoints)]
 
+    def with_rest_positions(self, rest: Mapping[str, float], source: str) -> Robot:
+        """This robot with other spring rest positions [rad or m] for some passive joints
+        (e.g. those that balance gravity at a start configuration).
+
+        Raises:
+            PassiveJointError: A name is not a passive joint with a spring.
+        """
+        q_rest = self._q_rest.copy()
+        joints = {pj.name: pj for pj in self.passive_joints}
+        for name, value in rest.items():
+            if name not in joints:
+                raise PassiveJointError(
+                    "is not a passive joint",
+                    joint=name,
+                    file=self.source,
+                    hint=f"passive joints: {', '.join(joints) or 'none'}",
+                )
+            joint = self.model.joints[self.model.getJointId(name)]
+            if joint.nq == 1:
+                q_rest[joint.idx_q] = value
+            else:
+                q_rest[joint.idx_q : joint.idx_q + 2] = np.cos(value), np.sin(value)
+            joints[name] = replace(joints[name], rest_position=float(value), source=source)
+        q_rest.setflags(write=False)
+        return replace(
+            self, passive_joints=tuple(joints[n] for n in sorted(joints)), _q_rest=q_rest
+        )
+
     def neutral(self) -> np.ndarray:
         """Neutral configuration with the springs at their rest positions."""
         return self._q_rest.copy()
