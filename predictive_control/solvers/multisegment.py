@@ -19,7 +19,7 @@ Both consume the same coefficients, so a cost term is written once (problem stag
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from typing import Protocol
 
 import numpy as np
 import scipy.linalg as sla
@@ -27,21 +27,31 @@ import scipy.linalg as sla
 from ..errors import SettingsError, SingularSystemError
 from ..model.dynamics import PartitionedDynamics
 from ..problem.costs import SectionCost, Weights
-from ..problem.euler_lagrange import EulerLagrangeSystem, StateLayout
+from ..problem.euler_lagrange import StateLayout
 from ..problem.linearisation import (
-    LinearisedProblem,
     SectionLinearisation,
     as_problem,
     symmetric_mass,
 )
-from ..problem.torque_rate import TorqueRateSystem
 from ..task.tracking_task import TrackingTask
 from . import compiled as kernels
-from .junction_system import assemble
 from .multisegment_plan import MultiSegmentPlan
+from .reference import ReferenceSolve
 
-if TYPE_CHECKING:
-    from ..control.multisegment import MultiSegmentSettings
+
+class MultiSegmentSettings(Protocol):
+    """What the section solve reads of a controller's settings (the multi-segment
+    controller's :class:`~predictive_control.control.multisegment.MultiSegmentSettings`)."""
+
+    w_r: float
+    w_tau: float
+    segments: int
+    segment_s: float
+    dt_apply_s: float
+    terminal_weight_s: float
+    w_torque_rate: float
+    basis: object
+
 
 SOLVERS = ("compiled", "banded", "dense")
 
@@ -58,74 +68,6 @@ def default_cost(dynamics: PartitionedDynamics, settings) -> SectionCost:
         settings.w_r, settings.w_tau, terminal_weight_s=getattr(settings, "terminal_weight_s", 0)
     )
     return SectionCost.uniform(weights, dynamics.nv)
-
-
-class ReferenceSolve:
-    """One section by the numpy modules: systems, exponentials, junction system.
-
-    Args:
-        problem: The section's coefficients (leading axis K).
-        dynamics: Partitioned dynamics (H, sizes).
-        settings: Controller settings (segments, basis, torque-rate weight).
-        v: Measured velocity at the section start, shape (f,).
-        tau_start: With a torque-rate penalty: the torque the plan starts from.
-
-    Attributes:
-        problems: The stacked linearised problems (leading axis K).
-        system: Their Euler-Lagrange (or torque-rate) systems.
-        junction: The assembled junction system.
-        terminal: (R_t, c_t) of the terminal cost's gradient, or None.
-    """
-
-    def __init__(
-        self,
-        problem: LinearisedProblem,
-        dynamics: PartitionedDynamics,
-        settings,
-        v: np.ndarray,
-        tau_start: np.ndarray | None = None,
-    ):
-        self.problems = problem
-        h = settings.segment_s
-        basis = problem.basis
-        t = problem.t_start
-        if settings.w_torque_rate > 0:
-            state_rows = _state_rows(problem)
-            self.system = TorqueRateSystem(
-                problem, dynamics.robot.H, settings.w_tau, settings.w_torque_rate, state_rows
-            )
-        else:
-            self.system = EulerLagrangeSystem(problem, time_s=t)
-        system = self.system
-        self.augmented = system.augmented()
-        self.half_step = sla.expm(0.5 * h * self.augmented)  # mid-segment states too
-        self.transition = self.half_step @ self.half_step
-        self.balance = kernels.balance(self.augmented[0])
-        f = system.layout.f
-        phi0, phih = basis.values(0.0), basis.values(h)
-        rows = system.boundary_rows()
-        start_values = {"y": np.zeros(f), "dy": v}
-        if "tau" in system.start_keys:
-            start_values["tau"] = np.zeros(dynamics.n_inputs) if tau_start is None else tau_start
-        start_rows = (
-            np.vstack([rows.R[key][0] for key in system.start_keys]),
-            np.concatenate([start_values[key] for key in system.start_keys]),
-        )
-        self.terminal = None
-        c_T, P_T = problem.terminal_c, problem.terminal_P
-        if c_T is not None and np.any(c_T != 0):  # gradient of |c y(H) + P phi(h)|^2
-            K = problem.alpha_E.shape[0]
-            self.terminal = (2.0 * c_T.T @ c_T @ rows.R["y"][K - 1], 2.0 * c_T.T @ P_T @ phih)
-        self.junction = assemble(start_rows, system, self.transition, phi0, phih, self.terminal)
-        self.basis, self.phi0 = basis, phi0
-
-
-def _state_rows(problem: LinearisedProblem) -> np.ndarray:
-    """Rows of E that the torque-rate variant keeps as they are (tracking and posture:
-    they depend on y only); the effort term becomes its own torque variable."""
-    rows = problem.rows
-    kept = [rows[name] for name in ("tracking", "posture") if name in rows]
-    return np.concatenate([np.arange(r.start, r.stop) for r in kept])
 
 
 class SectionSolver:

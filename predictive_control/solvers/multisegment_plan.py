@@ -19,7 +19,7 @@ from . import compiled as kernels
 from .junction_system import JunctionSystem
 
 if TYPE_CHECKING:
-    from .multisegment import ReferenceSolve
+    from .reference import ReferenceSolve
 
 
 class MultiSegmentPlan:

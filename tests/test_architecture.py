@@ -1,0 +1,127 @@
+"""The package's import graph: stages import only from stages before them, no circle."""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import predictive_control
+
+PACKAGE = Path(predictive_control.__file__).resolve().parent
+
+STAGES = (
+    ("errors", "compiled"),
+    ("model",),
+    ("task",),
+    ("problem",),
+    ("solvers",),
+    ("control",),
+    ("sim",),
+    ("viz",),
+    ("experiments",),
+    ("cli",),
+)
+"""The pipeline, in order (docs/architecture.md): a module may import from its own stage
+and the stages before it; the package's ``__init__`` (the public API) from all."""
+
+
+def stage_of(module: str) -> int | None:
+    head = module.split(".")[1] if module.count(".") else ""
+    for rank, names in enumerate(STAGES):
+        if head in names:
+            return rank
+    return None
+
+
+def module_name(path: Path) -> str:
+    parts = ["predictive_control", *path.relative_to(PACKAGE).with_suffix("").parts]
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def imports_of(path: Path) -> set[str]:
+    """Every predictive_control module a file imports (module level or in functions)."""
+    name = module_name(path)
+    package = name if path.name == "__init__.py" else name.rsplit(".", 1)[0]
+    found = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = package.split(".")
+                base = base[: len(base) - node.level + 1]
+                target = ".".join(base + ([node.module] if node.module else []))
+            else:
+                target = node.module or ""
+            if target.startswith("predictive_control"):
+                found.add(target)
+                for alias in node.names:  # "from . import x" imports a submodule
+                    candidate = f"{target}.{alias.name}"
+                    if (PACKAGE.parent / (candidate.replace(".", "/") + ".py")).exists() or (
+                        PACKAGE.parent / candidate.replace(".", "/") / "__init__.py"
+                    ).exists():
+                        found.add(candidate)
+        elif isinstance(node, ast.Import):
+            found |= {a.name for a in node.names if a.name.startswith("predictive_control")}
+    return found
+
+
+def graph() -> dict[str, set[str]]:
+    return {module_name(p): imports_of(p) for p in PACKAGE.rglob("*.py")}
+
+
+def test_no_module_imports_from_a_later_stage():
+    """Every import goes to the same stage or an earlier one (the data flow)."""
+    wrong = []
+    for module, targets in graph().items():
+        if module == "predictive_control":
+            continue
+        own = stage_of(module)
+        for target in targets:
+            other = stage_of(target)
+            if other is not None and own is not None and other > own:
+                wrong.append(f"{module} -> {target}")
+    assert not wrong, "\n".join(sorted(wrong))
+
+
+def test_every_module_has_a_stage():
+    """No module outside the stages (a new folder must be placed in the pipeline)."""
+    homeless = [m for m in graph() if m != "predictive_control" and stage_of(m) is None]
+    assert not homeless, homeless
+
+
+def test_no_import_circle():
+    """The module graph is acyclic (depth-first search for a back edge)."""
+    edges = graph()
+    modules = set(edges)
+
+    def resolve(target: str) -> str | None:
+        while target and target not in modules:
+            target = target.rsplit(".", 1)[0] if "." in target else ""
+        return target or None
+
+    state: dict[str, int] = {}
+    path: list[str] = []
+
+    def visit(node: str) -> list[str] | None:
+        state[node] = 1
+        path.append(node)
+        for target in sorted(edges[node]):
+            nxt = resolve(target)
+            if nxt is None or nxt == node or nxt == "predictive_control":
+                continue
+            # a package's __init__ importing its own submodules is not a circle
+            if nxt.startswith(node + "."):
+                continue
+            if state.get(nxt) == 1:
+                return [*path[path.index(nxt) :], nxt]
+            if nxt not in state:
+                cycle = visit(nxt)
+                if cycle:
+                    return cycle
+        path.pop()
+        state[node] = 2
+        return None
+
+    for module in sorted(modules):
+        if module not in state:
+            cycle = visit(module)
+            assert cycle is None, " -> ".join(cycle)
