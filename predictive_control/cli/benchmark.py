@@ -60,7 +60,10 @@ def add_parser(sub) -> None:
         "--front-repeats", type=int, default=3, help="interleaved repeats of the front (3)"
     )
     p.add_argument(
-        "--variant", choices=("ccw", "cw"), default="ccw", help="benchmark variant (spec)"
+        "--variant",
+        choices=("ccw", "cw"),
+        default="ccw",
+        help="benchmark variant (docs/benchmark-spec.md)",
     )
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     add_controller_options(p)

@@ -77,7 +77,10 @@ def add_parser(sub) -> None:
     p.add_argument("--plots", type=Path, help="write metric and overlay figures (PNG) here")
     p.add_argument("--save-runs", type=Path, help="save each run's result.npz in DIR/<key>/")
     p.add_argument(
-        "--variant", choices=("ccw", "cw"), default="ccw", help="benchmark variant (spec)"
+        "--variant",
+        choices=("ccw", "cw"),
+        default="ccw",
+        help="benchmark variant (docs/benchmark-spec.md)",
     )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     add_controller_options(p)

@@ -1,4 +1,4 @@
-"""The multi-segment variational predictive controller (design ``multi-segment-vpc.md``).
+"""The multi-segment variational predictive controller (``docs/multi-segment-design.md``).
 
 The paper's method holds one linearisation over the whole horizon. Here the horizon
 [0, H] is split into K segments of length h = H / K; segment k has its own linearisation

@@ -2,7 +2,7 @@
 
 :func:`run_benchmark` simulates every (arm, method) pair and returns summary rows with the
 paper's figures beside ours. Each paper figure is compared in the window that reproduces
-it (spec ``benchmark.md``): the predictive method over [0, 7] s, the modified CTC over
+it (``docs/benchmark-spec.md``): the predictive method over [0, 7] s, the modified CTC over
 [0, 10] s.
 """
 

@@ -1,9 +1,9 @@
-"""The paper's two benchmark problems (spec ``benchmark.md``): arm, task, initial state.
+"""The paper's two benchmark problems (``docs/benchmark-spec.md``): arm, task, initial state.
 
 Both arms track the half circle of radius 1.2 m about (0.2, 0.4) m, counter-clockwise
 from (1.4, 0.4) m, in T = 5 s with the 9th-order rest-to-rest law, then hold; they start
-at rest with the springs relaxed and the TCP on the start point, on the elbow branch of
-the spec (3DoF: absolute angles ~[-39.54, 49.27, 49.27] deg; 4DoF ~[-27.33, -27.33,
+at rest with the springs relaxed and the TCP on the start point, on the fitted elbow
+branch (3DoF: absolute angles ~[-39.54, 49.27, 49.27] deg; 4DoF ~[-27.33, -27.33,
 59.23, 59.23] deg). The initial configuration is computed by exact two-link inverse
 kinematics of the arm with relaxed springs, not from the rounded angles.
 """

@@ -8,7 +8,7 @@ z(s) = z_h(s) + z_p(s) (Eq. (44)):
 * homogeneous solution by the matrix exponential, ``z_h = e^{s A_fof} c`` (Eq. (41));
 * c from the boundary conditions ``A_bc c = b_bc`` (Eq. (48)).
 
-Two numerical points the paper does not discuss (see ``spec/benchmark.md``, pitfalls):
+Two numerical points the paper does not discuss (``docs/benchmark-spec.md``, pitfalls):
 
 1. Eq. (43) is always singular here: the twice-differentiated constraint (33) contains
    neither y nor mu, so A_fof has zero eigenvalues, and D of a polynomial basis is

@@ -1,7 +1,7 @@
 """The junction system of the multi-segment controller and its banded solve.
 
 Segments k = 0..K-1 of one section have unknown start states z_k(0) (each of size nz).
-Their rows (design ``multi-segment-vpc.md``):
+Their rows (``docs/multi-segment-design.md``, corner conditions):
 
 =======================  ==========================================  ===============
 where                     conditions                                   rows
