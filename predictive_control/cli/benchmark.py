@@ -19,7 +19,14 @@ from ..experiments.benchmark import (
 from ..experiments.benchmark_arms import ARMS
 from ..experiments.warmup import load_kernels
 from ..sim.result import atomic_write
-from .options import add_controller_options, controller_settings, simulation_settings
+from .options import (
+    add_controller_options,
+    add_plant_options,
+    controller_settings,
+    noise_settings,
+    plant_spec,
+    simulation_settings,
+)
 from .progress import progress_bar
 
 
@@ -63,7 +70,15 @@ def add_parser(sub) -> None:
         "--variant", choices=("ccw", "cw"), default="ccw", help="benchmark variant (spec)"
     )
     p.add_argument("--quiet", action="store_true", help="no progress bars")
+    p.add_argument(
+        "--robustness",
+        action="store_true",
+        help="the table of both predictive controllers (and the Crocoddyl peer where it "
+        "is installed) under model error and measurement noise, on the --plant engine "
+        "(default arm: 3dof)",
+    )
     add_controller_options(p)
+    add_plant_options(p)
     p.set_defaults(run=run)
 
 
@@ -77,9 +92,15 @@ def run(args: argparse.Namespace) -> int:
         multisegment=multi,
         simulation=simulation_settings(args, 10.0),
         variant=args.variant,
+        plant=plant_spec(args),
+        noise=noise_settings(args),
     )
     if args.front:
         return run_front_command(args, config)
+    if args.robustness:
+        from .robustness import run_robustness
+
+        return run_robustness(args, config)
     rows, results = [], {}
     interrupted = False
 

@@ -9,7 +9,10 @@ from dataclasses import replace
 from ..control.multisegment import MultiSegmentSettings
 from ..control.paper import PredictiveSettings
 from ..errors import SettingsError
+from ..model.model_error import parse_scale
 from ..problem.basis import TimeBasis
+from ..sim.noise import MeasurementNoise
+from ..sim.plants import ENGINES, PlantSpec
 from ..sim.simulator import SimulationSettings
 
 
@@ -114,3 +117,53 @@ def simulation_settings(args: argparse.Namespace, duration_s: float) -> Simulati
     if dt is not None and not (math.isfinite(dt) and dt > 0):
         raise SettingsError("dt", dt, "the time step must be positive")
     return SimulationSettings(duration_s=duration_s, dt_s=dt or 1e-3)
+
+
+def add_plant_options(parser: argparse.ArgumentParser) -> None:
+    """Options of the plant engine, model error and measurement noise."""
+    g = parser.add_argument_group("plant model (the controller always plans with Pinocchio)")
+    g.add_argument(
+        "--plant",
+        choices=ENGINES,
+        default="pinocchio",
+        help="engine of the plant: pinocchio (RK4, the default) or mujoco (MuJoCo's RK4 "
+        "on the same robot file; needs the [mujoco] extra)",
+    )
+    g.add_argument(
+        "--plant-robot",
+        metavar="FILE",
+        help="integrate another robot file with the same joints (model error)",
+    )
+    g.add_argument(
+        "--plant-scale",
+        action="append",
+        default=[],
+        metavar="Q[:NAME]=F",
+        help="scale the plant: stiffness=F, damping=F (every passive joint), "
+        "stiffness:JOINT=F, damping:JOINT=F, mass:LINK=F (mass and inertia); repeatable",
+    )
+    g.add_argument(
+        "--noise-q", type=float, default=0.0, help="std of measured joint positions [rad] (0)"
+    )
+    g.add_argument(
+        "--noise-v", type=float, default=0.0, help="std of measured joint speeds [rad/s] (0)"
+    )
+    g.add_argument("--seed", type=int, default=0, help="seed of the measurement noise (0)")
+
+
+def plant_spec(args: argparse.Namespace) -> PlantSpec:
+    """The plant from the options (model error validated, robot file not yet loaded)."""
+    return PlantSpec(
+        engine=getattr(args, "plant", "pinocchio"),
+        robot_file=getattr(args, "plant_robot", None),
+        scale=parse_scale(getattr(args, "plant_scale", None) or []),
+    )
+
+
+def noise_settings(args: argparse.Namespace) -> MeasurementNoise:
+    """The measurement noise from the options."""
+    return MeasurementNoise(
+        q_std_rad=getattr(args, "noise_q", 0.0),
+        v_std_rad_s=getattr(args, "noise_v", 0.0),
+        seed=getattr(args, "seed", 0),
+    )

@@ -27,7 +27,14 @@ from ..experiments.sweeps import (
     write_sweep_plots,
 )
 from ..experiments.warmup import load_kernels
-from .options import add_controller_options, controller_settings, simulation_settings
+from .options import (
+    add_controller_options,
+    add_plant_options,
+    controller_settings,
+    noise_settings,
+    plant_spec,
+    simulation_settings,
+)
 
 FIXED_OPTIONS = {
     "w_r": "w_r",
@@ -81,6 +88,7 @@ def add_parser(sub) -> None:
     )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     add_controller_options(p)
+    add_plant_options(p)
     p.set_defaults(run=run)
 
 
@@ -97,7 +105,10 @@ def run(args: argparse.Namespace) -> int:
         simulation=simulation_settings(args, args.duration or 10.0),
         duration_s=args.duration,
         variant=args.variant,
+        plant=plant_spec(args),
+        noise=noise_settings(args),
     )
+    _check_plant(base, swept)
     criterion = StabilityCriterion(args.max_error if args.max_error > 0 else None)
     execution = Execution(
         workers=args.workers,
@@ -156,6 +167,21 @@ def _check_modes(args: argparse.Namespace, swept: list[str]) -> None:
         if option and getattr(args, option, None) is not None:
             raise SettingsError(
                 name, "swept and fixed", f"drop --{option.replace('_', '-')} or the sweep of it"
+            )
+
+
+def _check_plant(base: SweepBase, swept: list[str]) -> None:
+    """A swept plant factor must not also be fixed by --plant-scale."""
+    scale = base.plant.scale
+    fixed = {
+        "plant_stiffness": scale.stiffness != 1.0,
+        "plant_damping": scale.damping != 1.0,
+        "plant_mass": any(name == "tip" for name, _ in scale.link_mass),
+    }
+    for name in swept:
+        if fixed.get(name):
+            raise SettingsError(
+                name, "swept and fixed", "drop the --plant-scale item or the sweep of it"
             )
 
 

@@ -13,12 +13,20 @@ import numpy as np
 from ..errors import ModelWarning, OutputError, OutputExistsError, PathError, SettingsError
 from ..experiments.tracking import TrackingProblem, make_controller, suggest_fix
 from ..experiments.warmup import load_kernels
+from ..model.model_error import load_plant_robot
 from ..model.passive_joints import parse_passive_spec
 from ..model.robot import load_robot
 from ..sim.preflight import check_writable_dir, check_writable_file
 from ..task.feasibility import START_TOLERANCE_M, check_path_feasible, error_tolerance
 from ..task.trajectory import PLANES, HalfCircle, StraightLine
-from .options import add_controller_options, controller_settings, simulation_settings
+from .options import (
+    add_controller_options,
+    add_plant_options,
+    controller_settings,
+    noise_settings,
+    plant_spec,
+    simulation_settings,
+)
 from .progress import progress_bar
 
 
@@ -89,6 +97,7 @@ def add_parser(sub) -> None:
         help="controller (default: the multi-segment one)",
     )
     add_controller_options(p)
+    add_plant_options(p)
     o = p.add_argument_group("output")
     o.add_argument("--out", type=Path, help="write result.npz, summary.json and plots here")
     o.add_argument("--overwrite", action="store_true", help="replace results in --out")
@@ -163,6 +172,21 @@ def build_path(args: argparse.Namespace, tcp_start: np.ndarray, planar: bool):
     if start is None:
         start = default_point(tcp_start)
     return StraightLine(start=start, end=end, duration_s=args.path_duration, plane=args.plane)
+
+
+def describe_plant(plant, noise) -> str:
+    """One line on the plant when it is not the controller's model."""
+    parts = [f"plant: {plant.engine}"]
+    if plant.robot_file is not None:
+        parts.append(f"robot file {plant.robot_file}")
+    if not plant.scale.is_identity:
+        parts.append(f"model error {plant.scale.describe()}")
+    if noise.active:
+        parts.append(
+            f"measurement noise {noise.q_std_rad:g} rad / {noise.v_std_rad_s:g} rad/s "
+            f"(seed {noise.seed})"
+        )
+    return "; ".join(parts)
 
 
 RESULT_FILES = ("summary.json", "result.npz")
@@ -262,6 +286,7 @@ def run(args: argparse.Namespace) -> int:
     preflight(args)
     paper, multi = controller_settings(args)  # bad settings fail before the robot loads
     settings = multi if args.method == "vpc-multisegment" else paper
+    plant, noise = plant_spec(args), noise_settings(args)
     passive = [parse_passive_spec(s) for s in args.passive]
     locks = parse_lock(args.lock)
     q0 = parse_vector(args.q0, "--q0", "rad or m")
@@ -270,6 +295,16 @@ def run(args: argparse.Namespace) -> int:
     check_length(q0, robot.nq, "--q0", robot.joint_names)
     check_length(v0, robot.nv, "--v0", robot.joint_names)
     problem = TrackingProblem.from_source(robot)
+    plant_robot = None
+    if plant.robot_file is not None:
+        plant_robot = load_plant_robot(
+            plant.robot_file,
+            robot,
+            passive=passive,
+            locked_joints=locks,
+            gravity=(0.0, 0.0, 0.0) if args.no_gravity else None,
+            fixed_base=args.fixed_base,
+        )
     trajectory = build_path(args, problem.tcp_position(q0), problem.is_planar(args.plane))
     problem = problem.with_trajectory(trajectory, q0=q0, v0=v0)
     check_path_feasible(problem.dynamics, trajectory, problem.q0, args.start_tolerance)
@@ -279,8 +314,21 @@ def run(args: argparse.Namespace) -> int:
     controller = make_controller(args.method, problem, settings, sim.dt_s)
     load_kernels()  # here, not inside the run (see there)
     print(problem.describe(), flush=True)
+    if not plant.is_default or noise.active:
+        print(describe_plant(plant, noise), flush=True)
     with progress_bar(f"track {problem.robot.name}", duration, disable=args.quiet) as bar:
-        result = problem.simulate(controller, sim, progress=bar, check_reachable=False)
+        result = problem.simulate(
+            controller,
+            sim,
+            progress=bar,
+            check_reachable=False,
+            plant=plant.engine,
+            plant_robot=plant_robot,
+            plant_scale=plant.scale,
+            noise_q=noise.q_std_rad,
+            noise_v=noise.v_std_rad_s,
+            seed=noise.seed,
+        )
     # What replay needs to rebuild the same model, and where each spring came from:
     result.meta.update(
         {

@@ -17,6 +17,8 @@ from ..control.multisegment import MultiSegmentController, MultiSegmentSettings
 from ..control.paper import PredictiveSettings, VariationalPredictiveController
 from ..errors import SettingsError
 from ..model.dynamics import PartitionedDynamics
+from ..sim.noise import MeasurementNoise
+from ..sim.plants import PlantSpec
 from ..sim.result import SimulationResult
 from ..sim.simulator import SimulationSettings, simulate
 from ..task.tracking_task import TrackingTask
@@ -49,6 +51,9 @@ PAPER = {
 }
 """The paper's figures (Table 4, Sec. 3.4, Table 5) by (arm, method)."""
 
+DEFAULT_PLANT_META = PlantSpec().describe()
+"""The meta of the default plant (rows say the plant only when it differs)."""
+
 
 @dataclass(frozen=True)
 class BenchmarkConfig:
@@ -61,6 +66,8 @@ class BenchmarkConfig:
         multisegment: Settings of the multi-segment controller.
         simulation: Plant settings.
         variant: Benchmark variant ("ccw" default, "cw" alternative).
+        plant: Plant engine and model error (default: the RK4 plant on the arm itself).
+        noise: Measurement noise of the controller's state (default none).
     """
 
     arms: tuple[str, ...] = ARMS
@@ -69,6 +76,8 @@ class BenchmarkConfig:
     multisegment: MultiSegmentSettings = field(default_factory=MultiSegmentSettings)
     simulation: SimulationSettings = field(default_factory=SimulationSettings)
     variant: str = "ccw"
+    plant: PlantSpec = field(default_factory=PlantSpec)
+    noise: MeasurementNoise = field(default_factory=MeasurementNoise)
 
     def __post_init__(self) -> None:
         for arm in self.arms:
@@ -147,12 +156,30 @@ def run_case(
         settings=sim,
         progress=progress,
         meta=meta,
+        **plant_options(config),
     )
+
+
+def plant_options(config: BenchmarkConfig) -> dict[str, Any]:
+    """The plant and noise keywords of :func:`~predictive_control.sim.simulator.simulate`."""
+    return {
+        "plant": config.plant.engine,
+        "plant_robot": config.plant.robot_file,
+        "plant_scale": config.plant.scale,
+        "noise_q": config.noise.q_std_rad,
+        "noise_v": config.noise.v_std_rad_s,
+        "seed": config.noise.seed,
+    }
 
 
 def benchmark_row(result: SimulationResult) -> dict[str, Any]:
     """The summary row of a result with the paper's figures and our/paper ratios."""
     row = result.summary()
+    plant = result.meta.get("plant")
+    if plant is not None and plant != DEFAULT_PLANT_META:
+        row["plant"] = plant
+    if "noise" in result.meta:
+        row["noise"] = result.meta["noise"]
     paper = PAPER.get((row["arm"], row["method"]))
     row["paper"] = paper
     if paper and "rms_error_m" in paper:

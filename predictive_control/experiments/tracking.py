@@ -14,6 +14,7 @@ import math
 import os
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -27,6 +28,7 @@ from ..model.initial_state import (
     relaxed_configuration_at,
     static_sag,
 )
+from ..model.model_error import ModelScale, as_scale, load_plant_robot
 from ..model.passive_joints import PassiveJoint
 from ..model.robot import Robot, load_robot
 from ..sim.result import SimulationResult
@@ -174,8 +176,14 @@ class TrackingProblem:
         settings: SimulationSettings,
         progress: Callable[[float], None] | None = None,
         check_reachable: bool = True,
+        **plant_options: Any,
     ) -> SimulationResult:
-        """Run the closed loop; the result's meta says whether the path was reachable."""
+        """Run the closed loop; the result's meta says whether the path was reachable.
+
+        ``plant_options`` are the plant keywords of
+        :func:`~predictive_control.sim.simulator.simulate` (``plant``, ``plant_robot``,
+        ``plant_scale``, ``noise_q``, ``noise_v``, ``seed``).
+        """
         if self.trajectory is None:
             raise PathError("no path attached", hint="call with_trajectory(...) first")
         meta = {
@@ -201,6 +209,7 @@ class TrackingProblem:
             settings=settings,
             progress=progress,
             meta=meta,
+            **plant_options,
         )
         return result
 
@@ -260,6 +269,12 @@ def track(
     passive: Iterable[PassiveJoint] = (),
     tcp_frame: str | None = None,
     progress: Callable[[float], None] | None = None,
+    plant: str = "pinocchio",
+    plant_robot: str | os.PathLike[str] | Robot | None = None,
+    plant_scale: ModelScale | Mapping[str, float] | Iterable[str] | None = None,
+    noise_q: float = 0.0,
+    noise_v: float = 0.0,
+    seed: int = 0,
 ) -> SimulationResult:
     """Track ``trajectory`` with the TCP of ``robot`` and return the closed-loop result.
 
@@ -274,13 +289,32 @@ def track(
         passive: Extra passive joints.
         tcp_frame: TCP frame name.
         progress: Callback with the simulated time.
+        plant: Plant engine, "pinocchio" (RK4) or "mujoco" (``[mujoco]`` extra).
+        plant_robot: Another robot (file or loaded) with the same joints as the plant;
+            a file is loaded with the same ``passive`` and TCP frame.
+        plant_scale: Model error of the plant: a :class:`ModelScale`, a mapping such as
+            ``{"stiffness": 0.8, "mass:tip": 1.2}`` or items ``["damping=1.5"]``.
+        noise_q: Standard deviation of the measured joint positions [rad].
+        noise_v: Standard deviation of the measured joint velocities [rad/s].
+        seed: Seed of the measurement noise.
     """
+    scale = as_scale(plant_scale)
     problem = TrackingProblem.from_source(robot, tcp_frame=tcp_frame, passive=passive)
+    if plant_robot is not None and not isinstance(plant_robot, Robot):
+        plant_robot = load_plant_robot(os.fspath(plant_robot), problem.robot, passive=passive)
     problem = problem.with_trajectory(trajectory, q0=q0)
     duration = duration_s if duration_s is not None else trajectory.duration_s + 2.0
     if not (math.isfinite(duration) and duration > 0):
         raise SettingsError("duration_s", duration, "must be positive")
     controller = make_controller(method, problem, settings, dt_s)
     return problem.simulate(
-        controller, SimulationSettings(duration_s=duration, dt_s=dt_s), progress=progress
+        controller,
+        SimulationSettings(duration_s=duration, dt_s=dt_s),
+        progress=progress,
+        plant=plant,
+        plant_robot=plant_robot,
+        plant_scale=scale,
+        noise_q=noise_q,
+        noise_v=noise_v,
+        seed=seed,
     )

@@ -3,7 +3,10 @@
 As in the paper (Sec. 3), the nonlinear equation of motion (1) is integrated by the
 classical fourth-order Runge-Kutta method with a fixed step (1 ms by default), the
 controller's torque is recomputed at each of the four stages, and at each step start the
-controller may re-plan (the receding horizon of Sec. 2.6).
+controller may re-plan (the receding horizon of Sec. 2.6). The plant
+(:mod:`predictive_control.sim.plants`) may be MuJoCo instead of Pinocchio, may differ from
+the controller's model (:mod:`predictive_control.model.model_error`), and the controller may
+measure a noisy state (:mod:`predictive_control.sim.noise`).
 
 Divergence is detected, not crashed into: the run stops when the state or torque is not
 finite, a joint speed exceeds ``max_speed``, or the tracking error exceeds
@@ -15,18 +18,22 @@ finite, a joint speed exceeds ``max_speed``, or the tracking error exceeds
 from __future__ import annotations
 
 import math
+import os
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Protocol
 
 import numpy as np
-import pinocchio as pin
 from threadpoolctl import threadpool_limits
 
 from ..errors import PredictiveControlError, SettingsError, caused_by_interrupt
 from ..model.dynamics import PartitionedDynamics
+from ..model.model_error import ModelScale, check_same_joints, load_plant_robot, scaled_robot
+from ..model.robot import Robot
 from ..task.trajectory import Trajectory
+from .noise import MeasurementNoise, NoisySensor
+from .plants import Plant, PlantSpec, build_plant
 from .result import SimulationResult
 
 
@@ -109,24 +116,53 @@ def simulate(
     settings: SimulationSettings = SimulationSettings(),
     progress: Callable[[float], None] | None = None,
     meta: dict | None = None,
+    *,
+    plant: str | Plant = "pinocchio",
+    plant_robot: Robot | str | os.PathLike[str] | None = None,
+    plant_scale: ModelScale | None = None,
+    noise_q: float = 0.0,
+    noise_v: float = 0.0,
+    seed: int = 0,
 ) -> SimulationResult:
     """Run the closed loop from (q0, v0) over ``settings.duration_s``.
 
+    The controller plans with ``dynamics``; the plant (by default the RK4 plant on the
+    same robot) may be another engine, another robot file or a scaled robot, and the
+    controller may see a noisy state. The logged q, v, a, TCP and the error are the
+    plant's true ones.
+
     Args:
-        dynamics: Plant model (forward dynamics by ABA with the passive torque).
-        controller: Called at every RK4 stage (``torque``) and step start (``update``).
+        dynamics: The controller's model. Also the plant's unless ``plant_robot`` or
+            ``plant_scale`` say otherwise.
+        controller: Called at every RK4 stage (``torque``) and step start (``update``),
+            with the measured state. ``update``'s ``acceleration()`` is the controller's
+            model's q'' at the measured state under the torque applied just before
+            (a real controller has no other; without model error or noise it is the
+            plant's).
         trajectory: Reference r_d(t), used for the logged error.
         q0: Initial configuration, shape (nq,).
         v0: Initial velocity, shape (f,); default zero.
         settings: Duration, step and divergence bounds.
         progress: Called with the simulated time every 100 steps.
         meta: Settings to store with the result.
+        plant: "pinocchio" (the paper's RK4 plant), "mujoco" (MuJoCo's RK4 on the robot
+            file, ``[mujoco]`` extra) or a built :class:`~predictive_control.sim.plants.Plant`.
+        plant_robot: The plant's robot (a loaded robot or a file) if it differs from
+            the controller's; it must have the same joints.
+        plant_scale: Factors on the plant robot's stiffness, damping and link masses.
+        noise_q: Standard deviation of the measured joint positions [rad].
+        noise_v: Standard deviation of the measured joint velocities [rad/s].
+        seed: Seed of the measurement noise.
 
     Returns:
         The result; ``status`` is "ok", "diverged" or "interrupted".
     """
-    model, robot = dynamics.model, dynamics.robot
     h = settings.dt_s
+    sim_plant, plant_meta = _resolve_plant(plant, dynamics, h, plant_robot, plant_scale)
+    noise = MeasurementNoise(noise_q, noise_v, seed)
+    sensor = NoisySensor(noise, dynamics.model) if noise.active else None
+    plant_dynamics = sim_plant.dynamics
+    model, robot = dynamics.model, dynamics.robot
     n_steps = int(round(settings.duration_s / h))
     axes = list(trajectory.axes)
     bounds = settings.bounds
@@ -138,17 +174,15 @@ def simulate(
     A = np.full((n_steps + 1, nv), np.nan)
     TAU = np.full((n_steps + 1, m), np.nan)
     TCP = np.full((n_steps + 1, 3), np.nan)
-    euclidean = nq == nv
     desired_all = np.asarray(trajectory.position(T)).reshape(n_steps + 1, len(axes))
 
-    def advance(q_: np.ndarray, dq: np.ndarray) -> np.ndarray:
-        return q_ + dq if euclidean else pin.integrate(model, q_, dq)
-
-    def deriv(t: float, q_: np.ndarray, v_: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def stage_torque(t: float, q_: np.ndarray, v_: np.ndarray) -> np.ndarray:
+        if sensor is not None:
+            q_, v_ = sensor.measure(q_, v_)
         tau = controller.torque(t, q_, v_)
         if not math.isfinite(float(np.sum(tau))):  # one reduction: NaN/inf propagate
             raise _Diverged("the controller returned a non-finite torque")
-        return dynamics.forward_dynamics(q_, v_, tau), tau
+        return tau
 
     status, reason, diverged_at = "ok", "", None
     k_done = -1
@@ -158,35 +192,33 @@ def simulate(
     errstate = np.errstate(over="ignore", invalid="ignore", divide="ignore")
     errstate.__enter__()
     try:
-        controller.reset(0.0, q, v)
+        if sensor is not None:
+            sensor.next_reading()
+        q_seen, v_seen = (q, v) if sensor is None else sensor.measure(q, v)
+        controller.reset(0.0, q_seen, v_seen)
         wall0 = time.perf_counter()  # t_sim: the loop, not loading the controller
         for k in range(n_steps + 1):
             t = T[k]
+            if sensor is not None and k > 0:
+                sensor.next_reading()
+            q_seen, v_seen = (q, v) if sensor is None else sensor.measure(q, v)
             tau_before = np.zeros(m) if k == 0 else None
 
-            def acceleration(t=t, q=q, v=v, tau_before=tau_before) -> np.ndarray:
+            def acceleration(t=t, q=q_seen, v=v_seen, tau_before=tau_before) -> np.ndarray:
                 tau_ = controller.torque(t, q, v) if tau_before is None else tau_before
                 return dynamics.forward_dynamics(q, v, tau_)
 
-            controller.update(t, q, v, acceleration)
-            a, tau = deriv(t, q, v)
+            controller.update(t, q_seen, v_seen, acceleration)
+            a, tau = sim_plant.start(t, q, v, stage_torque)
             Q[k], V[k], A[k], TAU[k] = q, v, a, tau
-            TCP[k] = dynamics.tcp_position(q)
+            TCP[k] = plant_dynamics.tcp_position(q)
             k_done = k
             _check(bounds, v, tau, TCP[k, axes] - desired_all[k], q)
             if k == n_steps:
                 break
             if progress is not None and k % 100 == 0:
                 progress(t)
-            k1v, k1q = a, v
-            q2, v2 = advance(q, 0.5 * h * k1q), v + 0.5 * h * k1v
-            k2v, _ = deriv(t + 0.5 * h, q2, v2)
-            q3, v3 = advance(q, 0.5 * h * v2), v + 0.5 * h * k2v
-            k3v, _ = deriv(t + 0.5 * h, q3, v3)
-            q4, v4 = advance(q, h * v3), v + h * k3v
-            k4v, _ = deriv(t + h, q4, v4)
-            q = advance(q, h / 6.0 * (k1q + 2 * v2 + 2 * v3 + v4))
-            v = v + h / 6.0 * (k1v + 2 * k2v + 2 * k3v + k4v)
+            q, v = sim_plant.advance()
             if not math.isfinite(float(q.sum() + v.sum())):
                 raise _Diverged("the state became non-finite")
     except _Diverged as exc:
@@ -212,6 +244,9 @@ def simulate(
 
     n = k_done + 1
     Tn = T[:n]
+    run_meta = {"dt_s": h, "duration_s": settings.duration_s, "axes": axes, "plant": plant_meta}
+    if noise.active:
+        run_meta["noise"] = noise.describe()
     result = SimulationResult(
         t=Tn,
         q=Q[:n],
@@ -227,9 +262,39 @@ def simulate(
         status=status,
         diverged_at_s=diverged_at,
         message=reason,
-        meta={"dt_s": h, "duration_s": settings.duration_s, "axes": axes, **(meta or {})},
+        meta={**run_meta, **(meta or {})},
     )
     return result
+
+
+def _resolve_plant(
+    plant: str | Plant,
+    dynamics: PartitionedDynamics,
+    dt_s: float,
+    plant_robot: Robot | str | os.PathLike[str] | None,
+    plant_scale: ModelScale | None,
+) -> tuple[Plant, dict]:
+    """The plant to integrate and its description for the result's meta."""
+    scale = ModelScale() if plant_scale is None else plant_scale
+    if not isinstance(plant, str):
+        if plant_robot is not None or not scale.is_identity:
+            raise SettingsError(
+                "plant_robot/plant_scale", "given with a built plant", "build the plant with them"
+            )
+        return plant, {"engine": plant.engine, "robot_file": None, "scale": "nominal"}
+    file = None if plant_robot is None or isinstance(plant_robot, Robot) else plant_robot
+    spec = PlantSpec(engine=plant, robot_file=file, scale=scale)
+    robot = dynamics.robot
+    if isinstance(plant_robot, Robot):
+        check_same_joints(robot, plant_robot)
+        robot = plant_robot
+    elif file is not None:
+        robot = load_plant_robot(os.fspath(file), robot)
+    robot = scaled_robot(robot, scale)
+    description = spec.describe()
+    if isinstance(plant_robot, Robot):
+        description["robot_file"] = plant_robot.source
+    return build_plant(spec, dynamics, dt_s, robot=robot), description
 
 
 def _check(

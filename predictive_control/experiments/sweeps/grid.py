@@ -23,8 +23,14 @@ PARAMETERS: dict[str, type] = {
     "horizon_s": float,
     "segments": int,
     "method": str,
+    "plant_stiffness": float,
+    "plant_damping": float,
+    "plant_mass": float,
 }
-"""Parameters a sweep can vary, with their type."""
+"""Parameters a sweep can vary, with their type. ``plant_*`` are factors on the plant's
+spring stiffness, damping and tip mass (model error; the controller's model is nominal)."""
+PLANT_PARAMETERS = ("plant_stiffness", "plant_damping", "plant_mass")
+"""The swept parameters that change the plant, not the controller."""
 SWEEP_METHODS = ("vpc-paper", "vpc-multisegment")
 """Methods with settings to sweep."""
 MAX_GRID_POINTS = 100_000

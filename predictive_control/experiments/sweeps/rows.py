@@ -11,6 +11,7 @@ import datetime
 from collections.abc import Mapping
 from typing import Any
 
+from .grid import PLANT_PARAMETERS
 from .runs import Run, configure
 from .stability import StabilityCriterion
 
@@ -44,6 +45,7 @@ def make_row(run: Run, raw: Mapping[str, Any], criterion: StabilityCriterion) ->
     row: dict[str, Any] = {"key": run.key, "kind": run.kind, "arm": run.base.arm, "method": method}
     for name in SETTINGS_COLUMNS:
         row[name] = getattr(settings, name, None)
+    row.update({k: v for k, v in run.point.items() if k in PLANT_PARAMETERS})
     row["duration_s"] = raw.get("duration_s", run.base.duration_s)
     row["status"] = raw.get("status")
     row["stable"] = criterion.is_stable(raw)

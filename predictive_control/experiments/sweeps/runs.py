@@ -17,10 +17,13 @@ from typing import Any
 from ...control.multisegment import MultiSegmentSettings
 from ...control.paper import PredictiveSettings
 from ...errors import SettingsError
+from ...model.model_error import scale_from_mapping
+from ...sim.noise import MeasurementNoise
+from ...sim.plants import PlantSpec
 from ...sim.simulator import SimulationSettings
 from ..benchmark import BenchmarkConfig
 from ..benchmark_arms import ARMS
-from .grid import SWEEP_METHODS, Point, format_value
+from .grid import PLANT_PARAMETERS, SWEEP_METHODS, Point, format_value
 
 
 @dataclass(frozen=True)
@@ -36,6 +39,9 @@ class SweepBase:
         duration_s: Simulated time [s]; None for ``simulation.duration_s`` (the
             benchmark's 10 s by default).
         variant: Benchmark variant ("ccw" or "cw").
+        plant: Plant engine and model error; a point's ``plant_*`` factors replace the
+            whole-arm stiffness / damping factors and the tip-mass factor.
+        noise: Measurement noise.
     """
 
     arm: str = "3dof"
@@ -45,6 +51,8 @@ class SweepBase:
     simulation: SimulationSettings = field(default_factory=SimulationSettings)
     duration_s: float | None = None
     variant: str = "ccw"
+    plant: PlantSpec = field(default_factory=PlantSpec)
+    noise: MeasurementNoise = field(default_factory=MeasurementNoise)
 
     def __post_init__(self) -> None:
         if self.arm not in ARMS:
@@ -83,7 +91,7 @@ def configure(base: SweepBase, point: Point) -> tuple[str, BenchmarkConfig]:
     method = point.get("method", base.method)
     if method not in SWEEP_METHODS:
         raise SettingsError("method", method, f"use one of {SWEEP_METHODS}")
-    settings = {k: v for k, v in point.items() if k != "method"}
+    settings = {k: v for k, v in point.items() if k != "method" and k not in PLANT_PARAMETERS}
     paper, multi = base.paper, base.multisegment
     if method == "vpc-paper":
         if "segments" in settings:
@@ -98,8 +106,27 @@ def configure(base: SweepBase, point: Point) -> tuple[str, BenchmarkConfig]:
         multisegment=multi,
         simulation=base.simulation,
         variant=base.variant,
+        plant=_plant(base.plant, point),
+        noise=base.noise,
     )
     return method, config
+
+
+def _plant(plant: PlantSpec, point: Point) -> PlantSpec:
+    """The base plant with a point's ``plant_*`` factors."""
+    factors = {k: point[k] for k in PLANT_PARAMETERS if k in point}
+    if not factors:
+        return plant
+    swept = scale_from_mapping(factors)
+    scale = plant.scale
+    masses = dict(scale.link_mass) | dict(swept.link_mass)
+    scale = replace(
+        scale,
+        stiffness=swept.stiffness if "plant_stiffness" in factors else scale.stiffness,
+        damping=swept.damping if "plant_damping" in factors else scale.damping,
+        link_mass=tuple(masses.items()),
+    )
+    return replace(plant, scale=scale)
 
 
 def run_key(base: SweepBase, point: Point) -> str:
@@ -118,6 +145,10 @@ def run_key(base: SweepBase, point: Point) -> str:
         "simulation": repr(base.simulation),
         "settings": repr(settings),
     }
+    if not config.plant.is_default:  # keys of nominal runs stay those of earlier tables
+        described["plant"] = repr(config.plant)
+    if config.noise.active:
+        described["noise"] = repr(config.noise)
     digest = hashlib.sha1(json.dumps(described, sort_keys=True).encode()).hexdigest()[:10]
     values = "_".join(f"{k}={format_value(point[k])}" for k in sorted(point) if k != "method")
     return "-".join(p for p in (base.arm, method, values, digest) if p)

@@ -1,0 +1,194 @@
+"""The plant: the system the closed loop integrates, apart from the controller's model.
+
+A :class:`Plant` advances the true state by one step, calling a stage torque (the
+controller's torque at the measured state) wherever its integrator evaluates the
+dynamics. Two engines:
+
+* :class:`PinocchioPlant`: the paper's plant (Sec. 3), classical fourth-order Runge-Kutta
+  over Pinocchio's ABA with the passive torque, the torque recomputed at each of the four
+  stages. This is the default and the reference of the benchmark figures.
+* :class:`~predictive_control.sim.mujoco_plant.MujocoPlant` (optional ``[mujoco]`` extra):
+  MuJoCo's own RK4 (``mj_RungeKutta``) over MuJoCo's dynamics compiled from the same robot
+  file, an engine independent of the controller's.
+
+:class:`PlantSpec` says which engine and which plant robot (the controller's, another file,
+or the controller's with scaled parameters, :mod:`predictive_control.model.model_error`);
+:func:`build_plant` turns it into a plant.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import numpy as np
+import pinocchio as pin
+
+from ..errors import SettingsError
+from ..model.dynamics import PartitionedDynamics
+from ..model.model_error import ModelScale, load_plant_robot, scaled_robot
+from ..model.robot import Robot
+
+ENGINES = ("pinocchio", "mujoco")
+"""Plant engines."""
+
+StageTorque = Callable[[float, np.ndarray, np.ndarray], np.ndarray]
+"""``torque(t, q, v)``: the actuator torque [N m] at an integrator stage, shape (m,)."""
+
+
+class Plant(Protocol):
+    """What the simulator needs of a plant (states in the Pinocchio convention of the
+    plant robot: q of shape (nq,), v of shape (f,))."""
+
+    engine: str
+    dynamics: PartitionedDynamics
+    """The plant robot's dynamics (its kinematics give the logged TCP)."""
+
+    def start(
+        self, t: float, q: np.ndarray, v: np.ndarray, torque: StageTorque
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Begin a step at (t, q, v): the first stage's torque and the plant's q'' under it.
+
+        Returns:
+            (q'' [rad/s^2] shape (f,), tau [N m] shape (m,)).
+        """
+
+    def advance(self) -> tuple[np.ndarray, np.ndarray]:
+        """Finish the step begun by :meth:`start`; ``torque`` is called at the later stages.
+
+        Returns:
+            The state (q, v) one step later.
+        """
+
+
+class PinocchioPlant:
+    """Fixed-step classical RK4 over Pinocchio's forward dynamics (paper Sec. 3).
+
+    Args:
+        dynamics: The plant robot's dynamics (ABA with the passive torque).
+        dt_s: RK4 step h [s].
+    """
+
+    engine = "pinocchio"
+
+    def __init__(self, dynamics: PartitionedDynamics, dt_s: float):
+        self.dynamics = dynamics
+        self.dt_s = dt_s
+        self._model = dynamics.model
+        self._euclidean = self._model.nq == self._model.nv
+        self._step: tuple | None = None
+
+    def start(
+        self, t: float, q: np.ndarray, v: np.ndarray, torque: StageTorque
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """First RK4 stage k1 at (t, q, v)."""
+        tau = torque(t, q, v)
+        a = self.dynamics.forward_dynamics(q, v, tau)
+        self._step = (t, q, v, a, torque)
+        return a, tau
+
+    def advance(self) -> tuple[np.ndarray, np.ndarray]:
+        """Stages k2-k4 and the RK4 update."""
+        t, q, v, a, torque = self._step
+        h = self.dt_s
+        fd = self.dynamics.forward_dynamics
+
+        def deriv(t_: float, q_: np.ndarray, v_: np.ndarray) -> np.ndarray:
+            return fd(q_, v_, torque(t_, q_, v_))
+
+        k1v, k1q = a, v
+        q2, v2 = self._add(q, 0.5 * h * k1q), v + 0.5 * h * k1v
+        k2v = deriv(t + 0.5 * h, q2, v2)
+        q3, v3 = self._add(q, 0.5 * h * v2), v + 0.5 * h * k2v
+        k3v = deriv(t + 0.5 * h, q3, v3)
+        q4, v4 = self._add(q, h * v3), v + h * k3v
+        k4v = deriv(t + h, q4, v4)
+        q = self._add(q, h / 6.0 * (k1q + 2 * v2 + 2 * v3 + v4))
+        v = v + h / 6.0 * (k1v + 2 * k2v + 2 * k3v + k4v)
+        return q, v
+
+    def _add(self, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
+        return q + dq if self._euclidean else pin.integrate(self._model, q, dq)
+
+
+@dataclass(frozen=True)
+class PlantSpec:
+    """Which plant the closed loop integrates.
+
+    Attributes:
+        engine: "pinocchio" (the default RK4 plant) or "mujoco".
+        robot_file: Another robot file (or name) with the controller's joints, or None for
+            the controller's robot.
+        scale: Factors on the plant robot's stiffness, damping and link masses.
+    """
+
+    engine: str = "pinocchio"
+    robot_file: str | None = None
+    scale: ModelScale = field(default_factory=ModelScale)
+
+    def __post_init__(self) -> None:
+        if self.engine not in ENGINES:
+            raise SettingsError("plant", self.engine, f"use one of {ENGINES}")
+        if self.robot_file is not None:
+            object.__setattr__(self, "robot_file", os.fspath(self.robot_file))
+        if not isinstance(self.scale, ModelScale):
+            raise SettingsError("plant_scale", self.scale, "needs a ModelScale")
+
+    @property
+    def is_default(self) -> bool:
+        """The Pinocchio plant on the controller's own robot (today's closed loop)."""
+        return self.engine == "pinocchio" and self.robot_file is None and self.scale.is_identity
+
+    def describe(self) -> dict[str, object]:
+        """The plant for a result's meta."""
+        return {
+            "engine": self.engine,
+            "robot_file": self.robot_file,
+            "scale": self.scale.describe(),
+        }
+
+
+def plant_robot(
+    spec: PlantSpec, controller_robot: Robot, load_options: dict | None = None
+) -> Robot:
+    """The plant robot of a spec: the controller's or ``spec.robot_file``, then scaled.
+
+    Args:
+        spec: The plant.
+        controller_robot: The controller's robot.
+        load_options: Options the controller's robot was loaded with (passive overrides,
+            locked joints, gravity); applied to ``spec.robot_file`` too.
+    """
+    robot = controller_robot
+    if spec.robot_file is not None:
+        robot = load_plant_robot(spec.robot_file, controller_robot, **(load_options or {}))
+    return scaled_robot(robot, spec.scale)
+
+
+def build_plant(
+    spec: PlantSpec,
+    controller_dynamics: PartitionedDynamics,
+    dt_s: float,
+    robot: Robot | None = None,
+) -> Plant:
+    """The plant of ``spec`` at step ``dt_s`` [s].
+
+    Args:
+        spec: Engine, plant robot file and scale.
+        controller_dynamics: The controller's model; the Pinocchio plant on the
+            controller's own robot shares it (the default closed loop, unchanged).
+        dt_s: Plant step [s].
+        robot: The plant robot if already resolved (:func:`plant_robot`), else resolved
+            here without load options.
+    """
+    if robot is None:
+        robot = plant_robot(spec, controller_dynamics.robot)
+    same = robot is controller_dynamics.robot
+    dynamics = controller_dynamics if same else PartitionedDynamics(robot)
+    if spec.engine == "pinocchio":
+        return PinocchioPlant(dynamics, dt_s)
+    from .mujoco_plant import MujocoPlant
+
+    return MujocoPlant(dynamics, dt_s, link_mass=spec.scale.link_mass)
