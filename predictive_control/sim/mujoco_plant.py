@@ -300,5 +300,5 @@ class MujocoPlant:
         self._set_state(q, np.zeros(self.robot.nv))
         mujoco.mj_forward(m, d)
         full = np.zeros((m.nv, m.nv))
-        mujoco.mj_fullM(m, full, d.qM)
+        mujoco.mj_fullM(m, d, full)
         return full[np.ix_(self._dof, self._dof)]
