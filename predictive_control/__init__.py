@@ -4,8 +4,9 @@ The data flow is the layout: URDF -> :func:`load_robot` (passive spring-damper j
 :class:`PartitionedDynamics` (paper Eqs. (1)-(5)) -> :class:`TrackingTask` and a
 reference path -> a controller (:class:`MultiSegmentController`, the paper's
 :class:`VariationalPredictiveController`, or the :class:`ServoConstraintController`
-baseline) -> :func:`simulate` (RK4 plant) -> :class:`SimulationResult` -> plots and the
-meshcat replay (``predictive_control.viz``).
+baseline) -> :func:`simulate` (RK4 plant: Pinocchio, or MuJoCo with ``plant="mujoco"``;
+optionally with model error, :class:`ModelScale`, and measurement noise) ->
+:class:`SimulationResult` -> plots and the meshcat replay (``predictive_control.viz``).
 
 The shortest way in is :func:`track`.
 """
@@ -23,9 +24,12 @@ from .errors import (
 )
 from .experiments.tracking import TrackingProblem, track
 from .model.dynamics import PartitionedDynamics
+from .model.model_error import ModelScale
 from .model.passive_joints import PassiveJoint
 from .model.robot import Robot, load_robot
 from .problem.basis import TimeBasis
+from .sim.noise import MeasurementNoise
+from .sim.plants import PlantSpec
 from .sim.result import SimulationResult
 from .sim.simulator import DivergenceBounds, SimulationSettings, simulate
 from .task.tracking_task import TrackingTask
@@ -36,13 +40,16 @@ __version__ = "0.1.0"
 __all__ = [
     "DivergenceBounds",
     "HalfCircle",
+    "MeasurementNoise",
     "ModelError",
+    "ModelScale",
     "MultiSegmentController",
     "MultiSegmentSettings",
     "NumericalError",
     "PartitionedDynamics",
     "PassiveJoint",
     "PathError",
+    "PlantSpec",
     "PredictiveControlError",
     "PredictiveSettings",
     "Robot",

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pinocchio as pin
 import pytest
 
 from predictive_control.errors import ModelError
@@ -80,6 +81,67 @@ def test_zero_torque_motion_agrees_between_engines(arm):
     assert dq < ENGINE_AGREEMENT_RAD
     assert np.abs(pin_run.q - mj_run.q).max() < ENGINE_AGREEMENT_TIGHT
     assert np.abs(pin_run.v - mj_run.v).max() < 1e3 * ENGINE_AGREEMENT_TIGHT
+
+
+H_GENERAL_3DOF = np.array([[1.0, 0.5], [0.2, 1.0], [0.3, -0.4]])
+"""Two motors driving all three joints (qfrc_applied = H tau, not a selection)."""
+
+
+@pytest.mark.parametrize(
+    ("name", "options", "dq0"),
+    [
+        (
+            "double_pendulum_continuous",
+            {"passive": [PassiveJoint("joint2", 5.0, 0.3, 0.4)]},
+            [0.7, -0.5],
+        ),
+        ("planar_3dof", {"actuation_matrix": H_GENERAL_3DOF}, [0.3, 0.3, 0.3]),
+    ],
+)
+def test_driven_motion_agrees_for_continuous_joints_and_coupled_motors(name, options, dq0):
+    """Driven by an open-loop torque 2 sin(20 t) for 1 s: a continuous passive joint under
+    gravity ((cos, sin) in Pinocchio, an angle in MuJoCo) and a coupled actuation matrix
+    move the same on both engines."""
+    robot = load_robot(name, load_visuals=False, **options)
+    dynamics = PartitionedDynamics(robot)
+    q0 = pin.integrate(robot.model, pin.neutral(robot.model), np.array(dq0))
+
+    class Sine(ZeroTorque):
+        def torque(self, t, q, v):
+            return np.full(robot.n_actuators, 2.0 * np.sin(20.0 * t))
+
+    trajectory = HalfCircle(center=(0, 0, 0), radius=0.1, duration_s=1.0)
+    st = SimulationSettings(duration_s=1.0, dt_s=1e-3)
+    runs = [
+        simulate(dynamics, Sine(robot.n_actuators), trajectory, q0, settings=st, plant=p)
+        for p in ("pinocchio", "mujoco")
+    ]
+    assert runs[0].status == runs[1].status == "ok"
+    assert np.ptp(runs[0].v, axis=0).max() > MIN_MOTION_RAD
+    gap = max(np.abs(pin.difference(robot.model, a, b)).max() for a, b in zip(*(r.q for r in runs)))
+    assert gap < ENGINE_AGREEMENT_TIGHT
+
+
+def test_continuous_spring_beyond_pi_stops_the_mujoco_run():
+    """A continuous passive joint driven more than pi from its rest: the conventions part,
+    and the MuJoCo plant ends the run naming the joint instead of going on silently."""
+    robot = load_robot(
+        "double_pendulum_continuous",
+        passive=[PassiveJoint("joint2", 0.1, 0.0, 0.0)],
+        load_visuals=False,
+    )
+    q0 = pin.integrate(robot.model, pin.neutral(robot.model), np.array([0.0, 3.0]))
+    result = simulate(
+        PartitionedDynamics(robot),
+        ZeroTorque(1),
+        HalfCircle(center=(0, 0, 0), radius=0.1, duration_s=1.0),
+        q0,
+        v0=np.array([0.0, 5.0]),
+        settings=SimulationSettings(duration_s=0.5, dt_s=1e-3),
+        plant="mujoco",
+    )
+    assert result.status == "diverged"
+    assert "joint2" in result.message and "pi" in result.message
 
 
 def test_mujoco_energy_balance_of_the_free_ur5():

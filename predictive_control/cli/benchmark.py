@@ -108,6 +108,10 @@ def run(args: argparse.Namespace) -> int:
         if args.json is None:
             return
         doc = {"machine": machine_description(), "rows": rows, "interrupted": interrupted}
+        if config.plant.engine == "mujoco":
+            from ..sim.mujoco_plant import import_mujoco
+
+            doc["machine"]["mujoco"] = import_mujoco().__version__
         text = json.dumps(doc, indent=2) + "\n"
         args.json.parent.mkdir(parents=True, exist_ok=True)
         atomic_write(args.json, lambda f: f.write(text.encode()))

@@ -1,4 +1,5 @@
-"""Peer rows of ``benchmark --peer crocoddyl``: the same arms, cost, horizon and plant."""
+"""Peer rows of ``benchmark --peer crocoddyl``: the same arms, cost, horizon and plant
+(``--plant``, model error and noise included)."""
 
 from __future__ import annotations
 
@@ -6,7 +7,7 @@ import sys
 from collections.abc import Iterator
 from typing import Any
 
-from ..experiments.benchmark import BenchmarkConfig, benchmark_row
+from ..experiments.benchmark import BenchmarkConfig, benchmark_row, plant_options
 from ..experiments.benchmark_arms import load_benchmark
 from ..model.dynamics import PartitionedDynamics
 from ..sim.result import SimulationResult
@@ -61,6 +62,7 @@ def peer_rows(
                 settings=config.simulation,
                 progress=bar,
                 meta=meta,
+                **plant_options(config),
             )
         yield benchmark_row(result), result
 

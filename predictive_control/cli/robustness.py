@@ -47,10 +47,10 @@ def run_robustness(args: argparse.Namespace, config: BenchmarkConfig) -> int:
             config, methods, peer=note is None, progress_factory=progress_factory
         ):
             rows.append(row)
-            _write_json(args, rows, interrupted=False)
+            _write_json(args, config, rows, interrupted=False)
     except KeyboardInterrupt:
         interrupted = True
-        _write_json(args, rows, interrupted=True)
+        _write_json(args, config, rows, interrupted=True)
     print(format_robustness(rows, config.plant.engine))
     if args.json is not None:
         print(f"rows written to {args.json}")
@@ -60,10 +60,22 @@ def run_robustness(args: argparse.Namespace, config: BenchmarkConfig) -> int:
     return 0
 
 
-def _write_json(args: argparse.Namespace, rows: list, interrupted: bool) -> None:
+def _write_json(
+    args: argparse.Namespace, config: BenchmarkConfig, rows: list, interrupted: bool
+) -> None:
     if args.json is None:
         return
-    doc = {"machine": machine_description(), "rows": rows, "interrupted": interrupted}
+    machine = machine_description()
+    if config.plant.engine == "mujoco":
+        from ..sim.mujoco_plant import import_mujoco
+
+        machine["mujoco"] = import_mujoco().__version__
+    doc = {
+        "machine": machine,
+        "plant": config.plant.describe(),
+        "rows": rows,
+        "interrupted": interrupted,
+    }
     text = json.dumps(doc, indent=2) + "\n"
     args.json.parent.mkdir(parents=True, exist_ok=True)
     atomic_write(args.json, lambda f: f.write(text.encode()))

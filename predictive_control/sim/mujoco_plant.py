@@ -24,6 +24,11 @@ the controller for the torque at the stage and writes ``H tau`` into ``qfrc_appl
 controller is called at every RK4 stage exactly as in the Pinocchio plant. The callback is
 installed only while this plant steps (it is process-global) and the previous one restored.
 With ``stage_torque=False`` the torque of the step start is held over the step instead.
+
+Continuous joints: Pinocchio stores (cos q, sin q), MuJoCo the angle; the toolkit's spring
+acts on the deflection wrapped to (-pi, pi], MuJoCo's on the unwrapped angle. They agree
+while a continuous passive joint stays within pi of its rest position; beyond, the plant
+stops the run with the reason (status "diverged").
 """
 
 from __future__ import annotations
@@ -54,6 +59,11 @@ def import_mujoco():
             "MuJoCo is not installed: pip install 'predictive-control[mujoco]'",
         ) from None
     return mujoco
+
+
+def model_nq(robot, joint: str) -> int:
+    """Configuration size of a joint of the robot's Pinocchio model (2: continuous)."""
+    return robot.model.joints[robot.model.getJointId(joint)].nq
 
 
 class MujocoPlant:
@@ -103,6 +113,11 @@ class MujocoPlant:
         self.data = mujoco.MjData(m)
         self._index(m)
         self._H = robot.H
+        self._wrapped = [
+            (name, m.jnt_qposadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, name)])
+            for name in (p.name for p in robot.passive_joints)
+            if model_nq(robot, name) == 2
+        ]
         self._torque: StageTorque | None = None
         self._tau = np.zeros(robot.n_actuators)
         self._check_passive()
@@ -281,6 +296,17 @@ class MujocoPlant:
         d = self.data
         with self._callback(self.stage_torque):
             self._mj.mj_RungeKutta(self.model, d, 4)
+        for name, adr in self._wrapped:
+            deflection = d.qpos[adr] - self.model.qpos_spring[adr]
+            if abs(deflection) > np.pi:
+                raise ModelError(
+                    f"the continuous passive joint '{name}' turned {deflection:.3g} rad from "
+                    "its rest position: beyond pi, MuJoCo's spring (on the angle) and the "
+                    "toolkit's (on the wrapped deflection) differ",
+                    file=self.robot.source,
+                    element=f"joint '{name}'",
+                    hint="use the Pinocchio plant for this motion",
+                )
         return self._to_pin(d.qpos), self._to_pin_v(d.qvel)
 
     # -- inspection ----------------------------------------------------------------------

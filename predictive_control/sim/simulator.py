@@ -50,8 +50,9 @@ class Controller(Protocol):
     ) -> None:
         """Called at every step start with the measured state; may re-plan.
 
-        ``acceleration()`` returns the plant's acceleration q'' at (t, q, v) under the
-        torque applied just before t (evaluated only when called).
+        ``acceleration()`` returns q'' at the measured (t, q, v) under the torque applied
+        just before t, by the controller's own model (evaluated only when called; without
+        model error or measurement noise it is the plant's acceleration).
         """
 
     def torque(self, t: float, q: np.ndarray, v: np.ndarray) -> np.ndarray:
