@@ -170,3 +170,13 @@ def test_benchmark_config_carries_the_plant():
     assert config.plant.describe()["scale"] == "damping=2"
     with pytest.raises(Exception, match="plant"):
         PlantSpec("bullet")
+
+
+def test_mujoco_plant_without_mujoco_says_how_to_install(monkeypatch, capsys):
+    """--plant mujoco where MuJoCo is missing: settings error (5) naming the extra, before
+    the run starts."""
+    import sys
+
+    monkeypatch.setitem(sys.modules, "mujoco", None)  # makes ``import mujoco`` fail
+    assert main(["track", "planar_3dof", *SHORT_TRACK, "--plant", "mujoco"]) == 5
+    assert "predictive-control[mujoco]" in capsys.readouterr().err

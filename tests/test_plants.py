@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -186,6 +188,22 @@ def test_mujoco_passive_force_is_the_toolkits(arm):
         np.testing.assert_allclose(got, robot.passive_torque(q, v), atol=MODEL_TOL)
     assert np.all(plant.model.dof_armature == 0) and np.all(plant.model.dof_frictionloss == 0)
     assert plant.model.ngeom == 0  # geometry stripped: no mesh file was needed
+
+
+def test_motor_joint_damping_and_friction_of_the_file_are_not_in_the_plant(tmp_path):
+    """<dynamics damping friction> on a motor-driven joint: the toolkit ignores it, so
+    the MuJoCo plant has no damping or friction loss there (and passes the force check)."""
+    robot, _ = _robot("3dof")
+    text = Path(robot.source).read_text()
+    marker = '<axis xyz="0 0 1"/>\n    <limit lower="-3.1416" upper="3.1416" effort="1000"'
+    assert marker in text
+    text = text.replace(marker, '<dynamics damping="0.7" friction="0.3"/>\n    ' + marker, 1)
+    path = tmp_path / "damped_motor.urdf"
+    path.write_text(text)
+    damped = load_robot(path, load_visuals=False)
+    plant = MujocoPlant(PartitionedDynamics(damped), 1e-3)
+    assert plant.model.dof_damping.tolist() == [0.0, 0.0, 2.0]
+    assert plant.model.dof_frictionloss.tolist() == [0.0, 0.0, 0.0]
 
 
 @pytest.mark.parametrize(("arm", "body"), [("3dof", "tcp"), ("ur5", "tool0")])
