@@ -180,3 +180,23 @@ def test_mujoco_plant_without_mujoco_says_how_to_install(monkeypatch, capsys):
     monkeypatch.setitem(sys.modules, "mujoco", None)  # makes ``import mujoco`` fail
     assert main(["track", "planar_3dof", *SHORT_TRACK, "--plant", "mujoco"]) == 5
     assert "predictive-control[mujoco]" in capsys.readouterr().err
+
+
+def test_robustness_rows_include_the_peer_on_the_configured_plant():
+    """Where the Crocoddyl peer is installed, its rows follow ours, on the same plant (the
+    MuJoCo one here) with the same model error."""
+    from predictive_control.experiments.peers import crocoddyl_available
+
+    pytest.importorskip("mujoco", reason="the [mujoco] extra is not installed")
+    if not crocoddyl_available():
+        pytest.skip("the Crocoddyl peer is not installed here")
+    config = BenchmarkConfig(
+        arms=("3dof",),
+        simulation=SimulationSettings(duration_s=SHORT_S),
+        plant=PlantSpec("mujoco"),
+    )
+    rows = [r for r, _ in robustness_rows(config, (), peer=True)]
+    assert {r["method"] for r in rows} == {"crocoddyl-fddp"}
+    softer = next(r for r in rows if r["case"] == "stiffness -20 %")
+    assert softer["status"] == "ok"
+    assert softer["plant"] == {"engine": "mujoco", "robot_file": None, "scale": "stiffness=0.8"}
