@@ -3,13 +3,14 @@ link masses) or loaded from another file with the same joints."""
 
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
 import pytest
 
-from predictive_control.errors import ModelError, PassiveJointError, SettingsError
+from predictive_control.errors import ModelError, ModelWarning, PassiveJointError, SettingsError
 from predictive_control.experiments.benchmark import BenchmarkConfig, run_case
 from predictive_control.model.model_error import (
     ModelScale,
@@ -178,6 +179,17 @@ def test_unknown_or_immovable_links_and_joints_are_named():
         scaled_robot(robot, parse_scale(["stiffness:A1=2"]))
 
 
+def test_mass_scaling_of_an_mjcf_robot_says_what_to_do_instead():
+    """mass:LINK reads the link's <inertial> from a URDF; on an MJCF robot it is refused
+    with the alternative (a plant file)."""
+    robot = load_robot("planar_3dof_mjcf", load_visuals=False)
+    with pytest.raises(ModelError, match=r"URDF robots only.*--plant-robot"):
+        scaled_robot(robot, parse_scale(["mass:tip=1.2"]))
+    softer = scaled_robot(robot, parse_scale(["stiffness=0.5"]))
+    assert softer.passive_joints[0].stiffness == 5.0
+    assert softer.passive_joints[0].source == robot.passive_joints[0].source
+
+
 def test_plant_file_with_other_joints_is_refused_naming_both_files(tmp_path):
     """--plant-robot with a renamed joint / a joint made motor-driven: the error names the
     plant file, the joint and the controller's file."""
@@ -191,8 +203,10 @@ def test_plant_file_with_other_joints_is_refused_naming_both_files(tmp_path):
     assert str(renamed) in message and robot.source in message and "'B2'" in message
     motor = tmp_path / "motor.urdf"
     motor.write_text(text.replace('<pc:passive stiffness="10" rest_position="0.0"/>', ""))
-    with pytest.raises(ModelError, match=r"joint 'A3'.*motor-driven"):
-        load_plant_robot(str(motor), robot)
+    with warnings.catch_warnings():  # A3's damping is now a motor joint's: named, not modelled
+        warnings.simplefilter("ignore", ModelWarning)
+        with pytest.raises(ModelError, match=r"joint 'A3'.*motor-driven"):
+            load_plant_robot(str(motor), robot)
 
 
 def test_plant_file_with_the_same_joints_is_accepted(tmp_path):

@@ -27,7 +27,11 @@ from predictive_control.sim.simulator import SimulationSettings
 
 SHORT_S = 0.3
 """Simulated time of the closed loops in this file [s]."""
-SHORT_TRACK = ["--method", "vpc-paper", "--path-duration", "0.3", "--hold", "0", "--quiet"]
+SHORT_TRACK = [
+    "--method", "vpc-paper", "--path-duration", "0.3", "--hold", "0", "--quiet",
+    "--max-error", "1",
+]  # fmt: skip
+"""A 0.3 s run (the start of a path is tracked loosely: no 'poor' verdict here)."""
 SWEEP_EFFECT = 0.05
 """A 20 % spring error must move the 0.3 s RMS error by more than 5 %."""
 ENGINE_TOL_M = 1e-9

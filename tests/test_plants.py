@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
 import pytest
 
-from predictive_control.errors import ModelError
+from predictive_control.errors import ModelError, ModelWarning
 from predictive_control.experiments.benchmark import BenchmarkConfig, run_case
 from predictive_control.model.dynamics import PartitionedDynamics
 from predictive_control.model.model_error import ModelScale, scaled_robot
@@ -47,12 +48,13 @@ UR5_PASSIVE = [
     PassiveJoint("wrist_2_joint", stiffness=10, damping=0.5, rest_position=-1.57),
 ]
 UR5_Q0 = np.array([0, -1.2, 1.5, -1.8, -1.57, 0])
+_MJCF_ARM = Path(__file__).resolve().parent.parent / "robots" / "planar_3dof_mjcf.xml"
 
 
 def _robot(name: str):
     if name == "ur5":
         return load_robot("ur5", passive=UR5_PASSIVE, load_visuals=False), UR5_Q0.copy()
-    robot = load_robot(f"planar_{name}", load_visuals=False)
+    robot = load_robot(f"planar_{name}", load_visuals=False)  # 3dof_mjcf: the MJCF arm
     q0 = robot.neutral().copy()
     q0[robot.passive_v] += 0.5  # deflected springs: the arm swings
     q0[0] += 0.3
@@ -68,11 +70,11 @@ def _free_motion(robot, q0, plant, duration_s=1.0):
     )
 
 
-@pytest.mark.parametrize("arm", ["3dof", "4dof", "ur5"])
+@pytest.mark.parametrize("arm", ["3dof", "4dof", "ur5", "3dof_mjcf"])
 def test_zero_torque_motion_agrees_between_engines(arm):
     """Zero-torque motion from the same state: Pinocchio's RK4 and MuJoCo's RK4 on the
     model MuJoCo compiles from the same file end 1 s later within 1e-6 rad (UR5: gravity
-    and two passive wrist springs)."""
+    and two passive wrist springs; the MJCF arm: MuJoCo's own format, motors removed)."""
     robot, q0 = _robot(arm)
     pin_run = _free_motion(robot, q0, "pinocchio")
     mj_run = _free_motion(robot, q0, "mujoco")
@@ -104,7 +106,9 @@ def test_driven_motion_agrees_for_continuous_joints_and_coupled_motors(name, opt
     """Driven by an open-loop torque 2 sin(20 t) for 1 s: a continuous passive joint under
     gravity ((cos, sin) in Pinocchio, an angle in MuJoCo) and a coupled actuation matrix
     move the same on both engines."""
-    robot = load_robot(name, load_visuals=False, **options)
+    with warnings.catch_warnings():  # the pendulum's motor damping is named, not modelled
+        warnings.simplefilter("ignore", ModelWarning)
+        robot = load_robot(name, load_visuals=False, **options)
     dynamics = PartitionedDynamics(robot)
     q0 = pin.integrate(robot.model, pin.neutral(robot.model), np.array(dq0))
 
@@ -127,11 +131,12 @@ def test_driven_motion_agrees_for_continuous_joints_and_coupled_motors(name, opt
 def test_continuous_spring_beyond_pi_stops_the_mujoco_run():
     """A continuous passive joint driven more than pi from its rest: the conventions part,
     and the MuJoCo plant ends the run naming the joint instead of going on silently."""
-    robot = load_robot(
-        "double_pendulum_continuous",
-        passive=[PassiveJoint("joint2", 0.1, 0.0, 0.0)],
-        load_visuals=False,
-    )
+    with pytest.warns(ModelWarning, match="damping"):
+        robot = load_robot(
+            "double_pendulum_continuous",
+            passive=[PassiveJoint("joint2", 0.1, 0.0, 0.0)],
+            load_visuals=False,
+        )
     q0 = pin.integrate(robot.model, pin.neutral(robot.model), np.array([0.0, 3.0]))
     result = simulate(
         PartitionedDynamics(robot),
@@ -144,6 +149,20 @@ def test_continuous_spring_beyond_pi_stops_the_mujoco_run():
     )
     assert result.status == "diverged"
     assert "joint2" in result.message and "pi" in result.message
+
+
+def test_mjcf_armature_is_in_both_plants(tmp_path):
+    """An MJCF joint's armature (which Pinocchio reads into its model) is the MuJoCo plant's
+    too: with armature 0.3 on A1 the free motions agree (dropping it: 9e-3 rad apart)."""
+    text = _MJCF_ARM.read_text().replace('<joint name="A1"/>', '<joint name="A1" armature="0.3"/>')
+    path = tmp_path / "armature.xml"
+    path.write_text(text)
+    robot = load_robot(path, load_visuals=False)
+    assert robot.model.armature[0] == 0.3
+    q0 = robot.neutral() + np.array([0.3, 0.0, 0.5])
+    pin_run = _free_motion(robot, q0, "pinocchio")
+    mj_run = _free_motion(robot, q0, "mujoco")
+    assert np.abs(pin_run.q - mj_run.q).max() < ENGINE_AGREEMENT_TIGHT
 
 
 def test_mujoco_energy_balance_of_the_free_ur5():
@@ -200,7 +219,8 @@ def test_motor_joint_damping_and_friction_of_the_file_are_not_in_the_plant(tmp_p
     text = text.replace(marker, '<dynamics damping="0.7" friction="0.3"/>\n    ' + marker, 1)
     path = tmp_path / "damped_motor.urdf"
     path.write_text(text)
-    damped = load_robot(path, load_visuals=False)
+    with pytest.warns(ModelWarning, match="damping"):
+        damped = load_robot(path, load_visuals=False)
     plant = MujocoPlant(PartitionedDynamics(damped), 1e-3)
     assert plant.model.dof_damping.tolist() == [0.0, 0.0, 2.0]
     assert plant.model.dof_frictionloss.tolist() == [0.0, 0.0, 0.0]

@@ -7,7 +7,6 @@ import json
 import sys
 from dataclasses import replace
 
-from ..compiled import load_kernels
 from ..errors import SettingsError
 from ..experiments.benchmark import BenchmarkConfig, machine_description
 from ..experiments.robustness import (
@@ -16,6 +15,7 @@ from ..experiments.robustness import (
     peer_skip_note,
     robustness_rows,
 )
+from ..experiments.warmup import load_kernels
 from ..sim.result import atomic_write
 from .progress import progress_bar
 

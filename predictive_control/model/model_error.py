@@ -27,7 +27,7 @@ import numpy as np
 import pinocchio as pin
 
 from ..errors import ModelError, PassiveJointError, SettingsError
-from .passive_joints import PassiveJoint, parse_urdf_xml, read_urdf_text
+from .passive_joints import parse_xml, read_urdf_text
 from .robot import Robot, load_robot
 
 Factors = tuple[tuple[str, float], ...]
@@ -174,11 +174,10 @@ def scaled_robot(robot: Robot, scale: ModelScale) -> Robot:
                 )
     k_factor, c_factor = dict(scale.joint_stiffness), dict(scale.joint_damping)
     passive = tuple(
-        PassiveJoint(
-            pj.name,
-            pj.stiffness * scale.stiffness * k_factor.get(pj.name, 1.0),
-            pj.damping * scale.damping * c_factor.get(pj.name, 1.0),
-            pj.rest_position,
+        replace(
+            pj,
+            stiffness=pj.stiffness * scale.stiffness * k_factor.get(pj.name, 1.0),
+            damping=pj.damping * scale.damping * c_factor.get(pj.name, 1.0),
         )
         for pj in robot.passive_joints
     )
@@ -209,7 +208,13 @@ def _link_inertia_in_joint(robot: Robot, link: str) -> tuple[int, np.ndarray]:
     """
     model = robot.model
     frames = [f for f in model.frames if f.name == link and f.type == pin.FrameType.BODY]
-    root = parse_urdf_xml(read_urdf_text(robot.source), robot.source)
+    root = parse_xml(read_urdf_text(robot.source), robot.source)
+    if root.tag != "robot":
+        raise ModelError(
+            f"--plant-scale mass:{link}: link masses can be scaled in URDF robots only",
+            file=robot.source,
+            hint="write the plant's masses into a copy of the file and pass it as --plant-robot",
+        )
     links = [e.get("name", "") for e in root.findall("link")]
     element = next((e for e in root.findall("link") if e.get("name") == link), None)
     if not frames or element is None:

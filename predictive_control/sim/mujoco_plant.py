@@ -6,16 +6,23 @@ file; the toolkit then only sets what URDF cannot say or what its convention fix
 * passive joints: ``stiffness`` k, ``springref`` q_rest and ``damping`` c, so that MuJoCo's
   passive force ``-k (q - springref) - c q'`` is :meth:`Robot.passive_torque
   <predictive_control.model.robot.Robot.passive_torque>`; every other joint gets no
-  stiffness or damping (the toolkit ignores ``<dynamics damping>`` of motor-driven joints);
-  armature, friction loss and spring polynomials are zero;
-* no constraints (``mjDSBL_CONSTRAINT``: no joint limits, contacts or friction loss), as in
-  the Pinocchio plant; geometry is removed before compiling (it does not enter the
-  dynamics, and ``package://`` meshes need not be found);
-* compiler: ``inertiafromgeom="false"``, ``balanceinertia="false"``, ``fusestatic="false"``
-  (links stay bodies, so link masses can be scaled by name), ``boundmass`` /
-  ``boundinertia`` 0: the inertias are the file's;
+  stiffness or damping (the toolkit does not model the damping of motor-driven joints:
+  the motors supply it); friction loss and spring polynomials are zero; the armature is
+  the robot model's (zero from a URDF, the file's from MJCF, which Pinocchio reads);
+* no constraints (``mjDSBL_CONSTRAINT``: no joint limits, contacts or friction loss), no
+  actuators (the torque enters as ``qfrc_applied = H tau``), no fluid forces, no gravity
+  compensation, as in the Pinocchio plant;
+* URDF: geometry is removed before compiling (it does not enter the dynamics, and
+  ``package://`` meshes need not be found) with ``inertiafromgeom="false"``,
+  ``balanceinertia="false"``, ``fusestatic="false"`` (links stay bodies, so link masses can
+  be scaled by name), ``boundmass`` / ``boundinertia`` 0: the inertias are the file's.
+  MJCF, MuJoCo's own format, keeps its compiler settings and geometry;
 * the plant robot's gravity; ``mjINT_RK4`` at the plant step; link-mass factors on the
   bodies' mass and inertia (the convention of :mod:`~predictive_control.model.model_error`).
+
+At construction the plant checks MuJoCo's passive force against the toolkit's at a test
+state (:data:`PASSIVE_CHECK_TOL`), so a parameter MuJoCo applies that the toolkit does not
+(e.g. a tendon spring in an MJCF file) stops the build instead of the agreement.
 
 Stage-dependent torque: ``mj_RungeKutta`` runs ``mj_forwardSkip`` at each of its stages with
 ``d.time``, ``d.qpos``, ``d.qvel`` set to the stage, and ``mj_forwardSkip`` calls the global
@@ -40,7 +47,9 @@ import numpy as np
 
 from ..errors import ModelError, SettingsError, URDFError
 from ..model.dynamics import PartitionedDynamics
+from ..model.mjcf import is_mjcf
 from ..model.model_error import Factors
+from ..model.passive_joints import parse_xml, read_urdf_text
 from .plants import StageTorque
 
 PASSIVE_CHECK_TOL = 1e-9
@@ -59,6 +68,11 @@ def import_mujoco():
             "MuJoCo is not installed: pip install 'predictive-control[mujoco]'",
         ) from None
     return mujoco
+
+
+def _is_mjcf(source: str) -> bool:
+    """Whether a robot file is MJCF (root ``<mujoco>``), read as the toolkit reads it."""
+    return is_mjcf(parse_xml(read_urdf_text(source), source))
 
 
 def model_nq(robot, joint: str) -> int:
@@ -110,6 +124,8 @@ class MujocoPlant:
         m.opt.integrator = mujoco.mjtIntegrator.mjINT_RK4
         m.opt.gravity[:] = robot.model.gravity.linear
         m.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONSTRAINT)
+        m.opt.density, m.opt.viscosity = 0.0, 0.0
+        m.opt.wind[:] = 0.0
         self.data = mujoco.MjData(m)
         self._index(m)
         self._H = robot.H
@@ -131,16 +147,21 @@ class MujocoPlant:
 
     def _configure(self, spec, link_mass: Factors) -> None:
         mujoco, robot = self._mj, self.robot
-        compiler = spec.compiler
-        compiler.fusestatic = False
-        compiler.inertiafromgeom = mujoco.mjtInertiaFromGeom.mjINERTIAFROMGEOM_FALSE
-        compiler.balanceinertia = False
-        compiler.boundmass = 0.0
-        compiler.boundinertia = 0.0
-        for geom in list(spec.geoms):
-            spec.delete(geom)
-        for mesh in list(spec.meshes):
-            spec.delete(mesh)
+        if not _is_mjcf(robot.source):
+            compiler = spec.compiler
+            compiler.fusestatic = False
+            compiler.inertiafromgeom = mujoco.mjtInertiaFromGeom.mjINERTIAFROMGEOM_FALSE
+            compiler.balanceinertia = False
+            compiler.boundmass = 0.0
+            compiler.boundinertia = 0.0
+            for geom in list(spec.geoms):
+                spec.delete(geom)
+            for mesh in list(spec.meshes):
+                spec.delete(mesh)
+        for actuator in list(spec.actuators):
+            spec.delete(actuator)
+        for body in spec.bodies:
+            body.gravcomp = 0.0
         model = robot.model
         k_all, c_all = (-np.diag(d) for d in robot.passive_torque_derivatives())
         q_rest = robot.neutral()
@@ -163,7 +184,7 @@ class MujocoPlant:
             joint.stiffness[0] = k_all[iv]
             joint.damping[0] = c_all[iv]
             joint.springref = float(rest)
-            joint.armature = 0.0
+            joint.armature = float(model.armature[iv])
             joint.frictionloss = 0.0
             joint.springdamper[:] = 0.0
             joint.limited = mujoco.mjtLimited.mjLIMITED_FALSE
