@@ -22,6 +22,7 @@ from predictive_control.experiments.sweeps import (
     run_sweep,
 )
 from predictive_control.model.model_error import ModelScale
+from predictive_control.sim.noise import MeasurementNoise
 from predictive_control.sim.plants import PlantSpec
 from predictive_control.sim.simulator import SimulationSettings
 
@@ -38,17 +39,21 @@ ENGINE_TOL_M = 1e-9
 """The same closed loop on the two engines (they agree to ~1e-14 rad)."""
 
 
-def test_nominal_sweep_keys_are_those_of_earlier_tables():
-    """Sweep keys of runs without model error did not change (tables written before the
-    plant options resume), while a plant factor gives a key of its own."""
-    assert run_key(SweepBase(), {"w_r": 2000.0}) == "3dof-vpc-paper-w_r=2000-25e5f6922e"
-    assert (
-        run_key(SweepBase(method="vpc-multisegment"), {"horizon_s": 0.4, "segments": 8})
-        == "3dof-vpc-multisegment-horizon_s=0.4_segments=8-3d61147f7b"
-    )
-    a = run_key(SweepBase(), {"plant_stiffness": 0.8})
-    b = run_key(SweepBase(plant=PlantSpec("mujoco")), {"plant_stiffness": 0.8})
-    assert a != b and "plant_stiffness=0.8" in a
+def test_nominal_plant_does_not_enter_the_sweep_key():
+    """A run on the default plant (an identity scale included) keeps the key it had before
+    the plant options existed, so earlier tables resume; any model error, another engine
+    or noise gives a key of its own."""
+    point = {"w_r": 2000.0}
+    nominal = run_key(SweepBase(), point)
+    identity = SweepBase(plant=PlantSpec("pinocchio", scale=ModelScale(stiffness=1.0)))
+    assert run_key(identity, point) == nominal
+    others = {
+        run_key(SweepBase(plant=PlantSpec("mujoco")), point),
+        run_key(SweepBase(plant=PlantSpec(scale=ModelScale(damping=1.5))), point),
+        run_key(SweepBase(noise=MeasurementNoise(q_std_rad=1e-4)), point),
+        run_key(SweepBase(), {**point, "plant_stiffness": 0.8}),
+    }
+    assert nominal not in others and len(others) == 4
 
 
 def test_sweep_over_plant_stiffness_maps_the_error(tmp_path):

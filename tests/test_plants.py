@@ -214,9 +214,9 @@ def test_motor_joint_damping_and_friction_of_the_file_are_not_in_the_plant(tmp_p
     the MuJoCo plant has no damping or friction loss there (and passes the force check)."""
     robot, _ = _robot("3dof")
     text = Path(robot.source).read_text()
-    marker = '<axis xyz="0 0 1"/>\n    <limit lower="-3.1416" upper="3.1416" effort="1000"'
+    marker = '<joint name="A1" type="revolute">'
     assert marker in text
-    text = text.replace(marker, '<dynamics damping="0.7" friction="0.3"/>\n    ' + marker, 1)
+    text = text.replace(marker, marker + '<dynamics damping="0.7" friction="0.3"/>', 1)
     path = tmp_path / "damped_motor.urdf"
     path.write_text(text)
     with pytest.warns(ModelWarning, match="damping"):

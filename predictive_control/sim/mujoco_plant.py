@@ -57,16 +57,25 @@ PASSIVE_CHECK_TOL = 1e-9
 when the model is built (a check of the parameters set here, not of the engine)."""
 
 
+MIN_MUJOCO = (4, 1)
+"""Oldest MuJoCo the plant was written and checked against (its ``MjSpec`` joint springs
+and dampers are polynomial coefficient arrays from 4.x on)."""
+
+
 def import_mujoco():
     """The ``mujoco`` module, or a :class:`SettingsError` saying how to install it."""
+    hint = "pip install 'predictive-control[mujoco]'"
     try:
         import mujoco
     except ImportError:
+        raise SettingsError("plant", "mujoco", f"MuJoCo is not installed: {hint}") from None
+    release = tuple(int(p) for p in mujoco.__version__.split(".")[:2] if p.isdigit())
+    if release < MIN_MUJOCO:
         raise SettingsError(
             "plant",
             "mujoco",
-            "MuJoCo is not installed: pip install 'predictive-control[mujoco]'",
-        ) from None
+            f"needs MuJoCo >= {'.'.join(map(str, MIN_MUJOCO))}, found {mujoco.__version__}: {hint}",
+        )
     return mujoco
 
 
