@@ -41,7 +41,7 @@ stops the run with the reason (status "diverged").
 from __future__ import annotations
 
 import contextlib
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 
 import numpy as np
 
@@ -50,7 +50,10 @@ from ..model.dynamics import PartitionedDynamics
 from ..model.mjcf import is_mjcf
 from ..model.model_error import Factors
 from ..model.passive_joints import parse_xml, read_urdf_text
-from .plants import StageTorque
+
+StageTorque = Callable[[float, np.ndarray, np.ndarray], np.ndarray]
+"""``torque(t, q, v)`` at an RK4 stage [N m] (as :data:`.plants.StageTorque`, not imported:
+:mod:`.plants` imports this module)."""
 
 PASSIVE_CHECK_TOL = 1e-9
 """Relative agreement of MuJoCo's passive force with ``Robot.passive_torque`` required
