@@ -34,7 +34,7 @@ import pinocchio as pin
 from predictive_control.experiments.benchmark import machine_description
 from predictive_control.experiments.peers import PeerUnavailableError
 from predictive_control.experiments.peers.crocoddyl_tracking import ARM_SETTINGS, run_crocoddyl
-from predictive_control.experiments.tracking import TrackingProblem
+from predictive_control.experiments.scenario import TrackingProblem
 from predictive_control.model.passive_joints import PassiveJoint
 from predictive_control.model.robot import load_robot
 from predictive_control.sim.result import atomic_write

@@ -95,7 +95,7 @@ def test_singular_start_is_flagged():
     """A start where the TCP Jacobian loses rank (the stretched planar arm) is flagged in
     the problem's description, with the fix."""
     from predictive_control import HalfCircle
-    from predictive_control.experiments.tracking import TrackingProblem
+    from predictive_control.experiments.scenario import TrackingProblem
 
     problem = TrackingProblem.from_source("planar_3dof")
     stretched = problem.with_trajectory(HalfCircle(center=(1.9, 0.0), radius=0.1), q0=np.zeros(3))

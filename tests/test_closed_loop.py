@@ -139,8 +139,8 @@ def test_relinearisation_keeps_an_aggressive_move_bounded():
 
     q0 = [-0.85286, 2.01783, 0.0]  # elbow up, TCP at (1.0, 0.5), spring relaxed
     path = StraightLine(start=(1.0, 0.5), end=(1.5, 0.5), duration_s=1.0)
-    result = track("planar_3dof", path, q0=q0, duration_s=2.0)
-    assert result.status == "ok"
+    result = track("planar_3dof", path, q0=q0, duration_s=2.0, max_error_m=0.1)
+    assert result.status == "ok"  # (not 'poor': max error below 0.1 m)
     assert result.max_error() < 0.1
     assert all(math.isfinite(x) and x < 500 for x in result.max_abs_torque())
 

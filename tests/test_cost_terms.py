@@ -21,7 +21,7 @@ from predictive_control.control.multisegment import MultiSegmentController
 from predictive_control.control.torque_limits import TorqueLimits
 from predictive_control.errors import SettingsError
 from predictive_control.experiments.benchmark_arms import load_benchmark
-from predictive_control.experiments.tracking import TrackingProblem
+from predictive_control.experiments.scenario import TrackingProblem
 from predictive_control.model.initial_state import equilibrium_configuration_at, static_sag
 from predictive_control.model.planar_chain import PlanarChainSpec, planar_chain_urdf
 from predictive_control.problem.costs import SectionCost, Weights

@@ -465,7 +465,7 @@ def test_peer_runs_on_a_tracking_problem():
     """run_crocoddyl simulates any TrackingProblem: 0.2 s of the 3DoF arm's half circle
     from the problem's own relaxed start, with the benchmark's accuracy (< 5 mm)."""
     from predictive_control.experiments.peers.crocoddyl_tracking import run_crocoddyl
-    from predictive_control.experiments.tracking import TrackingProblem
+    from predictive_control.experiments.scenario import TrackingProblem
     from predictive_control.task.trajectory import HalfCircle
 
     problem = TrackingProblem.from_source("planar_3dof").with_trajectory(
@@ -482,7 +482,7 @@ def test_peer_needs_a_path():
     """A problem without a path is refused with PathError before Crocoddyl is touched."""
     from predictive_control.errors import PathError
     from predictive_control.experiments.peers.crocoddyl_tracking import run_crocoddyl
-    from predictive_control.experiments.tracking import TrackingProblem
+    from predictive_control.experiments.scenario import TrackingProblem
 
     with pytest.raises(PathError):
         run_crocoddyl(TrackingProblem.from_source("planar_3dof"))

@@ -150,6 +150,7 @@ def test_track_api_gives_the_same_closed_loop_on_both_engines():
         "method": "vpc-paper",
         "duration_s": SHORT_S,
         "plant_scale": {"damping": 1.5, "mass:tip": 0.8},
+        "max_error_m": 1.0,  # a 0.3 s half circle: far from 'ok' tracking, not the point
     }
     a = track("planar_3dof", path, plant="pinocchio", **kwargs)
     b = track("planar_3dof", path, plant="mujoco", **kwargs)

@@ -87,7 +87,8 @@ def add_parser(sub) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run the cases; exit 0, or 130 when interrupted (the finished rows are kept)."""
-    paper, multi = controller_settings(args)
+    chosen = controller_settings(args)
+    paper, multi = chosen["vpc-paper"], chosen["vpc-multisegment"]
     config = BenchmarkConfig(
         arms=tuple(args.arm or ARMS),
         methods=tuple(args.method or METHODS),

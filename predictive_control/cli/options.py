@@ -4,11 +4,10 @@ from __future__ import annotations
 
 import argparse
 import math
-from dataclasses import replace
+from dataclasses import fields
 
-from ..control.multisegment import MultiSegmentSettings
-from ..control.paper import PredictiveSettings
 from ..errors import SettingsError
+from ..experiments.registry import METHODS
 from ..model.model_error import parse_scale
 from ..problem.basis import TimeBasis
 from ..sim.noise import MeasurementNoise
@@ -74,41 +73,99 @@ def add_controller_options(parser: argparse.ArgumentParser) -> None:
         default=None,
         help="paper's method: homogeneous solution with mode splitting or e^{tA} (Eq. 41)",
     )
+    g.add_argument(
+        "--posture-weight",
+        type=float,
+        default=None,
+        help="posture weight w_q [1/rad] towards the start posture (default: 1 on a "
+        "redundant arm, more motors than path coordinates; else 0)",
+    )
+    g.add_argument(
+        "--velocity-weight",
+        type=float,
+        default=None,
+        help="joint-velocity weight w_v [s/rad] (default: 0.3 on a redundant arm, else 0)",
+    )
+    g.add_argument(
+        "--static-effort",
+        choices=("auto", "on", "off"),
+        default=None,
+        help="penalise the torque above static equilibrium, tau - tau_s(q) (auto: on "
+        "when gravity or springs load the motors)",
+    )
+    g.add_argument(
+        "--torque-limit",
+        action="append",
+        default=[],
+        metavar="JOINT=N",
+        help="limit |tau| of a motor-driven joint [N m] (repeatable; default the robot "
+        "file's <limit effort>, 0 there = unlimited)",
+    )
+    g.add_argument(
+        "--limit-weight",
+        type=float,
+        default=None,
+        help="multi-segment penalty weight of an active torque limit [1/Nm] (20)",
+    )
     p = parser.add_argument_group("plant")
     p.add_argument("--dt", type=float, default=None, help="RK4 step [s] (0.001)")
 
 
-def controller_settings(
-    args: argparse.Namespace,
-) -> tuple[PredictiveSettings, MultiSegmentSettings]:
-    """Settings of the paper's and the multi-segment controller from the options."""
-    common = {}
-    for opt, key in (
-        ("w_r", "w_r"),
-        ("w_tau", "w_tau"),
-        ("dt_apply", "dt_apply_s"),
-        ("horizon", "horizon_s"),
-        ("torque_evaluation", "torque_evaluation"),
-    ):
+OPTION_FIELDS = {
+    "w_r": "w_r", "w_tau": "w_tau", "dt_apply": "dt_apply_s", "horizon": "horizon_s",
+    "torque_evaluation": "torque_evaluation", "particular": "particular",
+    "homogeneous": "homogeneous", "segments": "segments", "linearisation": "linearisation",
+    "terminal_weight": "terminal_weight_s", "torque_rate_weight": "w_torque_rate",
+    "posture_weight": "w_posture", "velocity_weight": "w_velocity",
+    "limit_weight": "limit_weight",
+}  # fmt: skip
+"""Command-line option (argparse dest) -> settings field of the methods that have it."""
+
+
+def controller_settings(args: argparse.Namespace) -> dict[str, object]:
+    """Every registered method's settings from the options (None for the baselines).
+
+    An option sets the field of that name on every method whose settings have it (the
+    benchmark runs several methods with one command line).
+    """
+    given = {}
+    for opt, key in OPTION_FIELDS.items():
         value = getattr(args, opt, None)
         if value is not None:
-            common[key] = value
+            given[key] = value
     if getattr(args, "basis", None):
-        common["basis"] = parse_basis(args.basis)
-    paper = dict(common)
-    for opt in ("particular", "homogeneous"):
-        if getattr(args, opt, None):
-            paper[opt] = getattr(args, opt)
-    multi = dict(common)
-    if getattr(args, "segments", None) is not None:
-        multi["segments"] = args.segments
-    if getattr(args, "linearisation", None):
-        multi["linearisation"] = args.linearisation
-    if getattr(args, "terminal_weight", None) is not None:
-        multi["terminal_weight_s"] = args.terminal_weight
-    if getattr(args, "torque_rate_weight", None) is not None:
-        multi["w_torque_rate"] = args.torque_rate_weight
-    return replace(PredictiveSettings(), **paper), replace(MultiSegmentSettings(), **multi)
+        given["basis"] = parse_basis(args.basis)
+    effort = getattr(args, "static_effort", None)
+    if effort is not None:
+        given["static_effort"] = {"auto": None, "on": True, "off": False}[effort]
+    limits = parse_torque_limits(getattr(args, "torque_limit", None) or [])
+    if limits:
+        given["torque_limits"] = limits
+    out = {}
+    for name, method in METHODS.items():
+        if method.settings_type is None:
+            out[name] = None
+            continue
+        names = {f.name for f in fields(method.settings_type)}
+        out[name] = method.settings_type(**{k: v for k, v in given.items() if k in names})
+    return out
+
+
+def parse_torque_limits(items: list[str]) -> dict[str, float]:
+    """``["A1=33", "A2=26"]`` -> {"A1": 33.0, "A2": 26.0} [N m]."""
+    out = {}
+    for item in items:
+        name, sep, value = item.partition("=")
+        try:
+            number = float(value)
+        except ValueError:
+            number = math.nan
+        if not sep or not name or not (number > 0):
+            raise SettingsError(
+                "--torque-limit", item, "write JOINT=N with a positive limit in N m"
+            )
+        out[name] = number
+    return out
 
 
 def simulation_settings(args: argparse.Namespace, duration_s: float) -> SimulationSettings:

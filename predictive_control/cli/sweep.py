@@ -99,7 +99,8 @@ def run(args: argparse.Namespace) -> int:
     params = [parse_parameter(s) for s in args.param or []]
     swept = [p.name for p in params] + ([args.boundary] if args.boundary else [])
     _check_modes(args, swept)
-    paper, multi = controller_settings(args)
+    chosen = controller_settings(args)
+    paper, multi = chosen["vpc-paper"], chosen["vpc-multisegment"]
     base = SweepBase(
         arm=args.arm,
         method=args.method,

@@ -11,13 +11,14 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import ModelWarning, OutputError, OutputExistsError, PathError, SettingsError
-from ..experiments.tracking import TrackingProblem, make_controller, suggest_fix
-from ..experiments.warmup import load_kernels
+from ..experiments.registry import DEFAULT_METHOD, TRACKING_METHODS, suggest_fix
+from ..experiments.scenario import TrackingProblem
+from ..experiments.tracking import prepare_track
 from ..model.model_error import load_plant_robot
 from ..model.passive_joints import parse_passive_spec
 from ..model.robot import load_robot
 from ..sim.preflight import check_writable_dir, check_writable_file
-from ..task.feasibility import START_TOLERANCE_M, check_path_feasible, error_tolerance
+from ..task.feasibility import START_TOLERANCE_M
 from ..task.trajectory import PLANES, HalfCircle, StraightLine
 from .options import (
     add_controller_options,
@@ -78,6 +79,11 @@ def add_parser(sub) -> None:
     g.add_argument("--q0", help="initial joint positions, comma separated [rad or m]")
     g.add_argument("--v0", help="initial joint velocities, comma separated [rad/s or m/s]")
     g.add_argument(
+        "--balance-springs",
+        action="store_true",
+        help="set the passive joints' rest positions so that --q0 is in static equilibrium",
+    )
+    g.add_argument(
         "--start-tolerance",
         type=float,
         default=START_TOLERANCE_M,
@@ -92,9 +98,9 @@ def add_parser(sub) -> None:
     )
     p.add_argument(
         "--method",
-        choices=("vpc-multisegment", "vpc-paper"),
-        default="vpc-multisegment",
-        help="controller (default: the multi-segment one)",
+        choices=TRACKING_METHODS,
+        default=DEFAULT_METHOD,
+        help=f"controller (default: {DEFAULT_METHOD})",
     )
     add_controller_options(p)
     add_plant_options(p)
@@ -281,11 +287,10 @@ def load_with_warnings(args: argparse.Namespace, passive, locks):
 
 
 def run(args: argparse.Namespace) -> int:
-    """Track the path; exit 0 (ok), 10 (poor), 7 (diverged) or 130 (interrupted, partial
+    """Track the path; exit 0 (ok), 11 (poor), 7 (diverged) or 130 (interrupted, partial
     result kept). Everything that can be checked before the run is checked first."""
     preflight(args)
-    paper, multi = controller_settings(args)  # bad settings fail before the robot loads
-    settings = multi if args.method == "vpc-multisegment" else paper
+    settings = controller_settings(args)[args.method]  # bad settings fail before loading
     plant, noise = plant_spec(args), noise_settings(args)
     passive = [parse_passive_spec(s) for s in args.passive]
     locks = parse_lock(args.lock)
@@ -306,41 +311,34 @@ def run(args: argparse.Namespace) -> int:
             fixed_base=args.fixed_base,
         )
     trajectory = build_path(args, problem.tcp_position(q0), problem.is_planar(args.plane))
-    problem = problem.with_trajectory(trajectory, q0=q0, v0=v0)
-    check_path_feasible(problem.dynamics, trajectory, problem.q0, args.start_tolerance)
-    tolerance_m = error_tolerance(trajectory, args.max_error)
     duration = trajectory.duration_s + args.hold
     sim = simulation_settings(args, duration)
-    controller = make_controller(args.method, problem, settings, sim.dt_s)
-    load_kernels()  # here, not inside the run (see there)
+    prepared = prepare_track(
+        robot, trajectory, method=args.method, settings=settings, duration_s=duration,
+        dt_s=sim.dt_s, q0=q0, v0=v0, balance_springs=args.balance_springs,
+        start_tolerance_m=args.start_tolerance, max_error_m=args.max_error,
+        plant=plant.engine, plant_robot=plant_robot, plant_scale=plant.scale,
+        noise_q=noise.q_std_rad, noise_v=noise.v_std_rad_s, seed=noise.seed,
+    )  # fmt: skip
+    problem, controller = prepared.problem, prepared.controller
     print(problem.describe(), flush=True)
+    limits = getattr(controller, "limits", None)
+    if limits is not None and limits.any:
+        print(f"torque limits: {limits.describe()}", flush=True)
     if not plant.is_default or noise.active:
         print(describe_plant(plant, noise), flush=True)
-    with progress_bar(f"track {problem.robot.name}", duration, disable=args.quiet) as bar:
-        result = problem.simulate(
-            controller,
-            sim,
-            progress=bar,
-            check_reachable=False,
-            plant=plant.engine,
-            plant_robot=plant_robot,
-            plant_scale=plant.scale,
-            noise_q=noise.q_std_rad,
-            noise_v=noise.v_std_rad_s,
-            seed=noise.seed,
-        )
+    with progress_bar(f"track {robot.name}", duration, disable=args.quiet) as bar:
+        result = prepared.run(progress=bar)
     # What replay needs to rebuild the same model, and where each spring came from:
     result.meta.update(
         {
-            "tcp_frame": problem.robot.tcp_frame,
             "locked_joints": locks or None,
             "fixed_base": bool(args.fixed_base),
-            "passive_joints": problem.robot.passive_summary(),
             "model_notes": list(problem.robot.notes),
-            "path_reachable": True,  # checked before the run
         }
     )
-    poor = result.apply_error_tolerance(tolerance_m)
+    poor = result.status == "poor"
+    tolerance_m = result.meta["max_error_tolerance_m"]
     summary = result.summary()
     interrupted = result.status == "interrupted"
     if args.out is not None:
@@ -370,6 +368,9 @@ def run(args: argparse.Namespace) -> int:
     if args.out is not None:
         line += f"; results in {args.out}"
     print(line, flush=True)
+    timing = solve_time_line(result, settings)
+    if timing:
+        print(timing, flush=True)
     if result.status == "diverged":
         tip = suggest_fix(settings)
         print(
@@ -387,3 +388,26 @@ def run(args: argparse.Namespace) -> int:
         print(f"predictive-control: poor: {result.message}", file=sys.stderr)
         return EXIT_POOR
     return 0
+
+
+def solve_time_line(result, settings) -> str:
+    """``solve time t_opt mean / max ...`` and whether re-planning kept up with real time."""
+    if result.t_opt.size == 0 or settings is None:
+        return ""
+    mean, worst = float(np.mean(result.t_opt)), float(np.max(result.t_opt))
+    interval = settings.dt_apply_s
+    line = (
+        f"solve time t_opt mean {1000 * mean:.2f} ms / max {1000 * worst:.2f} ms over "
+        f"{result.t_opt.size} sections, re-planning every {1000 * interval:g} ms"
+    )
+    late = int(np.sum(result.t_opt > interval))
+    if mean > interval:
+        line += (
+            "; NOT real-time: the mean solve time exceeds the re-planning interval "
+            "(try fewer --segments, a shorter --horizon or a longer --dt-apply)"
+        )
+    elif late:
+        line += f"; real-time on average ({late} sections took longer than the interval)"
+    else:
+        line += "; real-time"
+    return line

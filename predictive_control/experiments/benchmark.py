@@ -13,19 +13,19 @@ from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field, replace
 from typing import Any
 
-from ..control.multisegment import MultiSegmentController, MultiSegmentSettings
-from ..control.paper import PredictiveSettings, VariationalPredictiveController
+from ..control.multisegment import MultiSegmentSettings
+from ..control.paper import PredictiveSettings
 from ..errors import SettingsError
-from ..model.dynamics import PartitionedDynamics
 from ..sim.noise import MeasurementNoise
 from ..sim.plants import PlantSpec
 from ..sim.result import SimulationResult
-from ..sim.simulator import SimulationSettings, simulate
-from ..task.tracking_task import TrackingTask
-from .benchmark_arms import ARMS, Benchmark, load_benchmark, modified_ctc, original_ctc
+from ..sim.simulator import SimulationSettings
+from . import registry
+from .benchmark_arms import ARMS, load_benchmark
 
-METHODS = ("vpc-paper", "vpc-multisegment", "ctc-modified", "ctc-original")
-"""Method names: the paper's controller, ours, and the two servo-constraint baselines."""
+METHODS = tuple(registry.METHODS)
+"""Method names (the registry's): the paper's controller, ours, and the two
+servo-constraint baselines."""
 
 ERROR_KEYS = ("rms_error_m", "max_error_m", "rms_error_7s_m", "max_error_7s_m")
 
@@ -93,28 +93,15 @@ def applicable(arm: str, method: str) -> bool:
     return not (method == "ctc-modified" and arm != "3dof")
 
 
-def build_controller(method: str, dynamics: PartitionedDynamics, bench: Benchmark, config):
-    """The controller of a method, with its settings as a dict for the result."""
-    task = TrackingTask(bench.trajectory)
-    h = config.simulation.dt_s
-    if method == "vpc-paper":
-        st = config.paper
-        return VariationalPredictiveController(dynamics, task, st, h), _settings_dict(st)
-    if method == "vpc-multisegment":
-        st = config.multisegment
-        return MultiSegmentController(dynamics, task, st, h), _settings_dict(st)
-    if method == "ctc-modified":
-        return modified_ctc(dynamics, bench), {"gains": [400.0, 40.0]}
-    if method == "ctc-original":
-        return original_ctc(dynamics, bench), {"gains": [400.0, 40.0]}
-    raise SettingsError("method", method, f"use one of {METHODS}")
-
-
-def _settings_dict(settings) -> dict[str, Any]:
-    out = {}
-    for key, value in settings.__dict__.items():
-        out[key] = value.describe() if hasattr(value, "describe") else value
-    return out
+def method_settings(method: str, config: BenchmarkConfig):
+    """The configuration's settings of a method (None for the baselines)."""
+    settings_type = registry.method(method).settings_type
+    if settings_type is None:
+        return None
+    for candidate in (config.paper, config.multisegment):
+        if isinstance(candidate, settings_type):
+            return candidate
+    raise SettingsError("method", method, "the benchmark configuration has no settings for it")
 
 
 def run_case(
@@ -129,35 +116,23 @@ def run_case(
     The simulated time is ``duration_s`` if given, else ``config.simulation.duration_s``
     (10 s by default, the benchmark's window).
     """
-    bench = load_benchmark(arm, config.variant)
-    dynamics = PartitionedDynamics(bench.robot)
-    controller, settings = build_controller(method, dynamics, bench, config)
+    problem = load_benchmark(arm, config.variant)
+    settings = method_settings(method, config)
+    controller = registry.make_controller(method, problem, settings, config.simulation.dt_s)
     sim = (
         config.simulation
         if duration_s is None
         else replace(config.simulation, duration_s=duration_s)
     )
-    w = settings.get("w_r", config.paper.w_r), settings.get("w_tau", config.paper.w_tau)
     meta = {
-        "arm": arm,
         "method": method,
-        "robot": bench.robot.name,
-        "w_r": w[0],
-        "w_tau": w[1],
-        "settings": settings,
+        "settings": registry.settings_dict(settings),
         "variant": config.variant,
         "coordinates": "joint (relative) angles, linearised in the deviation from q_s",
     }
-    return simulate(
-        dynamics,
-        controller,
-        bench.trajectory,
-        bench.q0,
-        settings=sim,
-        progress=progress,
-        meta=meta,
-        **plant_options(config),
-    )
+    if settings is None:  # the baselines: the paper's weights give their cost J
+        meta.update({"w_r": config.paper.w_r, "w_tau": config.paper.w_tau})
+    return problem.simulate(controller, sim, progress=progress, meta=meta, **plant_options(config))
 
 
 def plant_options(config: BenchmarkConfig) -> dict[str, Any]:

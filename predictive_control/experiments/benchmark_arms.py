@@ -11,37 +11,19 @@ kinematics of the arm with relaxed springs, not from the rounded angles.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numpy as np
 
-from ..control.baselines import ServoConstraintController
 from ..errors import SettingsError
 from ..model.dynamics import PartitionedDynamics
-from ..model.robot import Robot, frame_index, load_robot
-from ..task.relaxed_point import RelaxedPointPath, two_link_ik
+from ..model.robot import Robot, load_robot
+from ..task.relaxed_point import two_link_ik
 from ..task.trajectory import HalfCircle, Trajectory
+from .scenario import TrackingProblem
 
 ARMS = ("3dof", "4dof")
-
-
-@dataclass(frozen=True)
-class Benchmark:
-    """One benchmark problem.
-
-    Attributes:
-        arm: "3dof" or "4dof".
-        robot: The loaded arm.
-        trajectory: Reference r_d(t).
-        q0: Initial configuration (joint angles) [rad].
-        duration_s: Simulated time [s].
-    """
-
-    arm: str
-    robot: Robot
-    trajectory: Trajectory
-    q0: np.ndarray
-    duration_s: float = 10.0
+BENCHMARK_DURATION_S = 10.0
+"""Simulated time of every benchmark run, the window of its metrics [s]."""
 
 
 def relaxed_start(robot: Robot, trajectory: Trajectory, arm: str, elbow_sign: float = 1.0):
@@ -54,8 +36,8 @@ def relaxed_start(robot: Robot, trajectory: Trajectory, arm: str, elbow_sign: fl
     return np.array([q1, 0.0, q3, 0.0])
 
 
-def load_benchmark(arm: str, variant: str = "ccw") -> Benchmark:
-    """The benchmark problem of one arm.
+def load_benchmark(arm: str, variant: str = "ccw") -> TrackingProblem:
+    """The benchmark problem of one arm: its tracking problem over the 10 s window.
 
     Args:
         arm: "3dof" or "4dof".
@@ -79,22 +61,9 @@ def load_benchmark(arm: str, variant: str = "ccw") -> Benchmark:
         elbow = -1.0
     else:
         raise SettingsError("variant", variant, "use 'ccw' or 'cw'")
-    return Benchmark(arm, robot, traj, relaxed_start(robot, traj, arm, elbow))
-
-
-def original_ctc(dynamics: PartitionedDynamics, bench: Benchmark) -> ServoConstraintController:
-    """The original servo-constraint CTC: the TCP itself is the output (unstable)."""
-    return ServoConstraintController(
-        dynamics, dynamics.robot.tcp_frame_id, bench.trajectory, name="ctc-original"
-    )
-
-
-def modified_ctc(dynamics: PartitionedDynamics, bench: Benchmark) -> ServoConstraintController:
-    """The modified servo-constraint CTC of the 3DoF benchmark: output G3 (stable)."""
-    if bench.arm != "3dof":
-        raise SettingsError("arm", bench.arm, "the modified CTC is defined for the 3DoF arm")
-    model = dynamics.model
-    frame = frame_index(model, "link3_center")
-    elbow = 1.0 if bench.q0[1] >= 0 else -1.0
-    reference = RelaxedPointPath(bench.trajectory, 0.8, 1.2, 0.9, elbow)
-    return ServoConstraintController(dynamics, frame, reference, name="ctc-modified")
+    q0 = relaxed_start(robot, traj, arm, elbow)
+    return TrackingProblem(
+        robot, PartitionedDynamics(robot), traj, q0, np.zeros(robot.nv),
+        "TCP on the path start, springs relaxed (two-link inverse kinematics)",
+        duration_s=BENCHMARK_DURATION_S, arm=arm,
+    )  # fmt: skip

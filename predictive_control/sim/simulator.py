@@ -31,6 +31,7 @@ from ..errors import PredictiveControlError, SettingsError, caused_by_interrupt
 from ..model.dynamics import PartitionedDynamics
 from ..model.model_error import ModelScale, check_same_joints, load_plant_robot, scaled_robot
 from ..model.robot import Robot
+from ..task.tracking_task import TrackingTask
 from ..task.trajectory import Trajectory
 from .noise import MeasurementNoise, NoisySensor
 from .plants import Plant, PlantSpec, build_plant
@@ -111,7 +112,7 @@ class _Diverged(Exception):
 def simulate(
     dynamics: PartitionedDynamics,
     controller: Controller,
-    trajectory: Trajectory,
+    task: TrackingTask | Trajectory,
     q0: np.ndarray,
     v0: np.ndarray | None = None,
     settings: SimulationSettings = SimulationSettings(),
@@ -140,7 +141,8 @@ def simulate(
             model's q'' at the measured state under the torque applied just before
             (a real controller has no other; without model error or noise it is the
             plant's).
-        trajectory: Reference r_d(t), used for the logged error.
+        task: The tracking task (output frame and reference r_d(t)) the logged error is
+            measured on; a bare path means the TCP follows it.
         q0: Initial configuration, shape (nq,).
         v0: Initial velocity, shape (f,); default zero.
         settings: Duration, step and divergence bounds.
@@ -165,6 +167,9 @@ def simulate(
     plant_dynamics = sim_plant.dynamics
     model, robot = dynamics.model, dynamics.robot
     n_steps = int(round(settings.duration_s / h))
+    if not isinstance(task, TrackingTask):
+        task = TrackingTask(task)
+    trajectory = task.trajectory
     axes = list(trajectory.axes)
     bounds = settings.bounds
     q = np.array(q0, dtype=float)
@@ -176,6 +181,8 @@ def simulate(
     TAU = np.full((n_steps + 1, m), np.nan)
     TCP = np.full((n_steps + 1, 3), np.nan)
     desired_all = np.asarray(trajectory.position(T)).reshape(n_steps + 1, len(axes))
+    output_frame = task.frame(plant_dynamics)
+    hold = dynamics.static_torque(q) if dynamics.static_force_varies else np.zeros(m)
 
     def stage_torque(t: float, q_: np.ndarray, v_: np.ndarray) -> np.ndarray:
         if sensor is not None:
@@ -203,7 +210,9 @@ def simulate(
             if sensor is not None and k > 0:
                 sensor.next_reading()
             q_seen, v_seen = (q, v) if sensor is None else sensor.measure(q, v)
-            tau_before = np.zeros(m) if k == 0 else None
+            # Before the run the motors held the start at rest (tau_s; zero where no
+            # gravity or spring loads them).
+            tau_before = hold if k == 0 else None
 
             def acceleration(t=t, q=q_seen, v=v_seen, tau_before=tau_before) -> np.ndarray:
                 tau_ = controller.torque(t, q, v) if tau_before is None else tau_before
@@ -212,7 +221,7 @@ def simulate(
             controller.update(t, q_seen, v_seen, acceleration)
             a, tau = sim_plant.start(t, q, v, stage_torque)
             Q[k], V[k], A[k], TAU[k] = q, v, a, tau
-            TCP[k] = plant_dynamics.tcp_position(q)
+            TCP[k] = plant_dynamics.frame_position(q, output_frame)
             k_done = k
             _check(bounds, v, tau, TCP[k, axes] - desired_all[k], q)
             if k == n_steps:
