@@ -80,6 +80,14 @@ def add_parser(sub) -> None:
         "is installed) under model error and measurement noise, on the --plant engine "
         "(default arm: 3dof)",
     )
+    p.add_argument(
+        "--suite",
+        choices=("paper", "arms", "limited"),
+        default="paper",
+        help="paper: the 3DoF/4DoF benchmark (default); arms: UR5, UR10 and Panda from "
+        "example-robot-data with gravity; limited: the 3DoF arm at 33 / 26 N m over "
+        "horizons of 0.4-1.2 s (with --peer crocoddyl: Box-FDDP beside it)",
+    )
     add_controller_options(p)
     add_plant_options(p)
     p.set_defaults(run=run)
@@ -99,6 +107,10 @@ def run(args: argparse.Namespace) -> int:
         plant=plant_spec(args),
         noise=noise_settings(args),
     )
+    if args.suite != "paper":
+        from .suite import run_suite
+
+        return run_suite(args)
     if args.front:
         return run_front_command(args, config)
     if args.robustness:

@@ -1,0 +1,168 @@
+"""``benchmark --suite arms|limited``: real arms under gravity, the torque-limited 3DoF arm,
+with the Crocoddyl peer beside ours (``--peer crocoddyl``)."""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import json
+import math
+import sys
+import warnings
+from typing import Any
+
+import numpy as np
+
+from ..errors import ModelWarning
+from ..experiments import suites
+from ..experiments.benchmark import machine_description
+from ..experiments.warmup import load_kernels
+from ..sim.result import atomic_write
+from .progress import progress_bar
+
+PEER_NAME = "crocoddyl-fddp"
+
+
+def peer_cases(suite: str) -> list[tuple[str, Any, Any]]:
+    """(case, problem factory, peer settings) of the peer's rows of a suite."""
+    from ..experiments.peers.crocoddyl_settings import CrocoddylMPCSettings
+    from ..experiments.peers.crocoddyl_tracking import ARM_SETTINGS
+
+    if suite == "arms":
+        return [(name, s.build, ARM_SETTINGS) for name, s in suites.arm_suite().items()]
+    limits = tuple(suites.LIMITS_3DOF.values())
+    out = []
+    for H, _ in suites.LIMITED_HORIZONS:  # Box-FDDP, Euler 10 ms nodes, 1 iteration
+        settings = CrocoddylMPCSettings(horizon_s=H, integrator="euler", torque_limits=limits,
+                                        terminal_weight_s=0.01)  # fmt: skip
+        out.append((f"3dof 33/26 H={H:g}", lambda: suites.load_benchmark("3dof"), settings))
+    return out
+
+
+@contextlib.contextmanager
+def model_warnings_as_notes():
+    """Print each ModelWarning of loading a robot once, as one line."""
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", ModelWarning)
+        yield
+    for message in dict.fromkeys(str(w.message) for w in caught
+                                 if issubclass(w.category, ModelWarning)):  # fmt: skip
+        print(f"predictive-control: note: {message}", file=sys.stderr)
+
+
+def row_of(case: str, method: str, result, limits) -> dict[str, Any]:
+    """A suite row: the summary plus the suite's checks."""
+    row = {"case": case, **result.summary(), "method": method}
+    row.update(suites.suite_checks(result, limits))
+    return row
+
+
+def run_suite(args: argparse.Namespace) -> int:
+    """Run the suite; exit 0, 130 when interrupted (finished rows kept)."""
+    suite = args.suite
+    cases = suites.arm_cases() if suite == "arms" else suites.limited_cases()
+    rows: list[dict[str, Any]] = []
+    interrupted = False
+
+    def write_json() -> None:
+        if args.json is not None:
+            doc = {"machine": machine_description(), "suite": suite, "rows": rows}
+            args.json.parent.mkdir(parents=True, exist_ok=True)
+            text = json.dumps(doc, indent=2) + "\n"
+            atomic_write(args.json, lambda f: f.write(text.encode()))
+
+    load_kernels()
+    try:
+        for case in cases:
+            with progress_bar(
+                f"{case.case} {case.method}", case.duration_s, disable=args.quiet
+            ) as bar:
+                result, limits = suites.run_suite_case(case, progress=bar)
+            rows.append(row_of(case.case, case.method, result, limits))
+            write_json()
+            if result.status == "interrupted":
+                interrupted = True
+                break
+        if not interrupted and "crocoddyl" in (args.peer or []):
+            rows.extend(peer_rows(suite, args.quiet))
+            write_json()
+    except KeyboardInterrupt:
+        interrupted = True
+        write_json()
+    print(format_suite(rows, suite))
+    if interrupted:
+        print("interrupted: the finished rows are kept", file=sys.stderr)
+        return 130
+    return 0
+
+
+def peer_rows(suite: str, quiet: bool) -> list[dict[str, Any]]:
+    """The peer on the suite's cases (a skipped row when it is unavailable)."""
+    from ..experiments.peers import CrocoddylMPC, PeerUnavailableError
+
+    out = []
+    for case, build, settings in peer_cases(suite):
+        problem = build()
+        try:
+            controller = CrocoddylMPC(problem.robot, problem.trajectory, settings)
+        except PeerUnavailableError as exc:
+            print(f"peer skipped: {exc}", file=sys.stderr)
+            return [{"case": "-", "method": PEER_NAME, "status": "skipped", "message": str(exc)}]
+        with progress_bar(f"{case} {PEER_NAME}", problem.default_duration_s(),
+                          disable=quiet) as bar:  # fmt: skip
+            result = problem.simulate(controller, progress=bar, meta={"case": case})
+        limits = np.array(settings.torque_limits, dtype=float) if settings.torque_limits else None
+        if limits is None:  # the arm's file limits, for the check
+            from ..control.torque_limits import TorqueLimits
+
+            limits = TorqueLimits.of(problem.robot).upper
+        out.append(row_of(case, PEER_NAME, result, limits))
+    return out
+
+
+def format_suite(rows: list[dict[str, Any]], suite: str) -> str:
+    """The suite's rows as a table, with each case's ratio of our RMS to the peer's."""
+
+    def mm(x):
+        return "    -  " if x is None or not math.isfinite(x) else f"{1000 * x:7.3f}"
+
+    header = (
+        f"{'case':22} {'method':17} {'status':9} {'RMS [mm]':>9} {'max [mm]':>9} "
+        f"{'|q.|max':>8} {'max|tau|/limit':>20} {'t_opt mean/max [ms]':>20}"
+    )
+    lines = [f"suite {suite}", header, "-" * len(header)]
+    peer_rms = {r["case"]: r.get("rms_error_m") for r in rows if r["method"] == PEER_NAME}
+    for r in rows:
+        if r.get("status") == "skipped":
+            lines.append(f"{r['case']:22} {r['method']:17} skipped: {r.get('message', '')}")
+            continue
+        ok = r["status"] in ("ok", "poor")
+        over = r.get("torque_over_limit")
+        over_text = "/".join(f"{x:.2f}" for x in over) if over else "-"
+        t_opt = (
+            f"{1000 * r['t_opt_mean_s']:.2f}/{1000 * r['t_opt_max_s']:.1f}"
+            if r.get("t_opt_mean_s") is not None
+            else "-"
+        )
+        status = r["status"] if r["status"] != "diverged" else f"div@{r['diverged_at_s']:.2f}"
+        line = (
+            f"{r['case']:22} {r['method']:17} {status:9} "
+            f"{mm(r['rms_error_m'] if ok else None):>9} {mm(r['max_error_m'] if ok else None):>9} "
+            f"{r.get('max_joint_speed', float('nan')):8.2f} {over_text:>20} {t_opt:>20}"
+        )
+        peer = peer_rms.get(r["case"])
+        if r["method"] != PEER_NAME and peer and ok and r.get("rms_error_m") is not None:
+            line += f"  RMS ours/peer {r['rms_error_m'] / peer:.2f}"
+        lines.append(line)
+    if suite == "arms":
+        lines.append(
+            f"floors: status ok, RMS <= {1000 * suites.ARM_RMS_FLOOR_M:g} mm, max <= "
+            f"{1000 * suites.ARM_MAX_FLOOR_M:g} mm, <= 2x the peer's RMS, joints <= "
+            f"{suites.ARM_SPEED_FLOOR:g} rad/s, torques within the file's limits."
+        )
+    else:
+        lines.append(
+            "limits |tau_1| <= 33, |tau_2| <= 26 N m; the peer is Box-FDDP (Euler, 10 ms "
+            "nodes, 1 iteration, re-plan 5 ms); max|tau|/limit <= 1 by construction."
+        )
+    return "\n".join(lines)

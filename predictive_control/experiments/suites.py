@@ -1,0 +1,178 @@
+"""Benchmark suites beyond the paper's arms: real arms under gravity, torque limits.
+
+``benchmark --suite arms`` runs three arms of ``example-robot-data`` with gravity, each
+as a user would set it up (:func:`arm_suite`):
+
+* ``ur5``: two passive wrist springs (wrist_1 20 N m/rad, wrist_2 10 N m/rad), the
+  README's 3D half circle of 15 cm in the xz plane, 3 s + 1 s hold;
+* ``ur10``: fully actuated (6 motors, 3 outputs: redundant), an 8 cm half circle in xz
+  from the TCP in 2 s + 0.5 s hold;
+* ``panda``: fingers locked, panda_joint5 and panda_joint7 passive (20 and 10 N m/rad)
+  with rest positions that balance gravity at the start, a 5 cm half circle in xz in
+  2 s + 0.5 s hold.
+
+``benchmark --suite limited`` runs the 3DoF benchmark with the motors limited to
+|tau_1| <= 33 N m and |tau_2| <= 26 N m (unlimited peaks 36.4 / 28.4 N m), over horizons
+of 0.4, 0.8 and 1.2 s (:func:`limited_suite`).
+
+Every row carries the suite's checks (:func:`suite_checks`): status, RMS and max error,
+the fastest joint, the torques against the limits.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+from functools import lru_cache
+from typing import Any
+
+import numpy as np
+
+from ..control.multisegment import MultiSegmentSettings
+from ..control.paper import PredictiveSettings
+from ..model.passive_joints import PassiveJoint
+from ..model.robot import load_robot
+from ..sim.result import SimulationResult
+from ..task.trajectory import HalfCircle
+from . import registry
+from .benchmark_arms import load_benchmark
+from .scenario import Scenario, TrackingProblem
+
+UR_Q0 = (0.0, -1.2, 1.5, -1.8, -1.57, 0.0)
+PANDA_Q0 = (0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785)
+PANDA_LOCKED = (("panda_finger_joint1", 0.0), ("panda_finger_joint2", 0.0))
+
+ARM_RMS_FLOOR_M = 0.3e-3
+"""Largest RMS error of a real-arm case [m] (issue floor)."""
+ARM_MAX_FLOOR_M = 1e-3
+"""Largest max error of a real-arm case [m]."""
+ARM_SPEED_FLOOR = 10.0
+"""Fastest joint of a real-arm case [rad/s]."""
+LIMITS_3DOF = {"A1": 33.0, "A2": 26.0}
+"""The limited 3DoF variant's motor limits [N m]."""
+LIMITED_HORIZONS = ((0.4, 16), (0.8, 32), (1.2, 48))
+"""(H [s], K) of the limited suite's multi-segment rows."""
+
+
+@lru_cache(maxsize=8)
+def _tcp_at(robot: str, q0: tuple[float, ...], locked: tuple = ()) -> np.ndarray:
+    from ..model.dynamics import PartitionedDynamics
+
+    loaded = load_robot(robot, locked_joints=dict(locked) or None, load_visuals=False)
+    return PartitionedDynamics(loaded).tcp_position(np.array(q0))
+
+
+def arm_suite() -> dict[str, Scenario]:
+    """The real-arm cases (module docstring)."""
+    ur10_tcp = _tcp_at("ur10", UR_Q0)
+    panda_tcp = _tcp_at("panda", PANDA_Q0, PANDA_LOCKED)
+    return {
+        "ur5": Scenario(
+            "ur5",
+            HalfCircle(center=(0.467, 0.109, 0.281), radius=0.15, plane="xz", duration_s=3.0),
+            passive=(
+                PassiveJoint("wrist_1_joint", 20.0, 1.0, -1.8),
+                PassiveJoint("wrist_2_joint", 10.0, 0.5, -1.57),
+            ),
+            q0=UR_Q0,
+            duration_s=4.0,
+            name="ur5",
+        ),
+        "ur10": Scenario(
+            "ur10",
+            HalfCircle(
+                center=tuple(ur10_tcp - [0.08, 0.0, 0.0]), radius=0.08, plane="xz", duration_s=2.0
+            ),
+            q0=UR_Q0,
+            duration_s=2.5,
+            name="ur10",
+        ),
+        "panda": Scenario(
+            "panda",
+            HalfCircle(
+                center=tuple(panda_tcp - [0.05, 0.0, 0.0]), radius=0.05, plane="xz", duration_s=2.0
+            ),
+            passive=(
+                PassiveJoint("panda_joint5", 20.0, 1.0, 0.0),
+                PassiveJoint("panda_joint7", 10.0, 0.5, 0.0),
+            ),
+            locked_joints=PANDA_LOCKED,
+            q0=PANDA_Q0,
+            balance_springs=True,
+            duration_s=2.5,
+            name="panda",
+        ),
+    }
+
+
+@dataclass(frozen=True)
+class SuiteCase:
+    """One row to run: a problem, a method and its settings.
+
+    Attributes:
+        case: The case's name (e.g. ``ur5``, ``3dof H=0.8``).
+        problem: Builds the tracking problem.
+        method: A registered method, or ``crocoddyl-fddp`` (the peer).
+        settings: The method's settings.
+        duration_s: The run's simulated time [s] (for progress bars).
+    """
+
+    case: str
+    problem: Callable[[], TrackingProblem]
+    method: str
+    settings: Any = None
+    duration_s: float = 10.0
+
+
+def arm_cases(methods: tuple[str, ...] = ("vpc-multisegment",)) -> list[SuiteCase]:
+    """Every arm with every method (default settings: the cost terms resolve per arm)."""
+    return [
+        SuiteCase(name, scenario.build, m, duration_s=scenario.duration_s)
+        for name, scenario in arm_suite().items()
+        for m in methods
+    ]
+
+
+def limited_cases() -> list[SuiteCase]:
+    """The 3DoF benchmark at 33 / 26 N m: ours over the horizons, the paper's method
+    (clipped) and the unlimited multi-segment reference."""
+
+    def bench() -> TrackingProblem:
+        return load_benchmark("3dof")
+
+    cases = [SuiteCase("3dof unlimited", bench, "vpc-multisegment", MultiSegmentSettings())]
+    for H, K in LIMITED_HORIZONS:
+        st = MultiSegmentSettings(horizon_s=H, segments=K, torque_limits=LIMITS_3DOF)
+        cases.append(SuiteCase(f"3dof 33/26 H={H:g}", bench, "vpc-multisegment", st))
+    clip = replace(MultiSegmentSettings(torque_limits=LIMITS_3DOF), max_limit_iterations=0)
+    cases.append(SuiteCase("3dof 33/26 clip only", bench, "vpc-multisegment", clip))
+    cases.append(SuiteCase("3dof 33/26 H=0.4", bench, "vpc-paper",
+                           PredictiveSettings(torque_limits=LIMITS_3DOF)))  # fmt: skip
+    return cases
+
+
+def run_suite_case(case: SuiteCase, progress=None) -> tuple[SimulationResult, np.ndarray]:
+    """Simulate one case (our controllers; the peer's rows come from the peer module).
+
+    Returns:
+        (result, the motors' torque limits [N m]).
+    """
+    problem = case.problem()
+    controller = registry.make_controller(case.method, problem, case.settings)
+    result = problem.simulate(controller, progress=progress, meta={"case": case.case})
+    return result, controller.limits.upper
+
+
+def suite_checks(result: SimulationResult, limits: np.ndarray | None) -> dict[str, Any]:
+    """The figures the suite's floors are about."""
+    speed = float(np.max(np.abs(result.v))) if result.v.size else float("nan")
+    out = {
+        "max_joint_speed": speed,
+        "speed_ok": bool(speed <= ARM_SPEED_FLOOR),
+    }
+    if limits is not None and np.any(np.isfinite(limits)):
+        peak = np.max(np.abs(result.tau), axis=0)
+        finite = np.isfinite(limits)
+        out["torque_over_limit"] = [float(x) for x in np.where(finite, peak / limits, 0.0)]
+        out["limits_ok"] = bool(np.all(peak[finite] <= limits[finite] * (1 + 1e-12)))
+    return out
