@@ -107,6 +107,23 @@ def add_controller_options(parser: argparse.ArgumentParser) -> None:
         default=None,
         help="multi-segment penalty weight of an active torque limit [1/Nm] (20)",
     )
+    g.add_argument(
+        "--delay",
+        type=float,
+        default=None,
+        help="computation delay [s]: each plan applies from the measurement time plus this, "
+        "planned from the state predicted over it (0)",
+    )
+    g.add_argument(
+        "--observer",
+        choices=("on", "off"),
+        default=None,
+        help="disturbance observer: estimate the generalised force the model misses and "
+        "include it in the plans (default: on for vpc-multisegment, off for vpc-paper)",
+    )
+    g.add_argument(
+        "--observer-gain", type=float, default=None, help="observer gain per section (0.5)"
+    )
     p = parser.add_argument_group("plant")
     p.add_argument("--dt", type=float, default=None, help="RK4 step [s] (0.001)")
 
@@ -117,7 +134,7 @@ OPTION_FIELDS = {
     "homogeneous": "homogeneous", "segments": "segments", "linearisation": "linearisation",
     "terminal_weight": "terminal_weight_s", "torque_rate_weight": "w_torque_rate",
     "posture_weight": "w_posture", "velocity_weight": "w_velocity",
-    "limit_weight": "limit_weight",
+    "limit_weight": "limit_weight", "delay": "delay_s", "observer_gain": "observer_gain",
 }  # fmt: skip
 """Command-line option (argparse dest) -> settings field of the methods that have it."""
 
@@ -135,6 +152,9 @@ def controller_settings(args: argparse.Namespace) -> dict[str, object]:
             given[key] = value
     if getattr(args, "basis", None):
         given["basis"] = parse_basis(args.basis)
+    observer = getattr(args, "observer", None)
+    if observer is not None:
+        given["disturbance_observer"] = observer == "on"
     effort = getattr(args, "static_effort", None)
     if effort is not None:
         given["static_effort"] = {"auto": None, "on": True, "off": False}[effort]

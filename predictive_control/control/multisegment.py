@@ -67,6 +67,9 @@ class MultiSegmentSettings(RecedingHorizonSettings):
             (:mod:`~predictive_control.control.torque_limits`).
         max_limit_iterations: At most this many re-plans per section to update the
             active set of the torque limits.
+        disturbance_observer: As in the shared settings, but on by default here: on the
+            nominal benchmark it changes the figures by < 2 %, under +-20 % stiffness or
+            payload error it keeps the error within 1.2x of the nominal run (README).
     """
 
     segments: int = 16
@@ -77,6 +80,7 @@ class MultiSegmentSettings(RecedingHorizonSettings):
     w_torque_rate: float = 0.0
     limit_weight: float = 20.0
     max_limit_iterations: int = 3
+    disturbance_observer: bool = True
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -171,17 +175,18 @@ class MultiSegmentController(RecedingHorizonController):
         tau0 = None
         if st.w_torque_rate > 0 and self.plan is not None:  # the torque applied until now
             tau0 = self._planned_torque(t - self._t_start)
-        posture = self.posture_offset(q)
+        terms = {"posture_offset": self.posture_offset(q)}
+        if self.disturbance.any():
+            terms["disturbance"] = self.disturbance
 
         def solve(points):
             active = self.active
             if active is None or active.empty:
-                return self.solver.solve(t, q, v, points, tau0, posture_offset=posture)
+                return self.solver.solve(t, q, v, points, tau0, **terms)
             limit_w, target = active.rows()
             return self.limited_solver.solve(
-                t, q, v, points, tau0, posture_offset=posture, limit_w=limit_w,
-                limit_target=target,
-            )  # fmt: skip
+                t, q, v, points, tau0, limit_w=limit_w, limit_target=target, **terms
+            )
 
         plan = solve(points)
         gap = plan.consistency_gap
@@ -215,17 +220,19 @@ class MultiSegmentController(RecedingHorizonController):
         self.plan = plan
         self._last_gap = gap
 
-    def _planned_torque(self, s: float) -> np.ndarray:
-        """tau of the current plan at section time s (torque-rate variant: a state)."""
-        z = self.plan.state_near_start(s, 0.5 * self.plant_step_s)
-        return z[self.plan.layout.tau]
+    def _planned_torque(self, s: float, plan: MultiSegmentPlan | None = None) -> np.ndarray:
+        """tau of a plan (default the latest) at section time s (torque-rate variant: a
+        state of the plan)."""
+        plan = self.plan if plan is None else plan
+        z = plan.state_near_start(s, 0.5 * self.plant_step_s)
+        return z[plan.layout.tau]
 
-    def torque(self, t: float, q: np.ndarray, v: np.ndarray) -> np.ndarray:
-        """Eq. (5) on the plan at time t [N m]; with a torque-rate penalty the plan's own
-        torque variable (continuous across sections)."""
-        if self.settings.w_torque_rate > 0:
-            return self._planned_torque(t - self._t_start)
-        return super().torque(t, q, v)
+    def _torque(self, applied, t: float, q: np.ndarray) -> np.ndarray:
+        """Eq. (5) on the applied plan at time t [N m]; with a torque-rate penalty the
+        plan's own torque variable (continuous across sections)."""
+        if self.settings.w_torque_rate > 0 and applied is not None:
+            return self._planned_torque(t - applied.t_start, applied.plan)
+        return super()._torque(applied, t, q)
 
     def _points_on(self, plan: MultiSegmentPlan, shift_s: float):
         """Mid-segment states of ``plan`` shifted by ``shift_s`` as linearisation points."""

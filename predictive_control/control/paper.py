@@ -72,9 +72,10 @@ class VariationalPredictiveController(RecedingHorizonController):
     def _plan(self, t: float, q: np.ndarray, v: np.ndarray, a: np.ndarray) -> None:
         st = self.settings
         points = (q[None, :], v[None, :], a[None, :])
-        problem = self._linearisation.problem(
-            t, q, points, posture_offset=self.posture_offset(q)
-        ).segment(0)
+        terms = {"posture_offset": self.posture_offset(q)}
+        if self.disturbance.any():
+            terms["disturbance"] = self.disturbance
+        problem = self._linearisation.problem(t, q, points, **terms).segment(0)
         self.plan = solve_section(
             problem,
             SectionStart(np.zeros(self.dynamics.nv), v),

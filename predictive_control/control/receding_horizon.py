@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections import deque
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 
@@ -60,6 +61,12 @@ class RecedingHorizonSettings:
             instead of tau; None: on when gravity or springs load the motors.
         torque_limits: |tau_j| limits [N m] by joint name, overriding the robot file's
             ``<limit effort>`` (0 or absent there: unlimited).
+        delay_s: Computation delay [s]: each plan applies from the measurement time plus
+            this, computed from the state predicted over it (0: none).
+        disturbance_observer: Estimate the generalised force the model misses from the
+            measured motion and include it in the plans (offset-free tracking under
+            model error).
+        observer_gain: Gain of that estimate's integral action per section (0, 1].
     """
 
     w_r: float = 2000.0
@@ -73,6 +80,9 @@ class RecedingHorizonSettings:
     posture_reference: tuple[float, ...] | None = None
     static_effort: bool | None = None
     torque_limits: Mapping[str, float] | None = None
+    delay_s: float = 0.0
+    disturbance_observer: bool = False
+    observer_gain: float = 0.5
 
     def __post_init__(self) -> None:
         for name in ("w_r", "w_tau", "dt_apply_s", "horizon_s"):
@@ -95,6 +105,12 @@ class RecedingHorizonSettings:
             valid = value is None or (_is_number(value) and math.isfinite(value) and value >= 0)
             if not valid:
                 raise SettingsError(name, value, "must be a finite number >= 0 (or None: auto)")
+        if not (_is_number(self.delay_s) and math.isfinite(self.delay_s) and self.delay_s >= 0):
+            raise SettingsError("delay_s", self.delay_s, "a delay >= 0 in s")
+        if not (_is_number(self.observer_gain) and 0 < self.observer_gain <= 1):
+            raise SettingsError("observer_gain", self.observer_gain, "a gain in (0, 1]")
+        if self.disturbance_observer not in (True, False):
+            raise SettingsError("disturbance_observer", self.disturbance_observer, "True/False")
         if self.static_effort not in (None, True, False):
             raise SettingsError("static_effort", self.static_effort, "True, False or None")
         if self.posture_reference is not None:
@@ -205,28 +221,38 @@ class RecedingHorizonController:
         self.limits = TorqueLimits.of(dynamics.robot, settings.torque_limits)
         """The actuators' torque limits (applied torques are clipped to them)."""
         self.plan = None
+        """The latest plan (the next section's linearisation points come from it)."""
+        self.disturbance = np.zeros(dynamics.nv)
+        """Estimate of the generalised force the model misses [N m] (disturbance
+        observer), which the plans include."""
         self._section_t: list[float] = []
         self._solve_t: list[float] = []
+        self._t_last = -math.inf
         self._t_start = -math.inf
         self._q_start: np.ndarray | None = None
+        self._applied: AppliedPlan | None = None
+        self._pending: deque[AppliedPlan] = deque()
         self._q_posture: np.ndarray | None = self.cost.posture_reference
+        self._observing = _observer_on(settings)
 
     @property
     def section_times(self) -> list[float]:
-        """Start times of the sections so far [s]."""
+        """Start times of the sections so far [s] (the measurement times)."""
         return self._section_t
 
     @property
     def solve_times(self) -> list[float]:
-        """Solve time t_opt of each section [s]."""
+        """Solve time t_opt of each section [s] (with a delay: prediction included)."""
         return self._solve_t
 
     def reset(self, t0: float, q: np.ndarray, v: np.ndarray) -> None:
         """Forget the sections of a previous run; the posture term's reference is the
         start configuration unless the settings give one."""
         self._section_t, self._solve_t = [], []
-        self._t_start = -math.inf
-        self.plan = None
+        self._t_last = self._t_start = -math.inf
+        self.plan, self._applied = None, None
+        self._pending.clear()
+        self.disturbance = np.zeros(self.dynamics.nv)
         if self.cost.posture_reference is None:
             self._q_posture = np.array(q, dtype=float)
 
@@ -237,36 +263,146 @@ class RecedingHorizonController:
         return pin.difference(self.dynamics.model, self._q_posture, q)
 
     def update(self, t: float, q: np.ndarray, v: np.ndarray, acceleration) -> None:
-        """Re-plan when the application interval of the current section has elapsed."""
-        if t < self._t_start + self.dt_apply_s - 1e-9:
+        """Re-plan when the application interval of the current section has elapsed.
+
+        Without a delay the new plan applies from t. With ``delay_s`` it applies from
+        t + delay, and is computed from the state predicted over the delay (the model
+        under the plans applied meanwhile); until then the previous plan goes on.
+        """
+        if t < self._t_last + self.dt_apply_s - 1e-9:
             return
         a = acceleration()
         wall = time.perf_counter()
-        self._plan(t, np.array(q), np.array(v), np.array(a))
+        q, v = np.array(q), np.array(v)
+        if self._observing and self._applied is not None:
+            self._observe(t, q, v)
+        delay = self.settings.delay_s
+        t_plan, q_plan, v_plan, a_plan = (t, q, v, np.array(a)) if delay == 0 else (
+            self._predict(t, q, v, delay)
+        )  # fmt: skip
+        self._plan(t_plan, q_plan, v_plan, a_plan)
         self._solve_t.append(time.perf_counter() - wall)
         self._section_t.append(t)
-        self._t_start = t
-        self._q_start = np.array(q)
+        self._t_last, self._t_start, self._q_start = t, t_plan, q_plan
+        applied = AppliedPlan(self.plan, t_plan, q_plan, self.disturbance.copy(), t)
+        if delay == 0:
+            self._applied = applied
+        else:
+            self._pending.append(applied)
 
     def _plan(self, t: float, q: np.ndarray, v: np.ndarray, a: np.ndarray) -> None:
         raise NotImplementedError
 
+    def _plan_at(self, t: float, activate: bool) -> AppliedPlan | None:
+        """The plan that applies at time t (``activate``: make it the applied one; times
+        only move forward in a run)."""
+        applied, pending = self._applied, self._pending
+        i = 0
+        while i < len(pending) and t >= pending[i].t_start - 1e-9:
+            applied = pending[i]
+            i += 1
+        if activate:
+            for _ in range(i):
+                pending.popleft()
+            self._applied = applied
+        return applied
+
     def planned_motion(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(q_i, q_i', q_i'') of the current section's optimal motion at time t [s]."""
-        y, dy, ddy = self.plan.motion(t - self._t_start, step=0.5 * self.plant_step_s)
-        return pin.integrate(self.dynamics.model, self._q_start, y), dy, ddy
+        """(q_i, q_i', q_i'') of the applied section's optimal motion at time t [s]."""
+        return self._motion(self._plan_at(t, activate=False), t)
+
+    def _motion(self, applied: AppliedPlan, t: float):
+        y, dy, ddy = applied.plan.motion(t - applied.t_start, step=0.5 * self.plant_step_s)
+        return pin.integrate(self.dynamics.model, applied.q_start, y), dy, ddy
 
     def torque(self, t: float, q: np.ndarray, v: np.ndarray) -> np.ndarray:
-        """Eq. (5) on the current section's optimal motion at time t, clipped to the
-        actuators' limits [N m].
+        """Eq. (5) on the applied section's optimal motion at time t, clipped to the
+        actuators' limits [N m]; before the first plan applies, the static torque that
+        holds the measured configuration.
 
         With ``torque_evaluation="linear"``: the linearised torque rows of E (Eq. (26)).
         """
+        applied = self._plan_at(t, activate=True)
+        return self.limits.clip(self._torque(applied, t, q))
+
+    def _torque(self, applied: AppliedPlan | None, t: float, q: np.ndarray) -> np.ndarray:
+        if applied is None:
+            if not self.dynamics.static_force_varies:
+                return np.zeros(self.dynamics.n_inputs)
+            return self.dynamics.static_torque(q)
         if self.settings.torque_evaluation == "linear":
-            s = t - self._t_start
-            z = self.plan.state_near_start(s, 0.5 * self.plant_step_s)
-            tau = self.plan.error_vector(s, z)[self.plan.torque_rows] / self.settings.w_tau
-        else:
-            q_i, dq_i, ddq_i = self.planned_motion(t)
-            tau = self.dynamics.torque(q_i, dq_i, ddq_i)
-        return self.limits.clip(tau)
+            s = t - applied.t_start
+            plan = applied.plan
+            z = plan.state_near_start(s, 0.5 * self.plant_step_s)
+            return plan.error_vector(s, z)[plan.torque_rows] / self.settings.w_tau
+        q_i, dq_i, ddq_i = self._motion(applied, t)
+        if not applied.disturbance.any():
+            return self.dynamics.torque(q_i, dq_i, ddq_i)
+        generalised = self.dynamics.inverse_dynamics(q_i, dq_i, ddq_i) - applied.disturbance
+        return self.dynamics.torque_map @ generalised
+
+    # -- computation delay, disturbance observer ------------------------------------------
+    def _predict(self, t: float, q: np.ndarray, v: np.ndarray, delay: float):
+        """The state at t + delay by RK4 on the controller's model under the torques of
+        the plans that apply meanwhile (steps of at most the plant step)."""
+        dyn = self.dynamics
+        steps = max(1, math.ceil(delay / self.plant_step_s - 1e-9))
+        h = delay / steps
+
+        def accel(s: float, q_: np.ndarray, v_: np.ndarray) -> np.ndarray:
+            tau = self.limits.clip(self._torque(self._plan_at(s, activate=False), s, q_))
+            return dyn.forward_dynamics(q_, v_, tau, self.disturbance)
+
+        model = dyn.model
+        s = t
+        for _ in range(steps):
+            k1v = accel(s, q, v)
+            q2, v2 = pin.integrate(model, q, 0.5 * h * v), v + 0.5 * h * k1v
+            k2v = accel(s + 0.5 * h, q2, v2)
+            q3, v3 = pin.integrate(model, q, 0.5 * h * v2), v + 0.5 * h * k2v
+            k3v = accel(s + 0.5 * h, q3, v3)
+            q4, v4 = pin.integrate(model, q, h * v3), v + h * k3v
+            k4v = accel(s + h, q4, v4)
+            q = pin.integrate(model, q, h / 6.0 * (v + 2 * v2 + 2 * v3 + v4))
+            v = v + h / 6.0 * (k1v + 2 * k2v + 2 * k3v + k4v)
+            s += h
+        return t + delay, q, v, accel(t + delay, q, v)
+
+    def _observe(self, t: float, q: np.ndarray, v: np.ndarray) -> None:
+        """Integral action on the generalised force the model misses: the applied plan's
+        own prediction of the velocity at t against the measured one,
+        ``d <- d_plan + gain M(q) (v - v_plan) / (t - t_meas)`` (Eq. (1) with d on the
+        left; d_plan, t_meas: the estimate the applied plan was made with and the time of
+        the measurement it was made from, so that with a delay neither a correction is
+        counted twice nor the prediction's share of the deviation missed)."""
+        applied = self._plan_at(t, activate=False)
+        dt = t - applied.t_measured
+        if not (dt > 1e-9 and math.isfinite(dt)):
+            return
+        _, v_plan, _ = self._motion(applied, t)
+        step = self.dynamics.mass_matrix(q) @ (v - v_plan) / dt
+        self.disturbance = applied.disturbance + self.settings.observer_gain * step
+
+
+@dataclass(frozen=True, eq=False)
+class AppliedPlan:
+    """A section's plan with what applying it needs.
+
+    Attributes:
+        plan: The section's solution.
+        t_start: Time from which it applies [s] (its s = 0).
+        q_start: Configuration its deviations y are measured from.
+        disturbance: The disturbance estimate the plan was made with [N m].
+        t_measured: Time of the measurement it was planned from [s] (t_start minus the
+            delay).
+    """
+
+    plan: object
+    t_start: float
+    q_start: np.ndarray
+    disturbance: np.ndarray
+    t_measured: float
+
+
+def _observer_on(settings: RecedingHorizonSettings) -> bool:
+    return bool(settings.disturbance_observer)

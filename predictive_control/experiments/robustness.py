@@ -4,8 +4,9 @@ Each predictive controller (and the Crocoddyl peer where it is importable) track
 benchmark path while the plant differs from the controller's model. The cases
 (:data:`CASES`) are the nominal plant, the passive springs' stiffness -/+ 20 %, their
 damping -/+ 50 %, the tip mass -/+ 20 % (link ``tip``, the payload of both benchmark arms)
-and encoder-like measurement noise (1e-4 rad, 1e-2 rad/s); a delayed row is listed but
-not run until the simulator has a computation delay (issue 15, item 4). Every case runs
+encoder-like measurement noise (1e-4 rad, 1e-2 rad/s) and a computation delay of one
+and of two re-planning intervals (each plan applied 5 or 10 ms after its measurement,
+planned from the state predicted over the delay). Every case runs
 on the engine of the configuration's plant (``--plant mujoco``: an engine independent of
 the controller's). The table gives RMS / max |E_r| over [0, 10] s and their ratios to the
 method's nominal row.
@@ -37,12 +38,14 @@ class RobustnessCase:
         label: Row label.
         scale: Model error of the plant (on top of the configuration's plant).
         noise: Measurement noise, or None for the configuration's.
+        delay_s: Computation delay of the controllers [s] (the peer's too).
         pending: Why the case is not run yet (empty: it runs).
     """
 
     label: str
     scale: ModelScale = field(default_factory=ModelScale)
     noise: MeasurementNoise | None = None
+    delay_s: float = 0.0
     pending: str = ""
 
 
@@ -55,9 +58,8 @@ CASES = (
     RobustnessCase("tip mass -20 %", ModelScale(link_mass=(("tip", 0.8),))),
     RobustnessCase("tip mass +20 %", ModelScale(link_mass=(("tip", 1.2),))),
     RobustnessCase("noisy (1e-4 rad, 1e-2 rad/s)", noise=ENCODER_NOISE),
-    # DELAY ROW: enable once the simulator has a computation delay (issue 15, item 4):
-    # give RobustnessCase a ``delay_s`` and pass it on in ``case_config``.
-    RobustnessCase("delayed", pending="needs the computation delay option (--delay)"),
+    RobustnessCase("delayed one interval (5 ms)", delay_s=0.005),
+    RobustnessCase("delayed two intervals (10 ms)", delay_s=0.010),
 )
 """The rows of ``benchmark --robustness``, in order."""
 
@@ -67,7 +69,14 @@ def case_config(config: BenchmarkConfig, case: RobustnessCase) -> BenchmarkConfi
     robot with the case's model error and noise."""
     plant = replace(config.plant, scale=case.scale)
     noise = config.noise if case.noise is None else case.noise
-    return replace(config, plant=plant, noise=noise)
+    out = replace(config, plant=plant, noise=noise)
+    if case.delay_s:
+        out = replace(
+            out,
+            paper=replace(out.paper, delay_s=case.delay_s),
+            multisegment=replace(out.multisegment, delay_s=case.delay_s),
+        )
+    return out
 
 
 def robustness_rows(
@@ -131,6 +140,7 @@ def _simulate(arm: str, method: str, cfg: BenchmarkConfig, progress) -> Simulati
         horizon_s=st.horizon_s,
         replan_interval_s=st.dt_apply_s,
         terminal_weight_s=st.terminal_weight_s,
+        delay_s=st.delay_s,
     )
     bench = load_benchmark(arm, cfg.variant)
     controller = CrocoddylMPC(bench.robot, bench.trajectory, settings)

@@ -107,9 +107,14 @@ class PartitionedDynamics:
         """M q'' + h, the generalised force the actuators must supply: H tau [N m]."""
         return pin.rnea(self.model, self.data, q, v, a) - self.robot.passive_torque(q, v)
 
-    def forward_dynamics(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> np.ndarray:
-        """q'' from Eq. (1) by ABA with the passive torque [rad/s^2], shape (f,)."""
+    def forward_dynamics(
+        self, q: np.ndarray, v: np.ndarray, tau: np.ndarray, force: np.ndarray | None = None
+    ) -> np.ndarray:
+        """q'' from Eq. (1) by ABA with the passive torque [rad/s^2], shape (f,); ``force``
+        is a further generalised force on the right-hand side [N m]."""
         generalised = self.robot.H @ tau + self.robot.passive_torque(q, v)
+        if force is not None:
+            generalised = generalised + force
         return pin.aba(self.model, self.data, q, v, generalised)
 
     # -- Eqs. (2)-(5) ----------------------------------------------------------------------

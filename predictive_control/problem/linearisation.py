@@ -420,6 +420,7 @@ class SectionLinearisation:
         posture_offset: np.ndarray | None = None,
         limit_w: np.ndarray | None = None,
         limit_target: np.ndarray | None = None,
+        disturbance: np.ndarray | None = None,
     ) -> tuple[SectionArrays, PointModels]:
         """The coefficients of a section starting at t0 [s] with y measured from q_ref.
 
@@ -429,8 +430,13 @@ class SectionLinearisation:
             points: Linearisation points (Q, V, A) or a list of (q, q', q'').
             posture_offset: q_ref (-) q_posture for the posture rows, shape (f,).
             limit_w, limit_target: Active torque-limit rows, shapes (K, m).
+            disturbance: A generalised force d the model misses [N m], shape (f,):
+                the plant obeys M q'' + h = H tau + d, so the linearised inverse dynamics
+                becomes M q'' + h - d (Eq. (1) with d).
         """
         lin = self.point_models(q_ref, points)
+        if disturbance is not None:
+            lin = lin._replace(ID=lin.ID - disturbance[None, :])
         K, n_fit = lin.V.shape[0], self.basis.fit_times.size
         r_d = np.asarray(self.task.trajectory.position(t0 + self._fit_offsets))
         cost = CostData(

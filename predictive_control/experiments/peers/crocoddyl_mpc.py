@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections import deque
 from collections.abc import Callable
 
 import numpy as np
@@ -147,6 +148,7 @@ class CrocoddylMPC:
         self._t_plan = t0
         self._next_plan = t0
         self._hermite: dict[int, tuple[np.ndarray, ...]] = {}
+        self._pending: deque[tuple[float, np.ndarray, np.ndarray, np.ndarray]] = deque()
         self._section_times: list[float] = []
         self._solve_times: list[float] = []
         self.fddp_times: list[float] = []
@@ -158,43 +160,108 @@ class CrocoddylMPC:
         """Re-plan from the measured state when a re-planning instant is reached."""
         if t + STEP_TOL_S < self._next_plan:
             return
+        self._activate(t)
         start = time.perf_counter()
         s = self.settings
-        x0 = np.concatenate([q, v])
+        t_new = t + s.delay_s  # the plan applies from here, planned from the predicted state
+        x0 = np.concatenate([q, v]) if s.delay_s == 0 else self._predict(t, q, v, s.delay_s)
         references = np.zeros((s.n_nodes + 1, 3))
-        references[:, self._axes] = self.trajectory.position(t + self._offsets)
+        references[:, self._axes] = self.trajectory.position(t_new + self._offsets)
         self.ocp.set_references(references)
-        if self._xs is None:
+        latest = self._pending[-1] if self._pending else (self._t_plan, self._xs, self._us)
+        if latest[1] is None:
             xs = np.tile(x0, (s.n_nodes + 1, 1))
             us = np.zeros((s.n_nodes, self.robot.n_actuators))
             iterations = s.initial_iterations
         else:
             xs, us = shift_guess(
-                self.robot.model, self._xs, self._us, (t - self._t_plan) / s.node_dt_s
+                self.robot.model, latest[1], latest[2], (t_new - latest[0]) / s.node_dt_s
             )
             iterations = s.iterations
         xs[0] = x0
         solve_start = time.perf_counter()
-        self._xs, self._us, self._K = self.ocp.solve(x0, list(xs), list(us), iterations)
+        plan = self.ocp.solve(x0, list(xs), list(us), iterations)
         end = time.perf_counter()
-        if not (np.all(np.isfinite(self._us)) and np.all(np.isfinite(self._xs))):
+        if not (np.all(np.isfinite(plan[1])) and np.all(np.isfinite(plan[0]))):
             raise NumericalError(
                 "FDDP returned a non-finite plan",
                 time_s=t,
                 hint="check the Crocoddyl/Pinocchio pair and the weights",
             )
-        self._t_plan = t
+        self._pending.append((t_new, *plan))
+        if s.delay_s == 0 or self._xs is None:  # (the first plan also holds until t_new)
+            self._activate(t_new if self._xs is None else t)
         self._next_plan = t + s.replan_interval_s
-        self._hermite = {}
         self._section_times.append(t)
         self._solve_times.append(end - start)
         self.fddp_times.append(end - solve_start)
         self.plan_costs.append(self.ocp.cost)
 
+    def _activate(self, t: float) -> None:
+        """Apply the pending plans whose start time t has reached."""
+        while self._pending and t + STEP_TOL_S >= self._pending[0][0]:
+            self._t_plan, self._xs, self._us, self._K = self._pending.popleft()
+            self._hermite = {}
+
+    def _predict(self, t: float, q: np.ndarray, v: np.ndarray, delay: float) -> np.ndarray:
+        """x at t + delay by RK4 on the peer's model under the controls applied meanwhile
+        (zero before the first plan)."""
+        dyn, model = self._dynamics, self.robot.model
+        steps = max(1, math.ceil(delay / 1e-3 - 1e-9))
+        h = delay / steps
+
+        def accel(s, q_, v_):
+            if self._us is None and not self._pending:
+                u = np.zeros(self.robot.n_actuators)
+            else:
+                u = self._control(s, q_, v_, self._plan_for(s))
+            return dyn.forward_dynamics(q_, v_, u)
+
+        s = t
+        for _ in range(steps):
+            k1 = accel(s, q, v)
+            q2, v2 = pin.integrate(model, q, 0.5 * h * v), v + 0.5 * h * k1
+            k2 = accel(s + 0.5 * h, q2, v2)
+            q3, v3 = pin.integrate(model, q, 0.5 * h * v2), v + 0.5 * h * k2
+            k3 = accel(s + 0.5 * h, q3, v3)
+            q4, v4 = pin.integrate(model, q, h * v3), v + h * k3
+            k4 = accel(s + h, q4, v4)
+            q = pin.integrate(model, q, h / 6.0 * (v + 2 * v2 + 2 * v3 + v4))
+            v = v + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+            s += h
+        return np.concatenate([q, v])
+
+    def _plan_for(self, t: float):
+        """(t_plan, xs, us, K) of the plan that applies at t (without activating it)."""
+        plan = (self._t_plan, self._xs, self._us, self._K)
+        for pending in self._pending:
+            if t + STEP_TOL_S >= pending[0]:
+                plan = pending
+        return plan
+
     def torque(self, t: float, q: np.ndarray, v: np.ndarray) -> np.ndarray:
         """The plan's control of the node containing t, plus feedback if enabled [N m]."""
+        self._activate(t)
         if self._us is None:
+            if self._pending:  # a delayed first plan: nothing applied yet
+                return np.zeros(self.robot.n_actuators)
             raise RuntimeError("torque() called before the first update()")
+        return self._control(t, q, v, (self._t_plan, self._xs, self._us, self._K))
+
+    def _control(self, t: float, q: np.ndarray, v: np.ndarray, plan) -> np.ndarray:
+        """The control of ``plan`` (t_plan, xs, us, K) at time t [N m]."""
+        t_plan, _, us, gains = plan
+        if gains is self._K:
+            return self._applied_control(t, q, v)
+        u = us[self._node(t - t_plan)].copy()  # a pending plan (prediction): no feedback
+        return u if self._limits is None else np.clip(u, -self._limits, self._limits)
+
+    def _node(self, local: float) -> int:
+        dt = self.settings.node_dt_s
+        return min(max(int(math.floor(local / dt + STEP_TOL_S)), 0), self.settings.n_nodes - 1)
+
+    def _applied_control(self, t: float, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """The applied plan's control at t, plus feedback if enabled, clipped [N m]."""
         dt = self.settings.node_dt_s
         local = t - self._t_plan
         k = min(max(int(math.floor(local / dt + STEP_TOL_S)), 0), self.settings.n_nodes - 1)

@@ -57,6 +57,9 @@ class CrocoddylMPCSettings:
             [1/rad, 1/(rad/s)]; 0 = none.
         effort_residual: "control" (default, our cost ``w_tau^2 |u|^2``) or
             "control-grav" (``w_tau^2 |tau(x, u) - g(q)|^2``, see :data:`EFFORT_RESIDUALS`).
+        delay_s: Computation delay [s]: each plan applies from the measurement time plus
+            this, solved from the state the peer's own model predicts over it under the
+            controls applied meanwhile (as our controllers' ``delay_s``).
     """
 
     w_r: float = 2000.0
@@ -73,8 +76,11 @@ class CrocoddylMPCSettings:
     torque_limits: tuple[float, ...] | None = None
     state_weight: float = 0.0
     effort_residual: str = "control"
+    delay_s: float = 0.0
 
     def __post_init__(self) -> None:
+        if not (isinstance(self.delay_s, (int, float)) and 0 <= self.delay_s < math.inf):
+            raise SettingsError("delay_s", self.delay_s, "a delay >= 0 in s")
         for name in ("w_r", "w_tau", "horizon_s", "node_dt_s", "replan_interval_s"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
