@@ -4,12 +4,14 @@ link masses) or loaded from another file with the same joints."""
 from __future__ import annotations
 
 import warnings
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
 import pytest
 
+from predictive_control import MultiSegmentSettings
 from predictive_control.errors import ModelError, ModelWarning, PassiveJointError, SettingsError
 from predictive_control.experiments.benchmark import BenchmarkConfig, run_case
 from predictive_control.model.model_error import (
@@ -223,9 +225,11 @@ def test_plant_file_with_the_same_joints_is_accepted(tmp_path):
 
 @pytest.mark.slow
 def test_stiffness_error_reproduces_the_issues_hand_edited_run():
-    """Multi-segment controller on the nominal model, plant springs -20 %: 7.87 / 28.29 mm
-    RMS / max, the figures issue 15 measured by editing the URDF by hand."""
-    config = BenchmarkConfig(plant=PlantSpec(scale=ModelScale(stiffness=0.8)))
+    """Multi-segment controller on the nominal model (without the disturbance observer,
+    as when the issue measured it), plant springs -20 %: 7.87 / 28.29 mm RMS / max, the
+    figures issue 15 measured by editing the URDF by hand."""
+    blind = replace(MultiSegmentSettings(), disturbance_observer=False)
+    config = BenchmarkConfig(plant=PlantSpec(scale=ModelScale(stiffness=0.8)), multisegment=blind)
     result = run_case("3dof", "vpc-multisegment", config)
     assert result.status == "ok"
     assert 1000 * result.rms_error() == pytest.approx(7.87, abs=ISSUE_TOL_MM)

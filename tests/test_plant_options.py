@@ -80,21 +80,23 @@ def test_sweep_refuses_a_plant_factor_both_fixed_and_swept(tmp_path, capsys):
     assert "plant_stiffness" in capsys.readouterr().err
 
 
-def test_robustness_rows_in_order_with_ratios_and_the_delay_placeholder():
-    """The table's cases run in order for each method; the delayed row is pending; the
-    ratios are to the method's own nominal row."""
+def test_robustness_rows_in_order_with_ratios_and_the_delayed_rows():
+    """The table's cases run in order for each method, the delayed ones with the plans
+    applied 5 and 10 ms after their measurement; the ratios are to the method's own
+    nominal row."""
     config = BenchmarkConfig(arms=("3dof",), simulation=SimulationSettings(duration_s=SHORT_S))
-    rows = [r for r, _ in robustness_rows(config, ("vpc-multisegment",), peer=False)]
+    pairs = list(robustness_rows(config, ("vpc-multisegment",), peer=False))
+    rows = [r for r, _ in pairs]
     assert [r["case"] for r in rows] == [c.label for c in CASES]
-    assert rows[-1]["status"] == "pending" and "delay" in rows[-1]["message"]
-    assert all(r["status"] == "ok" for r in rows[:-1])
+    assert all(r["status"] == "ok" for r in rows)
+    delays = [res.meta["settings"]["delay_s"] for r, res in pairs if r["case"].startswith("del")]
+    assert delays == [0.005, 0.010]
     by_case = {r["case"]: r for r in rows}
     assert by_case["stiffness -20 %"]["plant"]["scale"] == "stiffness=0.8"
     assert by_case["noisy (1e-4 rad, 1e-2 rad/s)"]["noise"]["q_std_rad"] == 1e-4
     text = format_robustness(rows, "pinocchio")
     nominal_line = next(line for line in text.splitlines() if " nominal " in line)
     assert "1.00     1.00" in nominal_line
-    assert "pending" in text.splitlines()[-2]
 
 
 def test_benchmark_robustness_refuses_its_own_settings(capsys):

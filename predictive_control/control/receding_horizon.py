@@ -67,6 +67,8 @@ class RecedingHorizonSettings:
             measured motion and include it in the plans (offset-free tracking under
             model error).
         observer_gain: Gain of that estimate's integral action per section (0, 1].
+        observer_window_s: Time window the estimate is fitted over [s] (longer: less
+            sensitive to measurement noise, slower to follow a changing force).
     """
 
     w_r: float = 2000.0
@@ -83,6 +85,7 @@ class RecedingHorizonSettings:
     delay_s: float = 0.0
     disturbance_observer: bool = False
     observer_gain: float = 0.5
+    observer_window_s: float = 0.02
 
     def __post_init__(self) -> None:
         for name in ("w_r", "w_tau", "dt_apply_s", "horizon_s"):
@@ -107,6 +110,8 @@ class RecedingHorizonSettings:
                 raise SettingsError(name, value, "must be a finite number >= 0 (or None: auto)")
         if not (_is_number(self.delay_s) and math.isfinite(self.delay_s) and self.delay_s >= 0):
             raise SettingsError("delay_s", self.delay_s, "a delay >= 0 in s")
+        if not (_is_number(self.observer_window_s) and self.observer_window_s > 0):
+            raise SettingsError("observer_window_s", self.observer_window_s, "a window > 0 in s")
         if not (_is_number(self.observer_gain) and 0 < self.observer_gain <= 1):
             raise SettingsError("observer_gain", self.observer_gain, "a gain in (0, 1]")
         if self.disturbance_observer not in (True, False):
@@ -234,6 +239,7 @@ class RecedingHorizonController:
         self._pending: deque[AppliedPlan] = deque()
         self._q_posture: np.ndarray | None = self.cost.posture_reference
         self._observing = _observer_on(settings)
+        self._samples: deque[tuple] = deque()
 
     @property
     def section_times(self) -> list[float]:
@@ -252,6 +258,7 @@ class RecedingHorizonController:
         self._t_last = self._t_start = -math.inf
         self.plan, self._applied = None, None
         self._pending.clear()
+        self._samples.clear()
         self.disturbance = np.zeros(self.dynamics.nv)
         if self.cost.posture_reference is None:
             self._q_posture = np.array(q, dtype=float)
@@ -323,7 +330,10 @@ class RecedingHorizonController:
         With ``torque_evaluation="linear"``: the linearised torque rows of E (Eq. (26)).
         """
         applied = self._plan_at(t, activate=True)
-        return self.limits.clip(self._torque(applied, t, q))
+        tau = self.limits.clip(self._torque(applied, t, q))
+        if self._observing:
+            self._sample(t, q, v, tau)
+        return tau
 
     def _torque(self, applied: AppliedPlan | None, t: float, q: np.ndarray) -> np.ndarray:
         if applied is None:
@@ -369,19 +379,43 @@ class RecedingHorizonController:
         return t + delay, q, v, accel(t + delay, q, v)
 
     def _observe(self, t: float, q: np.ndarray, v: np.ndarray) -> None:
-        """Integral action on the generalised force the model misses: the applied plan's
-        own prediction of the velocity at t against the measured one,
-        ``d <- d_plan + gain M(q) (v - v_plan) / (t - t_meas)`` (Eq. (1) with d on the
-        left; d_plan, t_meas: the estimate the applied plan was made with and the time of
-        the measurement it was made from, so that with a delay neither a correction is
-        counted twice nor the prediction's share of the deviation missed)."""
-        applied = self._plan_at(t, activate=False)
-        dt = t - applied.t_measured
-        if not (dt > 1e-9 and math.isfinite(dt)):
+        """Integral action on the generalised force d the model misses.
+
+        The controller sees the state at every plant step (t_j, q_j, v_j) and knows the
+        torque tau_j it applied and the estimate d_j its plan assumed. The model's
+        acceleration a_j = q''(q_j, v_j, tau_j, d_j) integrated over the last
+        ``observer_window_s`` (Simpson's rule) predicts the velocity; the measured velocity
+        drifts from it by M^-1 (d - d_j) per second (Eq. (1) with d on the right). A
+        straight-line fit of that drift over the window (slope s; the intercept takes the
+        noise of the first sample) gives ``d <- mean(d_j) + gain M(q) s``. The plan's own
+        prediction is not used: its linearisation error would be taken for a model error.
+        """
+        window = self._samples
+        horizon = self.settings.observer_window_s
+        while window and window[0][0] < t - horizon - 1e-9:
+            window.popleft()
+        if len(window) < 3:
             return
-        _, v_plan, _ = self._motion(applied, t)
-        step = self.dynamics.mass_matrix(q) @ (v - v_plan) / dt
-        self.disturbance = applied.disturbance + self.settings.observer_gain * step
+        dyn = self.dynamics
+        times = np.array([w[0] for w in window])
+        velocities = np.array([w[2] for w in window])
+        accel = np.array([w[4] for w in window])
+        drift = velocities - velocities[0] - _cumulative_integral(times, accel)
+        x = times - times.mean()
+        slope = (x @ (drift - drift.mean(axis=0))) / (x @ x)
+        used = np.mean([w[5] for w in window], axis=0)
+        self.disturbance = used + self.settings.observer_gain * dyn.mass_matrix(q) @ slope
+
+    def _sample(self, t: float, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> None:
+        """Keep the state seen at a plant step's start, the torque applied there, the
+        model's acceleration under it and the estimate the applied plan assumed."""
+        h = self.plant_step_s
+        on_step = abs(t / h - round(t / h)) < 1e-6
+        if on_step and (not self._samples or t > self._samples[-1][0] + 0.5 * h):
+            applied = self._applied
+            d = np.zeros(self.dynamics.nv) if applied is None else applied.disturbance
+            a = self.dynamics.forward_dynamics(q, v, tau, d)
+            self._samples.append((t, np.array(q), np.array(v), tau, a, d))
 
 
 @dataclass(frozen=True, eq=False)
@@ -402,6 +436,12 @@ class AppliedPlan:
     q_start: np.ndarray
     disturbance: np.ndarray
     t_measured: float
+
+
+def _cumulative_integral(times: np.ndarray, values: np.ndarray) -> np.ndarray:
+    """int_{t_0}^{t_j} values dt at every sample (trapezoidal rule), shape of ``values``."""
+    steps = 0.5 * np.diff(times)[:, None] * (values[1:] + values[:-1])
+    return np.vstack([np.zeros((1, values.shape[1])), np.cumsum(steps, axis=0)])
 
 
 def _observer_on(settings: RecedingHorizonSettings) -> bool:
