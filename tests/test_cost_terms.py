@@ -3,8 +3,6 @@ static equilibrium, torque limits, and both solvers on every term."""
 
 from __future__ import annotations
 
-import warnings
-
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -39,21 +37,6 @@ STATIC_TOL = 1e-10
 """Static equations balanced to rounding (relative to the gravity torques)."""
 SAME_PLAN_TOL = 1e-7
 """Compiled and numpy solvers of one linear problem agree to rounding (relative)."""
-
-
-@pytest.fixture(scope="module")
-def ur5():
-    """A UR5 with two passive wrist springs, gravity on (the README's example)."""
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        robot = load_robot(
-            "ur5",
-            passive=[
-                PassiveJoint("wrist_1_joint", 20.0, 1.0, -1.8),
-                PassiveJoint("wrist_2_joint", 10.0, 0.5, -1.57),
-            ],
-        )
-    return robot, PartitionedDynamics(robot), np.array([0.0, -1.2, 1.5, -1.8, -1.57, 0.0])
 
 
 def nonlinear_error(dyn, task, cost, q, v, a, q_ref, limit_w, target):

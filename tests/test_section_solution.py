@@ -17,7 +17,6 @@ from predictive_control import (
     load_robot,
 )
 from predictive_control.errors import SylvesterResonanceError
-from predictive_control.experiments.benchmark_arms import load_benchmark
 from predictive_control.model.planar_chain import PlanarChainSpec, planar_chain_urdf
 from predictive_control.problem.linearisation import Weights, linearise
 from predictive_control.solvers.closed_form import SectionStart, solve_section
@@ -33,13 +32,6 @@ SAME_SOLUTION_TOL = 1e-7
 """Two exact solutions of one linear problem agree to rounding (relative)."""
 
 H = 0.4
-
-
-@pytest.fixture(scope="module")
-def arm3():
-    bench = load_benchmark("3dof")
-    dyn = PartitionedDynamics(bench.robot)
-    return bench, dyn, TrackingTask(bench.trajectory)
 
 
 def state_at(bench, t=2.0):

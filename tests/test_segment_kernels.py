@@ -20,13 +20,6 @@ EXPM_TOL = 1e-11
 """Against scipy.linalg.expm (itself accurate to ~1e-13 relative on these matrices)."""
 
 
-@pytest.fixture(scope="module", params=["3dof", "4dof"])
-def arm(request):
-    bench = load_benchmark(request.param)
-    dyn = PartitionedDynamics(bench.robot)
-    return bench, dyn, TrackingTask(bench.trajectory)
-
-
 def balanced(F, d):
     """Norm of flows (K, N, nz + 1) in the balanced coordinates diag(d)^-1 F diag(d, 1):
     the entries of these matrices span ten decades, so only there is a relative error
