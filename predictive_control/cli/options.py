@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import math
+from collections.abc import Callable
 from dataclasses import fields
 
 from ..errors import SettingsError
@@ -171,8 +172,11 @@ def controller_settings(args: argparse.Namespace) -> dict[str, object]:
     return out
 
 
-def parse_torque_limits(items: list[str]) -> dict[str, float]:
-    """``["A1=33", "A2=26"]`` -> {"A1": 33.0, "A2": 26.0} [N m]."""
+def parse_joint_values(
+    items: list[str], option: str, requirement: str, valid: Callable[[float], bool]
+) -> dict[str, float]:
+    """``["A1=0.5", "A2=3"]`` -> {"A1": 0.5, "A2": 3.0}; a bad item is a SettingsError
+    naming the option and what ``requirement`` asks."""
     out = {}
     for item in items:
         name, sep, value = item.partition("=")
@@ -180,12 +184,17 @@ def parse_torque_limits(items: list[str]) -> dict[str, float]:
             number = float(value)
         except ValueError:
             number = math.nan
-        if not sep or not name or not (number > 0):
-            raise SettingsError(
-                "--torque-limit", item, "write JOINT=N with a positive limit in N m"
-            )
+        if not sep or not name or not valid(number):
+            raise SettingsError(option, item, requirement)
         out[name] = number
     return out
+
+
+def parse_torque_limits(items: list[str]) -> dict[str, float]:
+    """``["A1=33", "A2=26"]`` -> {"A1": 33.0, "A2": 26.0} [N m]."""
+    return parse_joint_values(
+        items, "--torque-limit", "write JOINT=N with a positive limit in N m", lambda x: x > 0
+    )
 
 
 def simulation_settings(args: argparse.Namespace, duration_s: float) -> SimulationSettings:

@@ -27,16 +27,12 @@ def peer_rows(
     The peer uses the multi-segment settings' weights, horizon, re-planning interval and
     terminal weight (the same cost), unless ``terminal_weight_s`` is given.
     """
-    from ..experiments.peers import CrocoddylMPC, CrocoddylMPCSettings, PeerUnavailableError
+    from ..experiments.peers import CrocoddylMPC, PeerUnavailableError
+    from ..experiments.peers.crocoddyl_settings import same_cost_as
 
     st = config.multisegment
-    settings = CrocoddylMPCSettings(
-        w_r=st.w_r,
-        w_tau=st.w_tau,
-        horizon_s=st.horizon_s,
-        replan_interval_s=st.dt_apply_s,
-        terminal_weight_s=st.terminal_weight_s if terminal_weight_s is None else terminal_weight_s,
-    )
+    extra = {} if terminal_weight_s is None else {"terminal_weight_s": terminal_weight_s}
+    settings = same_cost_as(st, **extra)
     for arm in config.arms:
         bench = load_benchmark(arm, config.variant)
         try:

@@ -25,6 +25,7 @@ from .options import (
     add_plant_options,
     controller_settings,
     noise_settings,
+    parse_joint_values,
     plant_spec,
     simulation_settings,
 )
@@ -131,17 +132,9 @@ def parse_point(text: str | None, option: str) -> list[float] | None:
 
 def parse_lock(items: list[str]) -> dict[str, float]:
     """``["A1=0.5"]`` -> {"A1": 0.5}."""
-    out = {}
-    for item in items:
-        name, sep, value = item.partition("=")
-        try:
-            number = float(value)
-        except ValueError:
-            number = math.nan
-        if not sep or not name or not math.isfinite(number):
-            raise SettingsError("--lock", item, "write JOINT=VALUE with a finite VALUE in rad or m")
-        out[name] = number
-    return out
+    return parse_joint_values(
+        items, "--lock", "write JOINT=VALUE with a finite VALUE in rad or m", math.isfinite
+    )
 
 
 def build_path(args: argparse.Namespace, tcp_start: np.ndarray, planar: bool):

@@ -175,9 +175,7 @@ class MultiSegmentController(RecedingHorizonController):
         tau0 = None
         if st.w_torque_rate > 0 and self.plan is not None:  # the torque applied until now
             tau0 = self._planned_torque(t - self._t_start)
-        terms = {"posture_offset": self.posture_offset(q)}
-        if self.disturbance.any():
-            terms["disturbance"] = self.disturbance
+        terms = self.section_terms(q)
 
         def solve(points):
             active = self.active

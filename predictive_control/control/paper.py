@@ -72,9 +72,7 @@ class VariationalPredictiveController(RecedingHorizonController):
     def _plan(self, t: float, q: np.ndarray, v: np.ndarray, a: np.ndarray) -> None:
         st = self.settings
         points = (q[None, :], v[None, :], a[None, :])
-        terms = {"posture_offset": self.posture_offset(q)}
-        if self.disturbance.any():
-            terms["disturbance"] = self.disturbance
+        terms = self.section_terms(q)
         problem = self._linearisation.problem(t, q, points, **terms).segment(0)
         self.plan = solve_section(
             problem,

@@ -25,6 +25,7 @@ import pinocchio as pin
 
 from ..errors import SettingsError
 from ..model.dynamics import PartitionedDynamics
+from ..model.integration import rk4_predict
 from ..problem.basis import TimeBasis
 from ..problem.costs import SectionCost, Weights
 from ..task.tracking_task import TrackingTask
@@ -263,6 +264,17 @@ class RecedingHorizonController:
         if self.cost.posture_reference is None:
             self._q_posture = np.array(q, dtype=float)
 
+    def section_terms(self, q: np.ndarray) -> dict[str, np.ndarray]:
+        """Per-section data of the cost terms for a section starting at q: the posture
+        offset and the disturbance estimate (see ``SectionLinearisation.arrays``)."""
+        terms = {}
+        offset = self.posture_offset(q)
+        if offset is not None:
+            terms["posture_offset"] = offset
+        if self.disturbance.any():
+            terms["disturbance"] = self.disturbance
+        return terms
+
     def posture_offset(self, q: np.ndarray) -> np.ndarray | None:
         """q (-) q_ref of the posture rows at the section start (None without them)."""
         if not self.cost.has_posture or self._q_posture is None:
@@ -356,26 +368,12 @@ class RecedingHorizonController:
         """The state at t + delay by RK4 on the controller's model under the torques of
         the plans that apply meanwhile (steps of at most the plant step)."""
         dyn = self.dynamics
-        steps = max(1, math.ceil(delay / self.plant_step_s - 1e-9))
-        h = delay / steps
 
         def accel(s: float, q_: np.ndarray, v_: np.ndarray) -> np.ndarray:
             tau = self.limits.clip(self._torque(self._plan_at(s, activate=False), s, q_))
             return dyn.forward_dynamics(q_, v_, tau, self.disturbance)
 
-        model = dyn.model
-        s = t
-        for _ in range(steps):
-            k1v = accel(s, q, v)
-            q2, v2 = pin.integrate(model, q, 0.5 * h * v), v + 0.5 * h * k1v
-            k2v = accel(s + 0.5 * h, q2, v2)
-            q3, v3 = pin.integrate(model, q, 0.5 * h * v2), v + 0.5 * h * k2v
-            k3v = accel(s + 0.5 * h, q3, v3)
-            q4, v4 = pin.integrate(model, q, h * v3), v + h * k3v
-            k4v = accel(s + h, q4, v4)
-            q = pin.integrate(model, q, h / 6.0 * (v + 2 * v2 + 2 * v3 + v4))
-            v = v + h / 6.0 * (k1v + 2 * k2v + 2 * k3v + k4v)
-            s += h
+        q, v = rk4_predict(dyn.model, t, q, v, delay, accel, self.plant_step_s)
         return t + delay, q, v, accel(t + delay, q, v)
 
     def _observe(self, t: float, q: np.ndarray, v: np.ndarray) -> None:

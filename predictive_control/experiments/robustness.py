@@ -131,17 +131,11 @@ def _simulate(arm: str, method: str, cfg: BenchmarkConfig, progress) -> Simulati
     from ..model.dynamics import PartitionedDynamics
     from ..sim.simulator import simulate
     from .benchmark_arms import load_benchmark
-    from .peers import CrocoddylMPC, CrocoddylMPCSettings
+    from .peers import CrocoddylMPC
+    from .peers.crocoddyl_settings import same_cost_as
 
     st = cfg.multisegment  # the same cost as ``benchmark --peer crocoddyl``
-    settings = CrocoddylMPCSettings(
-        w_r=st.w_r,
-        w_tau=st.w_tau,
-        horizon_s=st.horizon_s,
-        replan_interval_s=st.dt_apply_s,
-        terminal_weight_s=st.terminal_weight_s,
-        delay_s=st.delay_s,
-    )
+    settings = same_cost_as(st)
     bench = load_benchmark(arm, cfg.variant)
     controller = CrocoddylMPC(bench.robot, bench.trajectory, settings)
     meta = {

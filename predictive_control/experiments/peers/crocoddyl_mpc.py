@@ -42,6 +42,7 @@ import pinocchio as pin
 
 from ...errors import NumericalError, SettingsError
 from ...model.dynamics import PartitionedDynamics
+from ...model.integration import rk4_predict
 from ...model.robot import Robot
 from ...task.trajectory import Trajectory
 from .availability import require_crocoddyl
@@ -206,29 +207,15 @@ class CrocoddylMPC:
     def _predict(self, t: float, q: np.ndarray, v: np.ndarray, delay: float) -> np.ndarray:
         """x at t + delay by RK4 on the peer's model under the controls applied meanwhile
         (zero before the first plan)."""
-        dyn, model = self._dynamics, self.robot.model
-        steps = max(1, math.ceil(delay / 1e-3 - 1e-9))
-        h = delay / steps
 
         def accel(s, q_, v_):
             if self._us is None and not self._pending:
                 u = np.zeros(self.robot.n_actuators)
             else:
                 u = self._control(s, q_, v_, self._plan_for(s))
-            return dyn.forward_dynamics(q_, v_, u)
+            return self._dynamics.forward_dynamics(q_, v_, u)
 
-        s = t
-        for _ in range(steps):
-            k1 = accel(s, q, v)
-            q2, v2 = pin.integrate(model, q, 0.5 * h * v), v + 0.5 * h * k1
-            k2 = accel(s + 0.5 * h, q2, v2)
-            q3, v3 = pin.integrate(model, q, 0.5 * h * v2), v + 0.5 * h * k2
-            k3 = accel(s + 0.5 * h, q3, v3)
-            q4, v4 = pin.integrate(model, q, h * v3), v + h * k3
-            k4 = accel(s + h, q4, v4)
-            q = pin.integrate(model, q, h / 6.0 * (v + 2 * v2 + 2 * v3 + v4))
-            v = v + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
-            s += h
+        q, v = rk4_predict(self.robot.model, t, q, v, delay, accel)
         return np.concatenate([q, v])
 
     def _plan_for(self, t: float):

@@ -136,3 +136,18 @@ class CrocoddylMPCSettings:
         if self.torque_limits is not None:
             text += ", |u| <= " + "/".join(f"{x:g}" for x in self.torque_limits) + " N m"
         return text
+
+
+def same_cost_as(settings, **overrides) -> CrocoddylMPCSettings:
+    """The peer's settings with the cost, horizon, re-planning interval, terminal weight
+    and delay of one of our controllers' settings (the benchmark's side-by-side rows)."""
+    values = dict(
+        w_r=settings.w_r,
+        w_tau=settings.w_tau,
+        horizon_s=settings.horizon_s,
+        replan_interval_s=settings.dt_apply_s,
+        terminal_weight_s=getattr(settings, "terminal_weight_s", 0.0),
+        delay_s=getattr(settings, "delay_s", 0.0),
+    )
+    values.update(overrides)
+    return CrocoddylMPCSettings(**values)
