@@ -455,3 +455,45 @@ def test_ctrl_c_during_benchmark_keeps_interrupted_row(tmp_path):
     assert row["status"] == "interrupted"
     assert row["arm"] == "3dof" and row["method"] == "vpc-paper"
     assert 0.0 < row["simulated_until_s"] < 10.0
+
+
+def _children(pid: int) -> list[int]:
+    """Process ids whose parent is ``pid`` (from /proc)."""
+    kids = []
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                fields = (entry / "stat").read_text().rsplit(")", 1)[1].split()
+            except OSError:
+                continue
+            if int(fields[1]) == pid:
+                kids.append(int(entry.name))
+    return kids
+
+
+@pytest.mark.skipif(not Path("/proc").is_dir(), reason="needs /proc to list child processes")
+def test_sigterm_to_replay_stops_its_meshcat_server(tmp_path):
+    """SIGTERM to `replay DIR` while it serves (a meshcat server on localhost, started as
+    its child process): the command ends and the server process is gone."""
+    out = tmp_path / "run"
+    run_script("track", "planar_3dof", *SHORT_RUN, "--out", out, "--no-plots", "--quiet")
+    proc = _start("replay", out)
+    _wait_for(proc, proc.stdout, b"meshcat viewer: open", SUBPROCESS_TIMEOUT_S)
+    servers = _children(proc.pid)
+    assert servers, "replay started no server process"
+    proc.send_signal(signal.SIGTERM)
+    proc.communicate(timeout=SUBPROCESS_TIMEOUT_S)
+    deadline = time.monotonic() + 10.0
+    while time.monotonic() < deadline and any(_running(p) for p in servers):
+        time.sleep(0.1)
+    alive = [p for p in servers if _running(p)]
+    assert not alive, f"meshcat server(s) {alive} still running after SIGTERM"
+
+
+def _running(pid: int) -> bool:
+    """Whether process ``pid`` exists and is not a zombie."""
+    try:
+        state = (Path(f"/proc/{pid}") / "stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import signal
 import warnings
 from pathlib import Path
 
@@ -57,7 +56,8 @@ def load_for_replay(directory: Path, robot_source: str | None = None):
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..viz import close_viewer, default_strobe_times, export_html, open_viewer, replay
+    from ..viz import default_strobe_times, export_html, replay
+    from ..viz.player import viewer_session
 
     check_writable_file(args.html, "--html")
     robot, result = load_for_replay(args.directory, args.robot)
@@ -66,16 +66,6 @@ def run(args: argparse.Namespace) -> int:
         export_html(robot, result, args.html, strobe_times=times)
         print(f"replay page written to {args.html}")
         return 0
-    viewer = open_viewer()
-    previous = signal.signal(signal.SIGTERM, _interrupt)
-    try:  # SIGTERM stops the server as Ctrl-C does (the server is our child process)
+    with viewer_session() as viewer:  # SIGTERM stops the server as Ctrl-C does
         replay(robot, result, viewer=viewer, speed=args.speed, strobe_times=times, loop=True)
-    finally:
-        signal.signal(signal.SIGTERM, previous)
-        close_viewer(viewer)
     return 0
-
-
-def _interrupt(signum, frame) -> None:
-    """SIGTERM handler: end the replay loop like Ctrl-C."""
-    raise KeyboardInterrupt

@@ -342,14 +342,15 @@ def run(args: argparse.Namespace) -> int:
             written = plots.write_standard_plots({args.method: result}, args.out)
             print(f"plots: {', '.join(str(p) for p in written)}")
     if not interrupted and (args.html is not None or args.viz):
-        from ..viz import export_html, open_viewer, replay
+        from ..viz import export_html, replay
+        from ..viz.player import viewer_session
 
         if args.html is not None:
             export_html(problem.robot, result, args.html)
             print(f"replay page: {args.html}")
         if args.viz:
-            viewer = open_viewer()
-            replay(problem.robot, result, viewer=viewer)
+            with viewer_session() as viewer:  # its server ends with the command
+                replay(problem.robot, result, viewer=viewer)
     line = (
         f"{result.status}: RMS |E_r| {1000 * summary['rms_error_m']:.3f} mm, "
         f"max {1000 * summary['max_error_m']:.3f} mm over [0, {result.t[-1]:.2f}] s"

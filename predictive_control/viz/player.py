@@ -18,6 +18,7 @@ import contextlib
 import io
 import math
 import os
+import signal
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -177,3 +178,21 @@ def export_html(
 def _check_positive(name: str, value: float) -> None:
     if not (value > 0 and math.isfinite(value)):
         raise SettingsError(name, value, "must be a positive finite number")
+
+
+@contextlib.contextmanager
+def viewer_session():
+    """A meshcat viewer for as long as the block runs: its server (a child process) is
+    closed on exit, and SIGTERM ends the block as Ctrl-C does (so a killed replay leaves
+    no server behind)."""
+    viewer = open_viewer()
+
+    def interrupt(signum, frame) -> None:
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGTERM, interrupt)
+    try:
+        yield viewer
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+        close_viewer(viewer)
