@@ -102,7 +102,8 @@ def peer_rows(suite: str, quiet: bool) -> list[dict[str, Any]]:
 
     out = []
     for case, build, settings in peer_cases(suite):
-        problem = build()
+        with model_warnings_as_notes():
+            problem = build()
         try:
             controller = CrocoddylMPC(problem.robot, problem.trajectory, settings)
         except PeerUnavailableError as exc:
