@@ -146,14 +146,20 @@ class TrackingProblem:
                 )
             elif sag.size and np.max(np.abs(sag)) > SAG_WARNING_RAD:
                 worst = int(np.argmax(np.abs(sag)))
+                what = (
+                    self.robot.joint_names_by_velocity[self.robot.passive_v[worst]]
+                    if rest else f"unactuated coordinate {worst}"
+                )  # fmt: skip
                 note += (
-                    f"; WARNING: the springs do not hold it at rest (sag ~{sag[worst]:+.3f} "
-                    f"rad of {self.robot.joint_names_by_velocity[self.robot.passive_v[worst]]}"
-                    f" if the passive rows are the passive joints); rest positions that "
-                    f"balance it: "
-                    + (", ".join(f"{n}={x:.4f}" for n, x in rest.items()) or "none")
-                    + " (--balance-springs / balance_springs=True applies them)"
+                    f"; WARNING: the springs cannot hold this configuration at rest: {what} "
+                    f"would sag by about {abs(sag[worst]):.3f} rad (first-order estimate)"
                 )
+                if rest:
+                    note += (
+                        "; rest positions that balance it: "
+                        + ", ".join(f"{n}={x:.4f}" for n, x in rest.items())
+                        + " (--balance-springs / balance_springs=True applies them)"
+                    )
         else:
             target, axes = trajectory.position(0.0), list(trajectory.axes)
             relaxed = relaxed_configuration_at(self.dynamics, target, axes)
