@@ -281,3 +281,24 @@ def test_both_solvers_agree_with_every_term(ur5):
     for part in (fast.layout.y0, fast.layout.y1, fast.layout.y2):
         zf, zr = fast.starts[:, part], ref.starts[:, part]
         assert np.max(np.abs(zf - zr)) <= SAME_PLAN_TOL * np.max(np.abs(zr)), part
+
+
+def test_a_start_the_springs_cannot_hold_is_named(ur5):
+    """A given q0 far from the springs' equilibrium (UR5 wrist_1 spring at rest 0 rad, the
+    joint at -1.8 rad under gravity): the start note names the joint, its sag and the rest
+    positions that would balance it; balance_springs applies them and the warning goes."""
+    _, _, q0 = ur5
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        robot = load_robot("ur5", passive=[PassiveJoint("wrist_1_joint", 20.0, 1.0, 0.0)],
+                           load_visuals=False)  # fmt: skip
+    dyn = PartitionedDynamics(robot)
+    path = HalfCircle(center=tuple(dyn.tcp_position(q0) - [0.1, 0, 0]), radius=0.1, plane="xz")
+    problem = TrackingProblem(robot, dyn).with_trajectory(path, q0=q0)
+    sag = static_sag(dyn, q0)[0][0]
+    assert abs(sag) > 0.5  # the spring pulls the joint 1.8 rad back
+    assert f"wrist_1_joint would sag by about {abs(sag):.3f} rad" in problem.start_note
+    assert "wrist_1_joint=" in problem.start_note
+    balanced = TrackingProblem(robot, dyn).with_trajectory(path, q0=q0, balance_springs=True)
+    assert "WARNING" not in balanced.start_note
+    assert np.max(np.abs(balanced.dynamics.static_imbalance(q0))) < 1e-9
