@@ -3,6 +3,8 @@ static equilibrium, torque limits, and both solvers on every term."""
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 import pinocchio as pin
 import pytest
