@@ -88,10 +88,10 @@ class TrackingProblem:
             ) if value]  # fmt: skip
             if given:
                 raise SettingsError(
-                    ", ".join(given),
-                    "given with a loaded Robot",
-                    "a loaded robot is used as it is: pass these options to load_robot() "
-                    "(or give the robot's file or name instead of the Robot)",
+                    "robot",
+                    f"a loaded Robot ({source.name})",
+                    f"{' and '.join(given)} cannot be applied to a loaded robot: pass them "
+                    "to load_robot(), or give the robot's file or name instead",
                 )
             robot = source
         else:
