@@ -15,4 +15,9 @@ FAST_MATH = {"nsz", "arcp", "contract", "afn", "reassoc"}
 vectorise; "nnan" and "ninf" stay off, so the finiteness checks remain valid."""
 
 jit = nb.njit(cache=True, nogil=True, fastmath=FAST_MATH)
-"""Decorator of every compiled function of the toolkit."""
+"""Decorator of every compiled function of the toolkit (but those of :data:`jit_exact`)."""
+
+jit_exact = nb.njit(cache=True, nogil=True)
+"""Decorator of the compiled functions that must round as numpy does, operation by
+operation (no fast-math: no reassociation, no fused multiply-adds), e.g. the plant's
+RK4 arithmetic, which reproduces the numpy integrator bit for bit."""

@@ -232,6 +232,15 @@ class MultiSegmentController(RecedingHorizonController):
             return self._planned_torque(t - applied.t_start, applied.plan)
         return super()._torque(applied, t, q)
 
+    def _stage_torques(self, applied, first: int, count: int) -> np.ndarray:
+        """:meth:`_torque` at the plant's stage times j h / 2, j = first .. first + count
+        - 1 [N m], shape (count, m)."""
+        if self.settings.w_torque_rate > 0:
+            plan = applied.plan
+            Z = plan.stage_states(first + count, 0.5 * self.plant_step_s)[first:]
+            return Z[:, plan.layout.tau].copy()
+        return super()._stage_torques(applied, first, count)
+
     def _points_on(self, plan: MultiSegmentPlan, shift_s: float):
         """Mid-segment states of ``plan`` shifted by ``shift_s`` as linearisation points."""
         K, h = plan.n_segments, plan.segment_s

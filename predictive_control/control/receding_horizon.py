@@ -37,6 +37,9 @@ DEFAULT_W_POSTURE = 1.0
 """Posture weight w_q [1/rad] of a redundant arm when the settings leave it open."""
 DEFAULT_W_VELOCITY = 0.3
 """Joint-velocity weight w_v [s/rad] of a redundant arm when the settings leave it open."""
+STAGE_TOL = 1e-6
+"""A time counts as the plant's stage time j h / 2 when it is this close to it, in
+half-steps (the tolerance of the plans' cached propagation)."""
 
 
 @dataclass(frozen=True)
@@ -241,6 +244,8 @@ class RecedingHorizonController:
         self._q_posture: np.ndarray | None = self.cost.posture_reference
         self._observing = _observer_on(settings)
         self._samples: deque[tuple] = deque()
+        self._stages_per_s = 2.0 / plant_step_s
+        self._steps_per_s = 1.0 / plant_step_s
 
     @property
     def section_times(self) -> list[float]:
@@ -340,14 +345,26 @@ class RecedingHorizonController:
         holds the measured configuration.
 
         With ``torque_evaluation="linear"``: the linearised torque rows of E (Eq. (26)).
+
+        At the plant's stage times (section times s = j h / 2) the torque is looked up in
+        the applied plan's table (:meth:`stage_torques`); elsewhere it is evaluated here.
         """
-        applied = self._plan_at(t, activate=True)
-        tau = self.limits.clip(self._torque(applied, t, q))
+        applied = self._plan_at(t, activate=True) if self._pending else self._applied
+        tau = None
+        if applied is not None:
+            j = (t - applied.t_start) * self._stages_per_s
+            jr = round(j)
+            if jr >= 0 and abs(j - jr) <= STAGE_TOL:
+                table = applied.torques
+                tau = table[jr] if jr < len(table) else self.stage_torques(applied, jr + 1)[jr]
+        if tau is None:
+            tau = self.limits.clip(self._torque(applied, t, q))
         if self._observing:
             self._sample(t, q, v, tau)
         return tau
 
     def _torque(self, applied: AppliedPlan | None, t: float, q: np.ndarray) -> np.ndarray:
+        """The torque at any time t before clipping, evaluated directly [N m]."""
         if applied is None:
             if not self.dynamics.static_force_varies:
                 return np.zeros(self.dynamics.n_inputs)
@@ -362,6 +379,42 @@ class RecedingHorizonController:
             return self.dynamics.torque(q_i, dq_i, ddq_i)
         generalised = self.dynamics.inverse_dynamics(q_i, dq_i, ddq_i) - applied.disturbance
         return self.dynamics.torque_map @ generalised
+
+    def stage_torques(self, applied: AppliedPlan, count: int) -> list[np.ndarray]:
+        """The applied plan's clipped torque at the plant's stage times s_j = j h / 2,
+        j = 0 .. count - 1 (and on to the end of an application interval), tabulated on
+        the plan [N m], read-only (m,) arrays.
+
+        A plan's torque is a function of time only (open loop between re-plans), so it is
+        evaluated once per stage time, an application interval at a time, from the plan's
+        states at those times (:meth:`_stage_torques`), and looked up at the RK4 stages.
+        """
+        table = applied.torques
+        if count > len(table):
+            chunk = int(round(2.0 * self.dt_apply_s / self.plant_step_s)) + 1
+            first = len(table)
+            tau = self.limits.clip(self._stage_torques(applied, first, max(count - first, chunk)))
+            tau.setflags(write=False)
+            table.extend(tau)
+        return table
+
+    def _stage_torques(self, applied: AppliedPlan, first: int, count: int) -> np.ndarray:
+        """:meth:`_torque` at the stage times s_j = j h / 2, j = first .. first + count - 1,
+        from the plan's states there (one pass) [N m], shape (count, m)."""
+        plan, step = applied.plan, 0.5 * self.plant_step_s
+        Z = plan.stage_states(first + count, step)[first:]
+        if self.settings.torque_evaluation == "linear":
+            s, rows = np.arange(first, first + count) * step, plan.torque_rows
+            E = np.array([plan.error_vector(x, z)[rows] for x, z in zip(s, Z)])
+            return E / self.settings.w_tau
+        lay, model = plan.layout, self.dynamics.model
+        Y = Z[:, lay.y0]
+        if model.nq == model.nv:
+            Q = applied.q_start + Y
+        else:
+            Q = np.array([pin.integrate(model, applied.q_start, y) for y in Y])
+        force = applied.disturbance if applied.disturbance.any() else None
+        return self.dynamics.torque_many(Q, Z[:, lay.y1], Z[:, lay.y2], force)
 
     # -- computation delay, disturbance observer ------------------------------------------
     def _predict(self, t: float, q: np.ndarray, v: np.ndarray, delay: float):
@@ -407,9 +460,10 @@ class RecedingHorizonController:
     def _sample(self, t: float, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> None:
         """Keep the state seen at a plant step's start, the torque applied there, the
         model's acceleration under it and the estimate the applied plan assumed."""
-        h = self.plant_step_s
-        on_step = abs(t / h - round(t / h)) < 1e-6
-        if on_step and (not self._samples or t > self._samples[-1][0] + 0.5 * h):
+        j = t * self._steps_per_s
+        if abs(j - round(j)) >= 1e-6:
+            return
+        if not self._samples or t > self._samples[-1][0] + 0.5 * self.plant_step_s:
             applied = self._applied
             d = np.zeros(self.dynamics.nv) if applied is None else applied.disturbance
             a = self.dynamics.forward_dynamics(q, v, tau, d)
@@ -427,6 +481,8 @@ class AppliedPlan:
         disturbance: The disturbance estimate the plan was made with [N m].
         t_measured: Time of the measurement it was planned from [s] (t_start minus the
             delay).
+        torques: The clipped torque at the plant's stage times s_j = j h / 2 so far
+            (filled by :meth:`RecedingHorizonController.stage_torques`) [N m].
     """
 
     plan: object
@@ -434,6 +490,7 @@ class AppliedPlan:
     q_start: np.ndarray
     disturbance: np.ndarray
     t_measured: float
+    torques: list[np.ndarray] = field(default_factory=list, repr=False)
 
 
 def _cumulative_integral(times: np.ndarray, values: np.ndarray) -> np.ndarray:

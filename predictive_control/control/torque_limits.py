@@ -19,6 +19,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -74,7 +75,7 @@ class TorqueLimits:
         upper.setflags(write=False)
         return cls(upper, tuple(joints))
 
-    @property
+    @cached_property
     def any(self) -> bool:
         """Whether some motor is limited."""
         return bool(np.any(np.isfinite(self.upper)))

@@ -11,15 +11,16 @@ from __future__ import annotations
 
 import logging
 
-from ..model import stacked_model
+from ..model import dynamics, stacked_model
 from ..problem import linearisation
+from ..sim import step_kernels
 from ..solvers import compiled as solver_kernels
 from ..task import trajectory
 
 _log = logging.getLogger(__name__)
 _loaded = False
 
-KERNEL_MODULES = (trajectory, stacked_model, linearisation, solver_kernels)
+KERNEL_MODULES = (trajectory, dynamics, stacked_model, linearisation, solver_kernels, step_kernels)
 """Every module with compiled kernels, each with its ``warm_up()``."""
 
 

@@ -24,6 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
+from ..compiled import jit_exact
 from .robot import Robot
 from .stacked_model import StackedPasses
 
@@ -67,6 +68,16 @@ class PartitionedDynamics:
         self.torque_map = self.H_a_pinv @ self.T_a
         """``H_a^+ T_a``: maps ``M q'' + h`` to the torque of Eq. (5), shape (m, f)."""
         self._dK, self._dC = robot.passive_torque_derivatives()
+        self._euclidean = self.model.nq == self.model.nv
+        self._rhs_terms = (
+            np.array(robot.H, dtype=float),
+            np.diag(self._dK).copy(),
+            robot.neutral(),
+            -np.diag(self._dC),
+            np.zeros(self.model.nv),
+        )
+        """H, -k, q_rest, c and a zero force: Eq. (1)'s right-hand side by
+        :func:`_generalised_force` (Euclidean configurations)."""
         self._tcp = robot.tcp_frame_id
         self._passes: dict[int, StackedPasses] = {}
         M0 = pin.crba(self.model, self.data, pin.neutral(self.model))
@@ -112,6 +123,11 @@ class PartitionedDynamics:
     ) -> np.ndarray:
         """q'' from Eq. (1) by ABA with the passive torque [rad/s^2], shape (f,); ``force``
         is a further generalised force on the right-hand side [N m]."""
+        if self._euclidean:
+            H, neg_k, q_rest, c, zero = self._rhs_terms
+            force = zero if force is None else force
+            generalised = _generalised_force(H, tau, neg_k, q_rest, c, q, v, force)
+            return pin.aba(self.model, self.data, q, v, generalised)
         generalised = self.robot.H @ tau + self.robot.passive_torque(q, v)
         if force is not None:
             generalised = generalised + force
@@ -133,6 +149,26 @@ class PartitionedDynamics:
     def torque(self, q: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray:
         """Actuator torque realising (q, q', q''), Eq. (5) [N m], shape (m,)."""
         return self.torque_map @ self.inverse_dynamics(q, v, a)
+
+    def torque_many(
+        self, Q: np.ndarray, V: np.ndarray, A: np.ndarray, force: np.ndarray | None = None
+    ) -> np.ndarray:
+        """:meth:`torque` at K points, ``H_a^+ T_a (M q'' + h - force)`` (Eq. (5) with a
+        further generalised force ``force`` on the right of Eq. (1)) [N m], shape (K, m).
+
+        Args:
+            Q, V, A: The points (q, q', q''), shapes (K, nq), (K, f), (K, f).
+            force: Generalised force the motors need not supply [N m], shape (f,), or None.
+        """
+        model, data = self.model, self.data
+        ID = np.array([pin.rnea(model, data, q, v, a) for q, v, a in zip(Q, V, A)])
+        if model.nq == model.nv:
+            ID -= self.robot.passive_torque(Q, V)
+        else:
+            ID -= np.array([self.robot.passive_torque(q, v) for q, v in zip(Q, V)])
+        if force is not None:
+            ID -= force
+        return ID @ self.torque_map.T
 
     def constraint(self, q: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray:
         """g = M_u q'' + h_u, Eq. (3) [N m], shape (f - m,); zero on realisable motions."""
@@ -268,6 +304,33 @@ class PartitionedDynamics:
         gravity = float(pin.computePotentialEnergy(self.model, self.data, q))
         deflection = pin.difference(self.model, self.robot.neutral(), q)
         return gravity + float(0.5 * deflection @ (-self._dK) @ deflection)
+
+
+@jit_exact
+def _generalised_force(H, tau, neg_k, q_rest, c, q, v, force):
+    """H tau + tau_passive(q, v) + force, the right-hand side of Eq. (1) for ABA [N m],
+    shape (f,), on a Euclidean configuration, with :meth:`Robot.passive_torque
+    <predictive_control.model.robot.Robot.passive_torque>`'s spring-damper law
+    -k (q - q_rest) - c q' from its parameters (one compiled call; rounds as the numpy
+    expression ``H @ tau + passive_torque(q, v) + force`` does)."""
+    f, m = H.shape
+    out = np.empty(f)
+    for i in range(f):
+        acc = 0.0
+        for j in range(m):
+            acc += H[i, j] * tau[j]
+        out[i] = (acc + (neg_k[i] * (q[i] - q_rest[i]) - c[i] * v[i])) + force[i]
+    return out
+
+
+def warm_up() -> None:
+    """Load (the first time on a machine: compile) :func:`_generalised_force` with a run's
+    argument types (C-contiguous float64 arrays; the torque also read-only)."""
+    H, x = np.zeros((2, 1)), np.zeros(2)
+    locked = np.zeros(1)
+    locked.setflags(write=False)
+    for tau in (np.zeros(1), locked):
+        _generalised_force(H, tau, x, x, x, x, x, x)
 
 
 def _static_torque_varies(dynamics: PartitionedDynamics, samples: int = 4) -> bool:

@@ -30,6 +30,7 @@ from ..errors import SettingsError
 from ..model.dynamics import PartitionedDynamics
 from ..model.model_error import ModelScale, load_plant_robot, scaled_robot
 from ..model.robot import Robot
+from . import step_kernels
 
 ENGINES = ("pinocchio", "mujoco")
 """Plant engines."""
@@ -91,6 +92,20 @@ class PinocchioPlant:
 
     def advance(self) -> tuple[np.ndarray, np.ndarray]:
         """Stages k2-k4 and the RK4 update."""
+        if not self._euclidean:
+            return self._advance_manifold()
+        t, q, v, a1, torque = self._step
+        h, fd = self.dt_s, self.dynamics.forward_dynamics
+        q2, v2 = step_kernels.stage_state(q, v, v, a1, 0.5 * h)
+        a2 = fd(q2, v2, torque(t + 0.5 * h, q2, v2))
+        q3, v3 = step_kernels.stage_state(q, v, v2, a2, 0.5 * h)
+        a3 = fd(q3, v3, torque(t + 0.5 * h, q3, v3))
+        q4, v4 = step_kernels.stage_state(q, v, v3, a3, h)
+        a4 = fd(q4, v4, torque(t + h, q4, v4))
+        return step_kernels.rk4_update(q, v, v2, v3, v4, a1, a2, a3, a4, h)
+
+    def _advance_manifold(self) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`advance` where q is not Euclidean (``pin.integrate`` for q + dq)."""
         t, q, v, a, torque = self._step
         h = self.dt_s
         fd = self.dynamics.forward_dynamics
@@ -110,7 +125,7 @@ class PinocchioPlant:
         return q, v
 
     def _add(self, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
-        return q + dq if self._euclidean else pin.integrate(self._model, q, dq)
+        return pin.integrate(self._model, q, dq)
 
 
 @dataclass(frozen=True)

@@ -33,6 +33,7 @@ from ..model.model_error import ModelScale, check_same_joints, load_plant_robot,
 from ..model.robot import Robot
 from ..task.tracking_task import TrackingTask
 from ..task.trajectory import Trajectory
+from . import step_kernels
 from .noise import MeasurementNoise, NoisySensor
 from .plants import Plant, PlantSpec, build_plant
 from .result import SimulationResult
@@ -180,15 +181,25 @@ def simulate(
     A = np.full((n_steps + 1, nv), np.nan)
     TAU = np.full((n_steps + 1, m), np.nan)
     TCP = np.full((n_steps + 1, 3), np.nan)
-    desired_all = np.asarray(trajectory.position(T)).reshape(n_steps + 1, len(axes))
+    desired_all = np.ascontiguousarray(
+        np.asarray(trajectory.position(T)).reshape(n_steps + 1, len(axes)), dtype=float
+    )
     output_frame = task.frame(plant_dynamics)
+    axes_index = np.array(axes, dtype=np.int64)
+    limits_ = (
+        float(bounds.max_speed),
+        float(bounds.max_tracking_error_m),
+        float(bounds.max_torque),
+    )
     hold = dynamics.static_torque(q) if dynamics.static_force_varies else np.zeros(m)
+
+    controller_torque = controller.torque
 
     def stage_torque(t: float, q_: np.ndarray, v_: np.ndarray) -> np.ndarray:
         if sensor is not None:
             q_, v_ = sensor.measure(q_, v_)
-        tau = controller.torque(t, q_, v_)
-        if not math.isfinite(float(np.sum(tau))):  # one reduction: NaN/inf propagate
+        tau = controller_torque(t, q_, v_)
+        if not math.isfinite(tau.sum()):  # one reduction: NaN/inf propagate
             raise _Diverged("the controller returned a non-finite torque")
         return tau
 
@@ -204,9 +215,9 @@ def simulate(
             sensor.next_reading()
         q_seen, v_seen = (q, v) if sensor is None else sensor.measure(q, v)
         controller.reset(0.0, q_seen, v_seen)
+        times = T.tolist()  # Python floats: cheaper arithmetic in the stages
         wall0 = time.perf_counter()  # t_sim: the loop, not loading the controller
-        for k in range(n_steps + 1):
-            t = T[k]
+        for k, t in enumerate(times):
             if sensor is not None and k > 0:
                 sensor.next_reading()
             q_seen, v_seen = (q, v) if sensor is None else sensor.measure(q, v)
@@ -221,9 +232,10 @@ def simulate(
             controller.update(t, q_seen, v_seen, acceleration)
             a, tau = sim_plant.start(t, q, v, stage_torque)
             Q[k], V[k], A[k], TAU[k] = q, v, a, tau
-            TCP[k] = plant_dynamics.frame_position(q, output_frame)
+            TCP[k] = tcp = plant_dynamics.frame_position(q, output_frame)
             k_done = k
-            _check(bounds, v, tau, TCP[k, axes] - desired_all[k], q)
+            if not step_kernels.within_bounds(q, v, tau, tcp, axes_index, desired_all[k], *limits_):
+                _check(bounds, v, tau, tcp[axes_index] - desired_all[k], q)
             if k == n_steps:
                 break
             if progress is not None and k % 100 == 0:

@@ -112,6 +112,18 @@ class SectionSolution:
             powers.append(self._step_matrix @ powers[-1])
         return powers[jr][: self._z0.size]
 
+    def stage_states(self, count: int, step: float) -> np.ndarray:
+        """z(j step) for j = 0 .. count - 1, shape (count, nz): :meth:`state_near_start`
+        at each."""
+        inside = min(count, 401) if self._particular.fitted else 0
+        Z = np.empty((count, self._z0.size))
+        if inside:
+            self.state_near_start((inside - 1) * step, step)  # fills the cache
+            Z[:inside] = np.array(self._powers[step][:inside])[:, : self._z0.size]
+        for j in range(inside, count):
+            Z[j] = self.state(j * step)
+        return Z
+
     @property
     def torque_rows(self) -> slice:
         """Rows of E holding w_tau * tau."""

@@ -174,6 +174,20 @@ class MultiSegmentPlan:
             states.append(kernels.propagate(self.augmented[0], states[-1], step, self.balance))
         return states[jr][: self.nz]
 
+    def stage_states(self, count: int, step: float) -> np.ndarray:
+        """z(j step) for j = 0 .. count - 1, shape (count, nz): :meth:`state_near_start`
+        at each (the cached propagation inside segment 0, :meth:`states` beyond)."""
+        inside = 0
+        while inside < count and inside * step <= self.segment_s + 1e-12:
+            inside += 1
+        states = self._step_cache.setdefault(step, [self.starts[0]])
+        while len(states) < inside:
+            states.append(kernels.propagate(self.augmented[0], states[-1], step, self.balance))
+        Z = np.array(states[:inside])[:, : self.nz]
+        if inside == count:
+            return Z
+        return np.vstack([Z, self.states(np.arange(inside, count) * step)])
+
     def motion(self, s: float, step: float | None = None) -> tuple[np.ndarray, ...]:
         """(y, y', y'') of the planned motion at section time s."""
         z = self.state(s) if step is None else self.state_near_start(s, step)

@@ -1,0 +1,87 @@
+"""The arithmetic of one closed-loop step, compiled: the plant's RK4 update and the
+divergence check.
+
+The plant (:class:`~predictive_control.sim.plants.PinocchioPlant`) integrates Eq. (1) by
+the classical fourth-order Runge-Kutta method (paper Sec. 3): from (q, v) and the stage
+slopes (v_i, q''_i),
+
+    stage i:  q_i = q + c_i h v_{i-1},   v_i = v + c_i h q''_{i-1}   (c = 1/2, 1/2, 1)
+    update:   q+ = q + h/6 (v_1 + 2 v_2 + 2 v_3 + v_4)
+              v+ = v + h/6 (q''_1 + 2 q''_2 + 2 q''_3 + q''_4).
+
+Where the configuration is Euclidean (nq = nv: revolute and prismatic joints) ``q + dq``
+is Pinocchio's ``integrate``, and each line is one compiled call instead of a chain of
+small numpy operations (the stages' dynamics stay Pinocchio's ABA). The kernels round as
+numpy does, operation by operation in the same order (``jit_exact``), so the integrator
+is the numpy one bit for bit.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..compiled import jit_exact
+
+
+@jit_exact
+def stage_state(q, v, dq, a, step):
+    """(q + step dq, v + step a): the state of an RK4 stage, shapes (n,), (n,)."""
+    n = q.shape[0]
+    q_s, v_s = np.empty(n), np.empty(n)
+    for i in range(n):
+        q_s[i] = q[i] + step * dq[i]
+        v_s[i] = v[i] + step * a[i]
+    return q_s, v_s
+
+
+@jit_exact
+def rk4_update(q, v, v2, v3, v4, a1, a2, a3, a4, h):
+    """(q+, v+) of the RK4 update from the stage slopes (module docstring; the first
+    stage's position slope is v itself)."""
+    n = q.shape[0]
+    w = h / 6.0
+    q_new, v_new = np.empty(n), np.empty(n)
+    for i in range(n):
+        q_new[i] = q[i] + w * (((v[i] + 2.0 * v2[i]) + 2.0 * v3[i]) + v4[i])
+        v_new[i] = v[i] + w * (((a1[i] + 2.0 * a2[i]) + 2.0 * a3[i]) + a4[i])
+    return q_new, v_new
+
+
+@jit_exact
+def within_bounds(q, v, tau, tcp, axes, desired, max_speed, max_error_m, max_torque):
+    """Whether a logged step is certainly inside the divergence bounds: q finite, every
+    |v_i| <= max_speed, |tcp[axes] - desired| <= max_error_m, every |tau_j| <= max_torque
+    (False also for any NaN; the simulator then looks closer)."""
+    total = 0.0
+    for i in range(q.shape[0]):
+        total += q[i]
+    if not math.isfinite(total):
+        return False
+    for i in range(v.shape[0]):
+        if not abs(v[i]) <= max_speed:
+            return False
+    squared = 0.0
+    for i in range(axes.shape[0]):
+        e = tcp[axes[i]] - desired[i]
+        squared += e * e
+    if not math.sqrt(squared) <= max_error_m:
+        return False
+    for j in range(tau.shape[0]):
+        if not abs(tau[j]) <= max_torque:
+            return False
+    return True
+
+
+def warm_up() -> None:
+    """Load (the first time on a machine: compile) the step kernels with a run's argument
+    types (C-contiguous float64 vectors, the torque also read-only, Python floats)."""
+    x = np.zeros(2)
+    stage_state(x, x, x, x, 0.5)
+    rk4_update(x, x, x, x, x, x, x, x, x, 1e-3)
+    axes = np.arange(2)
+    locked = np.zeros(2)
+    locked.setflags(write=False)
+    for tau in (x, locked):
+        within_bounds(x, x, tau, np.zeros(3), axes, x, 1.0, 1.0, 1.0)
