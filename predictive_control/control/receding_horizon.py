@@ -360,7 +360,9 @@ class RecedingHorizonController:
         if tau is None:
             tau = self.limits.clip(self._torque(applied, t, q))
         if self._observing:
-            self._sample(t, q, v, tau)
+            i = t * self._steps_per_s
+            if abs(i - round(i)) < STAGE_TOL:  # a plant step's start
+                self._sample(t, q, v, tau)
         return tau
 
     def _torque(self, applied: AppliedPlan | None, t: float, q: np.ndarray) -> np.ndarray:
@@ -458,11 +460,9 @@ class RecedingHorizonController:
         self.disturbance = used + self.settings.observer_gain * dyn.mass_matrix(q) @ slope
 
     def _sample(self, t: float, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> None:
-        """Keep the state seen at a plant step's start, the torque applied there, the
-        model's acceleration under it and the estimate the applied plan assumed."""
-        j = t * self._steps_per_s
-        if abs(j - round(j)) >= 1e-6:
-            return
+        """Keep the state seen at a plant step's start (t a multiple of the step), the
+        torque applied there, the model's acceleration under it and the estimate the
+        applied plan assumed."""
         if not self._samples or t > self._samples[-1][0] + 0.5 * self.plant_step_s:
             applied = self._applied
             d = np.zeros(self.dynamics.nv) if applied is None else applied.disturbance

@@ -15,12 +15,21 @@ from ..model import dynamics, stacked_model
 from ..problem import linearisation
 from ..sim import step_kernels
 from ..solvers import compiled as solver_kernels
+from ..solvers import multisegment_plan
 from ..task import trajectory
 
 _log = logging.getLogger(__name__)
 _loaded = False
 
-KERNEL_MODULES = (trajectory, dynamics, stacked_model, linearisation, solver_kernels, step_kernels)
+KERNEL_MODULES = (
+    trajectory,
+    dynamics,
+    stacked_model,
+    linearisation,
+    solver_kernels,
+    multisegment_plan,
+    step_kernels,
+)
 """Every module with compiled kernels, each with its ``warm_up()``."""
 
 

@@ -26,7 +26,7 @@ import pinocchio as pin
 
 from ..compiled import jit_exact
 from .robot import Robot
-from .stacked_model import StackedPasses
+from .stacked_model import STACKED_MAX_DOF, StackedModel, StackedPasses, stackable
 
 RANK_TOL = 1e-10
 """Relative singular-value threshold for the rank of H."""
@@ -80,6 +80,8 @@ class PartitionedDynamics:
         :func:`_generalised_force` (Euclidean configurations)."""
         self._tcp = robot.tcp_frame_id
         self._passes: dict[int, StackedPasses] = {}
+        self._stackable = stackable(self.model)
+        self._rnea_stacks: dict[int, StackedModel] = {}
         M0 = pin.crba(self.model, self.data, pin.neutral(self.model))
         self._symmetrise = not np.allclose(M0, M0.T)
         """Older Pinocchio versions fill only the upper triangle of M."""
@@ -160,8 +162,8 @@ class PartitionedDynamics:
             Q, V, A: The points (q, q', q''), shapes (K, nq), (K, f), (K, f).
             force: Generalised force the motors need not supply [N m], shape (f,), or None.
         """
-        model, data = self.model, self.data
-        ID = np.array([pin.rnea(model, data, q, v, a) for q, v, a in zip(Q, V, A)])
+        model = self.model
+        ID = self._rnea_many(Q, V, A)
         if model.nq == model.nv:
             ID -= self.robot.passive_torque(Q, V)
         else:
@@ -169,6 +171,27 @@ class PartitionedDynamics:
         if force is not None:
             ID -= force
         return ID @ self.torque_map.T
+
+    def _rnea_many(self, Q: np.ndarray, V: np.ndarray, A: np.ndarray) -> np.ndarray:
+        """Pinocchio's RNEA at K points, through stacked copies of the robot (one pass per
+        :data:`~predictive_control.model.stacked_model.STACKED_MAX_DOF` DoF; the same
+        numbers as one point at a time), shape (K, f)."""
+        K, f = V.shape
+        chunk = max(1, STACKED_MAX_DOF // f) if self._stackable else 1
+        if chunk == 1:
+            return np.array([pin.rnea(self.model, self.data, Q[k], V[k], A[k]) for k in range(K)])
+        out = np.empty((K, f))
+        for start in range(0, K, chunk):
+            n = min(chunk, K - start)
+            stack = self._rnea_stacks.get(n)
+            if stack is None:
+                stack = self._rnea_stacks[n] = StackedModel(self.model, self._tcp, n)
+            rows = slice(start, start + n)
+            tau = pin.rnea(
+                stack.model, stack.data, Q[rows].ravel(), V[rows].ravel(), A[rows].ravel()
+            )
+            out[rows] = tau.reshape(n, f)
+        return out
 
     def constraint(self, q: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray:
         """g = M_u q'' + h_u, Eq. (3) [N m], shape (f - m,); zero on realisable motions."""

@@ -15,6 +15,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from ..compiled import jit
 from . import compiled as kernels
 from .junction_system import JunctionSystem
 
@@ -181,8 +182,11 @@ class MultiSegmentPlan:
         while inside < count and inside * step <= self.segment_s + 1e-12:
             inside += 1
         states = self._step_cache.setdefault(step, [self.starts[0]])
-        while len(states) < inside:
-            states.append(kernels.propagate(self.augmented[0], states[-1], step, self.balance))
+        if len(states) < inside:
+            more = _propagate_chain(
+                self.augmented[0], states[-1], step, self.balance, inside - len(states)
+            )
+            states.extend(more)
         Z = np.array(states[:inside])[:, : self.nz]
         if inside == count:
             return Z
@@ -258,3 +262,22 @@ class MultiSegmentPlan:
             "end": float(end),
             "constraint": float(g_max),
         }
+
+
+@jit
+def _propagate_chain(A, w, step, d, count):
+    """w propagated by ``step`` count times, each :func:`propagate
+    <predictive_control.solvers.compiled.propagate>` of the one before (the states of
+    :meth:`MultiSegmentPlan.state_near_start`'s cache, in one call), shape (count, N)."""
+    out = np.empty((count, w.shape[0]))
+    for j in range(count):
+        w = kernels.propagate(A, w, step, d)
+        out[j] = w
+    return out
+
+
+def warm_up() -> None:
+    """Load (the first time on a machine: compile) :func:`_propagate_chain` with a run's
+    argument types (C-contiguous float64 arrays, a Python float and int)."""
+    A, w = np.zeros((2, 2)), np.ones(2)
+    _propagate_chain(A, w, 0.5, w, 2)
