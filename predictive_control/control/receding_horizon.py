@@ -245,6 +245,9 @@ class RecedingHorizonController:
         self._observing = _observer_on(settings)
         self._samples: deque[tuple] = deque()
         self._stages_per_s = 2.0 / plant_step_s
+        self._stages_per_plan = int(round(2.0 * self.dt_apply_s / plant_step_s)) + 1
+        """Stage times s_j = j h / 2 in one application interval, its ends included."""
+        self._limited = self.limits.any
         self._steps_per_s = 1.0 / plant_step_s
 
     @property
@@ -393,9 +396,10 @@ class RecedingHorizonController:
         """
         table = applied.torques
         if count > len(table):
-            chunk = int(round(2.0 * self.dt_apply_s / self.plant_step_s)) + 1
             first = len(table)
-            tau = self.limits.clip(self._stage_torques(applied, first, max(count - first, chunk)))
+            tau = self._stage_torques(applied, first, max(count - first, self._stages_per_plan))
+            if self._limited:
+                tau = self.limits.clip(tau)
             tau.setflags(write=False)
             table.extend(tau)
         return table
@@ -467,7 +471,7 @@ class RecedingHorizonController:
             applied = self._applied
             d = np.zeros(self.dynamics.nv) if applied is None else applied.disturbance
             a = self.dynamics.forward_dynamics(q, v, tau, d)
-            self._samples.append((t, np.array(q), np.array(v), tau, a, d))
+            self._samples.append((t, q.copy(), v.copy(), tau, a, d))
 
 
 @dataclass(frozen=True, eq=False)

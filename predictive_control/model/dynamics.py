@@ -69,15 +69,12 @@ class PartitionedDynamics:
         """``H_a^+ T_a``: maps ``M q'' + h`` to the torque of Eq. (5), shape (m, f)."""
         self._dK, self._dC = robot.passive_torque_derivatives()
         self._euclidean = self.model.nq == self.model.nv
-        self._rhs_terms = (
-            np.array(robot.H, dtype=float),
-            np.diag(self._dK).copy(),
-            robot.neutral(),
-            -np.diag(self._dC),
-            np.zeros(self.model.nv),
-        )
-        """H, -k, q_rest, c and a zero force: Eq. (1)'s right-hand side by
+        self._rhs_terms = np.column_stack(
+            [robot.H, np.diag(self._dK), robot.neutral(), -np.diag(self._dC)]
+        ).astype(float)
+        """[H, -k, q_rest, c], shape (f, m + 3): Eq. (1)'s right-hand side by
         :func:`_generalised_force` (Euclidean configurations)."""
+        self._no_force = np.zeros(self.model.nv)
         self._tcp = robot.tcp_frame_id
         self._passes: dict[int, StackedPasses] = {}
         self._stackable = stackable(self.model)
@@ -126,9 +123,8 @@ class PartitionedDynamics:
         """q'' from Eq. (1) by ABA with the passive torque [rad/s^2], shape (f,); ``force``
         is a further generalised force on the right-hand side [N m]."""
         if self._euclidean:
-            H, neg_k, q_rest, c, zero = self._rhs_terms
-            force = zero if force is None else force
-            generalised = _generalised_force(H, tau, neg_k, q_rest, c, q, v, force)
+            force = self._no_force if force is None else force
+            generalised = _generalised_force(self._rhs_terms, tau, q, v, force)
             return pin.aba(self.model, self.data, q, v, generalised)
         generalised = self.robot.H @ tau + self.robot.passive_torque(q, v)
         if force is not None:
@@ -330,30 +326,32 @@ class PartitionedDynamics:
 
 
 @jit_exact
-def _generalised_force(H, tau, neg_k, q_rest, c, q, v, force):
+def _generalised_force(terms, tau, q, v, force):
     """H tau + tau_passive(q, v) + force, the right-hand side of Eq. (1) for ABA [N m],
-    shape (f,), on a Euclidean configuration, with :meth:`Robot.passive_torque
+    shape (f,), on a Euclidean configuration, with ``terms = [H, -k, q_rest, c]`` of
+    shape (f, m + 3): :meth:`Robot.passive_torque
     <predictive_control.model.robot.Robot.passive_torque>`'s spring-damper law
-    -k (q - q_rest) - c q' from its parameters (one compiled call; rounds as the numpy
-    expression ``H @ tau + passive_torque(q, v) + force`` does)."""
-    f, m = H.shape
+    -k (q - q_rest) - c q' from its parameters, in one compiled call that rounds as the
+    numpy expression ``H @ tau + passive_torque(q, v) + force`` does."""
+    f, m = terms.shape[0], terms.shape[1] - 3
     out = np.empty(f)
     for i in range(f):
         acc = 0.0
         for j in range(m):
-            acc += H[i, j] * tau[j]
-        out[i] = (acc + (neg_k[i] * (q[i] - q_rest[i]) - c[i] * v[i])) + force[i]
+            acc += terms[i, j] * tau[j]
+        passive = terms[i, m] * (q[i] - terms[i, m + 1]) - terms[i, m + 2] * v[i]
+        out[i] = (acc + passive) + force[i]
     return out
 
 
 def warm_up() -> None:
     """Load (the first time on a machine: compile) :func:`_generalised_force` with a run's
     argument types (C-contiguous float64 arrays; the torque also read-only)."""
-    H, x = np.zeros((2, 1)), np.zeros(2)
+    terms, x = np.zeros((2, 4)), np.zeros(2)
     locked = np.zeros(1)
     locked.setflags(write=False)
     for tau in (np.zeros(1), locked):
-        _generalised_force(H, tau, x, x, x, x, x, x)
+        _generalised_force(terms, tau, x, x, x)
 
 
 def _static_torque_varies(dynamics: PartitionedDynamics, samples: int = 4) -> bool:

@@ -199,7 +199,7 @@ def simulate(
         if sensor is not None:
             q_, v_ = sensor.measure(q_, v_)
         tau = controller_torque(t, q_, v_)
-        if not math.isfinite(tau.sum()):  # one reduction: NaN/inf propagate
+        if not math.isfinite(sum(tau.tolist())):  # NaN/inf propagate (cheaper than numpy's)
             raise _Diverged("the controller returned a non-finite torque")
         return tau
 
@@ -241,7 +241,7 @@ def simulate(
             if progress is not None and k % 100 == 0:
                 progress(t)
             q, v = sim_plant.advance()
-            if not math.isfinite(float(q.sum() + v.sum())):
+            if not step_kernels.finite_state(q, v):
                 raise _Diverged("the state became non-finite")
     except _Diverged as exc:
         status, reason, diverged_at = "diverged", exc.reason, float(T[max(k_done, 0)])

@@ -74,12 +74,24 @@ def within_bounds(q, v, tau, tcp, axes, desired, max_speed, max_error_m, max_tor
     return True
 
 
+@jit_exact
+def finite_state(q, v):
+    """Whether every entry of q and v is finite."""
+    total = 0.0
+    for i in range(q.shape[0]):
+        total += q[i]
+    for i in range(v.shape[0]):
+        total += v[i]
+    return math.isfinite(total)
+
+
 def warm_up() -> None:
     """Load (the first time on a machine: compile) the step kernels with a run's argument
     types (C-contiguous float64 vectors, the torque also read-only, Python floats)."""
     x = np.zeros(2)
     stage_state(x, x, x, x, 0.5)
     rk4_update(x, x, x, x, x, x, x, x, x, 1e-3)
+    finite_state(x, x)
     axes = np.arange(2)
     locked = np.zeros(2)
     locked.setflags(write=False)
