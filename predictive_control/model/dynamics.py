@@ -158,12 +158,11 @@ class PartitionedDynamics:
             Q, V, A: The points (q, q', q''), shapes (K, nq), (K, f), (K, f).
             force: Generalised force the motors need not supply [N m], shape (f,), or None.
         """
-        model = self.model
         ID = self._rnea_many(Q, V, A)
-        if model.nq == model.nv:
-            ID -= self.robot.passive_torque(Q, V)
-        else:
-            ID -= np.array([self.robot.passive_torque(q, v) for q, v in zip(Q, V)])
+        if self._euclidean:
+            force = self._no_force if force is None else force
+            return _motor_torques(ID, Q, V, self._rhs_terms, force, self.torque_map)
+        ID -= np.array([self.robot.passive_torque(q, v) for q, v in zip(Q, V)])
         if force is not None:
             ID -= force
         return ID @ self.torque_map.T
@@ -344,14 +343,39 @@ def _generalised_force(terms, tau, q, v, force):
     return out
 
 
+@jit_exact
+def _motor_torques(ID, Q, V, terms, force, torque_map):
+    """H_a^+ T_a (ID - tau_passive(q, q') - force) at K points (Eq. (5) from Pinocchio's
+    RNEA ``ID``), shapes (K, f) in, (K, m) out; ``terms`` as in
+    :func:`_generalised_force`; rounds as the numpy expression with ``torque_map @``."""
+    K, f = ID.shape
+    m, n_in = torque_map.shape[0], terms.shape[1] - 3
+    out = np.empty((K, m))
+    generalised = np.empty(f)
+    for k in range(K):
+        for r in range(f):
+            passive = terms[r, n_in] * (Q[k, r] - terms[r, n_in + 1]) - terms[r, n_in + 2] * V[k, r]
+            generalised[r] = (ID[k, r] - passive) - force[r]
+        for i in range(m):
+            acc = 0.0
+            for r in range(f):
+                acc += torque_map[i, r] * generalised[r]
+            out[k, i] = acc
+    return out
+
+
 def warm_up() -> None:
-    """Load (the first time on a machine: compile) :func:`_generalised_force` with a run's
-    argument types (C-contiguous float64 arrays; the torque also read-only)."""
+    """Load (the first time on a machine: compile) :func:`_generalised_force` and
+    :func:`_motor_torques` with a run's argument types (C-contiguous float64 arrays; the
+    torque also read-only, the velocities also a strided view)."""
     terms, x = np.zeros((2, 4)), np.zeros(2)
     locked = np.zeros(1)
     locked.setflags(write=False)
     for tau in (np.zeros(1), locked):
         _generalised_force(terms, tau, x, x, x)
+    X, Z = np.zeros((3, 2)), np.zeros((3, 5))
+    for V in (X, Z[:, 1:3]):  # velocities as an array or as columns of plan states
+        _motor_torques(X, X, V, terms, x, np.zeros((1, 2)))
 
 
 def _static_torque_varies(dynamics: PartitionedDynamics, samples: int = 4) -> bool:
