@@ -419,8 +419,8 @@ class RecedingHorizonController:
             Q = applied.q_start + Y
         else:
             Q = np.array([pin.integrate(model, applied.q_start, y) for y in Y])
-        force = applied.disturbance if applied.disturbance.any() else None
-        return self.dynamics.torque_many(Q, Z[:, lay.y1], Z[:, lay.y2], force)
+        # (Subtracting a zero estimate changes no bit: the same numbers as without it.)
+        return self.dynamics.torque_many(Q, Z[:, lay.y1], Z[:, lay.y2], applied.disturbance)
 
     # -- computation delay, disturbance observer ------------------------------------------
     def _predict(self, t: float, q: np.ndarray, v: np.ndarray, delay: float):

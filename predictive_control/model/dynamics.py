@@ -175,6 +175,12 @@ class PartitionedDynamics:
         chunk = max(1, STACKED_MAX_DOF // f) if self._stackable else 1
         if chunk == 1:
             return np.array([pin.rnea(self.model, self.data, Q[k], V[k], A[k]) for k in range(K)])
+        if K <= chunk:
+            stack = self._rnea_stacks.get(K)
+            if stack is None:
+                stack = self._rnea_stacks[K] = StackedModel(self.model, self._tcp, K)
+            tau = pin.rnea(stack.model, stack.data, Q.ravel(), V.ravel(), A.ravel())
+            return tau.reshape(K, f)
         out = np.empty((K, f))
         for start in range(0, K, chunk):
             n = min(chunk, K - start)

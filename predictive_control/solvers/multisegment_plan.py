@@ -178,9 +178,13 @@ class MultiSegmentPlan:
     def stage_states(self, count: int, step: float) -> np.ndarray:
         """z(j step) for j = 0 .. count - 1, shape (count, nz): :meth:`state_near_start`
         at each (the cached propagation inside segment 0, :meth:`states` beyond)."""
-        inside = 0
-        while inside < count and inside * step <= self.segment_s + 1e-12:
+        end = self.segment_s + 1e-12  # state_near_start's last j: j step <= end
+        inside = int(end // step) + 1
+        while inside > 0 and (inside - 1) * step > end:
+            inside -= 1
+        while inside * step <= end:
             inside += 1
+        inside = min(inside, count)
         states = self._step_cache.setdefault(step, [self.starts[0]])
         if len(states) < inside:
             more = _propagate_chain(
