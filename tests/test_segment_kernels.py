@@ -252,15 +252,19 @@ def test_load_kernels_compiles_what_a_run_calls():
     """The command line's warm-up leaves every entry point a run calls compiled, with the
     argument types of a run (a later call with them adds no signature)."""
     from predictive_control.experiments.warmup import load_kernels
-    from predictive_control.model import stacked_model
+    from predictive_control.model import dynamics, stacked_model
     from predictive_control.problem import linearisation
+    from predictive_control.sim import step_kernels
+    from predictive_control.solvers import multisegment_plan
     from predictive_control.task import trajectory
 
     load_kernels()
     entries = [
         kernels.section._plan_section, kernels.states_in_segments, kernels.propagate,
         kernels.balance, stacked_model.copy_blocks, trajectory._circle_positions,
-        linearisation._linear_models,
+        linearisation._linear_models, dynamics._generalised_force, dynamics._motor_torques,
+        multisegment_plan._propagate_chain, step_kernels.stage_state, step_kernels.rk4_update,
+        step_kernels.within_bounds, step_kernels.finite_state,
     ]  # fmt: skip
     assert all(len(f.signatures) >= 1 for f in entries), [f.__name__ for f in entries]
     before = [len(f.signatures) for f in entries]

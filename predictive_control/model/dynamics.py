@@ -69,11 +69,15 @@ class PartitionedDynamics:
         """``H_a^+ T_a``: maps ``M q'' + h`` to the torque of Eq. (5), shape (m, f)."""
         self._dK, self._dC = robot.passive_torque_derivatives()
         self._euclidean = self.model.nq == self.model.nv
-        self._rhs_terms = np.column_stack(
-            [robot.H, np.diag(self._dK), robot.neutral(), -np.diag(self._dC)]
-        ).astype(float)
+        self._rhs_terms = (
+            np.column_stack(
+                [robot.H, np.diag(self._dK), robot.neutral(), -np.diag(self._dC)]
+            ).astype(float)
+            if self._euclidean
+            else None
+        )
         """[H, -k, q_rest, c], shape (f, m + 3): Eq. (1)'s right-hand side by
-        :func:`_generalised_force` (Euclidean configurations)."""
+        :func:`_generalised_force` (Euclidean configurations only)."""
         self._no_force = np.zeros(self.model.nv)
         self._tcp = robot.tcp_frame_id
         self._passes: dict[int, StackedPasses] = {}

@@ -1,0 +1,299 @@
+"""The closed loop's fast paths against the direct evaluations they replace: the applied
+plan's tabulated stage torques, the plan states behind them, the compiled RK4 arithmetic
+of the plant, Eq. (1)'s compiled right-hand side and Eq. (5) at many points."""
+
+from __future__ import annotations
+
+import math
+import warnings
+from dataclasses import replace
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from predictive_control import MultiSegmentSettings, PartitionedDynamics, load_robot
+from predictive_control.control.paper import PredictiveSettings
+from predictive_control.errors import ModelWarning
+from predictive_control.experiments import registry
+from predictive_control.experiments.benchmark_arms import load_benchmark
+from predictive_control.model.passive_joints import PassiveJoint
+from predictive_control.sim import step_kernels
+from predictive_control.sim.plants import PinocchioPlant
+from predictive_control.sim.simulator import DivergenceBounds, SimulationSettings, simulate
+
+TABLE_TOL = 1e-12
+"""Tabulated against directly evaluated torque, relative to the largest |tau|: the same
+formula on the same plan states (only the order of the last sums may differ)."""
+ROUNDING_TOL = 1e-14
+"""Compiled against numpy arithmetic of the same expression, relative: the same operations
+in the same order, so at most a few units in the last place (exactly equal on IEEE
+hardware without fused multiply-adds)."""
+PLANT_STEP_S = 1e-3
+RUN_S = 0.03
+"""Long enough for six sections (and, with a delay, pending plans)."""
+
+H_GENERAL_3DOF = np.array([[1.0, 0.5], [0.2, 1.0], [0.3, -0.4]])
+"""Two motors driving all three joints (a general actuation matrix, not a selection)."""
+
+MULTISEGMENT_VARIANTS = {
+    "planned, observer": MultiSegmentSettings(),
+    "no observer": MultiSegmentSettings(disturbance_observer=False),
+    "linear evaluation": MultiSegmentSettings(torque_evaluation="linear"),
+    "torque rate": MultiSegmentSettings(w_torque_rate=0.003),
+    # (the first 30 ms need at most ~0.4 N m: limits that bind there)
+    "torque limits": MultiSegmentSettings(torque_limits={"A1": 0.25, "A2": 0.2}),
+    "delay on the stage grid": MultiSegmentSettings(delay_s=0.0015),
+}
+
+
+class Recorder:
+    """Passes a controller through and keeps every plan it applied and every stage time
+    it was asked for a torque at."""
+
+    def __init__(self, controller):
+        self.controller, self.name = controller, controller.name
+        self.applied, self.calls = [], []
+
+    def reset(self, t0, q, v):
+        self.controller.reset(t0, q, v)
+
+    def update(self, t, q, v, acceleration):
+        self.controller.update(t, q, v, acceleration)
+
+    def torque(self, t, q, v):
+        tau = self.controller.torque(t, q, v)
+        applied = self.controller._applied
+        if applied is not None and (not self.applied or self.applied[-1] is not applied):
+            self.applied.append(applied)
+        self.calls.append((t, applied, np.array(tau)))
+        return tau
+
+    section_times = property(lambda self: self.controller.section_times)
+    solve_times = property(lambda self: self.controller.solve_times)
+
+
+def _run(method: str, settings):
+    problem = load_benchmark("3dof")
+    controller = registry.make_controller(method, problem, settings, PLANT_STEP_S)
+    recorder = Recorder(controller)
+    dyn = problem.dynamics
+    result = simulate(
+        dyn, recorder, problem.trajectory, problem.q0, settings=SimulationSettings(RUN_S)
+    )
+    assert result.status == "ok", result.message
+    return controller, recorder
+
+
+def _direct(controller, applied, t: float) -> np.ndarray:
+    """The torque evaluated at t without the table (the path of any other time)."""
+    return controller.limits.clip(controller._torque(applied, t, None))
+
+
+@pytest.mark.parametrize("variant", list(MULTISEGMENT_VARIANTS))
+def test_tabulated_stage_torques_are_the_directly_evaluated_ones(variant):
+    """At every stage time s_j = j h / 2 of every applied plan's application interval, the
+    table holds the torque the direct evaluation gives (Eq. (5) on the planned motion, the
+    linearised torque rows, or the plan's torque state; clipped to the limits)."""
+    controller, recorder = _run("vpc-multisegment", MULTISEGMENT_VARIANTS[variant])
+    assert len(recorder.applied) >= 5
+    n = int(round(2 * controller.dt_apply_s / PLANT_STEP_S)) + 1
+    for applied in recorder.applied:
+        table = controller.stage_torques(applied, n)
+        direct = np.array([_direct(controller, applied, applied.t_start + j * PLANT_STEP_S / 2)
+                           for j in range(n)])  # fmt: skip
+        scale = max(np.abs(direct).max(), 1.0)
+        assert np.abs(np.array(table[:n]) - direct).max() <= TABLE_TOL * scale, variant
+    if variant == "torque limits":
+        upper = controller.limits.upper
+        clipped = [tau for _, _, tau in recorder.calls if np.any(np.abs(tau) >= upper - 1e-12)]
+        assert clipped, "the limits never bound: the clipping was not exercised"
+
+
+def test_paper_method_tabulates_its_stage_torques_too():
+    """The paper's controller (closed-form section, cached powers of the step exponential)
+    gets the same table as its direct evaluation at every stage time."""
+    controller, recorder = _run("vpc-paper", PredictiveSettings())
+    n = int(round(2 * controller.dt_apply_s / PLANT_STEP_S)) + 1
+    for applied in recorder.applied:
+        table = np.array(controller.stage_torques(applied, n)[:n])
+        direct = np.array([_direct(controller, applied, applied.t_start + j * PLANT_STEP_S / 2)
+                           for j in range(n)])  # fmt: skip
+        assert np.abs(table - direct).max() <= TABLE_TOL * max(np.abs(direct).max(), 1.0)
+
+
+def test_torques_the_plant_received_are_the_direct_ones():
+    """Every torque the plant was handed in a closed-loop run with the observer on is the
+    direct evaluation of the plan applied at that stage time (the table is looked up at
+    the right index, across plan changes)."""
+    controller, recorder = _run("vpc-multisegment", MultiSegmentSettings())
+    checked = 0
+    for t, applied, tau in recorder.calls:
+        if applied is None:
+            continue
+        direct = _direct(controller, applied, t)
+        assert np.abs(tau - direct).max() <= TABLE_TOL * max(np.abs(direct).max(), 1.0), t
+        checked += 1
+    assert checked >= 4 * int(RUN_S / PLANT_STEP_S) - 4
+
+
+def test_table_extends_past_the_application_interval():
+    """Asked for stage times beyond one application interval (a plan that stays applied
+    longer) and beyond the plan's first segment, the table goes on with the direct values."""
+    controller, recorder = _run("vpc-multisegment", MultiSegmentSettings())
+    applied = recorder.applied[-1]
+    plan = applied.plan
+    n = int(round(2 * 1.5 * plan.segment_s / PLANT_STEP_S))  # into the second segment
+    table = np.array(controller.stage_torques(applied, n)[:n])
+    direct = np.array([_direct(controller, applied, applied.t_start + j * PLANT_STEP_S / 2)
+                       for j in range(n)])  # fmt: skip
+    assert np.abs(table - direct).max() <= TABLE_TOL * max(np.abs(direct).max(), 1.0)
+
+
+@pytest.mark.parametrize("method", ["vpc-multisegment", "vpc-paper"])
+def test_stage_states_are_the_cached_propagation(method):
+    """A plan's stage_states(count, step) row j is state_near_start(j step, step), inside
+    and beyond the stretch the cached propagation covers."""
+    settings = MultiSegmentSettings() if method == "vpc-multisegment" else PredictiveSettings()
+    _, recorder = _run(method, settings)
+    plan = recorder.applied[-1].plan
+    step = PLANT_STEP_S / 2
+    count = 70 if method == "vpc-multisegment" else 20  # past segment 0 (25 ms) / within
+    Z = plan.stage_states(count, step)
+    for j in range(count):
+        reference = plan.state_near_start(j * step, step)
+        np.testing.assert_allclose(Z[j], reference, rtol=0, atol=0, err_msg=f"j={j}")
+
+
+@pytest.mark.parametrize("actuation", ["selection", "general"])
+def test_compiled_rk4_step_is_the_numpy_step(actuation):
+    """The plant's compiled RK4 step (Euclidean configurations) gives the numpy step's
+    state, for a torque that depends on time and state."""
+    options = {} if actuation == "selection" else {"actuation_matrix": H_GENERAL_3DOF}
+    robot = load_robot("planar_3dof", load_visuals=False, **options)
+    dyn = PartitionedDynamics(robot)
+    plant = PinocchioPlant(dyn, PLANT_STEP_S)
+    rng = np.random.default_rng(3)
+
+    def torque(t, q, v):
+        return 5.0 * np.array([math.sin(50 * t), math.cos(30 * t)]) - 0.3 * v[:2] + q[1:]
+
+    for _ in range(5):
+        q, v, t = rng.normal(size=3), rng.normal(size=3), float(rng.uniform(0, 1))
+        plant.start(t, q, v, torque)
+        fast = plant.advance()
+        slow = plant._advance_manifold()
+        for x, y in zip(fast, slow):
+            np.testing.assert_allclose(x, y, rtol=ROUNDING_TOL, atol=ROUNDING_TOL)
+
+
+@pytest.mark.parametrize("actuation", ["selection", "general"])
+def test_compiled_forward_dynamics_is_aba_of_the_numpy_right_hand_side(actuation):
+    """forward_dynamics (compiled H tau + tau_passive + force) is Pinocchio's ABA of the
+    numpy expression with Robot.passive_torque, with and without a further force."""
+    options = {} if actuation == "selection" else {"actuation_matrix": H_GENERAL_3DOF}
+    robot = load_robot("planar_3dof", load_visuals=False, **options)
+    dyn = PartitionedDynamics(robot)
+    rng = np.random.default_rng(5)
+    for _ in range(5):
+        q, v, tau, force = rng.normal(size=3), rng.normal(size=3), rng.normal(size=2), None
+        for force in (None, rng.normal(size=3)):
+            rhs = robot.H @ tau + robot.passive_torque(q, v)
+            if force is not None:
+                rhs = rhs + force
+            reference = pin.aba(robot.model, robot.model.createData(), q, v, rhs)
+            np.testing.assert_allclose(
+                dyn.forward_dynamics(q, v, tau, force), reference, rtol=ROUNDING_TOL, atol=1e-12
+            )
+
+
+@pytest.mark.parametrize("points", [1, 11, 40])
+def test_torque_many_is_eq5_point_by_point(points):
+    """torque_many (stacked RNEA, in chunks past 48 DoF, and a compiled Eq. (5)) is
+    torque() at each point, with the further force subtracted, for a general H."""
+    robot = load_robot("planar_3dof", load_visuals=False, actuation_matrix=H_GENERAL_3DOF)
+    dyn = PartitionedDynamics(robot)
+    rng = np.random.default_rng(7)
+    Q, V, A = (rng.normal(size=(points, 3)) for _ in range(3))
+    force = rng.normal(size=3)
+    many = dyn.torque_many(Q, V, A, force)
+    for k in range(points):
+        generalised = dyn.inverse_dynamics(Q[k], V[k], A[k]) - force
+        np.testing.assert_allclose(many[k], dyn.torque_map @ generalised, rtol=1e-13, atol=1e-12)
+    np.testing.assert_allclose(
+        dyn.torque_many(Q, V, A), [dyn.torque(*x) for x in zip(Q, V, A)], rtol=1e-13, atol=1e-12
+    )
+
+
+def test_torque_many_on_a_manifold_configuration():
+    """torque_many on a robot with a continuous joint ((cos, sin) coordinates) is torque()
+    point by point."""
+    with warnings.catch_warnings():  # the pendulum's motor damping is named, not modelled
+        warnings.simplefilter("ignore", ModelWarning)
+        robot = load_robot(
+            "double_pendulum_continuous",
+            load_visuals=False,
+            passive=[PassiveJoint("joint2", 5.0, 0.3, 0.4)],
+        )
+    dyn = PartitionedDynamics(robot)
+    rng = np.random.default_rng(9)
+    Q = np.array([pin.randomConfiguration(robot.model) for _ in range(4)])
+    V, A = rng.normal(size=(4, robot.nv)), rng.normal(size=(4, robot.nv))
+    np.testing.assert_allclose(
+        dyn.torque_many(Q, V, A), [dyn.torque(*x) for x in zip(Q, V, A)], rtol=1e-13, atol=1e-12
+    )
+
+
+@pytest.mark.parametrize(
+    ("case", "inside"),
+    [
+        ("ordinary", True),
+        ("nan configuration", False),
+        ("speed over", False),
+        ("nan speed", False),
+        ("error over", False),
+        ("torque over", False),
+        ("nan torque", False),
+    ],
+)
+def test_within_bounds_flags_every_step_the_full_check_would_stop(case, inside):
+    """The compiled bounds test is True only where the simulator's full check passes (it
+    is the guard in front of that check)."""
+    bounds = DivergenceBounds(max_speed=10.0, max_tracking_error_m=0.5, max_torque=50.0)
+    q, v, tau = np.array([0.1, 0.2, 0.3]), np.array([1.0, -2.0, 3.0]), np.array([5.0, -6.0])
+    tcp, axes, desired = np.array([0.3, 0.4, 0.0]), np.array([0, 1]), np.array([0.3, 0.35])
+    if case == "nan configuration":
+        q[1] = np.nan
+    elif case == "speed over":
+        v[2] = -11.0
+    elif case == "nan speed":
+        v[0] = np.nan
+    elif case == "error over":
+        desired[0] = -0.3
+    elif case == "torque over":
+        tau[1] = 51.0
+    elif case == "nan torque":
+        tau[0] = np.nan
+    limits = (bounds.max_speed, bounds.max_tracking_error_m, bounds.max_torque)
+    assert step_kernels.within_bounds(q, v, tau, tcp, axes, desired, *limits) is inside
+
+
+def test_finite_state_flags_any_non_finite_entry():
+    """finite_state is False for a NaN or an infinity in q or v, True otherwise."""
+    q, v = np.zeros(3), np.ones(3)
+    assert step_kernels.finite_state(q, v)
+    for array, value in ((q, np.nan), (v, np.inf), (v, -np.inf)):
+        bad = array.copy()
+        bad[1] = value
+        args = (bad, v) if array is q else (q, bad)
+        assert not step_kernels.finite_state(*args)
+
+
+def test_delay_off_the_stage_grid_falls_back_to_direct_evaluation():
+    """With a delay that puts the plans' starts between stage times, the plant's torques
+    are the direct evaluations (the table covers stage times only)."""
+    settings = replace(MULTISEGMENT_VARIANTS["no observer"], delay_s=0.0007)
+    controller, recorder = _run("vpc-multisegment", settings)
+    for t, applied, tau in recorder.calls:
+        if applied is not None and applied.t_start > 0:
+            np.testing.assert_allclose(tau, _direct(controller, applied, t), rtol=0, atol=0)
