@@ -3,7 +3,9 @@
 Every Delta t_a a controller plans a section from the measured state (the receding horizon
 of the paper's Sec. 2.6); until the next section the torque is Eq. (5) evaluated on the
 section's optimal motion at every RK4 stage of the plant (paper Sec. 3), clipped to the
-actuators' limits.
+actuators' limits. The plan is open loop until the next one, so its torque at the stage
+times (multiples of half a plant step) is tabulated once per application interval and
+looked up at the stages; other times are evaluated directly.
 
 The section cost (:mod:`~predictive_control.problem.costs`) is resolved here from the
 settings and the robot: the paper's two terms always; posture and joint-velocity
