@@ -298,6 +298,8 @@ class RecedingHorizonController:
         t + delay, and is computed from the state predicted over the delay (the model
         under the plans applied meanwhile); until then the previous plan goes on.
         """
+        if self._observing:  # the state seen at this plant step and the torque applied here
+            self._sample(t, np.array(q), np.array(v), self.torque(t, q, v))
         if t < self._t_last + self.dt_apply_s - 1e-9:
             return
         a = acceleration()
@@ -364,10 +366,6 @@ class RecedingHorizonController:
                 tau = table[jr] if jr < len(table) else self.stage_torques(applied, jr + 1)[jr]
         if tau is None:
             tau = self.limits.clip(self._torque(applied, t, q))
-        if self._observing:
-            i = t * self._steps_per_s
-            if abs(i - round(i)) < STAGE_TOL:  # a plant step's start
-                self._sample(t, q, v, tau)
         return tau
 
     def _torque(self, applied: AppliedPlan | None, t: float, q: np.ndarray) -> np.ndarray:
@@ -466,9 +464,9 @@ class RecedingHorizonController:
         self.disturbance = used + self.settings.observer_gain * dyn.mass_matrix(q) @ slope
 
     def _sample(self, t: float, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> None:
-        """Keep the state seen at a plant step's start (t a multiple of the step), the
-        torque applied there, the model's acceleration under it and the estimate the
-        applied plan assumed."""
+        """Keep the state measured at a plant step's start (``update``), the torque the
+        applied plan gives there (its left limit at a re-planning instant), the model's
+        acceleration under it and the estimate the applied plan assumed."""
         if not self._samples or t > self._samples[-1][0] + 0.5 * self.plant_step_s:
             applied = self._applied
             d = np.zeros(self.dynamics.nv) if applied is None else applied.disturbance

@@ -81,6 +81,7 @@ class SectionSolution:
         self._z0 = z0
         self._aug = system.augmented()
         self._powers: dict[float, list[np.ndarray]] = {}
+        self._step_matrices: dict[float, np.ndarray] = {}
 
     @property
     def layout(self):
@@ -107,9 +108,10 @@ class SectionSolution:
             phi0 = self.system.problem.basis.values(0.0)
             powers = [np.concatenate([self._z0, phi0])]
             self._powers[step] = powers
-            self._step_matrix = sla.expm(step * self._aug)
+            self._step_matrices[step] = sla.expm(step * self._aug)
+        step_matrix = self._step_matrices[step]
         while len(powers) <= jr:
-            powers.append(self._step_matrix @ powers[-1])
+            powers.append(step_matrix @ powers[-1])
         return powers[jr][: self._z0.size]
 
     def stage_states(self, count: int, step: float) -> np.ndarray:
