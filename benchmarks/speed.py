@@ -2,7 +2,11 @@
 
 * per-section solve time t_opt (median / mean / max over a closed-loop run, several runs)
   and the whole simulation's wall time for the benchmark arms, paper's method and
-  multi-segment (0.4 s / K = 16 and 0.8 s / K = 32);
+  multi-segment (0.4 s / K = 16 and 0.8 s / K = 32), and for the spatial arms of issue 13
+  (UR5 and Panda with two passive joints each, multi-segment with gravity and the
+  regularising terms); each repeat runs every case once, and every figure is also given as
+  a ratio to the 3DoF multi-segment H = 0.4 s / K = 16 figure of the same repeat (a ratio
+  that the drift of this shared machine does not move);
 * the compiled section solve against the numpy reference, timed alternately;
 * scaling: t_opt against the number of DoF f for planar chains of 2 to 12 links with
   alternating passive joints, and for spatial arms of example-robot-data, with the fitted
@@ -24,6 +28,7 @@ import time
 import timeit
 from pathlib import Path
 
+import numba
 import numpy as np
 from threadpoolctl import threadpool_limits
 
@@ -39,10 +44,15 @@ from predictive_control.control.multisegment import MultiSegmentController
 from predictive_control.control.paper import VariationalPredictiveController
 from predictive_control.experiments.benchmark import BenchmarkConfig, machine_description, run_case
 from predictive_control.experiments.benchmark_arms import load_benchmark
-from predictive_control.model.passive_joints import PassiveJoint
+from predictive_control.experiments.tracking import make_controller
 from predictive_control.model.planar_chain import alternating_chain, planar_chain_urdf
 from predictive_control.sim.simulator import SimulationSettings
 from predictive_control.solvers.multisegment import solve_multisegment
+
+try:  # the spatial arms of issue 13, as benchmarks/peer_arms.py defines them
+    from peer_arms import arm_problem
+except ImportError:  # run from elsewhere than benchmarks/
+    from benchmarks.peer_arms import arm_problem
 
 REAL_TIME_BUDGET_S = 0.005
 """A controller is real-time when its mean t_opt stays below Delta t_a = 5 ms."""
@@ -54,8 +64,16 @@ CLOSED_LOOP_CASES = (
     ("3dof", "vpc-multisegment", MultiSegmentSettings(horizon_s=0.8, segments=32)),
     ("4dof", "vpc-paper", None),
     ("4dof", "vpc-multisegment", MultiSegmentSettings()),
+    ("ur5", "vpc-multisegment", MultiSegmentSettings()),
+    ("panda", "vpc-multisegment", MultiSegmentSettings()),
 )
-"""(arm, method, multi-segment settings): the benchmark cases of issue 7's floors."""
+"""(arm, method, multi-segment settings): the benchmark cases of issue 7's floors and the
+spatial arms of issue 13 (simulated for their path and hold: UR5 4 s, Panda 2.5 s)."""
+
+SPATIAL_ARMS = ("ur5", "panda")
+
+RATIO_BASE = ("3dof", "vpc-multisegment", 0.4, 16)
+"""The case every figure is also given relative to (same repeat)."""
 
 
 def reference_workload_s() -> float:
@@ -73,25 +91,44 @@ def reference_workload_s() -> float:
         return min(timeit.repeat(work, number=1, repeat=5))
 
 
+def run_closed_loop(arm: str, method: str, multi, duration_s: float):
+    """One closed-loop run of a case; returns the simulation result."""
+    if arm in SPATIAL_ARMS:
+        problem, arm_duration = arm_problem(arm)
+        controller = make_controller(method, problem, multi)
+        settings = SimulationSettings(duration_s=min(duration_s, arm_duration))
+        return problem.simulate(controller, settings)
+    config = BenchmarkConfig(simulation=SimulationSettings(duration_s=duration_s))
+    if multi is not None:
+        config = BenchmarkConfig(
+            simulation=SimulationSettings(duration_s=duration_s), multisegment=multi
+        )
+    return run_case(arm, method, config)
+
+
+def case_key(arm: str, method: str, multi) -> tuple:
+    return (
+        arm,
+        method,
+        multi.horizon_s if multi else PredictiveSettings().horizon_s,
+        multi.segments if multi else 1,
+    )
+
+
 def closed_loop_figures(duration_s: float, repeats: int) -> list[dict]:
-    """t_opt and t_sim of the benchmark cases, each run ``repeats`` times (closed loop,
-    ``duration_s`` simulated): per run the mean, median and max t_opt, and over the runs
-    the median of the means (this machine's timings drift by +-20 % between runs)."""
-    rows = []
-    for arm, method, multi in CLOSED_LOOP_CASES:
-        config = BenchmarkConfig(simulation=SimulationSettings(duration_s=duration_s))
-        label = method
-        if multi is not None:
-            config = BenchmarkConfig(
-                simulation=SimulationSettings(duration_s=duration_s), multisegment=multi
-            )
-            label = f"{method} H={multi.horizon_s:g}s K={multi.segments}"
-        runs = []
-        for _ in range(repeats):
+    """t_opt and t_sim of the closed-loop cases: each repeat runs every case once, in
+    turn (so that a repeat's figures are measured minutes apart at most); per run the
+    mean, median and max t_opt, and over the runs the median of the means and of the
+    medians, and each as a ratio to :data:`RATIO_BASE` of the same repeat (this machine's
+    timings drift by +-20 % between runs, by up to 2x within an hour)."""
+    runs = {case_key(*case): [] for case in CLOSED_LOOP_CASES}
+    results = {}
+    for _ in range(repeats):
+        for arm, method, multi in CLOSED_LOOP_CASES:
             reference = reference_workload_s()
-            result = run_case(arm, method, config)
+            result = run_closed_loop(arm, method, multi, duration_s)
             t = result.t_opt
-            runs.append(
+            runs[case_key(arm, method, multi)].append(
                 {
                     "reference_workload_s": reference,
                     "t_opt_mean_s": float(np.mean(t)),
@@ -100,33 +137,53 @@ def closed_loop_figures(duration_s: float, repeats: int) -> list[dict]:
                     "t_sim_s": result.t_sim_s,
                 }
             )
-        means = [r["t_opt_mean_s"] for r in runs]
+            results[case_key(arm, method, multi)] = result
+    base = runs[RATIO_BASE]
+    rows = []
+    for arm, method, multi in CLOSED_LOOP_CASES:
+        key = case_key(arm, method, multi)
+        case_runs, result = runs[key], results[key]
+        for run, ref in zip(case_runs, base):
+            run["ratio_mean_to_base"] = run["t_opt_mean_s"] / ref["t_opt_mean_s"]
+            run["ratio_median_to_base"] = run["t_opt_median_s"] / ref["t_opt_median_s"]
+        means = [r["t_opt_mean_s"] for r in case_runs]
         rows.append(
             {
                 "arm": arm,
                 "method": method,
-                "horizon_s": multi.horizon_s if multi else PredictiveSettings().horizon_s,
-                "segments": multi.segments if multi else 1,
-                "duration_s": duration_s,
+                "horizon_s": key[2],
+                "segments": key[3],
+                "duration_s": float(result.t[-1]) if result.t.size else duration_s,
                 "sections": int(result.t_opt.size),
-                "runs": runs,
+                "runs": case_runs,
                 "t_opt_mean_s": float(np.median(means)),
                 "t_opt_mean_range_s": [float(min(means)), float(max(means))],
-                "t_opt_median_s": float(np.median([r["t_opt_median_s"] for r in runs])),
-                "t_opt_max_s": float(max(r["t_opt_max_s"] for r in runs)),
-                "t_sim_s": float(np.median([r["t_sim_s"] for r in runs])),
+                "t_opt_median_s": float(np.median([r["t_opt_median_s"] for r in case_runs])),
+                "t_opt_max_s": float(max(r["t_opt_max_s"] for r in case_runs)),
+                "t_sim_s": float(np.median([r["t_sim_s"] for r in case_runs])),
+                "ratio_mean_to_base": float(
+                    np.median([r["ratio_mean_to_base"] for r in case_runs])
+                ),
+                "ratio_median_to_base": float(
+                    np.median([r["ratio_median_to_base"] for r in case_runs])
+                ),
+                "real_time": bool(np.median(means) < REAL_TIME_BUDGET_S),
                 "rms_error_m": result.rms_error(),
+                "max_error_m": result.max_error(),
                 "status": result.status,
             }
         )
         r = rows[-1]
+        label = method if multi is None else f"{method} H={multi.horizon_s:g}s K={multi.segments}"
         print(
-            f"{arm} {label:36}: t_opt mean {1e3 * r['t_opt_mean_s']:.3f} ms (runs "
+            f"{arm:5} {label:36}: t_opt mean {1e3 * r['t_opt_mean_s']:.3f} ms (runs "
             f"{1e3 * min(means):.3f}-{1e3 * max(means):.3f}), median "
             f"{1e3 * r['t_opt_median_s']:.3f} ms, max {1e3 * r['t_opt_max_s']:.2f} ms; "
-            f"t_sim {r['t_sim_s']:.2f} s for {duration_s:g} s; reference workload "
-            f"{1e3 * min(x['reference_workload_s'] for x in runs):.1f}-"
-            f"{1e3 * max(x['reference_workload_s'] for x in runs):.1f} ms"
+            f"x{r['ratio_mean_to_base']:.2f} (mean) / x{r['ratio_median_to_base']:.2f} "
+            f"(median) of 3DoF K=16; t_sim {r['t_sim_s']:.2f} s for {r['duration_s']:g} s; "
+            f"RMS {1e3 * r['rms_error_m']:.2f} mm; reference workload "
+            f"{1e3 * min(x['reference_workload_s'] for x in case_runs):.1f}-"
+            f"{1e3 * max(x['reference_workload_s'] for x in case_runs):.1f} ms"
         )
     return rows
 
@@ -179,51 +236,62 @@ def plan_time(controller, q, v, a, repeats: int) -> float:
     return statistics.median(times)
 
 
+def _controllers(dyn, task):
+    """The paper's controller and the multi-segment one (one solve per section, no
+    re-linearisation: the cost that scales with f)."""
+    paper = VariationalPredictiveController(dyn, task, PredictiveSettings())
+    multi = MultiSegmentController(dyn, task, MultiSegmentSettings(max_relinearisations=0))
+    return paper, multi
+
+
 def scaling(repeats: int, max_links: int) -> list[dict]:
-    """t_opt against f for planar chains and example-robot-data arms."""
+    """t_opt against f for planar chains and the spatial arms of issue 13, at a fixed
+    state; each row also as a ratio to the 3DoF benchmark arm timed just before it (same
+    fixed-state measurement)."""
     rows = []
     tmp = Path(tempfile.mkdtemp())
-    robots = []
+    cases = []
     for n in range(2, max_links + 1):
         path = tmp / f"chain{n}.urdf"
         path.write_text(planar_chain_urdf(alternating_chain(n)))
-        robots.append((f"planar_chain_{n}", load_robot(path), "planar"))
-    robots.append(
-        ("ur5", load_robot("ur5", passive=[PassiveJoint("wrist_1_joint", 20, 1)]), "spatial")
-    )
-    robots.append(
-        (
-            "panda",
-            load_robot(
-                "panda",
-                passive=[PassiveJoint("panda_joint4", 50, 2, -1.5)],
-                locked_joints={"panda_finger_joint1": 0.0, "panda_finger_joint2": 0.0},
-            ),
-            "spatial",
-        )
-    )
-    for name, robot, kind in robots:
+        robot = load_robot(path)
         dyn = PartitionedDynamics(robot)
         q = robot.neutral() + 0.1
         start = dyn.tcp_position(q)
-        center = (start[0] - 0.05, start[1]) if kind == "planar" else start - [0.05, 0, 0]
-        task = TrackingTask(HalfCircle(center=tuple(center), radius=0.05))
-        v, a = np.zeros(robot.nv), np.zeros(robot.nv)
-        paper = VariationalPredictiveController(dyn, task, PredictiveSettings())
-        # One solve per section (no re-linearisation), the cost that scales with f.
-        multi = MultiSegmentController(dyn, task, MultiSegmentSettings(max_relinearisations=0))
+        task = TrackingTask(HalfCircle(center=(start[0] - 0.05, start[1]), radius=0.05))
+        cases.append((f"planar_chain_{n}", dyn, task, q, "planar"))
+    for arm in SPATIAL_ARMS:
+        problem, _ = arm_problem(arm)
+        cases.append((arm, problem.dynamics, TrackingTask(problem.trajectory), problem.q0,
+                      "spatial"))  # fmt: skip
+    bench = load_benchmark("3dof")
+    base_dyn = PartitionedDynamics(bench.robot)
+    base = _controllers(base_dyn, TrackingTask(bench.trajectory))
+    zero = np.zeros(base_dyn.nv)
+    for name, dyn, task, q, kind in cases:
+        v, a = np.zeros(dyn.nv), np.zeros(dyn.nv)
+        paper, multi = _controllers(dyn, task)
+        n_multi = max(3, repeats // 4)
+        ref_paper = plan_time(base[0], bench.q0, zero, zero, repeats)
+        ref_multi = plan_time(base[1], bench.q0, zero, zero, n_multi)
         row = {
             "robot": name,
             "kind": kind,
-            "f": robot.nv,
-            "m": robot.n_actuators,
+            "f": dyn.nv,
+            "m": dyn.robot.n_actuators,
             "t_opt_paper_s": plan_time(paper, q, v, a, repeats),
-            "t_opt_multisegment_s": plan_time(multi, q, v, a, max(3, repeats // 4)),
+            "t_opt_multisegment_s": plan_time(multi, q, v, a, n_multi),
+            "t_opt_3dof_paper_s": ref_paper,
+            "t_opt_3dof_multisegment_s": ref_multi,
         }
+        row["multisegment_ratio_to_3dof"] = row["t_opt_multisegment_s"] / ref_multi
+        row["paper_ratio_to_3dof"] = row["t_opt_paper_s"] / ref_paper
         rows.append(row)
         print(
             f"{name:16} f={row['f']:2d}: paper {1e3 * row['t_opt_paper_s']:.3f} ms, "
-            f"multi-segment K=16 {1e3 * row['t_opt_multisegment_s']:.3f} ms"
+            f"multi-segment K=16 {1e3 * row['t_opt_multisegment_s']:.3f} ms "
+            f"(x{row['multisegment_ratio_to_3dof']:.1f} of the 3DoF arm's "
+            f"{1e3 * ref_multi:.3f} ms)"
         )
     return rows
 
@@ -277,12 +345,53 @@ def plot(rows: list[dict], fits: dict, path: Path) -> None:
     fig.savefig(path)
 
 
+def floors(closed: list[dict], rows: list[dict]) -> dict:
+    """The ratios the issues' floors are stated in (issue 13 item 4, issue 16 items 2-3):
+    medians over the repeats of same-repeat ratios."""
+
+    def closed_row(arm, method, segments=16):
+        for r in closed:
+            if (r["arm"], r["method"], r["segments"]) == (arm, method, segments):
+                return r
+        return None
+
+    out = {}
+    for arm in SPATIAL_ARMS:
+        r = closed_row(arm, "vpc-multisegment")
+        if r is not None:
+            out[f"{arm}_to_3dof_mean"] = r["ratio_mean_to_base"]
+            out[f"{arm}_to_3dof_median"] = r["ratio_median_to_base"]
+            out[f"{arm}_real_time"] = r["real_time"]
+    for arm in ("3dof", "4dof"):
+        paper, multi = closed_row(arm, "vpc-paper", 1), closed_row(arm, "vpc-multisegment")
+        if paper is not None and multi is not None:
+            pairs = zip(paper["runs"], multi["runs"])
+            ratios = [a["t_opt_mean_s"] / b["t_opt_mean_s"] for a, b in pairs]
+            out[f"{arm}_paper_to_multisegment_mean"] = float(np.median(ratios))
+    chain = [r for r in rows if r["kind"] == "planar"]
+    if chain:
+        largest = max(chain, key=lambda r: r["f"])
+        out[f"chain_f{largest['f']}_to_3dof_fixed_state"] = largest["multisegment_ratio_to_3dof"]
+    return out
+
+
+def cpu_model() -> str:
+    """The CPU's model name (Linux), else the platform's processor string."""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return "unknown"
+
+
 def main(argv: list[str] | None = None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--json", type=Path, default=Path("speed.json"))
     parser.add_argument("--plot", type=Path, default=None, help="scaling plot (PNG)")
     parser.add_argument("--quick", action="store_true", help="short runs (smoke test)")
-    parser.add_argument("--repeats", type=int, default=3, help="closed-loop runs per case")
+    parser.add_argument("--repeats", type=int, default=5, help="closed-loop runs per case")
     args = parser.parse_args(argv)
     with threadpool_limits(limits=1):
         duration = 0.3 if args.quick else 10.0
@@ -296,8 +405,12 @@ def main(argv: list[str] | None = None) -> dict:
             f"{fit['largest_measured_real_time_f']} measured, "
             f"{fit['extrapolated_real_time_f']} extrapolated"
         )
+    summary = floors(closed, rows)
+    for key, value in summary.items():
+        print(f"{key}: {value:.3f}" if isinstance(value, float) else f"{key}: {value}")
     doc = {
-        "machine": machine_description(),
+        "floors": summary,
+        "machine": {**machine_description(), "numba": numba.__version__, "cpu": cpu_model()},
         "closed_loop": closed,
         "section_solve": kernels,
         "scaling": rows,

@@ -126,6 +126,10 @@ class ActiveSet:
         Args:
             samples: The plan's torque at a few times of each segment, shape (K, S, m).
         """
+        if not self.sign.any() and np.all(
+            np.abs(samples).max(axis=(0, 1)) <= self.limits.upper * (1 + ENTER_TOL)
+        ):  # nothing active, nothing enters (most sections: two array operations)
+            return False
         upper = self.limits.upper[None, :]
         finite = np.isfinite(upper)
         high = np.max(samples, axis=1)

@@ -52,7 +52,8 @@ class PointModels(NamedTuple):
     """The robot's model at the K linearisation points (one Pinocchio pass).
 
     Attributes:
-        Dq, Dv, M: d(M q'' + h)/dq (tangent space), d(M q'' + h)/dq', M, (K, f, f).
+        Dq, Dv, M: d(M q'' + h)/dq (tangent space), d(M q'' + h)/dq', M (both
+            triangles), (K, f, f).
         ID: M q'' + h at the points [N m], (K, f) (passive torques included).
         R, J: Output frame position [m] and translational Jacobian [m/rad] in world
             axes, (K, 3), (K, 3, f).

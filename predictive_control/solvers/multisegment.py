@@ -28,14 +28,10 @@ from ..errors import SettingsError, SingularSystemError
 from ..model.dynamics import PartitionedDynamics
 from ..problem.costs import SectionCost, Weights
 from ..problem.euler_lagrange import StateLayout
-from ..problem.linearisation import (
-    SectionLinearisation,
-    as_problem,
-    symmetric_mass,
-)
+from ..problem.linearisation import SectionLinearisation, as_problem
 from ..task.tracking_task import TrackingTask
 from . import compiled as kernels
-from .multisegment_plan import MultiSegmentPlan
+from .multisegment_plan import MultiSegmentPlan, TorqueModel
 from .reference import ReferenceSolve
 
 
@@ -122,6 +118,7 @@ class SectionSolver:
         self.layout = StateLayout(dynamics.nv, dynamics.n_constraints)
         self._segment = (basis.D, h, basis.at_start, basis.at_end)
         self.torque_model = torque_model
+        self._torque_map = np.ascontiguousarray(dynamics.torque_map)
 
     @property
     def rows(self) -> dict[str, slice]:
@@ -207,9 +204,8 @@ class SectionSolver:
     def _plan(self, lin, id_const, **parts) -> MultiSegmentPlan:
         """The one place a plan is made."""
         model = None
-        if self.torque_model:  # tau = T_m (M y'' + D_v y' + D_q y + c) on each segment
-            Tm = self.dynamics.torque_map
-            model = (Tm @ symmetric_mass(lin.M), Tm @ lin.Dv, Tm @ lin.Dq, id_const @ Tm.T)
+        if self.torque_model:  # (the points' M is symmetric: PointModels)
+            model = TorqueModel(self._torque_map, lin.M, lin.Dv, lin.Dq, id_const)
         return MultiSegmentPlan(
             segment_s=self.settings.segment_s, basis=self.basis,
             torque_rows=self.rows["effort"], torque_model=model, **parts,

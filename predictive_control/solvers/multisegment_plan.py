@@ -11,7 +11,7 @@ equations of the numpy reference.
 from __future__ import annotations
 
 from functools import cached_property
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
@@ -21,6 +21,22 @@ from .junction_system import JunctionSystem
 
 if TYPE_CHECKING:
     from .reference import ReferenceSolve
+
+
+class TorqueModel(NamedTuple):
+    """tau ~ T_m (M y'' + D_v y' + D_q y + c) on each segment (Eq. (5) linearised).
+
+    Attributes:
+        torque_map: T_m = H_a^+ T_a, (m, f).
+        mass, d_dv, d_dq: M and the derivatives of ID at the segments' points, (K, f, f).
+        constant: c, the constant part of the linearised ID, (K, f).
+    """
+
+    torque_map: np.ndarray
+    mass: np.ndarray
+    d_dv: np.ndarray
+    d_dq: np.ndarray
+    constant: np.ndarray
 
 
 class MultiSegmentPlan:
@@ -56,7 +72,7 @@ class MultiSegmentPlan:
         reference,
         states_at: dict[float, np.ndarray],
         consistency_gap: float,
-        torque_model: tuple[np.ndarray, ...] | None = None,
+        torque_model: TorqueModel | None = None,
     ):
         self.augmented = augmented
         self.flow = flow
@@ -76,8 +92,7 @@ class MultiSegmentPlan:
         the flows), shape (K, nz + n) each."""
         self.consistency_gap = consistency_gap
         self.torque_model = torque_model
-        """(A, B, C, c) with tau ~ A y'' + B y' + C y + c on each segment, shapes
-        (K, m, f) x 3, (K, m) (Eq. (5) linearised), or None."""
+        """The linear model of the torque on each segment (:class:`TorqueModel`), or None."""
         """max_k |y_plan(middle of segment k) - y_k| [rad]: how far the plan strays from
         the points its linear models were built at (tangent space)."""
 
@@ -141,15 +156,13 @@ class MultiSegmentPlan:
     def torque_samples(self) -> np.ndarray:
         """The linearised torque at the start, middle and end of every segment [N m],
         shape (K, 3, m) (needs :attr:`torque_model`)."""
-        A, B, C, c = self.torque_model
-        nz, lay, h = self.nz, self.layout, self.segment_s
-        samples = []
-        for Z in (self.starts[:, :nz], self.states_in_segments(0.5 * h), self.ends()[:, :nz]):
-            tau = c.copy()
-            for coeff, part in ((A, lay.y2), (B, lay.y1), (C, lay.y0)):
-                tau += np.einsum("kmf,kf->km", coeff, Z[:, part])
-            samples.append(tau)
-        return np.stack(samples, axis=1)
+        model, nz, lay, h = self.torque_model, self.nz, self.layout, self.segment_s
+        mid = self.states_in_segments(0.5 * h)
+        states = np.stack([self.starts[:, :nz], mid, self.ends()[:, :nz]])
+        return kernels.torque_samples(
+            model.torque_map, model.mass, model.d_dv, model.d_dq, model.constant, states,
+            lay.y2.start, lay.y1.start, lay.y0.start,
+        )  # fmt: skip
 
     def state(self, s: float) -> np.ndarray:
         """z(s)."""

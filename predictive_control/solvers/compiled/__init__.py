@@ -1,9 +1,11 @@
 """The compiled multi-segment section solve (numba), split by concern: small dense
-algebra (:mod:`.dense`), segment exponentials (:mod:`.expm`), the Euler-Lagrange system
+algebra (:mod:`.dense`), segment exponentials (:mod:`.expm`; from a few columns and the
+shift structure of the augmented matrices, :mod:`.shift_flow`), the Euler-Lagrange system
 (:mod:`.euler_lagrange`), the junction system (:mod:`.junction`) and the whole section
 (:mod:`.section`). :func:`warm_up` loads (or, the first time on a machine, compiles) them.
 """
 
+from .elimination import solve_junctions, solve_junctions_blocked
 from .euler_lagrange import OK, SINGULAR_JUNCTION, SINGULAR_KKT, euler_lagrange
 from .expm import (
     balance,
@@ -16,8 +18,10 @@ from .expm import (
     states_within,
     states_within_batched,
 )
-from .junction import junction_blocks, solve_junctions
+from .junction import junction_blocks
 from .section import CompiledPlan, SegmentData, compiled_here, plan_section
+from .shift_flow import segment_flow_shifted
+from .torque import torque_samples
 
 __all__ = [
     "OK",
@@ -35,10 +39,13 @@ __all__ = [
     "propagate",
     "segment_flow",
     "segment_flow_batched",
+    "segment_flow_shifted",
     "solve_junctions",
+    "solve_junctions_blocked",
     "states_in_segments",
     "states_within",
     "states_within_batched",
+    "torque_samples",
 ]
 
 
@@ -66,4 +73,6 @@ def warm_up() -> None:
     plan = plan_section(arrays, seg)
     states_in_segments(plan.aug, plan.starts, np.full(K, 0.01), plan.balance)
     propagate(plan.aug[0], plan.starts[0], 0.01, plan.balance)
+    torque_samples(r(1, f), r(K, f, f), r(K, f, f), r(K, f, f), r(K, f), r(3, K, 4 * f + 2 * p),
+                   2, 1, 0)  # fmt: skip
     balance(np.eye(3))

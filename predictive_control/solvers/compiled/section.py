@@ -4,8 +4,8 @@
 (:class:`~predictive_control.problem.linearisation.SectionArrays`, built by the problem
 stage from every cost term) and the segment constants (:class:`SegmentData`), and returns
 a :class:`CompiledPlan`: the Euler-Lagrange system of every segment
-(:mod:`.euler_lagrange`), the segment flows (:mod:`.expm`), the junction solve
-(:mod:`.junction`) and the states inside the segments that the next section's
+(:mod:`.euler_lagrange`), the segment flows (:mod:`.shift_flow`), the junction solve
+(:mod:`.junction`, :mod:`.elimination`) and the states inside the segments that the next section's
 linearisation points and the consistency check need. The numpy modules
 (:mod:`~predictive_control.problem.euler_lagrange`,
 :mod:`~predictive_control.solvers.junction_system`) are the reference it is tested
@@ -20,9 +20,11 @@ from typing import NamedTuple
 import numpy as np
 
 from ...compiled import jit
+from .elimination import solve_junctions_blocked
 from .euler_lagrange import OK, SINGULAR_JUNCTION, euler_lagrange
-from .expm import balance, balanced_stack, segment_flow_batched, states_within_batched
-from .junction import junction_blocks, solve_junctions
+from .expm import balance, balanced_stack, states_within_batched
+from .junction import junction_blocks
+from .shift_flow import segment_flow_shifted
 
 
 class SegmentData(NamedTuple):
@@ -104,10 +106,10 @@ def _plan_section(arrays, seg):
         return status, bad, aug, np.empty((K, N, nz + 1)), starts, states, np.ones(N), np.nan
     d = balance(aug[0])
     stack = balanced_stack(aug, seg.h, d)
-    flow, _ = segment_flow_batched(aug, seg.h, d, nz, seg.phi0, stack)
+    flow, _ = segment_flow_shifted(aug, seg.h, d, f, p, seg.phi0, stack)
     X, Yb, b, rows = junction_blocks(flow, Rr, Cr, seg.phi0, seg.phih, seg.v0, f, p,
                                      arrays.terminal_c, arrays.terminal_P)  # fmt: skip
-    Z, ok = solve_junctions(X, Yb, b, rows)
+    Z, ok = solve_junctions_blocked(X, Yb, b, rows)
     if not ok:
         return SINGULAR_JUNCTION, -1, aug, flow, starts, states, d, np.nan
     for k in range(K):

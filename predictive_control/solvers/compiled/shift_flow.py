@@ -1,0 +1,213 @@
+r"""Segment flows from a few columns: the shift structure of Eq. (39) (numba).
+
+Below its f + p dense rows (Eq. (36)) the augmented matrix M = [[A_k, P_k], [0, D]] only
+copies derivatives (Eq. (39)): y'' ' = y''', mu' = mu', y' ' = y'', y ' = y'. So column
+y'''_i of M is its dense top part plus one entry in row y''_i, and likewise column y''_i
+reaches row y'_i, column y'_i row y_i, column mu'_i row mu_i. Since E = e^{t M} commutes
+with M, column j of E M = M E gives, for such a pair (j -> i with the shift entry
+M[i, j]),
+
+    E e_i = (M E e_j - sum_{r < f + p} M[r, j] E e_r) / M[i, j],
+
+so the f + p columns of the unit states y'''_i and mu'_i (and the column of phi(0)) are all
+the Taylor series has to sum: the other 3f + p columns follow, level by level (y'' from
+y''', mu from mu', y' from y'', y from y'), at the cost of one product with M each.
+On the 3DoF arm that is 5 of 15 columns, on the UR5 9 of 29.
+
+Each level multiplies by M and divides by a shift entry, which amplifies the series'
+rounding errors by the cancellation in that sum. It is measured (the largest term's norm
+over the result's norm, per level) and a segment whose levels would lose more than
+:data:`DERIVATION_GROWTH_MAX` overall is summed column by column instead
+(:func:`~predictive_control.solvers.compiled.expm.segment_flow_batched`); so is a segment
+whose series needs scaling. All in balanced coordinates (as the rest of
+:mod:`~predictive_control.solvers.compiled.expm`), all segments at once (the segment
+index innermost).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ...compiled import jit
+from .expm import (
+    TAYLOR_GROWTH_MAX,
+    TAYLOR_TOL,
+    balanced_stack,
+    segment_flow_batched,
+)
+
+DERIVATION_GROWTH_MAX = 100.0
+"""Most cancellation a derived column may carry: the product over its levels of |M E e_j|
+over |M[i, j] E e_i|, by which the summed columns' rounding errors grow. Measured against
+40-digit exponentials: 2-20 on the benchmark arms, the UR5 and the Panda (derived columns
+within 1e-13 of the exact ones), 58 on a light 4-link chain (2e-14), 240-940 on an 8-link
+one (errors up to 6e-8: summed column by column instead)."""
+
+MAX_SHIFTED_TERMS = 60
+"""Most Taylor terms of the few summed columns (cheap: a light 4-link chain needs 41
+without scaling, where the whole matrix would be scaled and squared three times)."""
+
+
+@jit
+def _rows_times(B, start, cols, nz, X, out):
+    """out[i, c, k] = sum_j B[i, j, k] X[j, c, k] over the row pattern's columns j < nz,
+    for every row i, column c and segment k (four nonzeros per pass: fewer loads and
+    stores of the output row). X and out are distinct arrays."""
+    K, C = out.shape[2], out.shape[1]
+    for i in range(out.shape[0]):
+        acc = out[i]
+        acc[:, :] = 0.0
+        e, end = start[i], start[i + 1]
+        while end > e and cols[end - 1] >= nz:
+            end -= 1
+        while e + 3 < end:
+            b0, b1, b2, b3 = B[i, cols[e]], B[i, cols[e + 1]], B[i, cols[e + 2]], B[i, cols[e + 3]]
+            x0, x1, x2, x3 = X[cols[e]], X[cols[e + 1]], X[cols[e + 2]], X[cols[e + 3]]
+            for c in range(C):
+                a, p0, p1, p2, p3 = acc[c], x0[c], x1[c], x2[c], x3[c]
+                for k in range(K):
+                    a[k] += b0[k] * p0[k] + b1[k] * p1[k] + b2[k] * p2[k] + b3[k] * p3[k]
+            e += 4
+        while e < end:
+            b, x = B[i, cols[e]], X[cols[e]]
+            for c in range(C):
+                a, p0 = acc[c], x[c]
+                for k in range(K):
+                    a[k] += b[k] * p0[k]
+            e += 1
+
+
+@jit
+def segment_flow_shifted(A, t, d, f, p, phi0, stack):
+    """e^{t A_k} [I_nz, 0; 0, phi0] of every segment (as
+    :func:`~predictive_control.solvers.compiled.expm.segment_flow`), from the Taylor
+    series of f + p + 1 columns and the shift structure (module docstring).
+
+    Args:
+        A: Augmented matrices [[A_k, P_k], [0, D]], (K, N, N), N = nz + n, nz = 4f + 2p.
+        t: Segment length [s]. d: Balancing diagonal, (N,). f, p: Sizes of y and mu.
+        phi0: phi(0), (n,). stack: :func:`~.expm.balanced_stack` of (A, t, d).
+
+    Returns:
+        (F (K, N, nz + 1), s (K,)): the flows and the squarings used.
+    """
+    K, N = A.shape[0], A.shape[1]
+    nz, q = 4 * f + 2 * p, f + p
+    W = q + 1  # the summed columns: e_r for r < q, then [0; phi(0)]
+    B, start, cols = stack
+    X = np.zeros((3, N, W, K))  # two slots for the terms (alternating), one for the sum
+    for j in range(q):
+        X[0, j, j, :] = 1.0
+    for c in range(N - nz):
+        X[0, nz + c, q, :] = phi0[c] / d[nz + c]
+    X[2] = X[0]
+    norms = np.zeros((2, K))  # |term|^2, |sum|^2
+    biggest = np.zeros(K)
+    converged = np.zeros(K, dtype=np.bool_)
+    hopeless = np.zeros(K, dtype=np.bool_)
+    previous = np.full(K, np.inf)
+    total = X[2]
+    for term in range(1, MAX_SHIFTED_TERMS + 1):
+        inv = 1.0 / term
+        old, new = X[(term - 1) & 1], X[term & 1]
+        _rows_times(B, start, cols, nz, old, new)
+        for i in range(N):  # the phi columns of M (last in each row) act on column q only
+            e = start[i + 1] - 1
+            while e >= start[i] and cols[e] >= nz:
+                b, x, o = B[i, cols[e]], old[cols[e], q], new[i, q]
+                for k in range(K):
+                    o[k] += b[k] * x[k]
+                e -= 1
+        norms[:, :] = 0.0
+        for i in range(N):
+            for c in range(W):
+                x, s = new[i, c], total[i, c]
+                for k in range(K):
+                    v = x[k] * inv
+                    x[k] = v
+                    s[k] += v
+                    norms[0, k] += v * v
+                    norms[1, k] += s[k] * s[k]
+        done = True
+        for k in range(K):
+            size = norms[0, k]
+            biggest[k] = max(biggest[k], size)
+            converged[k] = size <= TAYLOR_TOL**2 * norms[1, k]
+            # A series still growing after a dozen terms needs scaling: give it up here.
+            hopeless[k] = hopeless[k] or (term >= 12 and size > previous[k])
+            previous[k] = size
+            done = done and (converged[k] or hopeless[k])
+        if done:
+            break
+    # The derived columns, level by level (Eq. (35)): y3|mu1 give y2|mu, y2 gives y1, y1
+    # gives y; each level's columns from the previous level's.
+    summed = np.empty((N, q, K))
+    for i in range(N):
+        for r in range(q):
+            summed[i, r] = total[i, r]
+    levels = (summed, np.empty((N, q, K)), np.empty((N, f, K)), np.empty((N, f, K)))
+    firsts = (0, q, 2 * q, 2 * q + f)  # first column of each level in z
+    growth = np.ones(K)  # product over the levels of each level's largest cancellation
+    lost = np.empty(K)
+    level_norms = np.empty((2, q, K))  # |M E e_j|^2, |M[i, j] E e_i|^2 per column
+    for level in range(3):
+        source, derived = levels[level], levels[level + 1]
+        src0, dst0, n_level = firsts[level], firsts[level + 1], derived.shape[1]
+        _rows_times(B, start, cols, nz, np.ascontiguousarray(source[:, :n_level]), derived)
+        level_norms[:, :, :] = 0.0
+        for i in range(N):
+            for c in range(n_level):
+                g = derived[i, c]
+                for k in range(K):
+                    level_norms[0, c, k] += g[k] * g[k]
+                r = 0
+                while r + 3 < q:
+                    b0, b1 = B[r, src0 + c], B[r + 1, src0 + c]
+                    b2, b3 = B[r + 2, src0 + c], B[r + 3, src0 + c]
+                    g0, g1 = summed[i, r], summed[i, r + 1]
+                    g2, g3 = summed[i, r + 2], summed[i, r + 3]
+                    for k in range(K):
+                        g[k] -= b0[k] * g0[k] + b1[k] * g1[k] + b2[k] * g2[k] + b3[k] * g3[k]
+                    r += 4
+                while r < q:
+                    b, g0 = B[r, src0 + c], summed[i, r]
+                    for k in range(K):
+                        g[k] -= b[k] * g0[k]
+                    r += 1
+                for k in range(K):
+                    level_norms[1, c, k] += g[k] * g[k]
+        lost[:] = 1.0
+        for c in range(n_level):
+            shift = B[dst0 + c, src0 + c]
+            for i in range(N):
+                g = derived[i, c]
+                for k in range(K):
+                    g[k] /= shift[k]
+            for k in range(K):
+                ratio = np.sqrt(level_norms[0, c, k] / max(level_norms[1, c, k], 1e-300))
+                lost[k] = max(lost[k], ratio)
+        for k in range(K):
+            growth[k] *= lost[k]
+    F = np.empty((K, N, nz + 1))  # out of balanced coordinates
+    for i in range(N):
+        for level in range(4):
+            block, first = levels[level], firsts[level]
+            for c in range(block.shape[1]):
+                ratio, g = d[i] / d[first + c], block[i, c]
+                for k in range(K):
+                    F[k, i, first + c] = g[k] * ratio
+        for k in range(K):
+            F[k, i, nz] = total[i, q, k] * d[i]
+    steps = np.zeros(K, dtype=np.int64)
+    redo = np.zeros(K, dtype=np.bool_)
+    for k in range(K):
+        scaled = not (converged[k] and biggest[k] <= TAYLOR_GROWTH_MAX**2 * norms[1, k])
+        redo[k] = scaled or not (growth[k] <= DERIVATION_GROWTH_MAX)
+    idx = np.flatnonzero(redo)
+    if idx.size > 0:  # column by column (and scaled and squared where needed)
+        sub = np.ascontiguousarray(A[idx])
+        Fr, sr = segment_flow_batched(sub, t, d, nz, phi0, balanced_stack(sub, t, d))
+        for r in range(idx.size):
+            F[idx[r]] = Fr[r]
+            steps[idx[r]] = sr[r]
+    return F, steps
