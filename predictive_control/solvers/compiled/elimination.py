@@ -51,7 +51,7 @@ def _solve(X, Y, b, rows, panel):
     """:func:`solve_junctions` with each step's elimination in panels of ``panel``
     columns (1: one column at a time, :func:`eliminate`; else :func:`eliminate_panels`)."""
     K, width, nz = X.shape
-    col, ok = equilibrate(X, Y, b, rows)
+    row, col, ok = equilibration(X, Y, rows)
     if not ok:
         return np.zeros((K, nz)), False
     U = np.empty((K, nz, nz))
@@ -65,13 +65,15 @@ def _solve(X, Y, b, rows, panel):
     for k in range(K):
         m = carry + rows[k]
         # carried rows (already in W[:carry], z_k part in the first nz columns)
-        for i in range(rows[k]):
-            W[carry + i, :nz] = X[k, i]
-            W[carry + i, nz : 2 * nz] = Y[k, i]
-            W[carry + i, 2 * nz] = b[k, i]
+        ck, cn = col[k], col[min(k + 1, K - 1)]  # (Y_(K-1) = 0)
+        for i in range(rows[k]):  # equilibrated
+            w, x, y, s = W[carry + i], X[k, i], Y[k, i], row[k, i]
             nonzero = False
             for c in range(nz):
-                nonzero = nonzero or Y[k, i, c] != 0.0
+                w[c] = (x[c] * s) * ck[c]
+                w[nz + c] = (y[c] * s) * cn[c]
+                nonzero = nonzero or y[c] != 0.0
+            w[2 * nz] = b[k, i] * s
             coupled[carry + i] = nonzero
         if m < nz:
             return np.zeros((K, nz)), False
@@ -98,46 +100,43 @@ def _solve(X, Y, b, rows, panel):
 
 
 @jit
-def equilibrate(X, Y, b, rows):
-    """Scale the junction rows, then the columns of each z_k, to unit max-norm (in place).
+def equilibration(X, Y, rows):
+    """Scales of the junction rows, then of the columns of each z_k, to unit max-norm.
 
     Returns:
-        (col (K, nz), ok): the column scales (z_k = col_k * the scaled unknowns); ok is
-        False when a row or a column is zero or not finite.
+        (row (K, nz + 2f), col (K, nz), ok): the scaled system has entries
+        (X_k)_ij row_ki col_kj and (Y_k)_ij row_ki col_(k+1)j, and z_k = col_k * its
+        unknowns; ok is False when a row or a column is zero or not finite.
     """
-    K, _, nz = X.shape
+    K, width, nz = X.shape
+    row = np.zeros((K, width))
     col = np.zeros((K, nz))
     for k in range(K):
         for i in range(rows[k]):
+            x, y = X[k, i], Y[k, i]
             big = 0.0
             for j in range(nz):
-                big = max(big, abs(X[k, i, j]), abs(Y[k, i, j]))
+                big = max(big, abs(x[j]), abs(y[j]))
             if not (big > 0.0 and big < np.inf):
-                return col, False
-            inv = 1.0 / big
-            for j in range(nz):
-                X[k, i, j] *= inv
-                Y[k, i, j] *= inv
-            b[k, i] *= inv
-    # z_k's columns appear in X_k and Y_{k-1} (rows scanned in storage order).
+                return row, col, False
+            row[k, i] = 1.0 / big
+    # z_k's columns appear in X_k and Y_{k-1}.
     for k in range(K):
         for i in range(rows[k]):
+            x, y, r = X[k, i], Y[k, i], row[k, i]
+            ck = col[k]
             for j in range(nz):
-                col[k, j] = max(col[k, j], abs(X[k, i, j]))
-                if k + 1 < K:
-                    col[k + 1, j] = max(col[k + 1, j], abs(Y[k, i, j]))
+                ck[j] = max(ck[j], abs(x[j] * r))
+            if k + 1 < K:
+                cn = col[k + 1]
+                for j in range(nz):
+                    cn[j] = max(cn[j], abs(y[j] * r))
     for k in range(K):
         for j in range(nz):
             if not col[k, j] > 0.0:
-                return col, False
+                return row, col, False
             col[k, j] = 1.0 / col[k, j]
-    for k in range(K):
-        for i in range(rows[k]):
-            for j in range(nz):
-                X[k, i, j] *= col[k, j]
-                if k + 1 < K:
-                    Y[k, i, j] *= col[k + 1, j]
-    return col, True
+    return row, col, True
 
 
 @jit
@@ -169,54 +168,87 @@ def eliminate(W, m, nz, coupled):
 def eliminate_panels(W, m, nz, coupled, panel):
     """:func:`eliminate` in panels of ``panel`` columns.
 
-    Within a panel, each pivot is found and applied to the panel's columns only, its
-    multipliers kept in the eliminated entries; then the panel's pivot rows are finished
-    (a triangular update) and every row below gets the panel's updates of its remaining
-    columns in one pass.
+    A panel's columns are copied out transposed (contiguous over the rows), so that its
+    pivot searches and updates run down whole columns; each pivot is applied to the
+    panel's columns only and its multipliers are kept there. Then the panel's pivot rows
+    are finished (a triangular update) and the rows below get the panel's updates of
+    their remaining columns, two rows per pass.
     """
     rhs = 2 * nz
+    P = np.empty((panel, m))  # the panel's columns, transposed; multipliers below pivots
     for j0 in range(0, nz, panel):
         j1 = min(j0 + panel, nz)
+        n = j1 - j0
+        for c in range(n):
+            for i in range(j0, m):
+                P[c, i] = W[i, j0 + c]
         any_coupled = False
         for j in range(j0, j1):
-            piv = _pivot(W, j, m)
-            if piv < 0:
-                return False
-            if piv != j:  # (the panel's multipliers move with their rows)
-                for c in range(j0, rhs + 1):
-                    W[j, c], W[piv, c] = W[piv, c], W[j, c]
-                coupled[j], coupled[piv] = coupled[piv], coupled[j]
-            inv = 1.0 / W[j, j]
-            any_coupled = any_coupled or coupled[j]
+            col = P[j - j0]
+            piv, best = j, abs(col[j])
             for i in range(j + 1, m):
-                fac = W[i, j] * inv
-                W[i, j] = fac
-                if fac != 0.0:
-                    for c in range(j + 1, j1):
-                        W[i, c] -= fac * W[j, c]
-                    coupled[i] = coupled[i] or coupled[j]
+                if abs(col[i]) > best:
+                    piv, best = i, abs(col[i])
+            if not (best > 0.0 and best < np.inf):
+                return False
+            if piv != j:
+                for c in range(n):
+                    P[c, j], P[c, piv] = P[c, piv], P[c, j]
+                a, b = W[j], W[piv]
+                for c in range(j1, rhs + 1):
+                    a[c], b[c] = b[c], a[c]
+                coupled[j], coupled[piv] = coupled[piv], coupled[j]
+            inv = 1.0 / col[j]
+            for i in range(j + 1, m):
+                col[i] *= inv
+            for c in range(j - j0 + 1, n):
+                other, u = P[c], P[c, j]
+                for i in range(j + 1, m):
+                    other[i] -= col[i] * u
+            if coupled[j]:
+                any_coupled = True
+                for i in range(j + 1, m):
+                    coupled[i] = coupled[i] or col[i] != 0.0
+        for t in range(j0, j1):  # the panel's pivot rows: U, then a triangular update
+            row = W[t]
+            for c in range(n):
+                row[j0 + c] = P[c, t]
         end = rhs if any_coupled else nz
-        for t in range(j0 + 1, j1):  # the panel's pivot rows: a triangular update
+        for t in range(j0 + 1, j1):
             row = W[t]
             for s in range(j0, t):
-                fac = row[s]
+                fac = P[s - j0, t]
                 if fac != 0.0:
                     u = W[s]
                     for c in range(j1, end):
                         row[c] -= fac * u[c]
                     row[rhs] -= fac * u[rhs]
-        n = j1 - j0
-        for i in range(j1, m):  # every row below, in one pass per row
-            row = W[i]
-            if n == 4:
-                l0, l1, l2, l3 = row[j0], row[j0 + 1], row[j0 + 2], row[j0 + 3]
-                u0, u1, u2, u3 = W[j0], W[j0 + 1], W[j0 + 2], W[j0 + 3]
+        if n == 4:  # the rows below, two per pass (each pivot row loaded once per pair)
+            u0, u1, u2, u3 = W[j0], W[j0 + 1], W[j0 + 2], W[j0 + 3]
+            i = j1
+            while i + 1 < m:
+                ra, rb = W[i], W[i + 1]
+                a0, a1, a2, a3 = P[0, i], P[1, i], P[2, i], P[3, i]
+                b0, b1, b2, b3 = P[0, i + 1], P[1, i + 1], P[2, i + 1], P[3, i + 1]
                 for c in range(j1, end):
-                    row[c] -= l0 * u0[c] + l1 * u1[c] + l2 * u2[c] + l3 * u3[c]
-                row[rhs] -= l0 * u0[rhs] + l1 * u1[rhs] + l2 * u2[rhs] + l3 * u3[rhs]
-            else:
+                    x0, x1, x2, x3 = u0[c], u1[c], u2[c], u3[c]
+                    ra[c] -= a0 * x0 + a1 * x1 + a2 * x2 + a3 * x3
+                    rb[c] -= b0 * x0 + b1 * x1 + b2 * x2 + b3 * x3
+                x0, x1, x2, x3 = u0[rhs], u1[rhs], u2[rhs], u3[rhs]
+                ra[rhs] -= a0 * x0 + a1 * x1 + a2 * x2 + a3 * x3
+                rb[rhs] -= b0 * x0 + b1 * x1 + b2 * x2 + b3 * x3
+                i += 2
+            if i < m:
+                ra = W[i]
+                a0, a1, a2, a3 = P[0, i], P[1, i], P[2, i], P[3, i]
+                for c in range(j1, end):
+                    ra[c] -= a0 * u0[c] + a1 * u1[c] + a2 * u2[c] + a3 * u3[c]
+                ra[rhs] -= a0 * u0[rhs] + a1 * u1[rhs] + a2 * u2[rhs] + a3 * u3[rhs]
+        else:
+            for i in range(j1, m):
+                row = W[i]
                 for s in range(j0, j1):
-                    fac = row[s]
+                    fac = P[s - j0, i]
                     if fac != 0.0:
                         u = W[s]
                         for c in range(j1, end):

@@ -42,21 +42,27 @@ def euler_lagrange(aE, bE, cE, PE, ag, bg, cg, Pg, D):
     Cr = np.zeros((K, nz, n))
     DD = D @ D
     q = f + p
-    grams = np.empty((6, f, f))
-    aa, ab, ac, bb, bc, cc = grams[0], grams[1], grams[2], grams[3], grams[4], grams[5]
-    aP, bP, cP = np.empty((f, n)), np.empty((f, n)), np.empty((f, n))
+    nE = aE.shape[1]
+    stacked = np.empty((nE, 3 * f + n))  # [a_E | b_E | c_E | P_E] of one segment
+    gram = np.empty((3 * f + n, 3 * f + n))  # its Gram matrix: every product below
+    aa, ab, ac = gram[:f, :f], gram[:f, f : 2 * f], gram[:f, 2 * f : 3 * f]
+    bb, bc, cc = (
+        gram[f : 2 * f, f : 2 * f],
+        gram[f : 2 * f, 2 * f : 3 * f],
+        gram[2 * f : 3 * f, 2 * f : 3 * f],
+    )
+    aP, bP, cP = gram[:f, 3 * f :], gram[f : 2 * f, 3 * f :], gram[2 * f : 3 * f, 3 * f :]
     Aho = np.empty((q, q))
     rhs = np.empty((q, nz + n))
     for k in range(K):
-        _tmm_into(aE[k], aE[k], aa)
-        _tmm_into(aE[k], bE[k], ab)
-        _tmm_into(aE[k], cE[k], ac)
-        _tmm_into(bE[k], bE[k], bb)
-        _tmm_into(bE[k], cE[k], bc)
-        _tmm_into(cE[k], cE[k], cc)
-        _tmm_into(aE[k], PE[k], aP)
-        _tmm_into(bE[k], PE[k], bP)
-        _tmm_into(cE[k], PE[k], cP)
+        for e in range(nE):
+            for j in range(f):
+                stacked[e, j] = aE[k, e, j]
+                stacked[e, f + j] = bE[k, e, j]
+                stacked[e, 2 * f + j] = cE[k, e, j]
+            for c in range(n):
+                stacked[e, 3 * f + c] = PE[k, e, c]
+        _tmm_into(stacked, stacked, gram)
         Aho[:, :] = 0.0
         rhs[:, :] = 0.0
         for i in range(f):
