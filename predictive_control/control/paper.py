@@ -2,10 +2,20 @@
 
 At each section start t_s (every Delta t_a) the measured state x_s = (q, q', q'') is the
 linearisation point of E and g (Eqs. (20)-(27)); the section's linear optimisation problem
-over [t_s, t_s + Delta t_e] is solved in closed form
-(:mod:`predictive_control.solvers.closed_form`), and until the next section the torque is
-Eq. (5) evaluated on the section's optimal motion at every RK4 stage of the plant (paper
-Sec. 3). Torque limits are applied by clipping (the closed form has no active set).
+over [t_s, t_s + Delta t_e] is solved, and until the next section the torque is Eq. (5)
+evaluated on the section's optimal motion at every RK4 stage of the plant (paper Sec. 3).
+Torque limits are applied by clipping (the paper's method has no active set).
+
+The section problem is solved either in the paper's closed form
+(:mod:`predictive_control.solvers.closed_form`: Sylvester particular solution, matrix
+exponential homogeneous solution, boundary conditions) or, the same problem, by the
+compiled multi-segment kernels: the one linearisation on a few sub-intervals of the
+horizon, joined by the corner conditions
+(:class:`~predictive_control.solvers.one_linearisation.OneLinearisationSolver`; the Van
+Loan exponential of the augmented system replaces the Sylvester equation, and the
+sub-intervals keep the boundary conditions well conditioned where e^{H A} grows by
+e^{20}). Both give one solution; the compiled one costs a fraction of the closed form's
+numpy and scipy calls.
 """
 
 from __future__ import annotations
@@ -18,8 +28,13 @@ from ..errors import SettingsError
 from ..model.dynamics import PartitionedDynamics
 from ..problem.linearisation import SectionLinearisation
 from ..solvers.closed_form import SectionSolution, SectionStart, solve_section
+from ..solvers.multisegment import COMPILED_MAX_SIZE
+from ..solvers.multisegment_plan import MultiSegmentPlan
+from ..solvers.one_linearisation import DEFAULT_SUBINTERVALS, OneLinearisationSolver
 from ..task.tracking_task import TrackingTask
 from .receding_horizon import RecedingHorizonController, RecedingHorizonSettings
+
+SECTION_SOLVERS = ("auto", "compiled", "closed-form")
 
 
 @dataclass(frozen=True)
@@ -30,10 +45,19 @@ class PredictiveSettings(RecedingHorizonSettings):
     Attributes:
         particular: "sylvester" (Eq. (43)) or "integration" (numerical, Sec. 2.9).
         homogeneous: "dichotomy" (stable/unstable mode split) or "direct" (Eq. (41)).
+        section_solver: "closed-form" (the paper's Sec. 2.9), "compiled" (the compiled
+            solve of the same problem on ``subintervals`` sub-intervals of the horizon)
+            or "auto": compiled, unless the options need the closed form
+            (``particular="integration"``, ``homogeneous="direct"``,
+            ``torque_evaluation="linear"``) or the state is larger than the compiled
+            kernels take.
+        subintervals: Sub-intervals of the horizon in the compiled solve.
     """
 
     particular: str = "sylvester"
     homogeneous: str = "dichotomy"
+    section_solver: str = "auto"
+    subintervals: int = DEFAULT_SUBINTERVALS
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -41,6 +65,33 @@ class PredictiveSettings(RecedingHorizonSettings):
             raise SettingsError("particular", self.particular, "use sylvester or integration")
         if self.homogeneous not in ("dichotomy", "direct"):
             raise SettingsError("homogeneous", self.homogeneous, "use dichotomy or direct")
+        if self.section_solver not in SECTION_SOLVERS:
+            raise SettingsError(
+                "section_solver", self.section_solver, f"use one of {SECTION_SOLVERS}"
+            )
+        if not (
+            isinstance(self.subintervals, int)
+            and not isinstance(self.subintervals, bool)
+            and 1 <= self.subintervals <= 64
+        ):
+            raise SettingsError("subintervals", self.subintervals, "an integer in [1, 64]")
+        if self.section_solver == "compiled" and self.needs_closed_form:
+            raise SettingsError(
+                "section_solver",
+                "compiled",
+                "particular='integration', homogeneous='direct' and "
+                "torque_evaluation='linear' need the closed form: use "
+                "section_solver='closed-form' (or 'auto')",
+            )
+
+    @property
+    def needs_closed_form(self) -> bool:
+        """Whether an option exists in the closed form only."""
+        return (
+            self.particular != "sylvester"
+            or self.homogeneous != "dichotomy"
+            or self.torque_evaluation == "linear"
+        )
 
 
 class VariationalPredictiveController(RecedingHorizonController):
@@ -65,14 +116,29 @@ class VariationalPredictiveController(RecedingHorizonController):
         plant_step_s: float = 1e-3,
     ):
         super().__init__(dynamics, task, settings, plant_step_s)
-        self._linearisation = SectionLinearisation(
-            dynamics, task, self.cost, settings.basis.on(settings.horizon_s), 1
-        )
+        self.compiled: OneLinearisationSolver | None = None
+        """The compiled solve (None: the closed form)."""
+        size = 4 * dynamics.nv + 2 * dynamics.n_constraints + settings.basis.size
+        fits = size <= COMPILED_MAX_SIZE
+        if settings.section_solver == "compiled" or (
+            settings.section_solver == "auto" and not settings.needs_closed_form and fits
+        ):
+            self.compiled = OneLinearisationSolver(
+                dynamics, task, self.cost, settings.basis.on(settings.horizon_s),
+                settings.subintervals,
+            )  # fmt: skip
+        else:
+            self._linearisation = SectionLinearisation(
+                dynamics, task, self.cost, settings.basis.on(settings.horizon_s), 1
+            )
 
     def _plan(self, t: float, q: np.ndarray, v: np.ndarray, a: np.ndarray) -> None:
         st = self.settings
         points = (q[None, :], v[None, :], a[None, :])
         terms = self.section_terms(q)
+        if self.compiled is not None:
+            self.plan = self.compiled.solve(t, q, v, a, **terms)
+            return
         problem = self._linearisation.problem(t, q, points, **terms).segment(0)
         self.plan = solve_section(
             problem,
@@ -84,6 +150,6 @@ class VariationalPredictiveController(RecedingHorizonController):
         )
 
     @property
-    def section(self) -> SectionSolution | None:
+    def section(self) -> SectionSolution | MultiSegmentPlan | None:
         """The current section's solution."""
         return self.plan

@@ -82,6 +82,10 @@ class SectionSolver:
         cost: The cost terms; default the paper's two terms and the terminal weight.
         torque_model: Give every plan the linear model of its torque (Eq. (5) linearised
             on each segment), which the torque limits' active set reads.
+        mid_states: Give every plan the states in the middle of its segments (and dt_a
+            past it), from which the next section's linearisation points and the plan's
+            consistency gap come; without them (the paper's method, linearised at the
+            measured state) the gap is NaN.
     """
 
     def __init__(
@@ -92,6 +96,7 @@ class SectionSolver:
         solver: str = "compiled",
         cost: SectionCost | None = None,
         torque_model: bool = False,
+        mid_states: bool = True,
     ):
         if solver not in SOLVERS:
             raise SettingsError("solver", solver, f"use one of {SOLVERS}")
@@ -113,10 +118,12 @@ class SectionSolver:
                 "the torque-rate variant supports the tracking and posture terms only, "
                 f"not {', '.join(unsupported)} (set w_torque_rate = 0 or drop those terms)",
             )
-        self._sigmas = [s for s in (0.5 * h, 0.5 * h + settings.dt_apply_s) if s <= h]
+        sigmas = (0.5 * h, 0.5 * h + settings.dt_apply_s) if mid_states else ()
+        self._sigmas = [s for s in sigmas if s <= h]
         self._thetas = np.array(self._sigmas) / h
         self.layout = StateLayout(dynamics.nv, dynamics.n_constraints)
         self._segment = (basis.D, h, basis.at_start, basis.at_end)
+        self._independent = np.zeros((0, basis.size))  # (segments: their own linearisations)
         self.torque_model = torque_model
         self._torque_map = np.ascontiguousarray(dynamics.torque_map)
 
@@ -148,7 +155,8 @@ class SectionSolver:
             return self._reference_plan(problem, lin, q, v, tau_start)
         D, h, phi0, phih = self._segment
         out = kernels.plan_section(
-            arrays, kernels.SegmentData(D, h, phi0, phih, v, self._thetas, lin.Y)
+            arrays,
+            kernels.SegmentData(D, h, phi0, phih, v, self._thetas, lin.Y, self._independent),
         )
         if out.status == kernels.SINGULAR_KKT:
             raise SingularSystemError(

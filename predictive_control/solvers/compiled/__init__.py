@@ -69,7 +69,7 @@ def warm_up() -> None:
                            r(K, p, f), r(K, p, f), r(K, p, n), r(K, nE), r(K, p), r(K, f),
                            r(2, f), r(2, n))  # fmt: skip
     D = np.diag(np.arange(1.0, n), -1)
-    seg = SegmentData(D, 0.1, r(n), r(n), r(f), np.array([0.5, 0.55]), r(K, f))
+    seg = SegmentData(D, 0.1, r(n), r(n), r(f), np.array([0.5, 0.55]), r(K, f), r(0, n))
     plan = plan_section(arrays, seg)
     states_in_segments(plan.aug, plan.starts, np.full(K, 0.01), plan.balance)
     propagate(plan.aug[0], plan.starts[0], 0.01, plan.balance)

@@ -24,7 +24,7 @@ from .elimination import solve_junctions_blocked
 from .euler_lagrange import OK, SINGULAR_JUNCTION, euler_lagrange
 from .expm import balance, balanced_stack, states_within_batched
 from .junction import junction_blocks
-from .shift_flow import segment_flow_shifted
+from .shift_flow import segment_flow_shifted, shared_segment_flow
 
 
 class SegmentData(NamedTuple):
@@ -35,8 +35,12 @@ class SegmentData(NamedTuple):
         phi0, phih: phi(0), phi(h), (n,).
         v0: Measured velocity q'_s at the section start [rad/s], (f,).
         thetas: Fractions of a segment at which every segment's state is wanted too;
-            the first must be 1/2.
+            the first must be 1/2 (or none: no states, and the gap is NaN).
         Y: Deviations y_k of the linearisation points, (K, f) (for the consistency gap).
+        phi_starts: Empty (0, n): independent segments; or phi(kh) of every segment, (K, n),
+            when the segments are one linearisation on sub-intervals (their forcing P_k =
+            P e^{kh D}): then one series gives every flow
+            (:func:`~.shift_flow.shared_segment_flow`).
     """
 
     D: np.ndarray
@@ -46,6 +50,7 @@ class SegmentData(NamedTuple):
     v0: np.ndarray
     thetas: np.ndarray
     Y: np.ndarray
+    phi_starts: np.ndarray
 
 
 class CompiledPlan(NamedTuple):
@@ -105,8 +110,12 @@ def _plan_section(arrays, seg):
     if status != OK:
         return status, bad, aug, np.empty((K, N, nz + 1)), starts, states, np.ones(N), np.nan
     d = balance(aug[0])
-    stack = balanced_stack(aug, seg.h, d)
-    flow, _ = segment_flow_shifted(aug, seg.h, d, f, p, seg.phi0, stack)
+    shared = seg.phi_starts.shape[0] > 0
+    stack = balanced_stack(aug[:0] if shared and n_theta == 0 else aug, seg.h, d)
+    if shared:
+        flow, _ = shared_segment_flow(aug, seg.h, d, f, p, seg.phi_starts, seg.phih)
+    else:
+        flow, _ = segment_flow_shifted(aug, seg.h, d, f, p, seg.phi0, stack)
     X, Yb, b, rows = junction_blocks(flow, Rr, Cr, seg.phi0, seg.phih, seg.v0, f, p,
                                      arrays.terminal_c, arrays.terminal_P)  # fmt: skip
     Z, ok = solve_junctions_blocked(X, Yb, b, rows)
@@ -115,6 +124,8 @@ def _plan_section(arrays, seg):
     for k in range(K):
         starts[k, :nz] = Z[k]
         starts[k, nz:] = seg.phi0
+    if n_theta == 0:
+        return OK, -1, aug, flow, starts, states, d, np.nan
     states = states_within_batched(aug, starts, seg.h, d, seg.thetas, stack)
     # How far the plan's mid-segment configurations are from the points (thetas[0] = 1/2).
     gap, y0 = 0.0, 3 * f + 2 * p

@@ -33,6 +33,7 @@ from .expm import (
     TAYLOR_GROWTH_MAX,
     TAYLOR_TOL,
     balanced_stack,
+    expm_balanced,
     segment_flow_batched,
 )
 
@@ -91,15 +92,62 @@ def segment_flow_shifted(A, t, d, f, p, phi0, stack):
     Returns:
         (F (K, N, nz + 1), s (K,)): the flows and the squarings used.
     """
+    return flows_shifted(A, t, d, f, p, phi0.reshape(1, -1), stack)
+
+
+@jit
+def shared_segment_flow(A, t, d, f, p, phi_starts, phih):
+    """The flows of K segments whose matrices are one matrix moved along the basis:
+    A_k = [[A, P e^{kh D}], [0, D]] (the sub-intervals of one linearisation,
+    :mod:`~predictive_control.solvers.one_linearisation`). Then A_k = S_k^-1 A_0 S_k with
+    S_k = diag(I, e^{kh D}), so e^{t A_k} = S_k^-1 e^{t A_0} S_k: every segment has the
+    unit columns of segment 0, and its phi column is segment 0's flow of
+    [0; e^{kh D} phi(0)] = [0; phi(kh)] (whose phi part e^{t D} phi(0) = phi(t)). One
+    series for all segments, on f + p + K columns.
+
+    Args:
+        A: The segments' augmented matrices, (K, N, N) (only A[0] is read).
+        t, d, f, p: As :func:`segment_flow_shifted`.
+        phi_starts: phi(kh) of every segment, (K, n). phih: phi(t), (n,).
+
+    Returns:
+        (F (K, N, nz + 1), s (K,)) as :func:`segment_flow_shifted`.
+    """
     K, N = A.shape[0], A.shape[1]
-    nz, q = 4 * f + 2 * p, f + p
-    W = q + 1  # the summed columns: e_r for r < q, then [0; phi(0)]
+    nz = 4 * f + 2 * p
+    first = np.ascontiguousarray(A[:1])
+    one, steps = flows_shifted(first, t, d, f, p, phi_starts, balanced_stack(first, t, d))
+    F = np.empty((K, N, nz + 1))
+    for k in range(K):
+        for i in range(nz):
+            for j in range(nz):
+                F[k, i, j] = one[0, i, j]
+            F[k, i, nz] = one[0, i, nz + k]
+        for i in range(nz, N):
+            for j in range(nz):
+                F[k, i, j] = 0.0
+            F[k, i, nz] = phih[i - nz]
+    return F, np.full(K, steps[0])
+
+
+@jit
+def flows_shifted(A, t, d, f, p, phis, stack):
+    """e^{t A_k} [I_nz, 0; 0, phis^T] of every segment: the unit columns and one column
+    per row of ``phis`` (n_phi, n), from the Taylor series of f + p + n_phi columns.
+
+    Returns:
+        (F (K, N, nz + n_phi), s (K,)).
+    """
+    K, N = A.shape[0], A.shape[1]
+    nz, q, n_phi = 4 * f + 2 * p, f + p, phis.shape[0]
+    W = q + n_phi  # the summed columns: e_r for r < q, then the [0; phi]
     B, start, cols = stack
     X = np.zeros((3, N, W, K))  # two slots for the terms (alternating), one for the sum
     for j in range(q):
         X[0, j, j, :] = 1.0
-    for c in range(N - nz):
-        X[0, nz + c, q, :] = phi0[c] / d[nz + c]
+    for r in range(n_phi):
+        for c in range(N - nz):
+            X[0, nz + c, q + r, :] = phis[r, c] / d[nz + c]
     X[2] = X[0]
     norms = np.zeros((2, K))  # |term|^2, |sum|^2
     biggest = np.zeros(K)
@@ -111,12 +159,14 @@ def segment_flow_shifted(A, t, d, f, p, phi0, stack):
         inv = 1.0 / term
         old, new = X[(term - 1) & 1], X[term & 1]
         _rows_times(B, start, cols, nz, old, new)
-        for i in range(N):  # the phi columns of M (last in each row) act on column q only
+        for i in range(N):  # the phi columns of M (last in each row) act on the phi columns
             e = start[i + 1] - 1
             while e >= start[i] and cols[e] >= nz:
-                b, x, o = B[i, cols[e]], old[cols[e], q], new[i, q]
-                for k in range(K):
-                    o[k] += b[k] * x[k]
+                b = B[i, cols[e]]
+                for r in range(q, W):
+                    x, o = old[cols[e], r], new[i, r]
+                    for k in range(K):
+                        o[k] += b[k] * x[k]
                 e -= 1
         norms[:, :] = 0.0
         for i in range(N):
@@ -188,7 +238,7 @@ def segment_flow_shifted(A, t, d, f, p, phi0, stack):
                 lost[k] = max(lost[k], ratio)
         for k in range(K):
             growth[k] *= lost[k]
-    F = np.empty((K, N, nz + 1))  # out of balanced coordinates
+    F = np.empty((K, N, nz + n_phi))  # out of balanced coordinates
     for i in range(N):
         for level in range(4):
             block, first = levels[level], firsts[level]
@@ -196,18 +246,24 @@ def segment_flow_shifted(A, t, d, f, p, phi0, stack):
                 ratio, g = d[i] / d[first + c], block[i, c]
                 for k in range(K):
                     F[k, i, first + c] = g[k] * ratio
-        for k in range(K):
-            F[k, i, nz] = total[i, q, k] * d[i]
+        for r in range(n_phi):
+            for k in range(K):
+                F[k, i, nz + r] = total[i, q + r, k] * d[i]
     steps = np.zeros(K, dtype=np.int64)
     redo = np.zeros(K, dtype=np.bool_)
     for k in range(K):
         scaled = not (converged[k] and biggest[k] <= TAYLOR_GROWTH_MAX**2 * norms[1, k])
         redo[k] = scaled or not (growth[k] <= DERIVATION_GROWTH_MAX)
     idx = np.flatnonzero(redo)
-    if idx.size > 0:  # column by column (and scaled and squared where needed)
+    if idx.size > 0 and n_phi == 1:  # column by column (and scaled and squared if need be)
         sub = np.ascontiguousarray(A[idx])
-        Fr, sr = segment_flow_batched(sub, t, d, nz, phi0, balanced_stack(sub, t, d))
+        Fr, sr = segment_flow_batched(sub, t, d, nz, phis[0], balanced_stack(sub, t, d))
         for r in range(idx.size):
             F[idx[r]] = Fr[r]
             steps[idx[r]] = sr[r]
+    elif idx.size > 0:  # the whole exponential, scaled and squared
+        for k in idx:
+            E, steps[k] = expm_balanced(A[k], t, d)
+            F[k, :, :nz] = E[:, :nz]
+            F[k, :, nz:] = E[:, nz:] @ phis.T
     return F, steps
