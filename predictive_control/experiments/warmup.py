@@ -15,7 +15,7 @@ from ..model import dynamics, stacked_model
 from ..problem import linearisation
 from ..sim import step_kernels
 from ..solvers import compiled as solver_kernels
-from ..solvers import multisegment_plan
+from ..solvers import multisegment_plan, one_linearisation
 from ..task import trajectory
 
 _log = logging.getLogger(__name__)
@@ -28,6 +28,7 @@ KERNEL_MODULES = (
     linearisation,
     solver_kernels,
     multisegment_plan,
+    one_linearisation,
     step_kernels,
 )
 """Every module with compiled kernels, each with its ``warm_up()``."""

@@ -438,9 +438,21 @@ class SectionLinearisation:
         lin = self.point_models(q_ref, points)
         if disturbance is not None:
             lin = lin._replace(ID=lin.ID - disturbance[None, :])
-        K, n_fit = lin.V.shape[0], self.basis.fit_times.size
+        cost = self.cost_data(t0, posture_offset, limit_w, limit_target)
+        return linear_models(lin, cost), lin
+
+    def cost_data(
+        self,
+        t0: float,
+        posture_offset: np.ndarray | None = None,
+        limit_w: np.ndarray | None = None,
+        limit_target: np.ndarray | None = None,
+    ) -> CostData:
+        """The cost terms' coefficients of a section starting at t0 [s] (arguments as
+        :meth:`arrays`)."""
+        K, n_fit = self.segments, self.basis.fit_times.size
         r_d = np.asarray(self.task.trajectory.position(t0 + self._fit_offsets))
-        cost = CostData(
+        return CostData(
             self._axes, self._Tm, self._Tu,
             float(self.cost.weights.w_r), float(self.cost.weights.w_tau),
             np.ascontiguousarray(r_d.reshape(K, n_fit, -1)), self._fit, self._ones,
@@ -449,7 +461,6 @@ class SectionLinearisation:
             self._zero_km if limit_target is None else limit_target,
             self._terminal_scale, self._row_offsets,
         )  # fmt: skip
-        return linear_models(lin, cost), lin
 
     def problem(self, t0: float, q_ref: np.ndarray, points, **terms) -> LinearisedProblem:
         """:meth:`arrays` as a :class:`LinearisedProblem` (numpy reference solvers)."""
@@ -524,10 +535,10 @@ def linearise_segments(
     return section.problem(t0, q_ref, points)
 
 
-def warm_up() -> None:
-    """Load (the first time on a machine: compile) the compiled builder, on synthetic
-    arrays of the types a section passes (C-contiguous, writable)."""
-    K, f, l, m, p, n, n_fit = 2, 2, 2, 1, 1, 3, 8
+def synthetic_section(K: int) -> tuple[PointModels, CostData]:
+    """A small synthetic section (K points, 2 DoF) with the argument types of a run
+    (C-contiguous, writable): for the warm-ups of the compiled calls."""
+    f, l, m, p, n, n_fit = 2, 2, 1, 1, 3, 8
     rng = np.random.default_rng(0)
 
     def r(*shape):
@@ -539,4 +550,10 @@ def warm_up() -> None:
     cost = CostData(np.arange(l, dtype=np.int64), r(m, f), r(p, f), 1.0, 1.0, r(K, n_fit, l),
                     r(n_fit, n), r(n), r(f), r(f), r(f), np.zeros((K, m)), np.zeros((K, m)),
                     0.1, rows)  # fmt: skip
-    linear_models(lin, cost)
+    return lin, cost
+
+
+def warm_up() -> None:
+    """Load (the first time on a machine: compile) the compiled builder, on synthetic
+    arrays of the types a section passes (C-contiguous, writable)."""
+    linear_models(*synthetic_section(2))

@@ -28,12 +28,19 @@ from ..model.dynamics import PartitionedDynamics
 from ..problem.basis import BasisOnInterval
 from ..problem.costs import SectionCost
 from ..problem.euler_lagrange import StateLayout
-from ..problem.linearisation import LinearisedProblem, SectionArrays, SectionLinearisation
+from ..problem.linearisation import (
+    LinearisedProblem,
+    SectionArrays,
+    SectionLinearisation,
+    _linear_models,
+    linear_models,
+)
 from ..task.tracking_task import TrackingTask
 from . import compiled as kernels
+from .compiled.section import _plan_section
 from .multisegment_plan import MultiSegmentPlan, TorqueModel
 
-DEFAULT_SUBINTERVALS = 4
+DEFAULT_SUBINTERVALS = 2
 """Sub-intervals of the horizon: on the 4DoF arm (rho(H A) ~ 20 at H = 0.4 s) each grows
 by e^5, and the plan agrees with the closed form to ~1e-9 m in the closed loop."""
 
@@ -76,6 +83,7 @@ class OneLinearisationSolver:
             np.ascontiguousarray(basis.D), h, basis.values(0.0), basis.values(h)
         )  # fmt: skip
         self._thetas = np.zeros(0)
+        self._no_points = np.zeros((n, dynamics.nv))
         self._phi_starts = np.array([basis.values(k * h) for k in range(n)])
         self.layout = StateLayout(dynamics.nv, dynamics.n_constraints)
         self.torque_model = torque_model
@@ -92,14 +100,18 @@ class OneLinearisationSolver:
             t: Section start [s]; q, v, a: the measured state, shapes (nq,), (f,), (f,).
             terms: Per-section data of the cost terms (``posture_offset``).
         """
-        points = (q[None, :], v[None, :], a[None, :])
-        one, lin = self.linearisation.arrays(t, q, points, **terms)
-        arrays = self.sub_arrays(one)
+        points = (q.reshape(1, -1), v.reshape(1, -1), a.reshape(1, -1))
+        section = self.linearisation
+        lin = section.point_models(q, points)
         D, h, phi0, phih = self._segment
-        Y = np.ascontiguousarray(np.repeat(lin.Y, self.n, axis=0))
-        out = kernels.plan_section(
-            arrays, kernels.SegmentData(D, h, phi0, phih, v, self._thetas, Y, self._phi_starts)
+        # (no mid-segment states: the points' deviations Y are not read)
+        seg = kernels.SegmentData(D, h, phi0, phih, v, self._thetas, self._no_points,
+                                  self._phi_starts)  # fmt: skip
+        # One compiled call: coefficients, their sub-intervals, the section's plan.
+        status, segment, aug, flow, starts, _, d, gap, aE, bE, cE, PE, id_const = _plan(
+            lin, section.cost_data(t, **terms), seg, self._shifts
         )
+        out = kernels.CompiledPlan(status, segment, aug, flow, starts, None, d, gap)
         if out.status == kernels.SINGULAR_KKT:
             raise SingularSystemError(
                 "A_z,ho (Eq. (36)) is singular",
@@ -115,13 +127,17 @@ class OneLinearisationSolver:
         model = None
         if self.torque_model:
             M, Dv, Dq = (np.repeat(x, self.n, axis=0) for x in (lin.M, lin.Dv, lin.Dq))
-            model = TorqueModel(self._torque_map, M, Dv, Dq, arrays.id_const)
+            model = TorqueModel(self._torque_map, M, Dv, Dq, id_const)
+
+        def reference():
+            cost = section.cost_data(t, **terms)
+            return self.reference(t, self.sub_arrays(linear_models(lin, cost)), lin, v)
+
         return MultiSegmentPlan(
-            augmented=out.aug, flow=out.flow, starts=out.starts, segment_s=h, q_start=q,
-            layout=self.layout, coefficients=(arrays.aE, arrays.bE, arrays.cE, arrays.PE),
-            basis=self.basis, balance=out.balance, torque_rows=self.linearisation.rows["effort"],
-            reference=lambda: self.reference(t, arrays, lin, v), states_at={},
-            consistency_gap=out.gap, torque_model=model,
+            augmented=aug, flow=flow, starts=starts, segment_s=h, q_start=q,
+            layout=self.layout, coefficients=(aE, bE, cE, PE), basis=self.basis, balance=d,
+            torque_rows=section.rows["effort"], reference=reference, states_at={},
+            consistency_gap=gap, torque_model=model,
         )  # fmt: skip
 
     def reference(self, t, arrays: SectionArrays, lin, v):
@@ -147,6 +163,19 @@ class OneLinearisationSolver:
 
 
 @jit
+def _plan(lin, cost, seg, shifts):
+    """The coefficients (:func:`~predictive_control.problem.linearisation.linear_models`),
+    their sub-intervals (:func:`_subdivide`) and the plan
+    (:func:`~predictive_control.solvers.compiled.plan_section`) in one compiled call (a
+    plain tuple: the plan's fields, then a_E, b_E, c_E, P_E and the constant of ID of the
+    sub-intervals)."""
+    one = SectionArrays(*_linear_models(lin, cost))
+    sub = SectionArrays(*_subdivide(one, shifts))
+    out = _plan_section(sub, seg)
+    return out + (sub.aE, sub.bE, sub.cE, sub.PE, sub.id_const)  # noqa: RUF005 (numba)
+
+
+@jit
 def _subdivide(arrays, shifts):
     """:meth:`OneLinearisationSolver.sub_arrays`' compiled body (a plain tuple)."""
     n = shifts.shape[0]
@@ -166,6 +195,21 @@ def _subdivide(arrays, shifts):
     terminal_c = np.zeros_like(arrays.terminal_c)
     terminal_P = np.zeros_like(arrays.terminal_P)
     return aE, bE, cE, PE, ag, bg, cg, Pg, E_const, g_const, id_const, terminal_c, terminal_P
+
+
+def warm_up() -> None:
+    """Load (the first time on a machine: compile) the one compiled call of a section, on
+    a small synthetic one-linearisation section (the argument types of a run)."""
+    from ..problem.linearisation import synthetic_section
+
+    lin, cost = synthetic_section(1)
+    f, n, subintervals = lin.ID.shape[1], cost.ones.shape[0], 2
+    D = np.diag(np.arange(1.0, n), -1)
+    seg = kernels.SegmentData(D, 0.1, np.ones(n), np.ones(n), np.ones(f), np.zeros(0),
+                              np.zeros((subintervals, f)), np.ones((subintervals, n)))  # fmt: skip
+    _plan(lin, cost, seg, np.tile(np.eye(n), (subintervals, 1, 1)))
+    one = linear_models(lin, cost)
+    _subdivide(one, np.tile(np.eye(n), (subintervals, 1, 1)))
 
 
 class _SubSettings:

@@ -79,6 +79,41 @@ def _rows_times(B, start, cols, nz, X, out):
 
 
 @jit
+def _rows_times_one(B, start, cols, nz, X, out):
+    """:func:`_rows_times` for one segment (K = 1): the columns innermost, four nonzeros
+    per pass."""
+    N, C = out.shape[0], out.shape[1]
+    B2, X2, out2 = B.reshape(N, B.shape[1]), X.reshape(X.shape[0], C), out.reshape(N, C)
+    for i in range(N):
+        acc, b = out2[i], B2[i]
+        acc[:] = 0.0
+        e, end = start[i], start[i + 1]
+        while end > e and cols[end - 1] >= nz:
+            end -= 1
+        while e + 3 < end:
+            j0, j1, j2, j3 = cols[e], cols[e + 1], cols[e + 2], cols[e + 3]
+            b0, b1, b2, b3 = b[j0], b[j1], b[j2], b[j3]
+            x0, x1, x2, x3 = X2[j0], X2[j1], X2[j2], X2[j3]
+            for c in range(C):
+                acc[c] += b0 * x0[c] + b1 * x1[c] + b2 * x2[c] + b3 * x3[c]
+            e += 4
+        while e < end:
+            bj, x = b[cols[e]], X2[cols[e]]
+            for c in range(C):
+                acc[c] += bj * x[c]
+            e += 1
+
+
+@jit
+def _times(B, start, cols, nz, X, out):
+    """out = M X over the columns j < nz (:func:`_rows_times`; one segment: its own loop)."""
+    if out.shape[2] == 1:
+        _rows_times_one(B, start, cols, nz, X, out)
+    else:
+        _rows_times(B, start, cols, nz, X, out)
+
+
+@jit
 def segment_flow_shifted(A, t, d, f, p, phi0, stack):
     """e^{t A_k} [I_nz, 0; 0, phi0] of every segment (as
     :func:`~predictive_control.solvers.compiled.expm.segment_flow`), from the Taylor
@@ -158,7 +193,7 @@ def flows_shifted(A, t, d, f, p, phis, stack):
     for term in range(1, MAX_SHIFTED_TERMS + 1):
         inv = 1.0 / term
         old, new = X[(term - 1) & 1], X[term & 1]
-        _rows_times(B, start, cols, nz, old, new)
+        _times(B, start, cols, nz, old, new)
         for i in range(N):  # the phi columns of M (last in each row) act on the phi columns
             e = start[i + 1] - 1
             while e >= start[i] and cols[e] >= nz:
@@ -169,15 +204,26 @@ def flows_shifted(A, t, d, f, p, phis, stack):
                         o[k] += b[k] * x[k]
                 e -= 1
         norms[:, :] = 0.0
-        for i in range(N):
-            for c in range(W):
-                x, s = new[i, c], total[i, c]
-                for k in range(K):
-                    v = x[k] * inv
-                    x[k] = v
-                    s[k] += v
-                    norms[0, k] += v * v
-                    norms[1, k] += s[k] * s[k]
+        if K == 1:  # one segment: one flat loop
+            x, s = new.reshape(N * W), total.reshape(N * W)
+            size, norm = 0.0, 0.0
+            for i in range(N * W):
+                v = x[i] * inv
+                x[i] = v
+                s[i] += v
+                size += v * v
+                norm += s[i] * s[i]
+            norms[0, 0], norms[1, 0] = size, norm
+        else:
+            for i in range(N):
+                for c in range(W):
+                    x, s = new[i, c], total[i, c]
+                    for k in range(K):
+                        v = x[k] * inv
+                        x[k] = v
+                        s[k] += v
+                        norms[0, k] += v * v
+                        norms[1, k] += s[k] * s[k]
         done = True
         for k in range(K):
             size = norms[0, k]
@@ -203,7 +249,7 @@ def flows_shifted(A, t, d, f, p, phis, stack):
     for level in range(3):
         source, derived = levels[level], levels[level + 1]
         src0, dst0, n_level = firsts[level], firsts[level + 1], derived.shape[1]
-        _rows_times(B, start, cols, nz, np.ascontiguousarray(source[:, :n_level]), derived)
+        _times(B, start, cols, nz, np.ascontiguousarray(source[:, :n_level]), derived)
         level_norms[:, :, :] = 0.0
         for i in range(N):
             for c in range(n_level):
