@@ -8,7 +8,9 @@ on it are numerically singular (their condition number reaches 1e20: the plan's 
 jerk is then a few per cent off the closed form's, which anchors the growing modes at the
 end, :mod:`~predictive_control.solvers.homogeneous_solution`).
 
-So the horizon is cut into n sub-intervals of the same problem: every sub-interval has
+So the horizon is cut into n sub-intervals of the same problem (n doubles while a
+sub-interval's exponential grows by more than :data:`GROWTH_MAX`, and halves again while
+twice as long ones would stay below it): every sub-interval has
 the one linearisation, and its forcing is the horizon's basis moved to its start,
 ``P_k = P e^{k h D}`` (phi(kh + s) = e^{kh D} phi(s), since phi' = D phi), so that the
 multi-segment kernels (:func:`~predictive_control.solvers.compiled.plan_section`) solve
@@ -41,8 +43,17 @@ from .compiled.section import _plan_section
 from .multisegment_plan import MultiSegmentPlan, TorqueModel
 
 DEFAULT_SUBINTERVALS = 2
-"""Sub-intervals of the horizon: on the 4DoF arm (rho(H A) ~ 20 at H = 0.4 s) each grows
-by e^5, and the plan agrees with the closed form to ~1e-9 m in the closed loop."""
+"""Sub-intervals of the horizon to start from."""
+
+GROWTH_MAX = 1e6
+"""Most growth of one sub-interval's exponential (largest entry of the unit columns'
+flow in balanced coordinates). Measured on the 4DoF arm at H = 0.4 s: 1e10 on the whole
+horizon (the plan's start jerk a few per cent off the closed form's), 2e5 on halves (the
+closed loop's TCP within 1e-10 m of the closed form's), 1e3 on quarters (3e-12 m); the
+Panda with two passive joints: 3e12, 3e6, 2e3."""
+
+MAX_SUBINTERVALS = 64
+"""Most sub-intervals (the growth test stops there)."""
 
 
 class OneLinearisationSolver:
@@ -75,23 +86,34 @@ class OneLinearisationSolver:
             )
         self.dynamics, self.basis, self.cost = dynamics, basis, cost
         self.linearisation = SectionLinearisation(dynamics, task, cost, basis, 1)
-        n = self.n = subintervals
-        self.h = h = basis.length / n
-        shifts = np.array([sla.expm(k * h * basis.D) for k in range(n)])
-        self._shifts = np.ascontiguousarray(shifts)  # P_k = P e^{khD}
-        self._segment = (
-            np.ascontiguousarray(basis.D), h, basis.values(0.0), basis.values(h)
-        )  # fmt: skip
+        self.least = subintervals
+        self.n = subintervals
+        """The sub-intervals of the last section."""
+        self._splits: dict[int, tuple] = {}
         self._thetas = np.zeros(0)
-        self._no_points = np.zeros((n, dynamics.nv))
-        self._phi_starts = np.array([basis.values(k * h) for k in range(n)])
+        self._D, self._phi0 = np.ascontiguousarray(basis.D), basis.values(0.0)
+        self._growth = np.inf
         self.layout = StateLayout(dynamics.nv, dynamics.n_constraints)
         self.torque_model = torque_model
         self._torque_map = np.ascontiguousarray(dynamics.torque_map)
 
-    def sub_arrays(self, arrays: SectionArrays) -> SectionArrays:
-        """The one segment's coefficients on the n sub-intervals (P_k = P e^{khD})."""
-        return SectionArrays(*_subdivide(arrays, self._shifts))
+    def split(self, n: int) -> tuple:
+        """(h, phi(h), P shifts e^{khD} (n, n_b, n_b), phi(kh) (n, n_b), zero points) of n
+        sub-intervals."""
+        split = self._splits.get(n)
+        if split is None:
+            basis = self.basis
+            h = basis.length / n
+            shifts = np.ascontiguousarray([sla.expm(k * h * basis.D) for k in range(n)])
+            starts = np.array([basis.values(k * h) for k in range(n)])
+            split = (h, basis.values(h), shifts, starts, np.zeros((n, self.dynamics.nv)))
+            self._splits[n] = split
+        return split
+
+    def sub_arrays(self, arrays: SectionArrays, n: int | None = None) -> SectionArrays:
+        """The one segment's coefficients on n sub-intervals (P_k = P e^{khD}; default
+        those of the last section)."""
+        return SectionArrays(*_subdivide(arrays, self.split(n or self.n)[2]))
 
     def solve(self, t, q, v, a, **terms) -> MultiSegmentPlan:
         """Plan one section from the measured state (q, q', q'') at t [s].
@@ -103,22 +125,32 @@ class OneLinearisationSolver:
         points = (q.reshape(1, -1), v.reshape(1, -1), a.reshape(1, -1))
         section = self.linearisation
         lin = section.point_models(q, points)
-        D, h, phi0, phih = self._segment
-        # (no mid-segment states: the points' deviations Y are not read)
-        seg = kernels.SegmentData(D, h, phi0, phih, v, self._thetas, self._no_points,
-                                  self._phi_starts)  # fmt: skip
-        # One compiled call: coefficients, their sub-intervals, the section's plan.
-        status, segment, aug, flow, starts, _, d, gap, aE, bE, cE, PE, id_const = _plan(
-            lin, section.cost_data(t, **terms), seg, self._shifts
-        )
-        out = kernels.CompiledPlan(status, segment, aug, flow, starts, None, d, gap)
-        if out.status == kernels.SINGULAR_KKT:
+        cost = section.cost_data(t, **terms)
+        n = self.n
+        if n > self.least and self._growth < np.sqrt(GROWTH_MAX):
+            n //= 2  # twice as long sub-intervals stay below the growth limit
+        while True:
+            h, phih, shifts, phi_starts, no_points = self.split(n)
+            # (no mid-segment states: the points' deviations Y are not read)
+            seg = kernels.SegmentData(self._D, h, self._phi0, phih, v, self._thetas,
+                                      no_points, phi_starts)  # fmt: skip
+            # One compiled call: coefficients, their sub-intervals, the section's plan.
+            out = _plan(lin, cost, seg, shifts)
+            status, _, aug, flow, starts, _, d, gap, aE, bE, cE, PE, id_const = out
+            if status != kernels.OK or n >= MAX_SUBINTERVALS:
+                break
+            self._growth = _growth(flow, d)
+            if self._growth <= GROWTH_MAX:
+                break
+            n *= 2
+        self.n = n
+        if status == kernels.SINGULAR_KKT:
             raise SingularSystemError(
                 "A_z,ho (Eq. (36)) is singular",
                 time_s=t,
                 hint="check that M_u has full row rank and that w_tau > 0",
             )
-        if out.status != kernels.OK:
+        if status != kernels.OK:
             raise SingularSystemError(
                 "the section's boundary conditions are singular or gave a non-finite solution",
                 time_s=t,
@@ -126,12 +158,12 @@ class OneLinearisationSolver:
             )
         model = None
         if self.torque_model:
-            M, Dv, Dq = (np.repeat(x, self.n, axis=0) for x in (lin.M, lin.Dv, lin.Dq))
+            M, Dv, Dq = (np.repeat(x, n, axis=0) for x in (lin.M, lin.Dv, lin.Dq))
             model = TorqueModel(self._torque_map, M, Dv, Dq, id_const)
 
         def reference():
             cost = section.cost_data(t, **terms)
-            return self.reference(t, self.sub_arrays(linear_models(lin, cost)), lin, v)
+            return self.reference(t, self.sub_arrays(linear_models(lin, cost), n), lin, v, n)
 
         return MultiSegmentPlan(
             augmented=aug, flow=flow, starts=starts, segment_s=h, q_start=q,
@@ -140,12 +172,12 @@ class OneLinearisationSolver:
             consistency_gap=gap, torque_model=model,
         )  # fmt: skip
 
-    def reference(self, t, arrays: SectionArrays, lin, v):
-        """The same sub-intervals by the numpy modules (for residual checks and tests)."""
+    def reference(self, t, arrays: SectionArrays, lin, v, n: int):
+        """The same n sub-intervals by the numpy modules (residual checks and tests)."""
         from .reference import ReferenceSolve
 
         section = self.linearisation
-        n = self.n
+        h = self.basis.length / n
 
         def tile(x):
             return np.repeat(x, n, axis=0)
@@ -155,11 +187,24 @@ class OneLinearisationSolver:
             alpha_g=arrays.ag, beta_g=arrays.bg, gamma_g=arrays.cg, P_g=arrays.Pg,
             basis=self.basis, rows=section.rows, E_offset=arrays.E_const,
             g_offset=arrays.g_const, w_r=float(self.cost.weights.w_r), t_start=t,
-            trajectory=section.task.trajectory, s_offsets=np.arange(n) * self.h,
+            trajectory=section.task.trajectory, s_offsets=np.arange(n) * h,
             mass=tile(lin.M), d_dv=tile(lin.Dv), d_dq=tile(lin.Dq), id_const=arrays.id_const,
             terminal_c=arrays.terminal_c, terminal_P=arrays.terminal_P, points_y=tile(lin.Y),
         )  # fmt: skip
-        return ReferenceSolve(problem, self.dynamics, _SubSettings(self.h), v)
+        return ReferenceSolve(problem, self.dynamics, _SubSettings(h), v)
+
+
+@jit
+def _growth(flow, d):
+    """Largest entry of the unit columns' flows in balanced coordinates."""
+    K, W = flow.shape[0], flow.shape[2]
+    nz = W - 1
+    big = 0.0
+    for k in range(K):
+        for i in range(nz):
+            for j in range(nz):
+                big = max(big, abs(flow[k, i, j]) * d[j] / d[i])
+    return big
 
 
 @jit
@@ -207,7 +252,8 @@ def warm_up() -> None:
     D = np.diag(np.arange(1.0, n), -1)
     seg = kernels.SegmentData(D, 0.1, np.ones(n), np.ones(n), np.ones(f), np.zeros(0),
                               np.zeros((subintervals, f)), np.ones((subintervals, n)))  # fmt: skip
-    _plan(lin, cost, seg, np.tile(np.eye(n), (subintervals, 1, 1)))
+    out = _plan(lin, cost, seg, np.tile(np.eye(n), (subintervals, 1, 1)))
+    _growth(out[3], out[6])
     one = linear_models(lin, cost)
     _subdivide(one, np.tile(np.eye(n), (subintervals, 1, 1)))
 
