@@ -29,6 +29,10 @@ TAYLOR_TOL = 1.1e-16
 MAX_TAYLOR_TERMS = 30
 """More terms than this: scale and square."""
 
+MAX_VECTOR_TERMS = 60
+"""Most terms of a series on a state vector (the states within the segments): cheap, so
+a light chain's segments (41 terms) need no exponential of the whole matrix."""
+
 MAX_SUBSTEP_EXPONENT = 20
 
 
@@ -324,7 +328,7 @@ def states_within_batched(A, starts, t, d, thetas, stack):
     biggest = np.zeros(K)
     converged = np.zeros(K, dtype=np.bool_)
     power = np.ones(n_theta)
-    for j in range(1, MAX_TAYLOR_TERMS + 1):
+    for j in range(1, MAX_VECTOR_TERMS + 1):
         inv = 1.0 / j
         old, new = (j - 1) & 1, j & 1
         for m in range(n_theta):
@@ -373,7 +377,7 @@ def states_within(A, starts, t, d, thetas):
     """w_k(theta t) of every segment for fractions theta in (0, 1]: shape (n_theta, K, N).
 
     One vector series per segment serves all fractions (its terms B^k w / k! are shared);
-    where it needs more than :data:`MAX_TAYLOR_TERMS` terms or cancels, the state comes
+    where it needs more than :data:`MAX_VECTOR_TERMS` terms or cancels, the state comes
     from the scaled and squared exponential (:func:`expm_balanced`).
     """
     K, N = starts.shape
@@ -394,7 +398,7 @@ def states_within(A, starts, t, d, thetas):
                 out[m, k, i] = term[i]
         biggest, size, norm = 0.0, 0.0, 0.0
         converged = False
-        for j in range(1, MAX_TAYLOR_TERMS + 1):
+        for j in range(1, MAX_VECTOR_TERMS + 1):
             size, norm = 0.0, 0.0
             for i in range(N):
                 acc = 0.0

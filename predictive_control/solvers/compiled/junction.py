@@ -32,70 +32,82 @@ def junction_blocks(flow, Rr, Cr, phi0, phih, v0, f, p, terminal_c, terminal_P):
     """
     K = flow.shape[0]
     nz = 4 * f + 2 * p
-    n = Cr.shape[2]
-    y0 = 3 * f + 2 * p
     width = nz + 2 * f
     X = np.zeros((K, width, nz))
     Y = np.zeros((K, width, nz))
     b = np.zeros((K, width))
     rows = np.zeros(K, dtype=np.int64)
-    L = np.empty((nz, nz))
-    e = np.empty(nz)
-    gam = np.empty(nz)
+    work = (np.empty((nz, nz)), np.empty(nz), np.empty(nz))
     for k in range(K):
-        Phi = flow[k, :nz, :nz]  # z_k(h) = Phi_k z_k(0) + gamma_k
-        for i in range(nz):
-            gam[i] = flow[k, i, nz]
-        _matmul(Rr[k], Phi, L)  # rows at the end of segment k, on z_k(0)
-        for i in range(nz):
-            acc = 0.0
+        rows[k] = segment_rows(k, flow, Rr, Cr, phi0, phih, v0, f, p, terminal_c, terminal_P,
+                               X[k], Y[k], b[k], work)  # fmt: skip
+    return X, Y, b, rows
+
+
+@jit
+def segment_rows(k, flow, Rr, Cr, phi0, phih, v0, f, p, terminal_c, terminal_P, X, Y, b, work):
+    """Segment k's rows of :func:`junction_blocks` into X, Y (>= nz + 2f, nz) and b;
+    returns their number. ``work``: scratch arrays (nz, nz), (nz,), (nz,)."""
+    K = flow.shape[0]
+    nz = 4 * f + 2 * p
+    n = Cr.shape[2]
+    y0 = 3 * f + 2 * p
+    L, e, gam = work
+    Phi = flow[k, :nz, :nz]  # z_k(h) = Phi_k z_k(0) + gamma_k
+    for i in range(nz):
+        gam[i] = flow[k, i, nz]
+    _matmul(Rr[k], Phi, L)  # rows at the end of segment k, on z_k(0)
+    for i in range(nz):
+        acc = 0.0
+        for j in range(nz):
+            acc += Rr[k, i, j] * gam[j]
+        for c in range(n):
+            acc += Cr[k, i, c] * phih[c]
+        e[i] = acc
+    r = 0
+    if k == 0:  # y = 0, y' = q'_s (the y and y' rows of R are selections)
+        for i in range(2 * f):
+            X[r, :] = Rr[0, i, :]
+            Y[r, :] = 0.0
+            b[r] = 0.0 if i < f else v0[i - f]
+            r += 1
+    if k < K - 1:
+        for i in range(4 * f, nz):  # g = g' = 0 at the end of segment k
+            X[r, :] = L[i, :]
+            Y[r, :] = 0.0
+            b[r] = -e[i]
+            r += 1
+        for i in range(4 * f):  # continuity of y, y', p1, p0
+            X[r, :] = L[i, :]
             for j in range(nz):
-                acc += Rr[k, i, j] * gam[j]
+                Y[r, j] = -Rr[k + 1, i, j]
+            acc = -e[i]
             for c in range(n):
-                acc += Cr[k, i, c] * phih[c]
-            e[i] = acc
-        r = 0
-        if k == 0:  # y = 0, y' = q'_s (the y and y' rows of R are selections)
-            for i in range(2 * f):
-                X[k, r, :] = Rr[0, i, :]
-                b[k, r] = 0.0 if i < f else v0[i - f]
-                r += 1
-        if k < K - 1:
-            for i in range(4 * f, nz):  # g = g' = 0 at the end of segment k
-                X[k, r, :] = L[i, :]
-                b[k, r] = -e[i]
-                r += 1
-            for i in range(4 * f):  # continuity of y, y', p1, p0
-                X[k, r, :] = L[i, :]
+                acc += Cr[k + 1, i, c] * phi0[c]
+            b[r] = acc
+            r += 1
+    else:
+        for i in range(2 * f, nz):  # p1 = p0 = g = g' = 0 at s = H
+            X[r, :] = L[i, :]
+            Y[r, :] = 0.0
+            b[r] = -e[i]
+            r += 1
+        if _max_abs(terminal_c) > 0.0:
+            # p0 + 2 c^T (c y(H) + P phi(h)) = 0 (gradient of the terminal cost);
+            # p0 follows the f rows of p1.
+            p0_row = (2 * f if K == 1 else 0) + f
+            G = 2.0 * _tmm(terminal_c, terminal_c)
+            cP = 2.0 * _tmm(terminal_c, terminal_P)
+            for i in range(f):
                 for j in range(nz):
-                    Y[k, r, j] = -Rr[k + 1, i, j]
-                acc = -e[i]
-                for c in range(n):
-                    acc += Cr[k + 1, i, c] * phi0[c]
-                b[k, r] = acc
-                r += 1
-        else:
-            for i in range(2 * f, nz):  # p1 = p0 = g = g' = 0 at s = H
-                X[k, r, :] = L[i, :]
-                b[k, r] = -e[i]
-                r += 1
-            if _max_abs(terminal_c) > 0.0:
-                # p0 + 2 c^T (c y(H) + P phi(h)) = 0 (gradient of the terminal cost);
-                # p0 follows the f rows of p1.
-                p0_row = (2 * f if K == 1 else 0) + f
-                G = 2.0 * _tmm(terminal_c, terminal_c)
-                cP = 2.0 * _tmm(terminal_c, terminal_P)
-                for i in range(f):
-                    for j in range(nz):
-                        acc = 0.0
-                        for a in range(f):
-                            acc += G[i, a] * Phi[y0 + a, j]
-                        X[k, p0_row + i, j] += acc
                     acc = 0.0
                     for a in range(f):
-                        acc += G[i, a] * gam[y0 + a]
-                    for c in range(n):
-                        acc += cP[i, c] * phih[c]
-                    b[k, p0_row + i] -= acc
-        rows[k] = r
-    return X, Y, b, rows
+                        acc += G[i, a] * Phi[y0 + a, j]
+                    X[p0_row + i, j] += acc
+                acc = 0.0
+                for a in range(f):
+                    acc += G[i, a] * gam[y0 + a]
+                for c in range(n):
+                    acc += cP[i, c] * phih[c]
+                b[p0_row + i] -= acc
+    return r

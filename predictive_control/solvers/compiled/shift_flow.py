@@ -311,5 +311,5 @@ def flows_shifted(A, t, d, f, p, phis, stack):
         for k in idx:
             E, steps[k] = expm_balanced(A[k], t, d)
             F[k, :, :nz] = E[:, :nz]
-            F[k, :, nz:] = E[:, nz:] @ phis.T
+            F[k, :, nz:] = np.ascontiguousarray(E[:, nz:]) @ np.ascontiguousarray(phis.T)
     return F, steps
