@@ -159,3 +159,43 @@ def test_torque_rate_penalty_removes_the_section_start_jumps():
     assert plain.status == rated.status == "ok"
     assert np.mean(rated.torque_jumps()) < 0.3 * np.mean(plain.torque_jumps())
     assert rated.rms_error() < 1.1 * plain.rms_error()
+
+
+COMPILED_PAPER_TCP_TOL_M = 1e-6
+"""The paper's method solved by the compiled kernels follows the closed form's closed loop
+to within this TCP distance [m] (issue 16; measured: 6e-13 m on the 3DoF arm, 9e-11 m on
+the 4DoF arm over 10 s)."""
+
+
+def _paper_runs(arm: str, duration_s: float):
+    from predictive_control.control.paper import PredictiveSettings
+
+    out = {}
+    for solver in ("closed-form", "compiled"):
+        config = BenchmarkConfig(
+            paper=PredictiveSettings(section_solver=solver),
+            simulation=SimulationSettings(duration_s=duration_s),
+        )
+        out[solver] = run_case(arm, "vpc-paper", config)
+    return out["closed-form"], out["compiled"]
+
+
+@pytest.mark.parametrize("arm", ["3dof", "4dof"])
+def test_compiled_paper_method_follows_the_closed_form_shortly(arm):
+    """Half a second of the paper's controller: the compiled solve's TCP path is the
+    closed form's."""
+    closed, compiled = _paper_runs(arm, 0.5)
+    assert compiled.status == closed.status == "ok"
+    gap = np.max(np.linalg.norm(closed.tcp - compiled.tcp, axis=1))
+    assert gap < COMPILED_PAPER_TCP_TOL_M, gap
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("arm", ["3dof", "4dof"])
+def test_compiled_paper_method_follows_the_closed_form(arm):
+    """The whole 10 s benchmark run: the compiled solve's TCP path is the closed form's
+    (issue 16's floor)."""
+    closed, compiled = _paper_runs(arm, 10.0)
+    assert compiled.status == closed.status == "ok"
+    gap = np.max(np.linalg.norm(closed.tcp - compiled.tcp, axis=1))
+    assert gap < COMPILED_PAPER_TCP_TOL_M, gap

@@ -298,3 +298,104 @@ def test_torque_rate_plan_matches_direct_transcription(arm3):
     lay = plan.layout
     assert np.max(np.abs(Z[:, lay.y0] - Y)) / np.max(np.abs(Y)) < DIRECT_TOL
     assert np.max(np.abs(Z[:, lay.tau] - TAU)) / np.max(np.abs(TAU)) < 5 * DIRECT_TOL
+
+
+COMPILED_PAPER_TOL = 1e-7
+"""The compiled solve of the paper's section against the closed form (relative): both
+exact, the closed form's Sylvester and dichotomy against exponentials on sub-intervals;
+the start jerk y''' is the most sensitive quantity (the growing modes cancel there)."""
+
+SUB_INTERVAL_RESIDUAL_TOL = 1e-8
+"""Relative residuals of the compiled paper's plan in the reference equations: rounding
+amplified by one sub-interval's growth (up to GROWTH_MAX = 1e6: 1e-16 x 1e6 x a margin of
+50; the 4DoF arm's corners: 3e-9)."""
+
+
+@pytest.fixture(scope="module", params=["3dof", "4dof"])
+def both_arms(request):
+    bench = load_benchmark(request.param)
+    dyn = PartitionedDynamics(bench.robot)
+    return bench, dyn, TrackingTask(bench.trajectory)
+
+
+def moving_state(bench, t=2.0):
+    """A non-trivial measured state of either benchmark arm."""
+    f = bench.robot.nv
+    rng = np.random.default_rng(f)
+    return (t, bench.q0 + rng.uniform(-0.3, 0.3, f), rng.uniform(-0.3, 0.3, f),
+            rng.uniform(-1.0, 1.0, f))  # fmt: skip
+
+
+def test_compiled_paper_section_equals_the_closed_form(both_arms):
+    """The paper's section problem solved by the compiled kernels on sub-intervals of the
+    horizon (one linearisation, forcing moved along the basis) has the closed form's
+    motion over the whole horizon, and satisfies the reference equations."""
+    from predictive_control.control.paper import PredictiveSettings, VariationalPredictiveController
+
+    bench, dyn, task = both_arms
+    t, q, v, a = moving_state(bench)
+    plans = {}
+    for solver in ("closed-form", "compiled"):
+        ctrl = VariationalPredictiveController(dyn, task, PredictiveSettings(section_solver=solver))
+        ctrl.reset(0.0, q, v)
+        ctrl._plan(t, q, v, a)
+        plans[solver] = ctrl.plan
+    closed, compiled = plans["closed-form"], plans["compiled"]
+    lay = compiled.layout
+    for key in ("y0", "y1", "y2", "y3"):
+        part = getattr(lay, key)
+        want = np.array([closed.state(s)[part] for s in np.linspace(0, H, 9)])
+        got = np.array([compiled.state(s)[part] for s in np.linspace(0, H, 9)])
+        scale = np.max(np.abs(want)) + 1e-12
+        assert np.max(np.abs(got - want)) < COMPILED_PAPER_TOL * scale, key
+    res = compiled.residuals()
+    for key in ("system", "corners", "end", "constraint"):
+        assert res[key] < SUB_INTERVAL_RESIDUAL_TOL, res
+
+
+def test_sub_intervals_double_where_one_grows_too_much():
+    """On the 4DoF arm e^{H A} grows by ~e^20: a solver told to start from one interval
+    doubles it until a sub-interval grows by less than GROWTH_MAX, and then agrees with
+    one started from four."""
+    from predictive_control.control.paper import PredictiveSettings, VariationalPredictiveController
+    from predictive_control.solvers.one_linearisation import GROWTH_MAX
+
+    bench = load_benchmark("4dof")
+    dyn, task = PartitionedDynamics(bench.robot), TrackingTask(bench.trajectory)
+    t, q, v, a = moving_state(bench)
+    plans = []
+    for n in (1, 4):
+        ctrl = VariationalPredictiveController(
+            dyn, task, PredictiveSettings(section_solver="compiled", subintervals=n)
+        )
+        ctrl.reset(0.0, q, v)
+        ctrl._plan(t, q, v, a)
+        plans.append((ctrl.compiled.n, ctrl.plan))
+    (n1, p1), (n4, p4) = plans
+    assert n1 >= 2 and n4 == 4
+    d = p1.balance
+    unit = p1.flow[:, : p1.nz, : p1.nz] * d[None, None, : p1.nz] / d[None, : p1.nz, None]
+    assert np.abs(unit).max() <= GROWTH_MAX
+    z1, z4 = p1.starts[0, : p1.nz], p4.starts[0, : p4.nz]
+    assert np.max(np.abs(z1 - z4)) < COMPILED_PAPER_TOL * np.max(np.abs(z4))
+
+
+def test_compiled_paper_settings_are_checked():
+    """Options that exist in the closed form only cannot be combined with the compiled
+    solve (a settings error naming the alternative); 'auto' picks the closed form."""
+    from predictive_control.control.paper import PredictiveSettings, VariationalPredictiveController
+    from predictive_control.errors import SettingsError
+
+    with pytest.raises(SettingsError, match="closed-form"):
+        PredictiveSettings(section_solver="compiled", particular="integration")
+    with pytest.raises(SettingsError, match="section_solver"):
+        PredictiveSettings(section_solver="fast")
+    with pytest.raises(SettingsError, match="subintervals"):
+        PredictiveSettings(subintervals=0)
+    bench = load_benchmark("3dof")
+    dyn, task = PartitionedDynamics(bench.robot), TrackingTask(bench.trajectory)
+    auto = VariationalPredictiveController(
+        dyn, task, PredictiveSettings(torque_evaluation="linear", static_effort=False)
+    )
+    assert auto.compiled is None
+    assert VariationalPredictiveController(dyn, task, PredictiveSettings()).compiled is not None

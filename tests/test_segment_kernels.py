@@ -233,6 +233,14 @@ def test_stiff_and_large_chains_equal_the_reference(tmp_path, links):
         assert np.all(steps > 0)
     # (f = 12: banded against dense LU of a system with cond ~1e10)
     tol = 1e-7 if links == 3 else 1e-5
+    if links == 3:  # the flows from the shift structure, unscaled, equal the exponentials
+        h, d, f, p = st.segment_s, fast.balance, dyn.nv, dyn.n_constraints
+        phi0 = fast.starts[0, fast.nz :]
+        stack = kernels.balanced_stack(fast.augmented, h, d)
+        shifted, steps = kernels.segment_flow_shifted(fast.augmented, h, d, f, p, phi0, stack)
+        scaled, _ = kernels.segment_flow(fast.augmented, h, d, fast.nz, phi0)
+        assert np.all(steps == 0)
+        assert (balanced(shifted - scaled, d) / balanced(scaled, d)).max() < EXPM_TOL
     for part in (fast.layout.y0, fast.layout.y1, fast.layout.y2):
         zf, zr = fast.starts[:, part], ref.starts[:, part]
         assert np.max(np.abs(zf - zr)) <= tol * np.max(np.abs(zr)), part
@@ -251,11 +259,12 @@ def test_kernels_are_cached_after_a_solve(arm):
 def test_load_kernels_compiles_what_a_run_calls():
     """The command line's warm-up leaves every entry point a run calls compiled, with the
     argument types of a run (a later call with them adds no signature)."""
+    from predictive_control.control.paper import VariationalPredictiveController
     from predictive_control.experiments.warmup import load_kernels
     from predictive_control.model import dynamics, stacked_model
     from predictive_control.problem import linearisation
     from predictive_control.sim import step_kernels
-    from predictive_control.solvers import multisegment_plan
+    from predictive_control.solvers import multisegment_plan, one_linearisation
     from predictive_control.task import trajectory
 
     load_kernels()
@@ -264,16 +273,153 @@ def test_load_kernels_compiles_what_a_run_calls():
         kernels.balance, stacked_model.copy_blocks, trajectory._circle_positions,
         linearisation._linear_models, dynamics._generalised_force, dynamics._motor_torques,
         multisegment_plan._propagate_chain, step_kernels.stage_state, step_kernels.rk4_update,
-        step_kernels.within_bounds, step_kernels.finite_state,
+        step_kernels.within_bounds, step_kernels.finite_state, one_linearisation._plan,
+        one_linearisation._growth, kernels.torque_samples,
     ]  # fmt: skip
     assert all(len(f.signatures) >= 1 for f in entries), [f.__name__ for f in entries]
     before = [len(f.signatures) for f in entries]
     bench = load_benchmark("3dof")
     dyn, task = PartitionedDynamics(bench.robot), TrackingTask(bench.trajectory)
     st = MultiSegmentSettings()
-    result = simulate(
-        dyn, MultiSegmentController(dyn, task, st), bench.trajectory, bench.q0,
-        settings=SimulationSettings(duration_s=0.05),
-    )  # fmt: skip
-    assert result.status == "ok"
+    for controller in (MultiSegmentController(dyn, task, st),
+                       VariationalPredictiveController(dyn, task)):  # fmt: skip
+        result = simulate(
+            dyn, controller, bench.trajectory, bench.q0,
+            settings=SimulationSettings(duration_s=0.05),
+        )  # fmt: skip
+        assert result.status == "ok"
     assert [len(f.signatures) for f in entries] == before
+
+
+SHIFTED_TOL = 1e-13
+"""The flows from the few summed columns and the shift structure against the series on
+every column (balanced, relative): the derived columns carry the summed ones' rounding
+times the cancellation the guard admits (at most 100)."""
+
+
+def test_shifted_flows_equal_the_exact_exponential(arm):
+    """The flows from f + p + 1 summed columns and the shift structure of Eq. (39) equal
+    the exact exponential (40-digit) and the series summed on every column."""
+    bench, dyn, task = arm
+    st = MultiSegmentSettings(segments=16, horizon_s=0.4)
+    t, q, v, points = moving_points(bench, 16, 0.4)
+    plan = solve_multisegment(dyn, task, st, t, q, v, points)
+    h, nz, d, A = st.segment_s, plan.nz, plan.balance, plan.augmented
+    f, p = dyn.nv, dyn.n_constraints
+    phi0 = plan.starts[0, nz:]
+    stack = kernels.balanced_stack(A, h, d)
+    shifted, steps = kernels.segment_flow_shifted(A, h, d, f, p, phi0, stack)
+    every_column, _ = kernels.segment_flow_batched(A, h, d, nz, phi0, stack)
+    assert np.all(steps == 0)  # no segment needed scaling: the shifted path was taken
+    diff = balanced(shifted - every_column, d) / balanced(every_column, d)
+    assert diff.max() < SHIFTED_TOL, diff.max()
+    for k in (0, 15):
+        exact = flow_of(expm_exact(h * A[k]), nz, phi0)
+        err = balanced((shifted[k] - exact)[None], d)[0] / balanced(exact[None], d)[0]
+        assert err < EXPM_TOL, (k, err)
+
+
+def test_shared_flow_equals_the_flows_of_the_sub_intervals(arm):
+    """Sub-intervals of one linearisation (forcing P e^{kh D}) have one matrix moved along
+    the basis: the flows from segment 0's series equal those of every sub-interval."""
+    from predictive_control.control.paper import PredictiveSettings, VariationalPredictiveController
+
+    bench, dyn, task = arm
+    ctrl = VariationalPredictiveController(dyn, task, PredictiveSettings(section_solver="compiled"))
+    t, q, _, (Q, V, Acc) = moving_points(bench, 1, 0.4)
+    solver = ctrl.compiled
+    arrays = solver.sub_arrays(solver.linearisation.arrays(t, q, (Q, V, Acc))[0], 4)
+    h, phih, _, phi_starts, _ = solver.split(4)
+    A = kernels.euler_lagrange(arrays.aE, arrays.bE, arrays.cE, arrays.PE, arrays.ag,
+                               arrays.bg, arrays.cg, arrays.Pg, solver.basis.D)[0]  # fmt: skip
+    f, p = dyn.nv, dyn.n_constraints
+    nz = 4 * f + 2 * p
+    d = kernels.balance(A[0])
+    shared, _ = kernels.shared_segment_flow(A, h, d, f, p, phi_starts, phih)
+    each, _ = kernels.segment_flow(A, h, d, nz, solver.basis.values(0.0))
+    diff = balanced(shared - each, d) / balanced(each, d)
+    assert diff.max() < 1e-12, diff.max()
+
+
+def test_blocked_elimination_equals_the_plain_one(arm):
+    """The junction system eliminated in panels gives the solution of the column-by-column
+    elimination (the same pivots; rounding of a system with cond ~1e8-1e10 apart)."""
+    bench, dyn, task = arm
+    st = MultiSegmentSettings(segments=16, horizon_s=0.4)
+    t, q, v, points = moving_points(bench, 16, 0.4)
+    plan = solve_multisegment(dyn, task, st, t, q, v, points)
+    f, p = dyn.nv, dyn.n_constraints
+    A = plan.augmented
+    _, R, C, _, _ = kernels.euler_lagrange(*_arrays_of(plan, dyn, task, st, t, q, points))
+    phi0, phih = plan.basis.values(0.0), plan.basis.values(st.segment_s)
+    none = (np.zeros((1, f)), np.zeros((1, phi0.size)))
+    X, Y, b, rows = kernels.junction_blocks(plan.flow, R, C, phi0, phih, v, f, p, *none)
+    Z1, ok1 = kernels.solve_junctions(X.copy(), Y.copy(), b.copy(), rows)
+    Z2, ok2 = kernels.solve_junctions_blocked(X.copy(), Y.copy(), b.copy(), rows)
+    assert ok1 and ok2
+    scale = np.abs(Z1).max(axis=0)
+    assert np.max(np.abs(Z1 - Z2) / scale) < 1e-8
+    assert A.shape[0] == 16
+
+
+def _arrays_of(plan, dyn, task, st, t, q, points):
+    """The Euler-Lagrange kernel's arguments of a section."""
+    from predictive_control.solvers.multisegment import SectionSolver
+
+    solver = SectionSolver(dyn, task, st)
+    arrays, _ = solver.linearisation.arrays(t, q, points)
+    return (arrays.aE, arrays.bE, arrays.cE, arrays.PE, arrays.ag, arrays.bg, arrays.cg,
+            arrays.Pg, solver.basis.D)  # fmt: skip
+
+
+def test_torque_samples_equal_the_linear_model(arm):
+    """The compiled torque samples are T_m (M y'' + D_v y' + D_q y + c) at the segments'
+    starts, middles and ends (written out in numpy here)."""
+    bench, dyn, task = arm
+    st = MultiSegmentSettings(segments=8, horizon_s=0.4)
+    t, q, v, points = moving_points(bench, 8, 0.4)
+    from predictive_control.solvers.multisegment import SectionSolver
+
+    plan = SectionSolver(dyn, task, st, torque_model=True).solve(t, q, v, points)
+    model, lay, nz = plan.torque_model, plan.layout, plan.nz
+    got = plan.torque_samples()
+    mids = kernels.states_in_segments(
+        plan.augmented, plan.starts, np.full(8, 0.5 * st.segment_s), plan.balance
+    )
+    for s, Z in enumerate((plan.starts[:, :nz], mids[:, :nz], plan.ends()[:, :nz])):
+        rows = (np.einsum("kij,kj->ki", model.mass, Z[:, lay.y2])
+                + np.einsum("kij,kj->ki", model.d_dv, Z[:, lay.y1])
+                + np.einsum("kij,kj->ki", model.d_dq, Z[:, lay.y0]) + model.constant)  # fmt: skip
+        want = rows @ model.torque_map.T
+        assert np.allclose(got[:, s], want, rtol=1e-10, atol=1e-10 * np.abs(want).max())
+
+
+def test_derived_columns_that_cancel_are_summed_instead(tmp_path):
+    """On a light 8-link chain in motion the derivation of the columns cancels (by far more
+    than DERIVATION_GROWTH_MAX on some segments: a few digits lost); those segments are
+    summed column by column, and every flow equals the scaled and squared exponential."""
+    from predictive_control import HalfCircle, load_robot
+    from predictive_control.model.planar_chain import alternating_chain, planar_chain_urdf
+    from predictive_control.solvers.compiled import shift_flow
+
+    path = tmp_path / "chain8.urdf"
+    path.write_text(planar_chain_urdf(alternating_chain(8)))
+    robot = load_robot(path)
+    dyn = PartitionedDynamics(robot)
+    rng = np.random.default_rng(8)
+    q = robot.neutral() + rng.uniform(-0.3, 0.3, robot.nv)
+    start = dyn.tcp_position(q)
+    task = TrackingTask(HalfCircle(center=(start[0] - 0.05, start[1]), radius=0.05))
+    st = MultiSegmentSettings()
+    K, f = st.segments, robot.nv
+    v, a = rng.uniform(-1, 1, f), rng.uniform(-5, 5, f)
+    points = (np.repeat(q[None], K, 0), np.repeat(v[None], K, 0), np.repeat(a[None], K, 0))
+    plan = solve_multisegment(dyn, task, st, 0.0, q, v, points)
+    h, d, A, p = st.segment_s, plan.balance, plan.augmented, dyn.n_constraints
+    phi0 = plan.starts[0, plan.nz :]
+    F, _, growth = shift_flow.flows_shifted(
+        A, h, d, f, p, phi0[None], kernels.balanced_stack(A, h, d)
+    )
+    assert growth.max() > shift_flow.DERIVATION_GROWTH_MAX
+    scaled, _ = kernels.segment_flow(A, h, d, plan.nz, phi0)
+    assert (balanced(F - scaled, d) / balanced(scaled, d)).max() < 1e-10

@@ -20,7 +20,7 @@ from .expm import (
 )
 from .junction import junction_blocks
 from .section import CompiledPlan, SegmentData, compiled_here, plan_section
-from .shift_flow import segment_flow_shifted
+from .shift_flow import segment_flow_shifted, shared_segment_flow
 from .torque import torque_samples
 
 __all__ = [
@@ -40,6 +40,7 @@ __all__ = [
     "segment_flow",
     "segment_flow_batched",
     "segment_flow_shifted",
+    "shared_segment_flow",
     "solve_junctions",
     "solve_junctions_blocked",
     "states_in_segments",

@@ -127,7 +127,8 @@ def segment_flow_shifted(A, t, d, f, p, phi0, stack):
     Returns:
         (F (K, N, nz + 1), s (K,)): the flows and the squarings used.
     """
-    return flows_shifted(A, t, d, f, p, phi0.reshape(1, -1), stack)
+    F, steps, _ = flows_shifted(A, t, d, f, p, phi0.reshape(1, -1), stack)
+    return F, steps
 
 
 @jit
@@ -151,7 +152,7 @@ def shared_segment_flow(A, t, d, f, p, phi_starts, phih):
     K, N = A.shape[0], A.shape[1]
     nz = 4 * f + 2 * p
     first = np.ascontiguousarray(A[:1])
-    one, steps = flows_shifted(first, t, d, f, p, phi_starts, balanced_stack(first, t, d))
+    one, steps, _ = flows_shifted(first, t, d, f, p, phi_starts, balanced_stack(first, t, d))
     F = np.empty((K, N, nz + 1))
     for k in range(K):
         for i in range(nz):
@@ -171,7 +172,9 @@ def flows_shifted(A, t, d, f, p, phis, stack):
     per row of ``phis`` (n_phi, n), from the Taylor series of f + p + n_phi columns.
 
     Returns:
-        (F (K, N, nz + n_phi), s (K,)).
+        (F (K, N, nz + n_phi), s (K,), growth (K,)): the flows, the squarings used and
+        each segment's measured cancellation of the derived columns (those above
+        :data:`DERIVATION_GROWTH_MAX` were summed column by column instead).
     """
     K, N = A.shape[0], A.shape[1]
     nz, q, n_phi = 4 * f + 2 * p, f + p, phis.shape[0]
@@ -312,4 +315,4 @@ def flows_shifted(A, t, d, f, p, phis, stack):
             E, steps[k] = expm_balanced(A[k], t, d)
             F[k, :, :nz] = E[:, :nz]
             F[k, :, nz:] = np.ascontiguousarray(E[:, nz:]) @ np.ascontiguousarray(phis.T)
-    return F, steps
+    return F, steps, growth
