@@ -156,12 +156,12 @@ class MultiSegmentPlan:
     def torque_samples(self) -> np.ndarray:
         """The linearised torque at the start, middle and end of every segment [N m],
         shape (K, 3, m) (needs :attr:`torque_model`)."""
-        model, nz, lay, h = self.torque_model, self.nz, self.layout, self.segment_s
-        mid = self.states_in_segments(0.5 * h)
-        states = np.stack([self.starts[:, :nz], mid, self.ends()[:, :nz]])
+        model, lay = self.torque_model, self.layout
+        mids = self.states_in_segments(0.5 * self.segment_s)
         return kernels.torque_samples(
-            model.torque_map, model.mass, model.d_dv, model.d_dq, model.constant, states,
-            lay.y2.start, lay.y1.start, lay.y0.start,
+            model.torque_map, model.mass, model.d_dv, model.d_dq, model.constant,
+            self.starts, np.ascontiguousarray(mids), self.flow, lay.y2.start, lay.y1.start,
+            lay.y0.start,
         )  # fmt: skip
 
     def state(self, s: float) -> np.ndarray:

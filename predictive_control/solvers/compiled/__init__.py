@@ -74,6 +74,6 @@ def warm_up() -> None:
     plan = plan_section(arrays, seg)
     states_in_segments(plan.aug, plan.starts, np.full(K, 0.01), plan.balance)
     propagate(plan.aug[0], plan.starts[0], 0.01, plan.balance)
-    torque_samples(r(1, f), r(K, f, f), r(K, f, f), r(K, f, f), r(K, f), r(3, K, 4 * f + 2 * p),
-                   2, 1, 0)  # fmt: skip
+    torque_samples(r(1, f), r(K, f, f), r(K, f, f), r(K, f, f), r(K, f), plan.starts,
+                   plan.starts, plan.flow, 2, 1, 0)  # fmt: skip
     balance(np.eye(3))

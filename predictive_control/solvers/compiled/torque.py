@@ -12,27 +12,37 @@ from ...compiled import jit
 
 
 @jit
-def torque_samples(Tm, M, Dv, Dq, c, states, y2, y1, y0):
+def torque_samples(Tm, M, Dv, Dq, c, starts, mids, flow, y2, y1, y0):
     """tau = T_m (M y'' + D_v y' + D_q y + c) (Eq. (5) linearised on each segment) at the
-    given states of every segment.
+    start, the middle and the end of every segment.
 
     Args:
         Tm: Torque map H_a^+ T_a, (m, f).
         M, Dv, Dq: Mass matrix and derivatives of ID at the segments' points, (K, f, f).
         c: Constant part of the linearised ID, (K, f).
-        states: States z of every segment at S times, (S, K, >= nz).
+        starts, mids: States at the segments' starts and middles, (K, >= nz).
+        flow: The segments' flows (the ends: flow[k, :, :nz] z_k(0) + flow[k, :, nz]),
+            (K, N, nz + 1).
         y2, y1, y0: First indices of y'', y', y in z.
 
     Returns:
-        tau [N m], shape (K, S, m).
+        tau [N m], shape (K, 3, m).
     """
-    S, K = states.shape[0], states.shape[1]
+    K = starts.shape[0]
     m, f = Tm.shape
-    out = np.empty((K, S, m))
+    nz = flow.shape[2] - 1
+    out = np.empty((K, 3, m))
     rows = np.empty(f)
+    end = np.empty(nz)
     for k in range(K):
-        for s in range(S):
-            z = states[s, k]
+        for i in (y2, y1, y0):  # the end's y'', y', y
+            for r in range(i, i + f):
+                acc = flow[k, r, nz]
+                for j in range(nz):
+                    acc += flow[k, r, j] * starts[k, j]
+                end[r] = acc
+        for s in range(3):
+            z = starts[k] if s == 0 else (mids[k] if s == 1 else end)
             for i in range(f):
                 acc = c[k, i]
                 for j in range(f):
