@@ -8,6 +8,8 @@
   a ratio to the 3DoF multi-segment H = 0.4 s / K = 16 figure of the same repeat (a ratio
   that the drift of this shared machine does not move);
 * the compiled section solve against the numpy reference, timed alternately;
+* the paper's method (its compiled solve, the default) as a ratio to the multi-segment
+  K = 16 figure of the same repeat;
 * scaling: t_opt against the number of DoF f for planar chains of 2 to 12 links with
   alternating passive joints, and for spatial arms of example-robot-data, with the fitted
   growth exponent (t_opt ~ f^p) and the largest f that stays real-time at Delta t_a = 5 ms.
@@ -45,6 +47,7 @@ from predictive_control.control.paper import VariationalPredictiveController
 from predictive_control.experiments.benchmark import BenchmarkConfig, machine_description, run_case
 from predictive_control.experiments.benchmark_arms import load_benchmark
 from predictive_control.experiments.tracking import make_controller
+from predictive_control.experiments.warmup import load_kernels
 from predictive_control.model.planar_chain import alternating_chain, planar_chain_urdf
 from predictive_control.sim.simulator import SimulationSettings
 from predictive_control.solvers.multisegment import solve_multisegment
@@ -393,6 +396,7 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--quick", action="store_true", help="short runs (smoke test)")
     parser.add_argument("--repeats", type=int, default=5, help="closed-loop runs per case")
     args = parser.parse_args(argv)
+    load_kernels()  # (a kernel compiled inside a run would count in its first solve)
     with threadpool_limits(limits=1):
         duration = 0.3 if args.quick else 10.0
         closed = closed_loop_figures(duration, 1 if args.quick else args.repeats)

@@ -28,14 +28,15 @@ def junction_blocks(flow, Rr, Cr, phi0, phih, v0, f, p, terminal_c, terminal_P):
             (l, n); zero rows add nothing.
 
     Returns:
-        X, Y (K, nz + 2f, nz), b (K, nz + 2f), rows (K,): the number of rows of each.
+        X, Y (K, nz + 2f, nz), b (K, nz + 2f), rows (K,): the number of rows of each
+        (the rows past them are not set).
     """
     K = flow.shape[0]
     nz = 4 * f + 2 * p
     width = nz + 2 * f
-    X = np.zeros((K, width, nz))
-    Y = np.zeros((K, width, nz))
-    b = np.zeros((K, width))
+    X = np.empty((K, width, nz))
+    Y = np.empty((K, width, nz))
+    b = np.empty((K, width))
     rows = np.zeros(K, dtype=np.int64)
     work = (np.empty((nz, nz)), np.empty(nz), np.empty(nz))
     for k in range(K):
