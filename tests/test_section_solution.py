@@ -17,6 +17,7 @@ from predictive_control import (
     load_robot,
 )
 from predictive_control.errors import SylvesterResonanceError
+from predictive_control.experiments.benchmark_arms import load_benchmark
 from predictive_control.model.planar_chain import PlanarChainSpec, planar_chain_urdf
 from predictive_control.problem.linearisation import Weights, linearise
 from predictive_control.solvers.closed_form import SectionStart, solve_section
@@ -311,13 +312,6 @@ amplified by one sub-interval's growth (up to GROWTH_MAX = 1e6: 1e-16 x 1e6 x a 
 50; the 4DoF arm's corners: 3e-9)."""
 
 
-@pytest.fixture(scope="module", params=["3dof", "4dof"])
-def both_arms(request):
-    bench = load_benchmark(request.param)
-    dyn = PartitionedDynamics(bench.robot)
-    return bench, dyn, TrackingTask(bench.trajectory)
-
-
 def moving_state(bench, t=2.0):
     """A non-trivial measured state of either benchmark arm."""
     f = bench.robot.nv
@@ -326,13 +320,13 @@ def moving_state(bench, t=2.0):
             rng.uniform(-1.0, 1.0, f))  # fmt: skip
 
 
-def test_compiled_paper_section_equals_the_closed_form(both_arms):
+def test_compiled_paper_section_equals_the_closed_form(arm):
     """The paper's section problem solved by the compiled kernels on sub-intervals of the
     horizon (one linearisation, forcing moved along the basis) has the closed form's
     motion over the whole horizon, and satisfies the reference equations."""
     from predictive_control.control.paper import PredictiveSettings, VariationalPredictiveController
 
-    bench, dyn, task = both_arms
+    bench, dyn, task = arm
     t, q, v, a = moving_state(bench)
     plans = {}
     for solver in ("closed-form", "compiled"):

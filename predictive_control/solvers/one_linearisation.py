@@ -120,11 +120,18 @@ class OneLinearisationSolver:
 
         Args:
             t: Section start [s]; q, v, a: the measured state, shapes (nq,), (f,), (f,).
-            terms: Per-section data of the cost terms (``posture_offset``).
+            terms: Per-section data of the cost terms (``posture_offset``) and the
+                disturbance estimate (``disturbance``), as
+                :meth:`~predictive_control.problem.linearisation.SectionLinearisation.arrays`
+                takes them.
         """
         points = (q.reshape(1, -1), v.reshape(1, -1), a.reshape(1, -1))
         section = self.linearisation
+        terms = dict(terms)
+        disturbance = terms.pop("disturbance", None)
         lin = section.point_models(q, points)
+        if disturbance is not None:  # (as SectionLinearisation.arrays applies it)
+            lin = lin._replace(ID=lin.ID - disturbance[None, :])
         cost = section.cost_data(t, **terms)
         n = self.n
         if n > self.least and self._growth < np.sqrt(GROWTH_MAX):
