@@ -46,7 +46,7 @@ from predictive_control.control.multisegment import MultiSegmentController
 from predictive_control.control.paper import VariationalPredictiveController
 from predictive_control.experiments.benchmark import BenchmarkConfig, machine_description, run_case
 from predictive_control.experiments.benchmark_arms import load_benchmark
-from predictive_control.experiments.tracking import make_controller
+from predictive_control.experiments.registry import make_controller
 from predictive_control.experiments.warmup import load_kernels
 from predictive_control.model.planar_chain import alternating_chain, planar_chain_urdf
 from predictive_control.sim.simulator import SimulationSettings
