@@ -442,9 +442,12 @@ def test_ctrl_c_during_track_keeps_partial_result(tmp_path):
 
 def test_ctrl_c_during_benchmark_keeps_interrupted_row(tmp_path):
     """SIGINT during benchmark --arm 3dof --method vpc-paper: exit 130 and the JSON holds
-    the interrupted row (status 'interrupted', the time reached)."""
+    the interrupted row (status 'interrupted', the time reached). (With the closed form,
+    --homogeneous direct: the compiled solve runs the whole 10 s in ~1.5 s, about the time
+    this test waits before Ctrl-C.)"""
     file = tmp_path / "rows.json"
-    proc = _start("benchmark", "--arm", "3dof", "--method", "vpc-paper", "--json", file)
+    proc = _start("benchmark", "--arm", "3dof", "--method", "vpc-paper", "--homogeneous",
+                  "direct", "--json", file)  # fmt: skip
     _wait_for(proc, proc.stderr, b"3dof vpc-paper", SUBPROCESS_TIMEOUT_S)  # the progress bar
     code, _, err = _interrupt(proc)
     assert code == EXIT_INTERRUPTED, err
