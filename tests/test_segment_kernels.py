@@ -259,6 +259,7 @@ def test_kernels_are_cached_after_a_solve(arm):
 def test_load_kernels_compiles_what_a_run_calls():
     """The command line's warm-up leaves every entry point a run calls compiled, with the
     argument types of a run (a later call with them adds no signature)."""
+    from predictive_control.control import observer
     from predictive_control.control.paper import VariationalPredictiveController
     from predictive_control.experiments.warmup import load_kernels
     from predictive_control.model import dynamics, stacked_model
@@ -274,7 +275,7 @@ def test_load_kernels_compiles_what_a_run_calls():
         linearisation._linear_models, dynamics._generalised_force, dynamics._motor_torques,
         multisegment_plan._propagate_chain, step_kernels.stage_state, step_kernels.rk4_update,
         step_kernels.within_bounds, step_kernels.finite_state, one_linearisation._plan,
-        one_linearisation._growth, kernels.torque_samples,
+        one_linearisation._growth, kernels.torque_samples, observer._window_fit,
     ]  # fmt: skip
     assert all(len(f.signatures) >= 1 for f in entries), [f.__name__ for f in entries]
     before = [len(f.signatures) for f in entries]

@@ -31,6 +31,7 @@ from ..model.integration import rk4_predict
 from ..problem.basis import TimeBasis
 from ..problem.costs import SectionCost, Weights
 from ..task.tracking_task import TrackingTask
+from .observer import DisturbanceObserver
 from .torque_limits import TorqueLimits
 
 TORQUE_EVALUATIONS = ("planned", "linear")
@@ -245,7 +246,14 @@ class RecedingHorizonController:
         self._pending: deque[AppliedPlan] = deque()
         self._q_posture: np.ndarray | None = self.cost.posture_reference
         self._observing = _observer_on(settings)
-        self._samples: deque[tuple] = deque()
+        self.observer = (
+            DisturbanceObserver(
+                dynamics, settings.observer_window_s, settings.observer_gain, plant_step_s
+            )
+            if self._observing
+            else None
+        )
+        """The disturbance observer (None when off)."""
         self._stages_per_s = 2.0 / plant_step_s
         self._stages_per_plan = int(round(2.0 * self.dt_apply_s / plant_step_s)) + 1
         """Stage times s_j = j h / 2 in one application interval, its ends included."""
@@ -269,7 +277,8 @@ class RecedingHorizonController:
         self._t_last = self._t_start = -math.inf
         self.plan, self._applied = None, None
         self._pending.clear()
-        self._samples.clear()
+        if self.observer is not None:
+            self.observer.reset()
         self.disturbance = np.zeros(self.dynamics.nv)
         if self.cost.posture_reference is None:
             self._q_posture = np.array(q, dtype=float)
@@ -299,14 +308,15 @@ class RecedingHorizonController:
         under the plans applied meanwhile); until then the previous plan goes on.
         """
         if self._observing:  # the state seen at this plant step and the torque applied here
-            self._sample(t, np.array(q), np.array(v), self.torque(t, q, v))
+            used = self._applied.disturbance if self._applied is not None else self.disturbance
+            self.observer.sample(t, np.array(q), np.array(v), self.torque(t, q, v), used)
         if t < self._t_last + self.dt_apply_s - 1e-9:
             return
         a = acceleration()
         wall = time.perf_counter()
         q, v = np.array(q), np.array(v)
         if self._observing and self._applied is not None:
-            self._observe(t, q, v)
+            self.disturbance = self.observer.update(t, q).copy()
         delay = self.settings.delay_s
         t_plan, q_plan, v_plan, a_plan = (t, q, v, np.array(a)) if delay == 0 else (
             self._predict(t, q, v, delay)
@@ -435,44 +445,6 @@ class RecedingHorizonController:
         q, v = rk4_predict(dyn.model, t, q, v, delay, accel, self.plant_step_s)
         return t + delay, q, v, accel(t + delay, q, v)
 
-    def _observe(self, t: float, q: np.ndarray, v: np.ndarray) -> None:
-        """Integral action on the generalised force d the model misses.
-
-        The controller sees the state at every plant step (t_j, q_j, v_j) and knows the
-        torque tau_j it applied and the estimate d_j its plan assumed. The model's
-        acceleration a_j = q''(q_j, v_j, tau_j, d_j) integrated over the last
-        ``observer_window_s`` (Simpson's rule) predicts the velocity; the measured velocity
-        drifts from it by M^-1 (d - d_j) per second (Eq. (1) with d on the right). A
-        straight-line fit of that drift over the window (slope s; the intercept takes the
-        noise of the first sample) gives ``d <- mean(d_j) + gain M(q) s``. The plan's own
-        prediction is not used: its linearisation error would be taken for a model error.
-        """
-        window = self._samples
-        horizon = self.settings.observer_window_s
-        while window and window[0][0] < t - horizon - 1e-9:
-            window.popleft()
-        if len(window) < 3:
-            return
-        dyn = self.dynamics
-        times = np.array([w[0] for w in window])
-        velocities = np.array([w[2] for w in window])
-        accel = np.array([w[4] for w in window])
-        drift = velocities - velocities[0] - _cumulative_integral(times, accel)
-        x = times - times.mean()
-        slope = (x @ (drift - drift.mean(axis=0))) / (x @ x)
-        used = np.mean([w[5] for w in window], axis=0)
-        self.disturbance = used + self.settings.observer_gain * dyn.mass_matrix(q) @ slope
-
-    def _sample(self, t: float, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> None:
-        """Keep the state measured at a plant step's start (``update``), the torque the
-        applied plan gives there (its left limit at a re-planning instant), the model's
-        acceleration under it and the estimate the applied plan assumed."""
-        if not self._samples or t > self._samples[-1][0] + 0.5 * self.plant_step_s:
-            applied = self._applied
-            d = np.zeros(self.dynamics.nv) if applied is None else applied.disturbance
-            a = self.dynamics.forward_dynamics(q, v, tau, d)
-            self._samples.append((t, q.copy(), v.copy(), tau, a, d))
-
 
 @dataclass(frozen=True, eq=False)
 class AppliedPlan:
@@ -495,12 +467,6 @@ class AppliedPlan:
     disturbance: np.ndarray
     t_measured: float
     torques: list[np.ndarray] = field(default_factory=list, repr=False)
-
-
-def _cumulative_integral(times: np.ndarray, values: np.ndarray) -> np.ndarray:
-    """int_{t_0}^{t_j} values dt at every sample (trapezoidal rule), shape of ``values``."""
-    steps = 0.5 * np.diff(times)[:, None] * (values[1:] + values[:-1])
-    return np.vstack([np.zeros((1, values.shape[1])), np.cumsum(steps, axis=0)])
 
 
 def _observer_on(settings: RecedingHorizonSettings) -> bool:

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import logging
 
+from ..control import observer
 from ..model import dynamics, stacked_model
 from ..problem import linearisation
 from ..sim import step_kernels
@@ -30,6 +31,7 @@ KERNEL_MODULES = (
     multisegment_plan,
     one_linearisation,
     step_kernels,
+    observer,
 )
 """Every module with compiled kernels, each with its ``warm_up()``."""
 
