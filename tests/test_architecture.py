@@ -5,6 +5,8 @@ from __future__ import annotations
 import ast
 from pathlib import Path
 
+import pytest
+
 import predictive_control
 
 PACKAGE = Path(predictive_control.__file__).resolve().parent
@@ -125,3 +127,19 @@ def test_no_import_circle():
         if module not in state:
             cycle = visit(module)
             assert cycle is None, " -> ".join(cycle)
+
+
+def test_every_package_directory_ships_in_the_wheel():
+    """pyproject.toml lists the packages by hand; a subpackage missing there installs
+    fine in editable mode and breaks every non-editable install (the CI's)."""
+    tomllib = pytest.importorskip("tomllib")
+    root = Path(__file__).resolve().parents[1]
+    config = tomllib.loads((root / "pyproject.toml").read_text())
+    listed = set(config["tool"]["setuptools"]["packages"])
+    source = root / "predictive_control"
+    on_disk = {
+        ".".join(("predictive_control", *init.parent.relative_to(source).parts))
+        for init in source.rglob("__init__.py")
+    }
+    assert on_disk - listed == set(), "add these to [tool.setuptools] packages in pyproject.toml"
+    assert "predictive_control.robots" in listed
