@@ -13,7 +13,7 @@ PACKAGE = Path(predictive_control.__file__).resolve().parent
 
 STAGES = (
     ("errors", "compiled"),
-    ("model",),
+    ("model", "robots"),  # robots/: the bundled robot files (installed into the package)
     ("task",),
     ("problem",),
     ("solvers",),
