@@ -60,7 +60,8 @@ def row_of(case: str, method: str, result, limits) -> dict[str, Any]:
 def run_suite(args: argparse.Namespace) -> int:
     """Run the suite; exit 0, 130 when interrupted (finished rows kept)."""
     suite = args.suite
-    cases = suites.arm_cases() if suite == "arms" else suites.limited_cases()
+    with model_warnings_as_notes():
+        cases = suites.arm_cases() if suite == "arms" else suites.limited_cases()
     rows: list[dict[str, Any]] = []
     interrupted = False
 
@@ -74,9 +75,12 @@ def run_suite(args: argparse.Namespace) -> int:
     load_kernels()
     try:
         for case in cases:
-            with progress_bar(
-                f"{case.case} {case.method}", case.duration_s, disable=args.quiet
-            ) as bar:
+            with (
+                progress_bar(
+                    f"{case.case} {case.method}", case.duration_s, disable=args.quiet
+                ) as bar,
+                model_warnings_as_notes(),
+            ):
                 result, limits = suites.run_suite_case(case, progress=bar)
             rows.append(row_of(case.case, case.method, result, limits))
             write_json()
