@@ -125,9 +125,11 @@ def run_and_write(
     if plot_path is not None:
         from ..viz.front_plot import plot_front
 
+        both = len(config.peer_actuations) > 1
         title = (
             f"{config.arm}, same cost and plant, {config.repeats} repeat(s) in one process; "
-            f"peer actuation: {' and '.join(config.peer_actuations)} (open markers: python)"
+            f"peer actuation: {' and '.join(config.peer_actuations)}"
+            + (" (open markers: python)" if both else "")
         )
         print(f"front plot: {plot_front(rows, plot_path, title)}")
     if json_path is not None:

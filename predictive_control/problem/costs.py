@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -107,12 +108,14 @@ class SectionCost:
             float(limit_weight),
         )
 
-    @property
+    @cached_property
     def has_posture(self) -> bool:
+        """Whether the posture rows are present (asked every section: cached)."""
         return bool(np.any(self.posture_weights > 0))
 
-    @property
+    @cached_property
     def has_velocity(self) -> bool:
+        """Whether the velocity rows are present (cached, as :attr:`has_posture`)."""
         return bool(np.any(self.velocity_weights > 0))
 
     @property
