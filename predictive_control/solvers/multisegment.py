@@ -8,11 +8,13 @@ Pinocchio pass and one compiled call); then a solver turns them into a
 
 * ``"compiled"`` (default): the Euler-Lagrange systems, the segment flows and the junction
   solve in one compiled call (:func:`~predictive_control.solvers.compiled.plan_section`,
-  ~0.2 ms a section at K = 16 on the 3DoF arm);
+  ~0.2 ms a section at K = 16 on the 3DoF arm; with a torque-rate penalty
+  :func:`~predictive_control.solvers.compiled.plan_torque_rate_section`);
 * ``"banded"`` / ``"dense"``: the numpy reference (:class:`ReferenceSolve`:
-  :mod:`~predictive_control.problem.euler_lagrange`, scipy's expm,
+  :mod:`~predictive_control.problem.euler_lagrange` or
+  :mod:`~predictive_control.problem.torque_rate`, scipy's expm,
   :mod:`~predictive_control.solvers.junction_system` with banded or dense LU); also the
-  path of the torque-rate variant and of states larger than :data:`COMPILED_MAX_SIZE`.
+  path of states larger than :data:`COMPILED_MAX_SIZE`.
 
 Both consume the same coefficients, so a cost term is written once (problem stage).
 """
@@ -29,6 +31,7 @@ from ..model.dynamics import PartitionedDynamics
 from ..problem.costs import SectionCost, Weights
 from ..problem.euler_lagrange import StateLayout
 from ..problem.linearisation import SectionLinearisation, as_problem
+from ..problem.torque_rate import RateLayout, state_rows
 from ..task.tracking_task import TrackingTask
 from . import compiled as kernels
 from .multisegment_plan import MultiSegmentPlan, TorqueModel
@@ -77,8 +80,7 @@ class SectionSolver:
         settings: Controller settings (``MultiSegmentSettings`` of
             :mod:`predictive_control.control.multisegment`).
         solver: "compiled" (default; "banded" for states larger than
-            :data:`COMPILED_MAX_SIZE` and for the torque-rate variant), "banded" or
-            "dense" (numpy reference).
+            :data:`COMPILED_MAX_SIZE`), "banded" or "dense" (numpy reference).
         cost: The cost terms; default the paper's two terms and the terminal weight.
         torque_model: Give every plan the linear model of its torque (Eq. (5) linearised
             on each segment), which the torque limits' active set reads.
@@ -100,29 +102,42 @@ class SectionSolver:
     ):
         if solver not in SOLVERS:
             raise SettingsError("solver", solver, f"use one of {SOLVERS}")
-        size = 4 * dynamics.nv + 2 * dynamics.n_constraints + settings.basis.size
-        if solver == "compiled" and (size > COMPILED_MAX_SIZE or settings.w_torque_rate > 0):
+        f, m = dynamics.nv, dynamics.n_inputs
+        rate = settings.w_torque_rate > 0
+        nz = 6 * f + 2 * m if rate else 4 * f + 2 * dynamics.n_constraints
+        if solver == "compiled" and nz + settings.basis.size > COMPILED_MAX_SIZE:
             solver = "banded"
         self.dynamics, self.task, self.settings, self.solver = dynamics, task, settings, solver
         self.cost = cost if cost is not None else default_cost(dynamics, settings)
         K, h = settings.segments, settings.segment_s
         self.basis = basis = settings.basis.on(h)
         self.linearisation = SectionLinearisation(dynamics, task, self.cost, basis, K)
-        unsupported = [n for n in ("velocity", "limits") if n in self.rows]
+        unsupported = [n for n in ("limits",) if n in self.rows]
         if self.linearisation.static_effort:
             unsupported.append("static effort")
-        if settings.w_torque_rate > 0 and unsupported:
+        if rate and unsupported:
             raise SettingsError(
                 "w_torque_rate",
                 settings.w_torque_rate,
-                "the torque-rate variant supports the tracking and posture terms only, "
-                f"not {', '.join(unsupported)} (set w_torque_rate = 0 or drop those terms)",
+                "the torque-rate variant supports the tracking, posture and velocity terms "
+                f"only, not {', '.join(unsupported)} (set w_torque_rate = 0 or drop those "
+                "terms)",
             )
         sigmas = (0.5 * h, 0.5 * h + settings.dt_apply_s) if mid_states else ()
         self._sigmas = [s for s in sigmas if s <= h]
         self._thetas = np.array(self._sigmas) / h
-        self.layout = StateLayout(dynamics.nv, dynamics.n_constraints)
+        self.layout = RateLayout(f, m) if rate else StateLayout(f, dynamics.n_constraints)
         self._segment = (basis.D, h, basis.at_start, basis.at_end)
+        self._rate = None  # the torque-rate variant's constants (TorqueRateData but M, tau)
+        if rate:
+            self._rate = (
+                np.ascontiguousarray(dynamics.robot.H, dtype=float),
+                state_rows(self.rows),
+                float(settings.w_tau),
+                float(settings.w_torque_rate),
+                np.ascontiguousarray(basis.constant_coefficients, dtype=float),
+            )
+            self._zero_torque = np.zeros(m)
         self._independent = np.zeros((0, basis.size))  # (segments: their own linearisations)
         self.torque_model = torque_model
         self._torque_map = np.ascontiguousarray(dynamics.torque_map)
@@ -154,11 +169,21 @@ class SectionSolver:
             problem = as_problem(arrays, lin, section, t)
             return self._reference_plan(problem, lin, q, v, tau_start)
         D, h, phi0, phih = self._segment
-        out = kernels.plan_section(
-            arrays,
-            kernels.SegmentData(D, h, phi0, phih, v, self._thetas, lin.Y, self._independent),
-        )
+        seg = kernels.SegmentData(D, h, phi0, phih, v, self._thetas, lin.Y, self._independent)
+        if self._rate is None:
+            out = kernels.plan_section(arrays, seg)
+        else:
+            H, rows, w_tau, w_rate, ones = self._rate
+            tau0 = self._zero_torque if tau_start is None else np.asarray(tau_start, dtype=float)
+            rate = kernels.TorqueRateData(lin.M, lin.Dv, lin.Dq, H, rows, w_tau, w_rate, tau0, ones)
+            out = kernels.plan_torque_rate_section(arrays, rate, seg)
         if out.status == kernels.SINGULAR_KKT:
+            if self._rate is not None:
+                raise SingularSystemError(
+                    f"the mass matrix M of segment {out.segment} is singular",
+                    time_s=t,
+                    hint="check the robot's inertias",
+                )
             raise SingularSystemError(
                 f"A_z,ho (Eq. (36)) of segment {out.segment} is singular",
                 time_s=t,
@@ -173,7 +198,8 @@ class SectionSolver:
         dynamics, settings = self.dynamics, self.settings
 
         def reference() -> ReferenceSolve:
-            return ReferenceSolve(as_problem(arrays, lin, section, t), dynamics, settings, v)
+            problem = as_problem(arrays, lin, section, t)
+            return ReferenceSolve(problem, dynamics, settings, v, tau_start)
 
         return self._plan(
             lin, arrays.id_const, augmented=out.aug, flow=out.flow, starts=out.starts, q_start=q,

@@ -15,7 +15,7 @@ import scipy.linalg as sla
 from ..model.dynamics import PartitionedDynamics
 from ..problem.euler_lagrange import EulerLagrangeSystem
 from ..problem.linearisation import LinearisedProblem
-from ..problem.torque_rate import TorqueRateSystem
+from ..problem.torque_rate import TorqueRateSystem, state_rows
 from . import compiled as kernels
 from .junction_system import assemble
 
@@ -50,9 +50,12 @@ class ReferenceSolve:
         basis = problem.basis
         t = problem.t_start
         if settings.w_torque_rate > 0:
-            state_rows = _state_rows(problem)
             self.system = TorqueRateSystem(
-                problem, dynamics.robot.H, settings.w_tau, settings.w_torque_rate, state_rows
+                problem,
+                dynamics.robot.H,
+                settings.w_tau,
+                settings.w_torque_rate,
+                state_rows(problem.rows),
             )
         else:
             self.system = EulerLagrangeSystem(problem, time_s=t)
@@ -78,11 +81,3 @@ class ReferenceSolve:
             self.terminal = (2.0 * c_T.T @ c_T @ rows.R["y"][K - 1], 2.0 * c_T.T @ P_T @ phih)
         self.junction = assemble(start_rows, system, self.transition, phi0, phih, self.terminal)
         self.basis, self.phi0 = basis, phi0
-
-
-def _state_rows(problem: LinearisedProblem) -> np.ndarray:
-    """Rows of E that the torque-rate variant keeps as they are (tracking and posture:
-    they depend on y only); the effort term becomes its own torque variable."""
-    rows = problem.rows
-    kept = [rows[name] for name in ("tracking", "posture") if name in rows]
-    return np.concatenate([np.arange(r.start, r.stop) for r in kept])

@@ -1,8 +1,9 @@
 """The compiled multi-segment section solve (numba), split by concern: small dense
 algebra (:mod:`.dense`), segment exponentials (:mod:`.expm`; from a few columns and the
 shift structure of the augmented matrices, :mod:`.shift_flow`), the Euler-Lagrange system
-(:mod:`.euler_lagrange`), the junction system (:mod:`.junction`) and the whole section
-(:mod:`.section`). :func:`warm_up` loads (or, the first time on a machine, compiles) them.
+(:mod:`.euler_lagrange`; with a torque-rate penalty :mod:`.torque_rate`), the junction
+system (:mod:`.junction`) and the whole section (:mod:`.section`). :func:`warm_up` loads
+(or, the first time on a machine, compiles) them.
 """
 
 from .elimination import solve_junctions, solve_junctions_blocked
@@ -18,10 +19,17 @@ from .expm import (
     states_within,
     states_within_batched,
 )
-from .junction import junction_blocks
-from .section import CompiledPlan, SegmentData, compiled_here, plan_section
+from .junction import junction_blocks, junction_rows
+from .section import (
+    CompiledPlan,
+    SegmentData,
+    compiled_here,
+    plan_section,
+    plan_torque_rate_section,
+)
 from .shift_flow import segment_flow_shifted, shared_segment_flow
 from .torque import torque_samples
+from .torque_rate import TorqueRateData, torque_rate_system
 
 __all__ = [
     "OK",
@@ -29,13 +37,16 @@ __all__ = [
     "SINGULAR_KKT",
     "CompiledPlan",
     "SegmentData",
+    "TorqueRateData",
     "balance",
     "balanced_stack",
     "compiled_here",
     "euler_lagrange",
     "expm_balanced",
     "junction_blocks",
+    "junction_rows",
     "plan_section",
+    "plan_torque_rate_section",
     "propagate",
     "segment_flow",
     "segment_flow_batched",
@@ -46,6 +57,7 @@ __all__ = [
     "states_in_segments",
     "states_within",
     "states_within_batched",
+    "torque_rate_system",
     "torque_samples",
 ]
 
@@ -72,6 +84,11 @@ def warm_up() -> None:
     D = np.diag(np.arange(1.0, n), -1)
     seg = SegmentData(D, 0.1, r(n), r(n), r(f), np.array([0.5, 0.55]), r(K, f), r(0, n))
     plan = plan_section(arrays, seg)
+    m = 1  # the torque-rate variant on the same section (f = 2 DoF, one motor)
+    M = np.tile(np.eye(f), (K, 1, 1))
+    rate = TorqueRateData(M, r(K, f, f), r(K, f, f), r(f, m), np.arange(2, dtype=np.int64),
+                          1.0, 0.1, r(m), r(n))  # fmt: skip
+    plan_torque_rate_section(arrays, rate, seg)
     states_in_segments(plan.aug, plan.starts, np.full(K, 0.01), plan.balance)
     propagate(plan.aug[0], plan.starts[0], 0.01, plan.balance)
     torque_samples(r(1, f), r(K, f, f), r(K, f, f), r(K, f, f), r(K, f), plan.starts,

@@ -23,8 +23,9 @@ from ...compiled import jit
 from .elimination import solve_junctions_blocked
 from .euler_lagrange import OK, SINGULAR_JUNCTION, euler_lagrange
 from .expm import balance, balanced_stack, states_within_batched
-from .junction import junction_blocks
+from .junction import junction_rows
 from .shift_flow import segment_flow_shifted, shared_segment_flow
+from .torque_rate import torque_rate_system
 
 
 class SegmentData(NamedTuple):
@@ -96,17 +97,63 @@ def _plan_section(arrays, seg):
     """:func:`plan_section`'s compiled body. It returns a plain tuple: boxing a named
     tuple calls its Python constructor, and a Ctrl-C arriving just then crashed numba's
     boxing code (segmentation fault, numba 0.68)."""
-    K, p, f = arrays.ag.shape
+    p, f = arrays.ag.shape[1], arrays.ag.shape[2]
+    aug, Rr, Cr, status, bad = euler_lagrange(
+        arrays.aE, arrays.bE, arrays.cE, arrays.PE, arrays.ag, arrays.bg, arrays.cg,
+        arrays.Pg, seg.D,
+    )  # fmt: skip
+    start_values = np.zeros(2 * f)  # y = 0, y' = q'_s (Eqs. (14)-(15))
+    start_values[f:] = seg.v0
+    return _solve_segments(aug, Rr, Cr, status, bad, f, p, start_values, 4 * f, arrays, seg)
+
+
+def plan_torque_rate_section(arrays, rate, seg) -> CompiledPlan:
+    """The multi-segment section of the torque-rate variant
+    (:mod:`predictive_control.problem.torque_rate`) in one compiled call: its system
+    (:func:`~.torque_rate.torque_rate_system`), then the flows, junction rows and solve of
+    :func:`plan_section`.
+
+    Args:
+        arrays: :class:`~predictive_control.problem.linearisation.SectionArrays`.
+        rate: :class:`~.torque_rate.TorqueRateData`.
+        seg: :class:`SegmentData` (``phi_starts`` empty: independent segments).
+
+    Returns:
+        :class:`CompiledPlan` with z = [y'''; lam'; tau'; y''; lam; tau; y'; y] (status
+        ``SINGULAR_KKT``: M singular at ``segment``).
+    """
+    return CompiledPlan(*_plan_torque_rate_section(arrays, rate, seg))
+
+
+@jit
+def _plan_torque_rate_section(arrays, rate, seg):
+    """:func:`plan_torque_rate_section`'s compiled body (a plain tuple, as
+    :func:`_plan_section`)."""
+    f, m = rate.H.shape
+    aug, Rr, Cr, status, bad = torque_rate_system(
+        arrays.bE, arrays.cE, arrays.PE, arrays.id_const, rate, seg.D
+    )
+    start_values = np.zeros(2 * f + m)  # y = 0, y' = q'_s, tau = the torque applied before
+    start_values[f : 2 * f] = seg.v0
+    start_values[2 * f :] = rate.tau_start
+    # (lam, tau) in the places of mu: p = f + m; y, y', tau, p1, p0, p_tau continuous.
+    return _solve_segments(aug, Rr, Cr, status, bad, f, f + m, start_values, 4 * f + 2 * m,
+                           arrays, seg)  # fmt: skip
+
+
+@jit
+def _solve_segments(aug, Rr, Cr, status, bad, f, p, start_values, n_continuity, arrays, seg):
+    """The part of a section solve that the variants share: from the segments' augmented
+    matrices (z of Eq. (35) with sizes f and p) and boundary rows (in the order of
+    :func:`~.junction.junction_rows`) to the flows, the junction solve, the states within
+    the segments and the consistency gap. Returns :class:`CompiledPlan`'s fields."""
+    K = aug.shape[0]
     n = seg.D.shape[0]
     nz = 4 * f + 2 * p
     N = nz + n
     n_theta = seg.thetas.shape[0]
     starts = np.empty((K, N))
     states = np.empty((n_theta, K, N))
-    aug, Rr, Cr, status, bad = euler_lagrange(
-        arrays.aE, arrays.bE, arrays.cE, arrays.PE, arrays.ag, arrays.bg, arrays.cg,
-        arrays.Pg, seg.D,
-    )  # fmt: skip
     if status != OK:
         return status, bad, aug, np.empty((K, N, nz + 1)), starts, states, np.ones(N), np.nan
     d = balance(aug[0])
@@ -116,8 +163,8 @@ def _plan_section(arrays, seg):
         flow, _ = shared_segment_flow(aug, seg.h, d, f, p, seg.phi_starts, seg.phih)
     else:
         flow, _ = segment_flow_shifted(aug, seg.h, d, f, p, seg.phi0, stack)
-    X, Yb, b, rows = junction_blocks(flow, Rr, Cr, seg.phi0, seg.phih, seg.v0, f, p,
-                                     arrays.terminal_c, arrays.terminal_P)  # fmt: skip
+    X, Yb, b, rows = junction_rows(flow, Rr, Cr, seg.phi0, seg.phih, start_values, n_continuity,
+                                   f, p, arrays.terminal_c, arrays.terminal_P)  # fmt: skip
     Z, ok = solve_junctions_blocked(X, Yb, b, rows)
     if not ok:
         return SINGULAR_JUNCTION, -1, aug, flow, starts, states, d, np.nan
