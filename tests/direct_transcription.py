@@ -143,11 +143,13 @@ def direct_solve_torque_rate(
     v_s,
     tau_s,
     n_intervals: int,
+    state_rows=None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The torque-rate section problem on a grid, with the torque as an unknown.
 
-    Minimise sum_j h (|E_r,j|^2 + w_tau^2 |tau_j|^2 + w_rate^2 |tau'_j|^2) (tau' by forward
-    differences) subject to the
+    Minimise sum_j h (|E_x,j|^2 + w_tau^2 |tau_j|^2 + w_rate^2 |tau'_j|^2) (tau' by forward
+    differences; E_x = b_E y' + c_E y + P_E phi on ``state_rows`` of E, default the first
+    ``n_outputs``, y' by central differences) subject to the
     linearised equation of motion M y'' + D_v y' + D_q y - H tau + c = 0 at interior nodes,
     y(0) = 0, y'(0) = v_s, tau(0) = tau_s (central differences, as :func:`direct_solve`).
 
@@ -164,6 +166,7 @@ def direct_solve_torque_rate(
     rows_A, cols_A, vals_A, b_A = [], [], [], []
     rows_C, cols_C, vals_C, d_C = [], [], [], []
     r_a = r_c = 0
+    kept = np.arange(n_outputs) if state_rows is None else np.asarray(state_rows)
 
     def put(rows, cols, vals, r0, c0, block):
         rr, cc = np.nonzero(block)
@@ -176,9 +179,12 @@ def direct_solve_torque_rate(
         pb = problems[k]
         phi = pb.basis.values(s[j] - k * segment_s)
         w = np.sqrt(h)
-        put(rows_A, cols_A, vals_A, r_a, j * nu, w * pb.gamma_E[:n_outputs])
-        b_A += list(-w * (pb.P_E[:n_outputs] @ phi))
-        r_a += n_outputs
+        put(rows_A, cols_A, vals_A, r_a, j * nu, w * pb.gamma_E[kept])
+        beta = w * pb.beta_E[kept] / (2 * h)
+        put(rows_A, cols_A, vals_A, r_a, (j + 1) * nu, beta)
+        put(rows_A, cols_A, vals_A, r_a, (j - 1) * nu, -beta)
+        b_A += list(-w * (pb.P_E[kept] @ phi))
+        r_a += kept.size
         put(rows_A, cols_A, vals_A, r_a, j * nu + f, w * w_tau * np.eye(m))
         b_A += [0.0] * m
         r_a += m

@@ -270,7 +270,8 @@ def test_load_kernels_compiles_what_a_run_calls():
 
     load_kernels()
     entries = [
-        kernels.section._plan_section, kernels.states_in_segments, kernels.propagate,
+        kernels.section._plan_section, kernels.section._plan_torque_rate_section,
+        kernels.states_in_segments, kernels.propagate,
         kernels.balance, stacked_model.copy_blocks, trajectory._circle_positions,
         linearisation._linear_models, dynamics._generalised_force, dynamics._motor_torques,
         multisegment_plan._propagate_chain, step_kernels.stage_state, step_kernels.rk4_update,
@@ -282,7 +283,9 @@ def test_load_kernels_compiles_what_a_run_calls():
     bench = load_benchmark("3dof")
     dyn, task = PartitionedDynamics(bench.robot), TrackingTask(bench.trajectory)
     st = MultiSegmentSettings()
+    rate = MultiSegmentSettings(w_torque_rate=0.003)  # (the compiled torque-rate path)
     for controller in (MultiSegmentController(dyn, task, st),
+                       MultiSegmentController(dyn, task, rate),
                        VariationalPredictiveController(dyn, task)):  # fmt: skip
         result = simulate(
             dyn, controller, bench.trajectory, bench.q0,

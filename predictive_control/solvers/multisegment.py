@@ -129,9 +129,9 @@ class SectionSolver:
         self.layout = RateLayout(f, m) if rate else StateLayout(f, dynamics.n_constraints)
         self._segment = (basis.D, h, basis.at_start, basis.at_end)
         self._rate = None  # the torque-rate variant's constants (TorqueRateData but M, tau)
-        if rate:
+        if rate:  # (writable copies: the argument types of the kernels' warm-up)
             self._rate = (
-                np.ascontiguousarray(dynamics.robot.H, dtype=float),
+                np.array(dynamics.robot.H, dtype=float, order="C"),
                 state_rows(self.rows),
                 float(settings.w_tau),
                 float(settings.w_torque_rate),
