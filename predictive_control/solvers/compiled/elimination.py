@@ -1,10 +1,11 @@
 """Block elimination of the junction system (numba).
 
-The rows of :func:`~predictive_control.solvers.compiled.junction.junction_blocks` are
-equilibrated, then eliminated segment by segment: step k removes z_k from the 2f rows
-carried over from step k - 1 and segment k's own rows (nz + 2f rows, nz pivots with
-partial pivoting: the pivot candidates of a banded LU of the whole system), and the 2f
-rows left carry on to z_{k+1}; back substitution gives every z_k. O(K nz^3), never the
+The rows of :func:`~predictive_control.solvers.compiled.junction.junction_rows` are
+equilibrated, then eliminated segment by segment: step k removes z_k from the s rows
+carried over from step k - 1 and segment k's own rows (nz + s rows, nz pivots with
+partial pivoting: the pivot candidates of a banded LU of the whole system; s = 2f start
+rows, 2f + m with a torque-rate penalty), and the s rows left carry on to z_{k+1}; back
+substitution gives every z_k. O(K nz^3), never the
 whole matrix.
 
 A step eliminates either one column at a time (:func:`eliminate`, the plain reference)
@@ -30,7 +31,7 @@ def solve_junctions(X, Y, b, rows):
     time: the plain reference of :func:`solve_junctions_blocked`.
 
     Args:
-        X, Y (K, nz + 2f, nz), b (K, nz + 2f), rows (K,): as returned by
+        X, Y (K, nz + s, nz), b (K, nz + s), rows (K,): as returned by
             :func:`~predictive_control.solvers.compiled.junction.junction_blocks`
             (overwritten).
 
@@ -104,7 +105,7 @@ def equilibration(X, Y, rows):
     """Scales of the junction rows, then of the columns of each z_k, to unit max-norm.
 
     Returns:
-        (row (K, nz + 2f), col (K, nz), ok): the scaled system has entries
+        (row (K, nz + s), col (K, nz), ok): the scaled system has entries
         (X_k)_ij row_ki col_kj and (Y_k)_ij row_ki col_(k+1)j, and z_k = col_k * its
         unknowns; ok is False when a row or a column is zero or not finite.
     """
