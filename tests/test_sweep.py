@@ -295,3 +295,54 @@ def test_table6_example_runs_quick(tmp_path, capsys, monkeypatch):
     out = capsys.readouterr().out
     assert "paper: unstable" in out and "horizon_s [s]" in out
     assert (tmp_path / "table6.csv").exists()
+
+
+def test_a_sweep_runs_on_any_scenario_as_track_does(tmp_path):
+    """A sweep over a scenario that is not a benchmark arm (the UR5 with two passive
+    wrist springs, gravity on) in a worker process: each row equals the same run made
+    independently by ``track()`` (the user's entry point, which builds its own problem),
+    and a second call finds both rows in the table."""
+    from predictive_control import HalfCircle, MultiSegmentSettings, PassiveJoint, track
+    from predictive_control.experiments.scenario import Scenario
+
+    passive = (
+        PassiveJoint("wrist_1_joint", 20.0, 1.0, -1.8),
+        PassiveJoint("wrist_2_joint", 10.0, 0.5, -1.57),
+    )
+    path = HalfCircle(center=(0.467, 0.109, 0.281), radius=0.15, plane="xz", duration_s=3.0)
+    q0 = (0.0, -1.2, 1.5, -1.8, -1.57, 0.0)
+    scenario = Scenario("ur5", path, passive=passive, q0=q0, duration_s=SHORT_S, name="ur5 wrist")
+    base = SweepBase(method="vpc-multisegment", scenario=scenario)
+    table = tmp_path / "sweep.csv"
+    report = run_sweep(base, [parse_parameter("w_r=1000,2000")], table, quiet(workers=1))
+    assert (report.ran, report.skipped) == (2, 0)
+    rows = ResultTable(table).rows()
+    assert [r["arm"] for r in rows] == ["ur5 wrist", "ur5 wrist"]
+    assert all(r["key"].startswith("ur5_wrist-vpc-multisegment-w_r=") for r in rows)
+    for row in rows:
+        direct = track(
+            "ur5", path, passive=list(passive), q0=list(q0), duration_s=SHORT_S,
+            settings=MultiSegmentSettings(w_r=row["w_r"]),
+        )  # fmt: skip
+        assert row["status"] == direct.status == "ok"
+        assert math.isclose(row["duration_s"], SHORT_S)
+        assert math.isclose(row["rms_error_m"], direct.rms_error(), rel_tol=1e-9)
+        assert math.isclose(row["max_error_m"], direct.max_error(), rel_tol=1e-9)
+    assert rows[0]["rms_error_m"] != rows[1]["rms_error_m"]  # the swept weight acts
+    again = run_sweep(base, [parse_parameter("w_r=1000,2000")], table, quiet(workers=1))
+    assert (again.ran, again.skipped) == (0, 2)
+
+
+def test_a_scenario_and_its_benchmark_arm_are_different_runs():
+    """The key of a scenario run names the scenario (not the unused default arm), so a
+    table can hold both without one answering for the other."""
+    from predictive_control import HalfCircle
+    from predictive_control.experiments.scenario import Scenario
+
+    path = HalfCircle(center=(1.0, 0.5), radius=0.1, plane="xy", duration_s=1.0)
+    scenario = Scenario("planar_3dof", path, duration_s=SHORT_S)
+    a = run_key(SweepBase(duration_s=SHORT_S), {"w_r": 1000.0})
+    b = run_key(SweepBase(duration_s=SHORT_S, scenario=scenario), {"w_r": 1000.0})
+    assert a.startswith("3dof-") and b.startswith("planar_3dof-") and a != b
+    with pytest.raises(SettingsError, match="scenario"):
+        SweepBase(scenario="ur5")

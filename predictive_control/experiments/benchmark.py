@@ -22,6 +22,7 @@ from ..sim.result import SimulationResult
 from ..sim.simulator import SimulationSettings
 from . import registry
 from .benchmark_arms import ARMS, load_benchmark
+from .scenario import Scenario, TrackingProblem
 
 METHODS = tuple(registry.METHODS)
 """Method names (the registry's): the paper's controller, ours, and the two
@@ -117,19 +118,48 @@ def run_case(
     (10 s by default, the benchmark's window).
     """
     problem = load_benchmark(arm, config.variant)
-    settings = method_settings(method, config)
-    controller = registry.make_controller(method, problem, settings, config.simulation.dt_s)
-    sim = (
-        config.simulation
-        if duration_s is None
-        else replace(config.simulation, duration_s=duration_s)
-    )
     meta = {
-        "method": method,
-        "settings": registry.settings_dict(settings),
         "variant": config.variant,
         "coordinates": "joint (relative) angles, linearised in the deviation from q_s",
     }
+    sim = config.simulation if duration_s is None else replace(
+        config.simulation, duration_s=duration_s
+    )  # fmt: skip
+    return _simulate(problem, method, config, sim, progress, meta)
+
+
+def run_scenario(
+    scenario: Scenario,
+    method: str,
+    config: BenchmarkConfig = BenchmarkConfig(),
+    progress: Callable[[float], None] | None = None,
+    duration_s: float | None = None,
+) -> SimulationResult:
+    """Simulate any scenario (robot, path, start) with a method and the configuration's
+    settings, plant and noise (``config.arms`` and ``config.variant`` are not used).
+
+    The simulated time is ``duration_s`` if given, else the scenario's own (its
+    ``duration_s``, or its path's duration + 2 s).
+    """
+    problem = scenario.build()
+    duration = problem.default_duration_s() if duration_s is None else duration_s
+    sim = replace(config.simulation, duration_s=duration)
+    meta = {"scenario": scenario.name or scenario.robot}
+    return _simulate(problem, method, config, sim, progress, meta)
+
+
+def _simulate(
+    problem: TrackingProblem,
+    method: str,
+    config: BenchmarkConfig,
+    sim: SimulationSettings,
+    progress: Callable[[float], None] | None,
+    meta: dict[str, Any],
+) -> SimulationResult:
+    """One closed loop of ``method`` on ``problem`` with the configuration's settings."""
+    settings = method_settings(method, config)
+    controller = registry.make_controller(method, problem, settings, sim.dt_s)
+    meta = {"method": method, "settings": registry.settings_dict(settings), **meta}
     if settings is None:  # the baselines: the paper's weights give their cost J
         meta.update({"w_r": config.paper.w_r, "w_tau": config.paper.w_tau})
     return problem.simulate(controller, sim, progress=progress, meta=meta, **plant_options(config))

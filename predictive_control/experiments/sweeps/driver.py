@@ -59,7 +59,7 @@ def run_sweep(
     """
     runs = plan_runs(base, grid(parameters))
     with ResultTable(table) as tab:
-        rows, ran = run_all(runs, tab, execution, label=f"sweep {base.arm} {base.method}")
+        rows, ran = run_all(runs, tab, execution, label=f"sweep {base.label} {base.method}")
     return SweepReport(Path(table), rows, ran, len(runs) - ran)
 
 

@@ -23,7 +23,7 @@ from threadpoolctl import threadpool_limits
 
 from ...errors import PredictiveControlError, SettingsError
 from ...sim.result import SimulationResult
-from ..benchmark import benchmark_row, run_case
+from ..benchmark import benchmark_row, run_case, run_scenario
 from .grid import Point
 from .rows import flatten_row
 from .runs import Run, SweepBase, configure
@@ -33,11 +33,15 @@ Runner = Callable[["SweepBase", Point], "SimulationResult | dict[str, Any]"]
 
 
 def simulate_point(base: SweepBase, point: Point) -> SimulationResult:
-    """The default runner: one closed-loop run of the benchmark with the point's settings.
+    """The default runner: one closed-loop run of the benchmark arm (or of the base's
+    scenario) with the point's settings.
 
-    The simulated time is ``base.duration_s`` if set, else ``base.simulation.duration_s``.
+    The simulated time is ``base.duration_s`` if set, else ``base.simulation.duration_s``
+    (the scenario's own duration for a scenario).
     """
     method, config = configure(base, point)
+    if base.scenario is not None:
+        return run_scenario(base.scenario, method, config, duration_s=base.duration_s)
     return run_case(base.arm, method, config, duration_s=base.duration_s)
 
 

@@ -42,7 +42,9 @@ def make_row(run: Run, raw: Mapping[str, Any], criterion: StabilityCriterion) ->
     """The table row of a finished run: key, settings, verdict, metrics, finish time."""
     method, config = configure(run.base, run.point)
     settings = config.paper if method == "vpc-paper" else config.multisegment
-    row: dict[str, Any] = {"key": run.key, "kind": run.kind, "arm": run.base.arm, "method": method}
+    row: dict[str, Any] = {
+        "key": run.key, "kind": run.kind, "arm": run.base.label, "method": method,
+    }  # fmt: skip
     for name in SETTINGS_COLUMNS:
         row[name] = getattr(settings, name, None)
     row.update({k: v for k, v in run.point.items() if k in PLANT_PARAMETERS})

@@ -23,6 +23,7 @@ from ...sim.plants import PlantSpec
 from ...sim.simulator import SimulationSettings
 from ..benchmark import BenchmarkConfig
 from ..benchmark_arms import ARMS
+from ..scenario import Scenario
 from .grid import PLANT_PARAMETERS, SWEEP_METHODS, Point, format_value
 
 
@@ -42,6 +43,9 @@ class SweepBase:
         plant: Plant engine and model error; a point's ``plant_*`` factors replace the
             whole-arm stiffness / damping factors and the tip-mass factor.
         noise: Measurement noise.
+        scenario: Any tracking scenario (robot, path, start, duration) to sweep instead
+            of the benchmark arm ``arm``; None: the benchmark arm. With it,
+            ``duration_s`` None means the scenario's own duration.
     """
 
     arm: str = "3dof"
@@ -53,16 +57,29 @@ class SweepBase:
     variant: str = "ccw"
     plant: PlantSpec = field(default_factory=PlantSpec)
     noise: MeasurementNoise = field(default_factory=MeasurementNoise)
+    scenario: Scenario | None = None
 
     def __post_init__(self) -> None:
-        if self.arm not in ARMS:
-            raise SettingsError("arm", self.arm, f"use one of {ARMS}")
+        if self.scenario is None and self.arm not in ARMS:
+            raise SettingsError("arm", self.arm, f"use one of {ARMS} or give a scenario")
+        if self.scenario is not None and not isinstance(self.scenario, Scenario):
+            raise SettingsError(
+                "scenario", type(self.scenario).__name__, "a predictive_control Scenario"
+            )
         if self.method not in SWEEP_METHODS:
             raise SettingsError("method", self.method, f"use one of {SWEEP_METHODS}")
         if self.duration_s is not None and not (
             math.isfinite(self.duration_s) and self.duration_s > 0
         ):
             raise SettingsError("duration_s", self.duration_s, "must be positive")
+
+    @property
+    def label(self) -> str:
+        """What the runs are on: the benchmark arm, or the scenario's name (its robot's
+        when it has none)."""
+        if self.scenario is None:
+            return self.arm
+        return self.scenario.name or self.scenario.robot
 
 
 @dataclass(frozen=True)
@@ -138,7 +155,7 @@ def run_key(base: SweepBase, point: Point) -> str:
     method, config = configure(base, point)
     settings = config.paper if method == "vpc-paper" else config.multisegment
     described = {
-        "arm": base.arm,
+        "arm": base.label,
         "method": method,
         "variant": base.variant,
         "duration_s": base.duration_s,
@@ -149,9 +166,16 @@ def run_key(base: SweepBase, point: Point) -> str:
         described["plant"] = repr(config.plant)
     if config.noise.active:
         described["noise"] = repr(config.noise)
+    if base.scenario is not None:
+        described["scenario"] = repr(base.scenario)
     digest = hashlib.sha1(json.dumps(described, sort_keys=True).encode()).hexdigest()[:10]
     values = "_".join(f"{k}={format_value(point[k])}" for k in sorted(point) if k != "method")
-    return "-".join(p for p in (base.arm, method, values, digest) if p)
+    return "-".join(p for p in (_safe(base.label), method, values, digest) if p)
+
+
+def _safe(label: str) -> str:
+    """A label usable in a directory name (a scenario may be named by its robot file)."""
+    return "".join(c if c.isalnum() or c in "._" else "_" for c in label)
 
 
 def plan_runs(base: SweepBase, points: Iterable[Point], kind: str = "grid") -> list[Run]:
