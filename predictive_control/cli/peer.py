@@ -7,11 +7,8 @@ import sys
 from collections.abc import Iterator
 from typing import Any
 
-from ..experiments.benchmark import BenchmarkConfig, benchmark_row, plant_options
-from ..experiments.benchmark_arms import load_benchmark
-from ..model.dynamics import PartitionedDynamics
+from ..experiments.benchmark import BenchmarkConfig, benchmark_row, run_peer_case
 from ..sim.result import SimulationResult
-from ..sim.simulator import simulate
 from .progress import progress_bar
 
 
@@ -27,39 +24,18 @@ def peer_rows(
     The peer uses the multi-segment settings' weights, horizon, re-planning interval and
     terminal weight (the same cost), unless ``terminal_weight_s`` is given.
     """
-    from ..experiments.peers import CrocoddylMPC, PeerUnavailableError
-    from ..experiments.peers.crocoddyl_settings import same_cost_as
+    from ..experiments.peers import PeerUnavailableError, require_crocoddyl
 
-    st = config.multisegment
-    extra = {} if terminal_weight_s is None else {"terminal_weight_s": terminal_weight_s}
-    settings = same_cost_as(st, **extra)
+    name = controller_name(peer)
     for arm in config.arms:
-        bench = load_benchmark(arm, config.variant)
         try:
-            controller = CrocoddylMPC(bench.robot, bench.trajectory, settings)
+            require_crocoddyl()
         except PeerUnavailableError as exc:
             print(f"peer {peer} skipped: {exc}", file=sys.stderr)
-            yield skipped_row(arm, controller_name(peer), str(exc)), None
+            yield skipped_row(arm, name, str(exc)), None
             continue
-        meta = {
-            "arm": arm,
-            "method": controller.name,
-            "robot": bench.robot.name,
-            "w_r": settings.w_r,
-            "w_tau": settings.w_tau,
-            "settings": dict(settings.__dict__),
-        }
-        with progress_bar(f"{arm} {controller.name}", 10.0, disable=quiet) as bar:
-            result = simulate(
-                PartitionedDynamics(bench.robot),
-                controller,
-                bench.trajectory,
-                bench.q0,
-                settings=config.simulation,
-                progress=bar,
-                meta=meta,
-                **plant_options(config),
-            )
+        with progress_bar(f"{arm} {name}", 10.0, disable=quiet) as bar:
+            result = run_peer_case(arm, config, bar, terminal_weight_s)
         yield benchmark_row(result), result
 
 

@@ -165,6 +165,42 @@ def _simulate(
     return problem.simulate(controller, sim, progress=progress, meta=meta, **plant_options(config))
 
 
+def run_peer_case(
+    arm: str,
+    config: BenchmarkConfig = BenchmarkConfig(),
+    progress: Callable[[float], None] | None = None,
+    terminal_weight_s: float | None = None,
+) -> SimulationResult:
+    """Simulate the Crocoddyl peer on a benchmark arm with the same cost as the
+    multi-segment settings of ``config`` (weights, horizon, re-planning interval and
+    terminal weight, unless ``terminal_weight_s`` is given), on the configuration's plant.
+
+    Raises:
+        PeerUnavailableError: Crocoddyl is missing or paired with a bad Pinocchio.
+    """
+    from ..model.dynamics import PartitionedDynamics
+    from ..sim.simulator import simulate
+    from .peers import CrocoddylMPC
+    from .peers.crocoddyl_settings import same_cost_as
+
+    extra = {} if terminal_weight_s is None else {"terminal_weight_s": terminal_weight_s}
+    settings = same_cost_as(config.multisegment, **extra)
+    bench = load_benchmark(arm, config.variant)
+    controller = CrocoddylMPC(bench.robot, bench.trajectory, settings)
+    meta = {
+        "arm": arm,
+        "method": controller.name,
+        "robot": bench.robot.name,
+        "w_r": settings.w_r,
+        "w_tau": settings.w_tau,
+        "settings": dict(settings.__dict__),
+    }
+    return simulate(
+        PartitionedDynamics(bench.robot), controller, bench.trajectory, bench.q0,
+        settings=config.simulation, progress=progress, meta=meta, **plant_options(config),
+    )  # fmt: skip
+
+
 def plant_options(config: BenchmarkConfig) -> dict[str, Any]:
     """The plant and noise keywords of :func:`~predictive_control.sim.simulator.simulate`."""
     return {

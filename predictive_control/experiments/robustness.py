@@ -21,7 +21,7 @@ from typing import Any
 from ..model.model_error import ModelScale
 from ..sim.noise import MeasurementNoise
 from ..sim.result import SimulationResult
-from .benchmark import BenchmarkConfig, benchmark_row, plant_options, run_case
+from .benchmark import BenchmarkConfig, benchmark_row, run_case, run_peer_case
 
 ENCODER_NOISE = MeasurementNoise(q_std_rad=1e-4, v_std_rad_s=1e-2, seed=0)
 """Encoder-like measurement noise of the noisy row (issue 15)."""
@@ -128,34 +128,7 @@ def _run(arm, method, cfg, label, progress_factory) -> SimulationResult:
 def _simulate(arm: str, method: str, cfg: BenchmarkConfig, progress) -> SimulationResult:
     if method != PEER_METHOD:
         return run_case(arm, method, cfg, progress)
-    from ..model.dynamics import PartitionedDynamics
-    from ..sim.simulator import simulate
-    from .benchmark_arms import load_benchmark
-    from .peers import CrocoddylMPC
-    from .peers.crocoddyl_settings import same_cost_as
-
-    st = cfg.multisegment  # the same cost as ``benchmark --peer crocoddyl``
-    settings = same_cost_as(st)
-    bench = load_benchmark(arm, cfg.variant)
-    controller = CrocoddylMPC(bench.robot, bench.trajectory, settings)
-    meta = {
-        "arm": arm,
-        "method": controller.name,
-        "robot": bench.robot.name,
-        "w_r": settings.w_r,
-        "w_tau": settings.w_tau,
-        "settings": dict(settings.__dict__),
-    }
-    return simulate(
-        PartitionedDynamics(bench.robot),
-        controller,
-        bench.trajectory,
-        bench.q0,
-        settings=cfg.simulation,
-        progress=progress,
-        meta=meta,
-        **plant_options(cfg),
-    )
+    return run_peer_case(arm, cfg, progress)  # the same cost as ``benchmark --peer``
 
 
 def _pending_row(arm: str, method: str, case: RobustnessCase) -> dict[str, Any]:
