@@ -8,6 +8,7 @@ from dataclasses import replace
 import numpy as np
 import pinocchio as pin
 import pytest
+from recorders import Recorder
 
 from predictive_control import MultiSegmentSettings, PartitionedDynamics, StraightLine, load_robot
 from predictive_control.control.multisegment import MultiSegmentController
@@ -22,30 +23,6 @@ same steps: they agree to rounding [rad]."""
 OBSERVER_TOL = 0.05
 """The observer's estimate against the force the model misses, relative to its size, after
 the arm has held still for 1.5 s (integral action with gain 0.5 per 5 ms section)."""
-
-
-class Recorder:
-    """Passes a controller through and keeps every plan the controller applied."""
-
-    def __init__(self, controller):
-        self.controller, self.name = controller, controller.name
-        self.applied = []
-
-    def reset(self, t0, q, v):
-        self.controller.reset(t0, q, v)
-
-    def update(self, t, q, v, acceleration):
-        self.controller.update(t, q, v, acceleration)
-
-    def torque(self, t, q, v):
-        tau = self.controller.torque(t, q, v)
-        applied = self.controller._applied
-        if applied is not None and (not self.applied or self.applied[-1] is not applied):
-            self.applied.append(applied)
-        return tau
-
-    section_times = property(lambda self: self.controller.section_times)
-    solve_times = property(lambda self: self.controller.solve_times)
 
 
 def test_delayed_plans_start_from_the_predicted_state():

@@ -11,6 +11,7 @@ from dataclasses import replace
 import numpy as np
 import pinocchio as pin
 import pytest
+from recorders import Recorder
 
 from predictive_control import MultiSegmentSettings, PartitionedDynamics, load_robot
 from predictive_control.control.paper import PredictiveSettings
@@ -45,32 +46,6 @@ MULTISEGMENT_VARIANTS = {
     "torque limits": MultiSegmentSettings(torque_limits={"A1": 0.25, "A2": 0.2}),
     "delay on the stage grid": MultiSegmentSettings(delay_s=0.0015),
 }
-
-
-class Recorder:
-    """Passes a controller through and keeps every plan it applied and every stage time
-    it was asked for a torque at."""
-
-    def __init__(self, controller):
-        self.controller, self.name = controller, controller.name
-        self.applied, self.calls = [], []
-
-    def reset(self, t0, q, v):
-        self.controller.reset(t0, q, v)
-
-    def update(self, t, q, v, acceleration):
-        self.controller.update(t, q, v, acceleration)
-
-    def torque(self, t, q, v):
-        tau = self.controller.torque(t, q, v)
-        applied = self.controller._applied
-        if applied is not None and (not self.applied or self.applied[-1] is not applied):
-            self.applied.append(applied)
-        self.calls.append((t, applied, np.array(tau)))
-        return tau
-
-    section_times = property(lambda self: self.controller.section_times)
-    solve_times = property(lambda self: self.controller.solve_times)
 
 
 def _run(method: str, settings):
