@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..compiled import jit
+from ..compiled import jit, jit_exact
 from ..model.dynamics import PartitionedDynamics
 
 
@@ -58,14 +58,15 @@ class DisturbanceObserver:
         if self._last is not None and t <= self._last[0]:
             return  # (one sample per time)
         a = self.dynamics.forward_dynamics(q, v, tau, used)
-        if self._last is not None:
-            t_prev, a_prev = self._last
-            self._integral += 0.5 * (t - t_prev) * (a + a_prev)
-        self._last = (t, a)
         i = self._next
+        if self._last is None:
+            _record(v, used, self._integral, self._drift[i], self._used[i])
+        else:
+            t_prev, a_prev = self._last
+            _record_after(0.5 * (t - t_prev), a, a_prev, v, used, self._integral,
+                          self._drift[i], self._used[i])  # fmt: skip
+        self._last = (t, a)
         self._t[i] = t
-        self._drift[i] = v - self._integral
-        self._used[i] = used
         self._next = (i + 1) % self._t.size
 
     def update(self, t: float, q: np.ndarray) -> np.ndarray:
@@ -117,7 +118,30 @@ def _window_fit(times, drift, used, t_min):
     return slope, mean_used, count
 
 
+@jit_exact
+def _record(v, used, integral, drift, used_row):
+    """A sample's ring-buffer rows: ``drift = v - integral``, ``used_row = used``."""
+    for j in range(v.shape[0]):
+        drift[j] = v[j] - integral[j]
+        used_row[j] = used[j]
+
+
+@jit_exact
+def _record_after(half_dt, a, a_prev, v, used, integral, drift, used_row):
+    """The trapezoidal step ``integral += half_dt (a + a_prev)`` (``half_dt`` = (t -
+    t_prev) / 2), then :func:`_record`, in one call that rounds as the numpy expressions."""
+    for j in range(v.shape[0]):
+        integral[j] += half_dt * (a[j] + a_prev[j])
+        drift[j] = v[j] - integral[j]
+        used_row[j] = used[j]
+
+
 def warm_up() -> None:
-    """Load (the first time on a machine: compile) the window fit."""
+    """Load (the first time on a machine: compile) the window fit and the sample's
+    ring-buffer write (the estimate in use: a writable or a read-only vector)."""
     t = np.array([0.0, 1e-3, 2e-3, -np.inf])
-    _window_fit(t, np.zeros((4, 2)), np.zeros((4, 2)), -1.0)
+    drift, used = np.zeros((4, 2)), np.zeros((4, 2))
+    _window_fit(t, drift, used, -1.0)
+    x = np.zeros(2)
+    _record(x, x, x, drift[0], used[0])
+    _record_after(0.5, x, x, x, x, x, drift[0], used[0])

@@ -308,8 +308,9 @@ class RecedingHorizonController:
         under the plans applied meanwhile); until then the previous plan goes on.
         """
         if self._observing:  # the state seen at this plant step and the torque applied here
+            # (the observer keeps neither q nor v: no copies)
             used = self._applied.disturbance if self._applied is not None else self.disturbance
-            self.observer.sample(t, np.array(q), np.array(v), self.torque(t, q, v), used)
+            self.observer.sample(t, q, v, self.torque(t, q, v), used)
         if t < self._t_last + self.dt_apply_s - 1e-9:
             return
         a = acceleration()
@@ -367,16 +368,13 @@ class RecedingHorizonController:
         the applied plan's table (:meth:`stage_torques`); elsewhere it is evaluated here.
         """
         applied = self._plan_at(t, activate=True) if self._pending else self._applied
-        tau = None
         if applied is not None:
             j = (t - applied.t_start) * self._stages_per_s
             jr = round(j)
             if jr >= 0 and abs(j - jr) <= STAGE_TOL:
                 table = applied.torques
-                tau = table[jr] if jr < len(table) else self.stage_torques(applied, jr + 1)[jr]
-        if tau is None:
-            tau = self.limits.clip(self._torque(applied, t, q))
-        return tau
+                return table[jr] if jr < len(table) else self.stage_torques(applied, jr + 1)[jr]
+        return self.limits.clip(self._torque(applied, t, q))
 
     def _torque(self, applied: AppliedPlan | None, t: float, q: np.ndarray) -> np.ndarray:
         """The torque at any time t before clipping, evaluated directly [N m]."""

@@ -28,6 +28,8 @@ from ..compiled import jit_exact
 from .robot import Robot
 from .stacked_model import STACKED_MAX_DOF, StackedModel, StackedPasses, stackable
 
+_aba = pin.aba
+
 RANK_TOL = 1e-10
 """Relative singular-value threshold for the rank of H."""
 
@@ -79,6 +81,8 @@ class PartitionedDynamics:
         """[H, -k, q_rest, c], shape (f, m + 3): Eq. (1)'s right-hand side by
         :func:`_generalised_force` (Euclidean configurations only)."""
         self._no_force = np.zeros(self.model.nv)
+        self._generalised = np.empty(self.model.nv)
+        """Scratch of :meth:`forward_dynamics`: the right-hand side of Eq. (1)."""
         self._tcp = robot.tcp_frame_id
         self._passes: dict[int, StackedPasses] = {}
         self._stackable = stackable(self.model)
@@ -127,9 +131,12 @@ class PartitionedDynamics:
         """q'' from Eq. (1) by ABA with the passive torque [rad/s^2], shape (f,); ``force``
         is a further generalised force on the right-hand side [N m]."""
         if self._euclidean:
-            force = self._no_force if force is None else force
-            generalised = _generalised_force(self._rhs_terms, tau, q, v, force)
-            return pin.aba(self.model, self.data, q, v, generalised)
+            # (ABA reads the force and returns a new array: one buffer serves every call)
+            generalised = self._generalised
+            _generalised_force(
+                self._rhs_terms, tau, q, v, self._no_force if force is None else force, generalised
+            )
+            return _aba(self.model, self.data, q, v, generalised)
         generalised = self.robot.H @ tau + self.robot.passive_torque(q, v)
         if force is not None:
             generalised = generalised + force
@@ -231,11 +238,11 @@ class PartitionedDynamics:
         if passes is None:
             passes = self._passes[frame_id] = StackedPasses(self.model, frame_id)
         Dq, Dv, M, ID, R, J = passes.evaluate(Q, V, A)
-        if self.model.nq == self.model.nv:
-            ID -= self.robot.passive_torque(Q, V)
-        else:
-            for k in range(V.shape[0]):
-                ID[k] -= self.robot.passive_torque(Q[k], V[k])
+        if self._euclidean:
+            _remove_passive(ID, Dq, Dv, Q, V, self._rhs_terms, self._dK, self._dC)
+            return Dq, Dv, M, ID, R, J
+        for k in range(V.shape[0]):
+            ID[k] -= self.robot.passive_torque(Q[k], V[k])
         Dq -= self._dK
         Dv -= self._dC
         return Dq, Dv, M, ID, R, J
@@ -335,22 +342,37 @@ class PartitionedDynamics:
 
 
 @jit_exact
-def _generalised_force(terms, tau, q, v, force):
+def _generalised_force(terms, tau, q, v, force, out):
     """H tau + tau_passive(q, v) + force, the right-hand side of Eq. (1) for ABA [N m],
-    shape (f,), on a Euclidean configuration, with ``terms = [H, -k, q_rest, c]`` of
-    shape (f, m + 3): :meth:`Robot.passive_torque
+    written into ``out``, shape (f,), on a Euclidean configuration, with
+    ``terms = [H, -k, q_rest, c]`` of shape (f, m + 3): :meth:`Robot.passive_torque
     <predictive_control.model.robot.Robot.passive_torque>`'s spring-damper law
     -k (q - q_rest) - c q' from its parameters, in one compiled call that rounds as the
     numpy expression ``H @ tau + passive_torque(q, v) + force`` does."""
     f, m = terms.shape[0], terms.shape[1] - 3
-    out = np.empty(f)
     for i in range(f):
         acc = 0.0
         for j in range(m):
             acc += terms[i, j] * tau[j]
         passive = terms[i, m] * (q[i] - terms[i, m + 1]) - terms[i, m + 2] * v[i]
         out[i] = (acc + passive) + force[i]
-    return out
+
+
+@jit_exact
+def _remove_passive(ID, d_dq, d_dv, Q, V, terms, dK, dC):
+    """The spring-damper law out of Pinocchio's pass at K points, in place:
+    ``ID -= tau_passive(Q, V)``, ``d_dq -= dK``, ``d_dv -= dC`` (shapes (K, f),
+    (K, f, f) x 2; ``terms`` as in :func:`_generalised_force`; dK, dC the (f, f)
+    derivatives of the passive torque), rounding as those numpy statements."""
+    K, f = ID.shape
+    n_in = terms.shape[1] - 3
+    for k in range(K):
+        for r in range(f):
+            passive = terms[r, n_in] * (Q[k, r] - terms[r, n_in + 1]) - terms[r, n_in + 2] * V[k, r]
+            ID[k, r] -= passive
+            for c in range(f):
+                d_dq[k, r, c] -= dK[r, c]
+                d_dv[k, r, c] -= dC[r, c]
 
 
 @jit_exact
@@ -375,14 +397,17 @@ def _motor_torques(ID, Q, V, terms, force, torque_map):
 
 
 def warm_up() -> None:
-    """Load (the first time on a machine: compile) :func:`_generalised_force` and
-    :func:`_motor_torques` with a run's argument types (C-contiguous float64 arrays; the
-    torque also read-only, the velocities also a strided view)."""
+    """Load (the first time on a machine: compile) :func:`_generalised_force`,
+    :func:`_remove_passive` and :func:`_motor_torques` with a run's argument types
+    (C-contiguous float64 arrays; the torque also read-only, the velocities also a
+    strided view)."""
     terms, x = np.zeros((2, 4)), np.zeros(2)
     locked = np.zeros(1)
     locked.setflags(write=False)
     for tau in (np.zeros(1), locked):
-        _generalised_force(terms, tau, x, x, x)
+        _generalised_force(terms, tau, x, x, x, np.empty(2))
+    Y, Y3 = np.zeros((1, 2)), np.zeros((1, 2, 2))
+    _remove_passive(Y, Y3, Y3, Y, Y, terms, np.zeros((2, 2)), np.zeros((2, 2)))
     X, Z = np.zeros((3, 2)), np.zeros((3, 5))
     for V in (X, Z[:, 1:3]):  # velocities as an array or as columns of plan states
         _motor_torques(X, X, V, terms, x, np.zeros((1, 2)))

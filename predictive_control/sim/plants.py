@@ -35,6 +35,8 @@ from . import step_kernels
 ENGINES = ("pinocchio", "mujoco")
 """Plant engines."""
 
+_stage_state, _rk4_update = step_kernels.stage_state, step_kernels.rk4_update
+
 StageTorque = Callable[[float, np.ndarray, np.ndarray], np.ndarray]
 """``torque(t, q, v)``: the actuator torque [N m] at an integrator stage, shape (m,)."""
 
@@ -95,14 +97,19 @@ class PinocchioPlant:
         if not self._euclidean:
             return self._advance_manifold()
         t, q, v, a1, torque = self._step
-        h, fd = self.dt_s, self.dynamics.forward_dynamics
-        q2, v2 = step_kernels.stage_state(q, v, v, a1, 0.5 * h)
-        a2 = fd(q2, v2, torque(t + 0.5 * h, q2, v2))
-        q3, v3 = step_kernels.stage_state(q, v, v2, a2, 0.5 * h)
-        a3 = fd(q3, v3, torque(t + 0.5 * h, q3, v3))
-        q4, v4 = step_kernels.stage_state(q, v, v3, a3, h)
+        h, fd, stage, empty = self.dt_s, self.dynamics.forward_dynamics, _stage_state, np.empty
+        n, half = q.shape[0], 0.5 * h
+        # Every stage state a new array: a controller may keep the states it is given.
+        q2, v2, q3, v3, q4, v4 = empty(n), empty(n), empty(n), empty(n), empty(n), empty(n)
+        stage(q, v, v, a1, half, q2, v2)
+        a2 = fd(q2, v2, torque(t + half, q2, v2))
+        stage(q, v, v2, a2, half, q3, v3)
+        a3 = fd(q3, v3, torque(t + half, q3, v3))
+        stage(q, v, v3, a3, h, q4, v4)
         a4 = fd(q4, v4, torque(t + h, q4, v4))
-        return step_kernels.rk4_update(q, v, v2, v3, v4, a1, a2, a3, a4, h)
+        q_new, v_new = empty(n), empty(n)
+        _rk4_update(q, v, v2, v3, v4, a1, a2, a3, a4, h, q_new, v_new)
+        return q_new, v_new
 
     def _advance_manifold(self) -> tuple[np.ndarray, np.ndarray]:
         """:meth:`advance` where q is not Euclidean (``pin.integrate`` for q + dq)."""

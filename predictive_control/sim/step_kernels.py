@@ -26,27 +26,23 @@ from ..compiled import jit_exact
 
 
 @jit_exact
-def stage_state(q, v, dq, a, step):
-    """(q + step dq, v + step a): the state of an RK4 stage, shapes (n,), (n,)."""
-    n = q.shape[0]
-    q_s, v_s = np.empty(n), np.empty(n)
-    for i in range(n):
+def stage_state(q, v, dq, a, step, q_s, v_s):
+    """(q + step dq, v + step a): the state of an RK4 stage, written into ``q_s`` and
+    ``v_s``, shapes (n,), (n,) (arrays the caller allocates: numpy's allocation and
+    no returned arrays to box make the call a fraction of one that returns them)."""
+    for i in range(q.shape[0]):
         q_s[i] = q[i] + step * dq[i]
         v_s[i] = v[i] + step * a[i]
-    return q_s, v_s
 
 
 @jit_exact
-def rk4_update(q, v, v2, v3, v4, a1, a2, a3, a4, h):
+def rk4_update(q, v, v2, v3, v4, a1, a2, a3, a4, h, q_new, v_new):
     """(q+, v+) of the RK4 update from the stage slopes (module docstring; the first
-    stage's position slope is v itself)."""
-    n = q.shape[0]
+    stage's position slope is v itself), written into ``q_new`` and ``v_new``."""
     w = h / 6.0
-    q_new, v_new = np.empty(n), np.empty(n)
-    for i in range(n):
+    for i in range(q.shape[0]):
         q_new[i] = q[i] + w * (((v[i] + 2.0 * v2[i]) + 2.0 * v3[i]) + v4[i])
         v_new[i] = v[i] + w * (((a1[i] + 2.0 * a2[i]) + 2.0 * a3[i]) + a4[i])
-    return q_new, v_new
 
 
 @jit_exact
@@ -89,8 +85,8 @@ def warm_up() -> None:
     """Load (the first time on a machine: compile) the step kernels with a run's argument
     types (C-contiguous float64 vectors, the torque also read-only, Python floats)."""
     x = np.zeros(2)
-    stage_state(x, x, x, x, 0.5)
-    rk4_update(x, x, x, x, x, x, x, x, x, 1e-3)
+    stage_state(x, x, x, x, 0.5, np.empty(2), np.empty(2))
+    rk4_update(x, x, x, x, x, x, x, x, x, 1e-3, np.empty(2), np.empty(2))
     finite_state(x, x)
     axes = np.arange(2)
     locked = np.zeros(2)
