@@ -52,6 +52,9 @@ horizon (the plan's start jerk a few per cent off the closed form's), 2e5 on hal
 closed loop's TCP within 1e-10 m of the closed form's), 1e3 on quarters (3e-12 m); the
 Panda with two passive joints: 3e12, 3e6, 2e3."""
 
+_GROWTH_HALVE = float(np.sqrt(GROWTH_MAX))
+"""Growth below which twice as long sub-intervals stay below :data:`GROWTH_MAX`."""
+
 MAX_SUBINTERVALS = 64
 """Most sub-intervals (the growth test stops there)."""
 
@@ -127,14 +130,13 @@ class OneLinearisationSolver:
         """
         points = (q.reshape(1, -1), v.reshape(1, -1), a.reshape(1, -1))
         section = self.linearisation
-        terms = dict(terms)
-        disturbance = terms.pop("disturbance", None)
+        disturbance = terms.pop("disturbance", None)  # (terms: this call's own dict)
         lin = section.point_models(q, points)
         if disturbance is not None:  # (as SectionLinearisation.arrays applies it)
             lin = lin._replace(ID=lin.ID - disturbance[None, :])
         cost = section.cost_data(t, **terms)
         n = self.n
-        if n > self.least and self._growth < np.sqrt(GROWTH_MAX):
+        if n > self.least and self._growth < _GROWTH_HALVE:
             n //= 2  # twice as long sub-intervals stay below the growth limit
         while True:
             h, phih, shifts, phi_starts, no_points = self.split(n)
