@@ -323,6 +323,33 @@ def test_shifted_flows_equal_the_exact_exponential(arm):
         assert err < EXPM_TOL, (k, err)
 
 
+@pytest.mark.parametrize("name", ["ur5", "panda"])
+def test_series_stopped_on_their_tail_equal_the_exact_exponential(name):
+    """The spatial arms' series need 17-25 terms (rho(h A) ~ 1 and ~ 2.6); they stop on
+    the predicted tail of their terms (one term early): the flows still equal the exact
+    exponential (40-digit), as tightly as those of the benchmark arms (EXPM_TOL)."""
+    import warnings
+
+    from predictive_control.experiments.suites import arm_suite
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        bench = arm_suite()[name].build()
+    dyn, task = bench.dynamics, bench.task
+    st = MultiSegmentSettings(segments=16, horizon_s=0.4)
+    t, q, v, points = moving_points(bench, 16, 0.4)
+    plan = solve_multisegment(dyn, task, st, t, q, v, points)
+    h, nz, d, A = st.segment_s, plan.nz, plan.balance, plan.augmented
+    f, p = dyn.nv, dyn.n_constraints
+    phi0 = plan.starts[0, nz:]
+    stack = kernels.balanced_stack(A, h, d)
+    shifted, steps = kernels.segment_flow_shifted(A, h, d, f, p, phi0, stack)
+    assert np.all(steps == 0)  # the shifted series, not scaling and squaring
+    exact = flow_of(expm_exact(h * A[0]), nz, phi0)
+    err = balanced((shifted[0] - exact)[None], d)[0] / balanced(exact[None], d)[0]
+    assert err < EXPM_TOL, err
+
+
 def test_shared_flow_equals_the_flows_of_the_sub_intervals(arm):
     """Sub-intervals of one linearisation (forcing P e^{kh D}) have one matrix moved along
     the basis: the flows from segment 0's series equal those of every sub-interval."""

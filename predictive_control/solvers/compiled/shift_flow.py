@@ -44,9 +44,28 @@ over |M[i, j] E e_i|, by which the summed columns' rounding errors grow. Measure
 within 1e-13 of the exact ones), 58 on a light 4-link chain (2e-14), 240-940 on an 8-link
 one (errors up to 6e-8: summed column by column instead)."""
 
+TAIL_RATIO_MAX = 0.25
+"""Largest ratio of successive Taylor terms for which the series may stop on its
+predicted tail (:func:`_tail_below`)."""
+
 MAX_SHIFTED_TERMS = 60
 """Most Taylor terms of the few summed columns (cheap: a light 4-link chain needs 41
 without scaling, where the whole matrix would be scaled and squared three times)."""
+
+
+@jit
+def _tail_below(size, previous, before, norm):
+    """Whether the rest of a Taylor series is below the round-off already: the geometric
+    tail of the term (|term|^2 = ``size``) with the larger of the last two term ratios r
+    (from ``previous``, ``before``) is |term| r / (1 - r) <= TAYLOR_TOL |sum| (|sum|^2 =
+    ``norm``). Trusted only for r <= :data:`TAIL_RATIO_MAX`, where the terms fall fast
+    (a term ratio is about rho(B) / j); the plain test |term| <= TAYLOR_TOL |sum| stops
+    one term later at most."""
+    r2 = max(size / previous, previous / before)
+    if not r2 <= TAIL_RATIO_MAX**2:
+        return False
+    r = np.sqrt(r2)
+    return size * r2 <= (TAYLOR_TOL * (1.0 - r)) ** 2 * norm
 
 
 @jit
@@ -188,10 +207,12 @@ def flows_shifted(A, t, d, f, p, phis, stack):
             X[0, nz + c, q + r, :] = phis[r, c] / d[nz + c]
     X[2] = X[0]
     norms = np.zeros((2, K))  # |term|^2, |sum|^2
+    lanes = np.empty((2, W * K))  # the same per column and segment
     biggest = np.zeros(K)
     converged = np.zeros(K, dtype=np.bool_)
     hopeless = np.zeros(K, dtype=np.bool_)
     previous = np.full(K, np.inf)
+    before = np.full(K, np.inf)  # |term|^2 of the two terms before
     total = X[2]
     for term in range(1, MAX_SHIFTED_TERMS + 1):
         inv = 1.0 / term
@@ -217,23 +238,33 @@ def flows_shifted(A, t, d, f, p, phis, stack):
                 size += v * v
                 norm += s[i] * s[i]
             norms[0, 0], norms[1, 0] = size, norm
-        else:
+        else:  # per lane (column, segment) first: one long loop per row of the terms
+            lanes[:, :] = 0.0
+            xf, sf = new.reshape(N, W * K), total.reshape(N, W * K)
+            term_sq, sum_sq = lanes[0], lanes[1]
             for i in range(N):
-                for c in range(W):
-                    x, s = new[i, c], total[i, c]
-                    for k in range(K):
-                        v = x[k] * inv
-                        x[k] = v
-                        s[k] += v
-                        norms[0, k] += v * v
-                        norms[1, k] += s[k] * s[k]
+                x, s = xf[i], sf[i]
+                for c in range(W * K):
+                    v = x[c] * inv
+                    x[c] = v
+                    u = s[c] + v
+                    s[c] = u
+                    term_sq[c] += v * v
+                    sum_sq[c] += u * u
+            for c in range(W):
+                for k in range(K):
+                    norms[0, k] += term_sq[c * K + k]
+                    norms[1, k] += sum_sq[c * K + k]
         done = True
         for k in range(K):
             size = norms[0, k]
             biggest[k] = max(biggest[k], size)
-            converged[k] = size <= TAYLOR_TOL**2 * norms[1, k]
+            converged[k] = size <= TAYLOR_TOL**2 * norms[1, k] or (
+                term >= 3 and _tail_below(size, previous[k], before[k], norms[1, k])
+            )
             # A series still growing after a dozen terms needs scaling: give it up here.
             hopeless[k] = hopeless[k] or (term >= 12 and size > previous[k])
+            before[k] = previous[k]
             previous[k] = size
             done = done and (converged[k] or hopeless[k])
         if done:
