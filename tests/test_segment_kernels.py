@@ -301,18 +301,23 @@ every column (balanced, relative): the derived columns carry the summed ones' ro
 times the cancellation the guard admits (at most 100)."""
 
 
-def test_shifted_flows_equal_the_exact_exponential(arm):
-    """The flows from f + p + 1 summed columns and the shift structure of Eq. (39) equal
-    the exact exponential (40-digit) and the series summed on every column."""
-    bench, dyn, task = arm
+def shifted_flows(bench, dyn, task):
+    """The shifted-series flows of a moving section at H = 0.4 s, K = 16, with what they
+    were computed from: (flows, squarings, A, h, nz, d, phi0, stack)."""
     st = MultiSegmentSettings(segments=16, horizon_s=0.4)
     t, q, v, points = moving_points(bench, 16, 0.4)
     plan = solve_multisegment(dyn, task, st, t, q, v, points)
     h, nz, d, A = st.segment_s, plan.nz, plan.balance, plan.augmented
-    f, p = dyn.nv, dyn.n_constraints
     phi0 = plan.starts[0, nz:]
     stack = kernels.balanced_stack(A, h, d)
-    shifted, steps = kernels.segment_flow_shifted(A, h, d, f, p, phi0, stack)
+    shifted, steps = kernels.segment_flow_shifted(A, h, d, dyn.nv, dyn.n_constraints, phi0, stack)
+    return shifted, steps, A, h, nz, d, phi0, stack
+
+
+def test_shifted_flows_equal_the_exact_exponential(arm):
+    """The flows from f + p + 1 summed columns and the shift structure of Eq. (39) equal
+    the exact exponential (40-digit) and the series summed on every column."""
+    shifted, steps, A, h, nz, d, phi0, stack = shifted_flows(*arm)
     every_column, _ = kernels.segment_flow_batched(A, h, d, nz, phi0, stack)
     assert np.all(steps == 0)  # no segment needed scaling: the shifted path was taken
     diff = balanced(shifted - every_column, d) / balanced(every_column, d)
@@ -335,15 +340,7 @@ def test_series_stopped_on_their_tail_equal_the_exact_exponential(name):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         bench = arm_suite()[name].build()
-    dyn, task = bench.dynamics, bench.task
-    st = MultiSegmentSettings(segments=16, horizon_s=0.4)
-    t, q, v, points = moving_points(bench, 16, 0.4)
-    plan = solve_multisegment(dyn, task, st, t, q, v, points)
-    h, nz, d, A = st.segment_s, plan.nz, plan.balance, plan.augmented
-    f, p = dyn.nv, dyn.n_constraints
-    phi0 = plan.starts[0, nz:]
-    stack = kernels.balanced_stack(A, h, d)
-    shifted, steps = kernels.segment_flow_shifted(A, h, d, f, p, phi0, stack)
+    shifted, steps, A, h, nz, d, phi0, _ = shifted_flows(bench, bench.dynamics, bench.task)
     assert np.all(steps == 0)  # the shifted series, not scaling and squaring
     exact = flow_of(expm_exact(h * A[0]), nz, phi0)
     err = balanced((shifted[0] - exact)[None], d)[0] / balanced(exact[None], d)[0]
