@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import argparse
 import itertools
-import json
 import sys
 from dataclasses import replace
 from pathlib import Path
@@ -37,7 +36,7 @@ from predictive_control.experiments.peers.crocoddyl_tracking import ARM_SETTINGS
 from predictive_control.experiments.scenario import TrackingProblem
 from predictive_control.model.passive_joints import PassiveJoint
 from predictive_control.model.robot import load_robot
-from predictive_control.sim.result import atomic_write
+from predictive_control.sim.result import write_json
 from predictive_control.task.trajectory import HalfCircle
 
 CASES = ("ur5", "ur10", "panda")
@@ -144,9 +143,7 @@ def main(argv: list[str] | None = None) -> int:
             )
     if args.json is not None:
         doc = {"machine": machine_description(), "settings": ARM_SETTINGS.__dict__, "rows": rows}
-        text = json.dumps(doc, indent=2, default=str) + "\n"
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        atomic_write(args.json, lambda f: f.write(text.encode()))
+        write_json(args.json, doc)
     return 0
 
 

@@ -14,7 +14,6 @@ Needs the ``[peer]`` extra.
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
@@ -28,7 +27,7 @@ from predictive_control.experiments.peers import (
     PeerUnavailableError,
 )
 from predictive_control.model.dynamics import PartitionedDynamics
-from predictive_control.sim.result import atomic_write
+from predictive_control.sim.result import write_json
 from predictive_control.sim.simulator import SimulationSettings, simulate
 
 LIMITS = ((34.0, 27.0), (33.0, 26.0), (30.0, 24.0))
@@ -90,10 +89,7 @@ def main(argv: list[str] | None = None) -> int:
         rows.append(row)
         print(line(row), flush=True)
     if args.json is not None:
-        doc = {"machine": machine_description(), "rows": rows}
-        text = json.dumps(doc, indent=2, default=str) + "\n"
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        atomic_write(args.json, lambda f: f.write(text.encode()))
+        write_json(args.json, {"machine": machine_description(), "rows": rows})
     return 0
 
 

@@ -23,7 +23,6 @@ Later changes are compared against the JSON (same machine, same command).
 from __future__ import annotations
 
 import argparse
-import json
 import statistics
 import tempfile
 import time
@@ -49,6 +48,7 @@ from predictive_control.experiments.benchmark_arms import load_benchmark
 from predictive_control.experiments.registry import make_controller
 from predictive_control.experiments.warmup import load_kernels
 from predictive_control.model.planar_chain import alternating_chain, planar_chain_urdf
+from predictive_control.sim.result import write_json
 from predictive_control.sim.simulator import SimulationSettings
 from predictive_control.solvers.multisegment import solve_multisegment
 
@@ -420,7 +420,7 @@ def main(argv: list[str] | None = None) -> dict:
         "scaling": rows,
         "fits": fits,
     }
-    args.json.write_text(json.dumps(doc, indent=2) + "\n")
+    write_json(args.json, doc)
     print(f"wrote {args.json}")
     if args.plot is not None:
         plot(rows, fits, args.plot)

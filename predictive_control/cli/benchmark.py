@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
@@ -18,7 +17,7 @@ from ..experiments.benchmark import (
 )
 from ..experiments.benchmark_arms import ARMS
 from ..experiments.warmup import load_kernels
-from ..sim.result import atomic_write
+from ..sim.result import write_json
 from .options import (
     add_controller_options,
     add_plant_options,
@@ -120,17 +119,11 @@ def run(args: argparse.Namespace) -> int:
     rows, results = [], {}
     interrupted = False
 
-    def write_json() -> None:
+    def save_rows() -> None:
         if args.json is None:
             return
-        doc = {"machine": machine_description(), "rows": rows, "interrupted": interrupted}
-        if config.plant.engine == "mujoco":
-            from ..sim.mujoco_plant import import_mujoco
-
-            doc["machine"]["mujoco"] = import_mujoco().__version__
-        text = json.dumps(doc, indent=2) + "\n"
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        atomic_write(args.json, lambda f: f.write(text.encode()))
+        machine = machine_description(config.plant)
+        write_json(args.json, {"machine": machine, "rows": rows, "interrupted": interrupted})
 
     todo = list(cases(config))
     peers = args.peer or []
@@ -143,7 +136,7 @@ def run(args: argparse.Namespace) -> int:
             rows.append(row)
             results[(arm, method)] = result
             interrupted = result.status == "interrupted"
-            write_json()
+            save_rows()
             if interrupted:
                 break
         if not interrupted:
@@ -156,10 +149,10 @@ def run(args: argparse.Namespace) -> int:
                     rows.append(row)
                     if result is not None:
                         results[(row["arm"], row["method"])] = result
-                    write_json()
+                    save_rows()
     except KeyboardInterrupt:  # outside a simulation: loading an arm, a peer's set-up
         interrupted = True
-        write_json()
+        save_rows()
     print(format_table(rows))
     if peers:
         from .peer import peer_ratios

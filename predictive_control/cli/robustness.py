@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from dataclasses import replace
 
@@ -16,7 +15,7 @@ from ..experiments.robustness import (
     robustness_rows,
 )
 from ..experiments.warmup import load_kernels
-from ..sim.result import atomic_write
+from ..sim.result import write_json
 from .progress import progress_bar
 
 
@@ -65,17 +64,10 @@ def _write_json(
 ) -> None:
     if args.json is None:
         return
-    machine = machine_description()
-    if config.plant.engine == "mujoco":
-        from ..sim.mujoco_plant import import_mujoco
-
-        machine["mujoco"] = import_mujoco().__version__
     doc = {
-        "machine": machine,
+        "machine": machine_description(config.plant),
         "plant": config.plant.describe(),
         "rows": rows,
         "interrupted": interrupted,
     }
-    text = json.dumps(doc, indent=2) + "\n"
-    args.json.parent.mkdir(parents=True, exist_ok=True)
-    atomic_write(args.json, lambda f: f.write(text.encode()))
+    write_json(args.json, doc)

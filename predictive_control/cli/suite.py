@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import json
 import math
 import sys
 import warnings
@@ -17,7 +16,7 @@ from ..errors import ModelWarning
 from ..experiments import suites
 from ..experiments.benchmark import machine_description
 from ..experiments.warmup import load_kernels
-from ..sim.result import atomic_write
+from ..sim.result import write_json
 from .progress import progress_bar
 
 PEER_NAME = "crocoddyl-fddp"
@@ -65,12 +64,9 @@ def run_suite(args: argparse.Namespace) -> int:
     rows: list[dict[str, Any]] = []
     interrupted = False
 
-    def write_json() -> None:
+    def save_rows() -> None:
         if args.json is not None:
-            doc = {"machine": machine_description(), "suite": suite, "rows": rows}
-            args.json.parent.mkdir(parents=True, exist_ok=True)
-            text = json.dumps(doc, indent=2) + "\n"
-            atomic_write(args.json, lambda f: f.write(text.encode()))
+            write_json(args.json, {"machine": machine_description(), "suite": suite, "rows": rows})
 
     load_kernels()
     try:
@@ -83,16 +79,16 @@ def run_suite(args: argparse.Namespace) -> int:
             ):
                 result, limits = suites.run_suite_case(case, progress=bar)
             rows.append(row_of(case.case, case.method, result, limits))
-            write_json()
+            save_rows()
             if result.status == "interrupted":
                 interrupted = True
                 break
         if not interrupted and "crocoddyl" in (args.peer or []):
             rows.extend(peer_rows(suite, args.quiet))
-            write_json()
+            save_rows()
     except KeyboardInterrupt:
         interrupted = True
-        write_json()
+        save_rows()
     print(format_suite(rows, suite))
     if interrupted:
         print("interrupted: the finished rows are kept", file=sys.stderr)

@@ -257,13 +257,13 @@ def cases(config: BenchmarkConfig) -> Iterable[tuple[str, str]]:
     return [(a, m) for a in config.arms for m in config.methods if applicable(a, m)]
 
 
-def machine_description() -> dict[str, str]:
-    """Where the figures were measured."""
+def machine_description(plant: PlantSpec | None = None) -> dict[str, str]:
+    """Where the figures were measured (with the MuJoCo version when it is the plant)."""
     import numpy
     import pinocchio
     import scipy
 
-    return {
+    machine = {
         "python": platform.python_version(),
         "machine": platform.machine(),
         "processor": platform.processor() or platform.machine(),
@@ -272,6 +272,11 @@ def machine_description() -> dict[str, str]:
         "scipy": scipy.__version__,
         "pinocchio": pinocchio.__version__,
     }
+    if plant is not None and plant.engine == "mujoco":
+        from ..sim.mujoco_plant import import_mujoco
+
+        machine["mujoco"] = import_mujoco().__version__
+    return machine
 
 
 def format_table(rows: list[dict[str, Any]]) -> str:

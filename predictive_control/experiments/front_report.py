@@ -2,13 +2,11 @@
 
 from __future__ import annotations
 
-import json
 import os
 import sys
-from pathlib import Path
 from typing import Any
 
-from ..sim.result import atomic_write
+from ..sim.result import write_json
 from .benchmark import machine_description
 from .front import FrontConfig, callback_share, front_ratios, run_front
 
@@ -83,9 +81,7 @@ def run_and_write(
     def write() -> None:
         if json_path is None:
             return
-        text = json.dumps(doc, indent=2, default=str) + "\n"
-        Path(json_path).parent.mkdir(parents=True, exist_ok=True)
-        atomic_write(Path(json_path), lambda f: f.write(text.encode()))
+        write_json(json_path, doc)
 
     partial: dict[str, dict[str, Any]] = {}
 

@@ -214,6 +214,16 @@ def atomic_write(path: Path, write) -> None:
         raise
 
 
+def write_json(path: str | os.PathLike[str], doc: Any) -> Path:
+    """Write ``doc`` as indented JSON (values JSON cannot hold as their ``str``), creating
+    the parent directories, atomically (:func:`atomic_write`). Returns the path."""
+    path = Path(path)
+    text = json.dumps(doc, indent=2, default=str) + "\n"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    atomic_write(path, lambda f: f.write(text.encode()))
+    return path
+
+
 def _umask() -> int:
     """The process's file-creation mask (read without changing it where the OS allows)."""
     try:
