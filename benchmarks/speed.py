@@ -3,8 +3,9 @@
 * per-section solve time t_opt (median / mean / max over a closed-loop run, several runs)
   and the whole simulation's wall time for the benchmark arms, paper's method and
   multi-segment (0.4 s / K = 16 and 0.8 s / K = 32), and for the spatial arms of issue 13
-  (UR5 and Panda with two passive joints each, multi-segment with gravity and the
-  regularising terms); each repeat runs every case once, and every figure is also given as
+  (the real-arm suite's UR5 and Panda with two passive joints each, multi-segment with
+  gravity and the regularising terms, with the suite's settings and with the defaults);
+  each repeat runs every case once, and every figure is also given as
   a ratio to the 3DoF multi-segment H = 0.4 s / K = 16 figure of the same repeat (a ratio
   that the drift of this shared machine does not move);
 * the compiled section solve against the numpy reference, timed alternately;
@@ -43,6 +44,7 @@ from predictive_control import (
 )
 from predictive_control.control.multisegment import MultiSegmentController
 from predictive_control.control.paper import VariationalPredictiveController
+from predictive_control.experiments import suites
 from predictive_control.experiments.benchmark import BenchmarkConfig, machine_description, run_case
 from predictive_control.experiments.benchmark_arms import load_benchmark
 from predictive_control.experiments.registry import make_controller
@@ -51,11 +53,6 @@ from predictive_control.model.planar_chain import alternating_chain, planar_chai
 from predictive_control.sim.result import write_json
 from predictive_control.sim.simulator import SimulationSettings
 from predictive_control.solvers.multisegment import solve_multisegment
-
-try:  # the spatial arms of issue 13, as benchmarks/peer_arms.py defines them
-    from peer_arms import arm_problem
-except ImportError:  # run from elsewhere than benchmarks/
-    from benchmarks.peer_arms import arm_problem
 
 REAL_TIME_BUDGET_S = 0.005
 """A controller is real-time when its mean t_opt stays below Delta t_a = 5 ms."""
@@ -67,11 +64,15 @@ CLOSED_LOOP_CASES = (
     ("3dof", "vpc-multisegment", MultiSegmentSettings(horizon_s=0.8, segments=32)),
     ("4dof", "vpc-paper", None),
     ("4dof", "vpc-multisegment", MultiSegmentSettings()),
+    ("ur5", "vpc-multisegment", suites.ARM_REAL_TIME_SETTINGS["ur5"]),
+    ("panda", "vpc-multisegment", suites.ARM_REAL_TIME_SETTINGS["panda"]),
     ("ur5", "vpc-multisegment", MultiSegmentSettings()),
     ("panda", "vpc-multisegment", MultiSegmentSettings()),
 )
 """(arm, method, multi-segment settings): the benchmark cases of issue 7's floors and the
-spatial arms of issue 13 (simulated for their path and hold: UR5 4 s, Panda 2.5 s)."""
+spatial arms of issue 13, the suite's cases (simulated for their path and hold: UR5 4 s,
+Panda 2.5 s) with the suite's settings (``suites.ARM_REAL_TIME_SETTINGS``, the floors)
+and with the defaults."""
 
 SPATIAL_ARMS = ("ur5", "panda")
 
@@ -97,9 +98,10 @@ def reference_workload_s() -> float:
 def run_closed_loop(arm: str, method: str, multi, duration_s: float):
     """One closed-loop run of a case; returns the simulation result."""
     if arm in SPATIAL_ARMS:
-        problem, arm_duration = arm_problem(arm)
+        scenario = suites.arm_suite()[arm]
+        problem = scenario.build()
         controller = make_controller(method, problem, multi)
-        settings = SimulationSettings(duration_s=min(duration_s, arm_duration))
+        settings = SimulationSettings(duration_s=min(duration_s, scenario.duration_s))
         return problem.simulate(controller, settings)
     config = BenchmarkConfig(simulation=SimulationSettings(duration_s=duration_s))
     if multi is not None:
@@ -264,7 +266,7 @@ def scaling(repeats: int, max_links: int) -> list[dict]:
         task = TrackingTask(HalfCircle(center=(start[0] - 0.05, start[1]), radius=0.05))
         cases.append((f"planar_chain_{n}", dyn, task, q, "planar"))
     for arm in SPATIAL_ARMS:
-        problem, _ = arm_problem(arm)
+        problem = suites.arm_suite()[arm].build()
         cases.append((arm, problem.dynamics, TrackingTask(problem.trajectory), problem.q0,
                       "spatial"))  # fmt: skip
     bench = load_benchmark("3dof")
@@ -360,11 +362,14 @@ def floors(closed: list[dict], rows: list[dict]) -> dict:
 
     out = {}
     for arm in SPATIAL_ARMS:
-        r = closed_row(arm, "vpc-multisegment")
+        r = closed_row(arm, "vpc-multisegment", suites.ARM_REAL_TIME_SETTINGS[arm].segments)
         if r is not None:
             out[f"{arm}_to_3dof_mean"] = r["ratio_mean_to_base"]
             out[f"{arm}_to_3dof_median"] = r["ratio_median_to_base"]
             out[f"{arm}_real_time"] = r["real_time"]
+        r = closed_row(arm, "vpc-multisegment")
+        if r is not None:
+            out[f"{arm}_default_settings_to_3dof_mean"] = r["ratio_mean_to_base"]
     for arm in ("3dof", "4dof"):
         paper, multi = closed_row(arm, "vpc-paper", 1), closed_row(arm, "vpc-multisegment")
         if paper is not None and multi is not None:

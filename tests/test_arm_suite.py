@@ -47,3 +47,24 @@ def test_model_notes_are_printed_once_not_raised_as_warnings(suite_run):
     """The Panda's unmodelled content is reported as a note line, not also as a Python
     warning with a source line (it used to appear both ways)."""
     assert suite_run[2] == []
+
+
+def test_suite_settings_are_the_measured_picks():
+    """The suite's spatial-arm settings are those ``benchmarks/spatial_settings.py`` picked
+    and recorded (``docs/spatial_settings.json``); a change to either must be made to both
+    (and the grid re-run)."""
+    from pathlib import Path
+
+    from predictive_control.experiments import suites
+
+    doc = json.loads((Path(__file__).parents[1] / "docs" / "spatial_settings.json").read_text())
+    for arm, pick in doc["picks"].items():
+        settings = suites.arm_settings(arm)
+        if settings is None:  # the defaults were the pick
+            from predictive_control import MultiSegmentSettings
+
+            settings = MultiSegmentSettings()
+        assert (settings.horizon_s, settings.segments) == (pick["horizon_s"], pick["segments"])
+    picked = [r for r in doc["rows"] if doc["picks"].get(r["arm"]) == {
+        "horizon_s": r["horizon_s"], "segments": r["segments"]}]  # fmt: skip
+    assert all(r["admissible"] for r in picked) and len(picked) == len(doc["picks"]) == 3

@@ -52,6 +52,16 @@ LIMITS_3DOF = {"A1": 33.0, "A2": 26.0}
 """The limited 3DoF variant's motor limits [N m]."""
 LIMITED_HORIZONS = ((0.4, 16), (0.8, 32), (1.2, 48))
 """(H [s], K) of the limited suite's multi-segment rows."""
+ARM_REAL_TIME_SETTINGS = {
+    "ur5": MultiSegmentSettings(horizon_s=0.25, segments=5),
+    "panda": MultiSegmentSettings(horizon_s=0.2, segments=4),
+}
+"""The multi-segment settings of the suite's spatial arms with a solve-time floor (issue
+13): 50 ms segments over the shortest horizon that keeps the case accurate. Picked by
+``benchmarks/spatial_settings.py`` (``docs/spatial_settings.json``): the fastest run of a
+grid over H in {0.2, 0.25, 0.3, 0.4} s whose RMS stays within the suite's floors and
+within 1.5x the Crocoddyl peer's. The UR10 (no such floor) keeps the defaults, which are
+also the fastest admissible there; ``track`` keeps the defaults for every arm."""
 
 
 @lru_cache(maxsize=8)
@@ -125,12 +135,19 @@ class SuiteCase:
 
 
 def arm_cases(methods: tuple[str, ...] = ("vpc-multisegment",)) -> list[SuiteCase]:
-    """Every arm with every method (default settings: the cost terms resolve per arm)."""
+    """Every arm with every method: the multi-segment controller with
+    :data:`ARM_REAL_TIME_SETTINGS` where given, else default settings (the cost terms
+    resolve per arm)."""
     return [
-        SuiteCase(name, scenario.build, m, duration_s=scenario.duration_s)
+        SuiteCase(name, scenario.build, m, arm_settings(name, m), duration_s=scenario.duration_s)
         for name, scenario in arm_suite().items()
         for m in methods
     ]
+
+
+def arm_settings(case: str, method: str = "vpc-multisegment") -> Any:
+    """The settings a real-arm case runs with (None: the method's defaults)."""
+    return ARM_REAL_TIME_SETTINGS.get(case) if method == "vpc-multisegment" else None
 
 
 def limited_cases() -> list[SuiteCase]:
