@@ -109,6 +109,13 @@ class ModelWarning(UserWarning):
     """
 
 
+class SettingsNote(UserWarning):
+    """A setting the toolkit changed before a run so that the run can work, with the
+    reason (e.g. more segments for an arm with fast modes,
+    :func:`~predictive_control.experiments.tracking.prepare_track`). The command line
+    prints it as a note line."""
+
+
 class PathError(PredictiveControlError):
     """A reference path (CSV file or shape parameters) is invalid."""
 

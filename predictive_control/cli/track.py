@@ -10,7 +10,14 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import ModelWarning, OutputError, OutputExistsError, PathError, SettingsError
+from ..errors import (
+    ModelWarning,
+    OutputError,
+    OutputExistsError,
+    PathError,
+    SettingsError,
+    SettingsNote,
+)
 from ..experiments.registry import DEFAULT_METHOD, TRACKING_METHODS, suggest_fix
 from ..experiments.scenario import TrackingProblem
 from ..experiments.tracking import prepare_track
@@ -306,14 +313,23 @@ def run(args: argparse.Namespace) -> int:
     trajectory = build_path(args, problem.tcp_position(q0), problem.is_planar(args.plane))
     duration = trajectory.duration_s + args.hold
     sim = simulation_settings(args, duration)
-    prepared = prepare_track(
-        robot, trajectory, method=args.method, settings=settings, duration_s=duration,
-        dt_s=sim.dt_s, q0=q0, v0=v0, balance_springs=args.balance_springs,
-        start_tolerance_m=args.start_tolerance, max_error_m=args.max_error,
-        plant=plant.engine, plant_robot=plant_robot, plant_scale=plant.scale,
-        noise_q=noise.q_std_rad, noise_v=noise.v_std_rad_s, seed=noise.seed,
-    )  # fmt: skip
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", SettingsNote)
+        prepared = prepare_track(
+            robot, trajectory, method=args.method, settings=settings, duration_s=duration,
+            dt_s=sim.dt_s, q0=q0, v0=v0, balance_springs=args.balance_springs,
+            start_tolerance_m=args.start_tolerance, max_error_m=args.max_error,
+            plant=plant.engine, plant_robot=plant_robot, plant_scale=plant.scale,
+            noise_q=noise.q_std_rad, noise_v=noise.v_std_rad_s, seed=noise.seed,
+            adapt_segments=args.segments is None,
+        )  # fmt: skip
+    for w in caught:
+        if issubclass(w.category, SettingsNote):
+            print(f"predictive-control: note: {w.message}", file=sys.stderr, flush=True)
+        else:
+            warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
     problem, controller = prepared.problem, prepared.controller
+    settings = getattr(controller, "settings", settings)
     print(problem.describe(), flush=True)
     limits = getattr(controller, "limits", None)
     if limits is not None and limits.any:
@@ -398,7 +414,8 @@ def solve_time_line(result, settings) -> str:
     if mean > interval:
         line += (
             "; NOT real-time: the mean solve time exceeds the re-planning interval "
-            "(try fewer --segments, a shorter --horizon or a longer --dt-apply)"
+            "(try a shorter --horizon, a longer --dt-apply, fewer --segments where the arm's "
+            "fast modes allow them, or a larger --w-tau)"
         )
     elif late:
         line += f"; real-time on average ({late} sections took longer than the interval)"

@@ -38,6 +38,14 @@ LINEARISATION_POINTS = ("previous_plan", "end_average", "measured")
 UNUSABLE_PLAN_GAP_RAD = 5.0
 """A plan whose configurations stray this far [rad] from its own linearisation points
 cannot give the next section's points; the measured state is used instead."""
+MAX_SEGMENT_GROWTH = 20.0
+"""Largest h rho(A_k) of a segment: its fastest Euler-Lagrange mode (eigenvalue of A_k
+of largest modulus rho [1/s]) grows by e^(h rho) over one segment, and the junction
+system has to resolve that growth beside the decaying modes in double precision.
+Measured on the fully actuated xArm7 of example-robot-data (0.17 kg last link, default
+weights; rho = 2200 1/s at rest): h rho = 27 (K = 32) tracks a 5 cm half circle at
+0.002 mm RMS, 31 (K = 28) and above diverge from the first plan. The UR10 runs at 14,
+the Panda at 2.6, the 3DoF benchmark arm at 0.3 (K = 16, H = 0.4 s)."""
 
 
 @dataclass(frozen=True)
@@ -168,6 +176,26 @@ class MultiSegmentController(RecedingHorizonController):
         if st.linearisation == "previous_plan":
             return self._points_on(prev, self.dt_apply_s)
         return self._as_points(prev, 0.5 * (prev.starts[:, : prev.nz] + prev.ends()[:, : prev.nz]))
+
+    def fastest_mode(self, q: np.ndarray, v: np.ndarray) -> float:
+        """rho [1/s]: the largest eigenvalue modulus of the segments' Euler-Lagrange
+        matrices A_k (Eq. (36)) of a section planned at (q, v), linearised there with
+        zero acceleration (the first section of a run that starts at q, v; v only sets the
+        linearisation point)."""
+        v = np.asarray(v, dtype=float)
+        q = np.asarray(q, dtype=float)
+        K = self.settings.segments
+        points = tuple(np.repeat(x[None, :], K, axis=0) for x in (q, v, np.zeros_like(v)))
+        A = self.solver.first_order_matrices(0.0, q, points, **self.section_terms(q))
+        return float(max(np.max(np.abs(np.linalg.eigvals(A_k))) for A_k in A))
+
+    def segments_needed(self, q: np.ndarray, v: np.ndarray) -> tuple[int, float]:
+        """(K, rho): the fewest segments over the horizon whose h rho stays within
+        :data:`MAX_SEGMENT_GROWTH` for the first section at (q, v) (never fewer than the
+        settings'), and :meth:`fastest_mode` [1/s]."""
+        rho = self.fastest_mode(q, v)
+        needed = math.ceil(self.settings.horizon_s * rho / MAX_SEGMENT_GROWTH - 1e-9)
+        return max(self.settings.segments, needed), rho
 
     def _plan(self, t: float, q: np.ndarray, v: np.ndarray, a: np.ndarray) -> None:
         points = self.linearisation_points(q, v, a)

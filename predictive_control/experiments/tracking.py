@@ -16,12 +16,14 @@ from __future__ import annotations
 
 import math
 import os
+import warnings
 from collections.abc import Callable, Iterable, Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
-from ..errors import SettingsError
+from ..control.multisegment import MAX_SEGMENT_GROWTH, MultiSegmentController
+from ..errors import SettingsError, SettingsNote
 from ..model.model_error import ModelScale, as_scale, load_plant_robot
 from ..model.passive_joints import PassiveJoint
 from ..model.robot import Robot
@@ -90,6 +92,7 @@ def prepare_track(
     noise_q: float = 0.0,
     noise_v: float = 0.0,
     seed: int = 0,
+    adapt_segments: bool = True,
 ) -> PreparedRun:
     """Everything of :func:`track` up to the run: load, check, build, load the kernels
     (see :func:`track` for the arguments).
@@ -118,6 +121,8 @@ def prepare_track(
         raise SettingsError("duration_s", duration, "must be positive")
     sim = SimulationSettings(duration_s=duration, dt_s=dt_s)
     controller = registry.make_controller(method, problem, settings, dt_s)
+    if isinstance(controller, MultiSegmentController):
+        controller = _segments_for_fast_modes(controller, problem, method, dt_s, adapt_segments)
     load_kernels()  # before the run: not counted in its first solve time
     options = dict(plant=plant, plant_robot=plant_robot, plant_scale=scale, noise_q=noise_q,
                    noise_v=noise_v, seed=seed)  # fmt: skip
@@ -163,11 +168,49 @@ def track(
         noise_q: Standard deviation of the measured joint positions [rad].
         noise_v: Standard deviation of the measured joint velocities [rad/s].
         seed: Seed of the measurement noise.
+        adapt_segments: Raise the multi-segment controller's number of segments when the
+            arm's fastest mode at the start needs shorter ones (h rho <=
+            :data:`~predictive_control.control.multisegment.MAX_SEGMENT_GROWTH`; a
+            :class:`~predictive_control.errors.SettingsNote` says so); False: a
+            SettingsError naming the segments needed instead.
 
     Raises:
         ModelError, PathError, SettingsError: Before the run, with what to fix.
     """
     return prepare_track(robot, trajectory, **options).run(progress)
+
+
+def _segments_for_fast_modes(
+    controller: MultiSegmentController, problem: TrackingProblem, method: str, dt_s: float,
+    adapt: bool,
+) -> MultiSegmentController:  # fmt: skip
+    """The controller, with more segments when the first section's fastest mode would grow
+    beyond e^MAX_SEGMENT_GROWTH over one segment (``adapt``; a :class:`SettingsNote`
+    says so), or a SettingsError naming the segments needed (``adapt=False``)."""
+    settings = controller.settings
+    needed, rho = controller.segments_needed(problem.q0, problem.v0)
+    if needed <= settings.segments:
+        return controller
+    h = settings.segment_s
+    why = (
+        f"segments of {1e3 * h:.3g} ms are too long for {problem.robot.name}: its fastest "
+        f"optimal mode ({rho:.0f} 1/s at the start) would grow by e^{h * rho:.0f} over one "
+        f"segment, beyond what the junction system resolves in double precision "
+        f"(e^{MAX_SEGMENT_GROWTH:g})"
+    )
+    fixes = (
+        f"use {needed} segments or more (--segments {needed}), a shorter --horizon, or a "
+        f"larger --w-tau (the fast modes scale as w_tau^-1/2: light links under a cheap "
+        f"torque make them)"
+    )
+    if not adapt:
+        raise SettingsError("segments", settings.segments, f"{why}; {fixes}")
+    warnings.warn(
+        f"{why}; running with {needed} segments instead of {settings.segments} (or: {fixes})",
+        SettingsNote,
+        stacklevel=3,
+    )
+    return registry.make_controller(method, problem, replace(settings, segments=needed), dt_s)
 
 
 def _velocity(v0, nv: int) -> np.ndarray:

@@ -35,7 +35,7 @@ from ..problem.torque_rate import RateLayout, state_rows
 from ..task.tracking_task import TrackingTask
 from . import compiled as kernels
 from .multisegment_plan import MultiSegmentPlan, TorqueModel
-from .reference import ReferenceSolve
+from .reference import ReferenceSolve, first_order_system
 
 
 class MultiSegmentSettings(Protocol):
@@ -207,6 +207,16 @@ class SectionSolver:
             reference=reference, states_at=dict(zip(self._sigmas, out.states)),
             consistency_gap=out.gap, layout=self.layout,
         )  # fmt: skip
+
+    def first_order_matrices(self, t, q, points, **terms) -> np.ndarray:
+        """A_k of every segment (Eq. (36), or the torque-rate variant's), shape (K, nz, nz),
+        by the numpy modules and without solving: for checks before a run, not per
+        section (arguments as :meth:`solve`)."""
+        arrays, lin = self.linearisation.arrays(t, q, points, **terms)
+        system = first_order_system(as_problem(arrays, lin, self.linearisation, t),
+                                    self.dynamics, self.settings)  # fmt: skip
+        nz = system.layout.size
+        return system.augmented()[:, :nz, :nz]
 
     def _reference_plan(self, problem, lin, q, v, tau_start) -> MultiSegmentPlan:
         settings = self.settings

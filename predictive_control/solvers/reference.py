@@ -20,6 +20,20 @@ from . import compiled as kernels
 from .junction_system import assemble
 
 
+def first_order_system(problem: LinearisedProblem, dynamics: PartitionedDynamics, settings):
+    """The segments' first-order system z' = A_k z + P_k phi: the Euler-Lagrange system
+    (Eqs. (36)-(40)), or the torque-rate variant's when its weight is on."""
+    if settings.w_torque_rate > 0:
+        return TorqueRateSystem(
+            problem,
+            dynamics.robot.H,
+            settings.w_tau,
+            settings.w_torque_rate,
+            state_rows(problem.rows),
+        )
+    return EulerLagrangeSystem(problem, time_s=problem.t_start)
+
+
 class ReferenceSolve:
     """One section by the numpy modules: systems, exponentials, junction system.
 
@@ -48,18 +62,7 @@ class ReferenceSolve:
         self.problems = problem
         h = settings.segment_s
         basis = problem.basis
-        t = problem.t_start
-        if settings.w_torque_rate > 0:
-            self.system = TorqueRateSystem(
-                problem,
-                dynamics.robot.H,
-                settings.w_tau,
-                settings.w_torque_rate,
-                state_rows(problem.rows),
-            )
-        else:
-            self.system = EulerLagrangeSystem(problem, time_s=t)
-        system = self.system
+        self.system = system = first_order_system(problem, dynamics, settings)
         self.augmented = system.augmented()
         self.half_step = sla.expm(0.5 * h * self.augmented)  # mid-segment states too
         self.transition = self.half_step @ self.half_step

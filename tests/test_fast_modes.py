@@ -1,0 +1,117 @@
+"""Arms with fast optimal modes: the segment length the multi-segment solve can resolve.
+
+A light link under a cheap torque gives the Euler-Lagrange system (Eq. (36)) fast modes;
+over a segment of length h the fastest grows by e^(h rho), and beyond
+:data:`~predictive_control.control.multisegment.MAX_SEGMENT_GROWTH` the junction system
+cannot resolve it beside the decaying modes. The fully actuated xArm7 of
+example-robot-data (0.17 kg last link) has rho ~ 2200 1/s at rest: with the default 16
+segments over 0.4 s its first plan saturates every motor and the run diverges within
+milliseconds. ``track`` raises the number of segments before the run (with a note), or
+refuses an explicit ``--segments`` that is too few, naming the number needed.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+
+import numpy as np
+import pytest
+
+from predictive_control import HalfCircle, MultiSegmentSettings
+from predictive_control.cli import main
+from predictive_control.control.multisegment import MAX_SEGMENT_GROWTH
+from predictive_control.errors import ModelWarning, SettingsError, SettingsNote
+from predictive_control.experiments import registry
+from predictive_control.experiments.benchmark_arms import load_benchmark
+from predictive_control.experiments.scenario import TrackingProblem
+from predictive_control.experiments.tracking import prepare_track
+from predictive_control.sim.simulator import SimulationSettings
+from predictive_control.solvers.compiled import SegmentData, plan_section
+
+RHO_REL_TOL = 1e-9
+"""fastest_mode (numpy Euler-Lagrange system) against the compiled kernels' matrices: two
+implementations of Eq. (36), which agree to round-off."""
+XARM_PATH = HalfCircle(center=(0.156, 0.0, 0.1205), radius=0.05, plane="xz", duration_s=2.0)
+"""A 5 cm half circle in xz that starts at the xArm7's TCP at q = 0 (0.206, 0, 0.1205)."""
+
+
+def xarm_problem() -> TrackingProblem:
+    problem = TrackingProblem.from_source("xarm7")
+    return problem.with_trajectory(XARM_PATH, q0=np.zeros(problem.robot.nv))
+
+
+@pytest.fixture(scope="module")
+def quiet_xarm():
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # its friction and transmission notes
+        return xarm_problem()
+
+
+def compiled_rho(controller, q, v) -> float:
+    """rho of the compiled kernels' segment matrices for the section at rest at (q, v)."""
+    solver = controller.solver
+    K = controller.settings.segments
+    points = tuple(np.repeat(x[None, :], K, axis=0) for x in (q, v, np.zeros_like(v)))
+    arrays, lin = solver.linearisation.arrays(0.0, q, points, **controller.section_terms(q))
+    D, h, phi0, phih = solver._segment
+    seg = SegmentData(D, h, phi0, phih, v, solver._thetas, lin.Y, solver._independent)
+    out = plan_section(arrays, seg)
+    nz = out.aug.shape[1] - D.shape[0]
+    return max(float(np.max(np.abs(np.linalg.eigvals(A[:nz, :nz])))) for A in out.aug)
+
+
+@pytest.mark.parametrize("arm", ["3dof", "4dof"])
+def test_fastest_mode_matches_the_compiled_matrices(arm):
+    bench = load_benchmark(arm)
+    controller = registry.make_controller("vpc-multisegment", bench, MultiSegmentSettings())
+    q, v = bench.q0, np.full(bench.robot.nv, 0.1)
+    rho = controller.fastest_mode(q, v)
+    assert rho == pytest.approx(compiled_rho(controller, q, v), rel=RHO_REL_TOL)
+    # The benchmark arms are far from the bound: their segments stay as set.
+    assert rho * controller.settings.segment_s < MAX_SEGMENT_GROWTH / 10
+    assert controller.segments_needed(q, v)[0] == controller.settings.segments
+
+
+def test_the_xarm_needs_more_segments(quiet_xarm):
+    controller = registry.make_controller("vpc-multisegment", quiet_xarm, MultiSegmentSettings())
+    rho = controller.fastest_mode(quiet_xarm.q0, quiet_xarm.v0)
+    assert rho == pytest.approx(compiled_rho(controller, quiet_xarm.q0, quiet_xarm.v0),
+                                rel=RHO_REL_TOL)  # fmt: skip
+    needed, _ = controller.segments_needed(quiet_xarm.q0, quiet_xarm.v0)
+    assert needed == math.ceil(0.4 * rho / MAX_SEGMENT_GROWTH)
+    assert needed > 16 and 0.4 / needed * rho <= MAX_SEGMENT_GROWTH
+
+
+def test_track_raises_the_segments_and_the_run_tracks(quiet_xarm):
+    """Default segments: the first plans saturate and the run diverges; the prepared run
+    (more segments, a note) tracks. 0.3 s of the path."""
+    sim = SimulationSettings(duration_s=0.3)
+    plain = registry.make_controller("vpc-multisegment", quiet_xarm, MultiSegmentSettings())
+    assert quiet_xarm.simulate(plain, sim).status == "diverged"
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        prepared = prepare_track("xarm7", XARM_PATH, q0=np.zeros(7), duration_s=0.3)
+    notes = [str(w.message) for w in caught if issubclass(w.category, SettingsNote)]
+    K = prepared.controller.settings.segments
+    assert len(notes) == 1 and f"running with {K} segments instead of 16" in notes[0]
+    result = prepared.run()
+    assert result.status == "ok"
+    assert result.rms_error() < 0.01e-3  # measured 0.001 mm over the full path
+    assert np.max(np.abs(result.tau)) < 10.0  # measured 7.6 N m; the diverging plan: 50
+
+
+def test_explicit_segments_that_are_too_few_are_refused(quiet_xarm):
+    with warnings.catch_warnings(), pytest.raises(SettingsError, match=r"--segments \d+"):
+        warnings.simplefilter("ignore", ModelWarning)
+        prepare_track("xarm7", XARM_PATH, q0=np.zeros(7), adapt_segments=False)
+
+
+def test_command_line_refuses_too_few_segments_before_the_run(capsys, tmp_path):
+    code = main(["track", "xarm7", "--segments", "16", "--quiet", "--no-plots",
+                 "--out", str(tmp_path / "run")])  # fmt: skip
+    err = capsys.readouterr().err
+    assert code == SettingsError.exit_code
+    assert "segments=16" in err and "--segments 44" in err and "--w-tau" in err
+    assert "Traceback" not in err
+    assert not (tmp_path / "run").exists()
