@@ -3,11 +3,14 @@
 A light link under a cheap torque gives the Euler-Lagrange system (Eq. (36)) fast modes;
 over a segment of length h the fastest grows by e^(h rho), and beyond
 :data:`~predictive_control.control.multisegment.MAX_SEGMENT_GROWTH` the junction system
-cannot resolve it beside the decaying modes. The fully actuated xArm7 of
-example-robot-data (0.17 kg last link) has rho ~ 2200 1/s at rest: with the default 16
-segments over 0.4 s its first plan saturates every motor and the run diverges within
-milliseconds. ``track`` raises the number of segments before the run (with a note), or
-refuses an explicit ``--segments`` that is too few, naming the number needed.
+cannot resolve it beside the decaying modes. On the fully actuated xArm7 of
+example-robot-data (0.17 kg last link) a velocity weight of 0.3 s/rad on every joint
+gives rho ~ w_v / (w_tau H_77) ~ 2100 1/s at rest: with 16 segments over 0.4 s its first
+plan saturates every motor and the run diverges within milliseconds. The default
+velocity weight is capped on light joints (``MAX_VELOCITY_MODE_RATE``), so the default
+settings run at 16 segments; with the uniform weight given explicitly, ``track`` raises
+the number of segments before the run (with a note), or refuses an explicit
+``--segments`` that is too few, naming the number needed.
 """
 
 from __future__ import annotations
@@ -21,6 +24,7 @@ import pytest
 from predictive_control import HalfCircle, MultiSegmentSettings
 from predictive_control.cli import main
 from predictive_control.control.multisegment import MAX_SEGMENT_GROWTH
+from predictive_control.control.receding_horizon import MAX_VELOCITY_MODE_RATE
 from predictive_control.errors import ModelWarning, SettingsError, SettingsNote
 from predictive_control.experiments import registry
 from predictive_control.experiments.benchmark_arms import load_benchmark
@@ -32,6 +36,11 @@ from predictive_control.solvers.compiled import SegmentData, plan_section
 RHO_REL_TOL = 1e-9
 """fastest_mode (numpy Euler-Lagrange system) against the compiled kernels' matrices: two
 implementations of Eq. (36), which agree to round-off."""
+UNIFORM = MultiSegmentSettings(w_velocity=0.3)
+"""The default velocity weight on every joint, given explicitly (so not capped)."""
+MODE_REL_TOL = 0.05
+"""The xArm7's fastest mode against the single-joint estimate w_v / (w_tau H_77): the
+joint's coupling to the others moves it (measured 2.3 %)."""
 XARM_PATH = HalfCircle(center=(0.156, 0.0, 0.1205), radius=0.05, plane="xz", duration_s=2.0)
 """A 5 cm half circle in xz that starts at the xArm7's TCP at q = 0 (0.206, 0, 0.1205)."""
 
@@ -73,25 +82,44 @@ def test_fastest_mode_matches_the_compiled_matrices(arm):
     assert controller.segments_needed(q, v)[0] == controller.settings.segments
 
 
-def test_the_xarm_needs_more_segments(quiet_xarm):
-    controller = registry.make_controller("vpc-multisegment", quiet_xarm, MultiSegmentSettings())
+def test_the_xarm_needs_more_segments_with_a_uniform_velocity_weight(quiet_xarm):
+    controller = registry.make_controller("vpc-multisegment", quiet_xarm, UNIFORM)
     rho = controller.fastest_mode(quiet_xarm.q0, quiet_xarm.v0)
     assert rho == pytest.approx(compiled_rho(controller, quiet_xarm.q0, quiet_xarm.v0),
                                 rel=RHO_REL_TOL)  # fmt: skip
+    H77 = quiet_xarm.dynamics.mass_matrix(quiet_xarm.q0)[6, 6]
+    assert rho == pytest.approx(0.3 / (1.0 * H77), rel=MODE_REL_TOL)
     needed, _ = controller.segments_needed(quiet_xarm.q0, quiet_xarm.v0)
     assert needed == math.ceil(0.4 * rho / MAX_SEGMENT_GROWTH)
     assert needed > 16 and 0.4 / needed * rho <= MAX_SEGMENT_GROWTH
 
 
+def test_the_default_velocity_weight_keeps_the_xarm_at_16_segments(quiet_xarm):
+    """The capped default: the velocity mode's rate is at most MAX_VELOCITY_MODE_RATE on
+    every joint, the fastest mode stays near it, and 0.3 s of the path track."""
+    controller = registry.make_controller("vpc-multisegment", quiet_xarm, MultiSegmentSettings())
+    weights = controller.cost.velocity_weights
+    inertia = np.diag(quiet_xarm.dynamics.mass_matrix(quiet_xarm.robot.neutral()))
+    assert np.all(weights / (1.0 * inertia) <= MAX_VELOCITY_MODE_RATE * (1 + 1e-12))
+    assert weights[0] == 0.3  # the heavy joints keep the default
+    rho = controller.fastest_mode(quiet_xarm.q0, quiet_xarm.v0)
+    assert rho < 1.2 * MAX_VELOCITY_MODE_RATE  # measured 183 1/s (2191 uncapped)
+    assert controller.segments_needed(quiet_xarm.q0, quiet_xarm.v0)[0] == 16
+    result = quiet_xarm.simulate(controller, SimulationSettings(duration_s=0.3))
+    assert result.status == "ok" and result.rms_error() < 0.02e-3  # measured 0.006 mm
+
+
 def test_track_raises_the_segments_and_the_run_tracks(quiet_xarm):
-    """Default segments: the first plans saturate and the run diverges; the prepared run
-    (more segments, a note) tracks. 0.3 s of the path."""
+    """Uniform velocity weight: at 16 segments the first plans saturate and the run
+    diverges; the prepared run (more segments, a note) tracks. 0.3 s of the path."""
     sim = SimulationSettings(duration_s=0.3)
-    plain = registry.make_controller("vpc-multisegment", quiet_xarm, MultiSegmentSettings())
+    plain = registry.make_controller("vpc-multisegment", quiet_xarm, UNIFORM)
     assert quiet_xarm.simulate(plain, sim).status == "diverged"
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        prepared = prepare_track("xarm7", XARM_PATH, q0=np.zeros(7), duration_s=0.3)
+        prepared = prepare_track(
+            "xarm7", XARM_PATH, q0=np.zeros(7), duration_s=0.3, settings=UNIFORM
+        )
     notes = [str(w.message) for w in caught if issubclass(w.category, SettingsNote)]
     K = prepared.controller.settings.segments
     assert len(notes) == 1 and f"running with {K} segments instead of 16" in notes[0]
@@ -104,14 +132,14 @@ def test_track_raises_the_segments_and_the_run_tracks(quiet_xarm):
 def test_explicit_segments_that_are_too_few_are_refused(quiet_xarm):
     with warnings.catch_warnings(), pytest.raises(SettingsError, match=r"--segments \d+"):
         warnings.simplefilter("ignore", ModelWarning)
-        prepare_track("xarm7", XARM_PATH, q0=np.zeros(7), adapt_segments=False)
+        prepare_track("xarm7", XARM_PATH, q0=np.zeros(7), settings=UNIFORM, adapt_segments=False)
 
 
 def test_command_line_refuses_too_few_segments_before_the_run(capsys, tmp_path):
-    code = main(["track", "xarm7", "--segments", "16", "--quiet", "--no-plots",
-                 "--out", str(tmp_path / "run")])  # fmt: skip
+    code = main(["track", "xarm7", "--segments", "16", "--velocity-weight", "0.3", "--quiet",
+                 "--no-plots", "--out", str(tmp_path / "run")])  # fmt: skip
     err = capsys.readouterr().err
     assert code == SettingsError.exit_code
-    assert "segments=16" in err and "--segments 44" in err and "--w-tau" in err
+    assert "segments=16" in err and "--segments 44" in err and "--velocity-weight" in err
     assert "Traceback" not in err
     assert not (tmp_path / "run").exists()

@@ -104,6 +104,34 @@ def test_xml_that_is_not_urdf_is_urdf_error(tmp_path):
     assert "<sdf>" in str(err) and "<robot" in str(err)
 
 
+def test_robot_without_links_is_urdf_error_before_pinocchio(tmp_path, capfd):
+    """A <robot> with no <link> (a xacro macro file's unexpanded output) is refused with
+    the xacro hint and the robots beside it, and Pinocchio's parser, which would print its
+    own error line, is never called."""
+    macro = tmp_path / "arm.urdf"
+    macro.write_text('<robot xmlns:xacro="http://wiki.ros.org/xacro"></robot>')
+    (tmp_path / "arm_robot.urdf").write_text(BASE)
+    with pytest.raises(URDFError, match="has no <link>") as info:
+        load_robot(macro)
+    assert "xacro" in str(info.value) and "robots beside it: arm_robot" in str(info.value)
+    assert str(macro) in str(info.value)
+    assert capfd.readouterr().err == ""
+
+
+def test_robot_without_name_is_urdf_error(tmp_path):
+    path = tmp_path / "anon.urdf"
+    path.write_text(_edit(BASE, '<robot name="planar_3dof"', "<robot"))
+    with pytest.raises(URDFError, match=r"<robot> has no name attribute.*<robot name="):
+        load_robot(path)
+
+
+def test_example_robot_data_macro_file_names_the_robot_files(capfd):
+    """example-robot-data's ur3.urdf is an empty xacro output beside ur3_robot.urdf."""
+    with pytest.raises(URDFError, match=r"robots beside it: .*ur3_robot"):
+        load_robot("ur3")
+    assert "No name given" not in capfd.readouterr().err
+
+
 def test_binary_file_is_urdf_error(tmp_path):
     """A file that is not UTF-8 text raises URDFError asking for text."""
     file = tmp_path / "robot.urdf"

@@ -199,9 +199,9 @@ def _segments_for_fast_modes(
         f"(e^{MAX_SEGMENT_GROWTH:g})"
     )
     fixes = (
-        f"use {needed} segments or more (--segments {needed}), a shorter --horizon, or a "
-        f"larger --w-tau (the fast modes scale as w_tau^-1/2: light links under a cheap "
-        f"torque make them)"
+        f"use {needed} segments or more (--segments {needed}), a shorter --horizon, a "
+        f"larger --w-tau or a smaller --velocity-weight (light links under a cheap torque "
+        f"make the fast modes)"
     )
     if not adapt:
         raise SettingsError("segments", settings.segments, f"{why}; {fixes}")

@@ -104,6 +104,19 @@ class URDFJoint:
     damping: float
 
 
+def _siblings(file: str) -> str:
+    """``; robots beside it: a, b`` (the URDF files next to ``file`` that share its stem,
+    as example-robot-data ships ``ur3.urdf`` beside ``ur3_robot.urdf``), or ""."""
+    path = Path(file)
+    try:
+        names = sorted(
+            q.stem for q in path.parent.glob(f"{path.stem}*.urdf") if q.name != path.name
+        )
+    except OSError:
+        return ""
+    return f"; robots beside it: {', '.join(names)}" if names else ""
+
+
 def parse_urdf_xml(text: str, file: str = "<string>") -> Element:
     """Parse URDF text safely (no DTD, no entities) and check the root element.
 
@@ -117,6 +130,25 @@ def parse_urdf_xml(text: str, file: str = "<string>") -> Element:
             f"root element is <{root.tag}>, not <robot>",
             file=file,
             hint="a URDF file starts with <robot name='...'>",
+        )
+    if root.find("link") is None:
+        macros = "xacro" in text
+        raise URDFError(
+            "<robot> has no <link>: there is no robot to build",
+            file=file,
+            hint=(
+                "the file looks like a xacro macro file or its unexpanded output; run "
+                "xacro on the top-level .urdf.xacro that calls the macros"
+                if macros
+                else "a URDF needs at least one <link name='...'>"
+            )
+            + _siblings(file),
+        )
+    if not root.get("name"):
+        raise URDFError(
+            "<robot> has no name attribute",
+            file=file,
+            hint="URDF requires <robot name='...'> (Pinocchio refuses the file without it)",
         )
     check_namespaces(text, file)
     return root
