@@ -418,7 +418,8 @@ def solve_time_line(result, settings) -> str:
             "fast modes allow them, or a larger --w-tau)"
         )
     elif late:
-        line += f"; real-time on average ({late} sections took longer than the interval)"
+        took = "1 section took" if late == 1 else f"{late} sections took"
+        line += f"; real-time on average ({took} longer than the interval)"
     else:
         line += "; real-time"
     return line
