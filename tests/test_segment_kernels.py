@@ -145,6 +145,45 @@ def test_stiff_matrix_is_scaled_and_squared():
     assert np.max(np.abs(F[0] - ref)) < EXPM_TOL * np.max(np.abs(ref))
 
 
+CHAIN_TOL = 1e-15
+"""The chained propagation against step-by-step :func:`propagate` (the same arithmetic:
+equal up to the compiler's freedom to vectorise a sum differently; relative, balanced)."""
+
+
+@pytest.mark.parametrize("stiff", [False, True])
+def test_propagation_chain_equals_single_steps(arm, stiff):
+    """propagate_chain's rows are the chain of propagate calls, each from the one before
+    (the plan's stage states), also where the series needs the whole exponential."""
+    bench, dyn, task = arm
+    if stiff:  # a series that needs > MAX_VECTOR_TERMS terms: scaling and squaring
+        rng = np.random.default_rng(5)
+        A = np.zeros((6, 6))
+        A[:5, :] = rng.normal(size=(5, 6)) * 8.0
+        A[:5, :5] -= 30.0 * np.eye(5)  # decaying: no overflow over the chain
+        w, step, d = rng.normal(size=6), 1.0, kernels.balance(A)
+    else:
+        st = MultiSegmentSettings()
+        t, q, v, points = moving_points(bench, st.segments, st.horizon_s)
+        plan = solve_multisegment(dyn, task, st, t, q, v, points)
+        A, w, step, d = plan.augmented[0], plan.starts[0], 5e-4, plan.balance
+    chain = kernels.propagate_chain(A, w, step, d, 12)
+    assert np.array_equal(chain[0], w)
+    single = w
+    for row in chain[1:]:
+        single = kernels.propagate(A, single, step, d)
+        scale = np.linalg.norm(single / d)
+        assert np.linalg.norm((row - single) / d) <= CHAIN_TOL * scale
+    if stiff:  # the series cancels (terms >> the sum), so the exponential served it
+        E = sla.expm(step * A)
+        B = step * A * d[None, :] / d[:, None]
+        term, biggest = w / d, 0.0
+        for j in range(1, 80):
+            term = B @ term / j
+            biggest = max(biggest, np.linalg.norm(term))
+        assert biggest > kernels.expm.TAYLOR_GROWTH_MAX * np.linalg.norm(E @ w / d)
+        assert np.linalg.norm(chain[1] - E @ w) < EXPM_TOL * np.linalg.norm(E @ w)
+
+
 def test_balance_is_an_exact_similarity():
     """The balancing diagonal is made of powers of two and shrinks the 1-norm."""
     A = np.array([[1.0, 1e6, 0.0], [1e-6, 2.0, 3e5], [0.0, 1e-5, 3.0]])
@@ -265,7 +304,7 @@ def test_load_kernels_compiles_what_a_run_calls():
     from predictive_control.model import dynamics, stacked_model
     from predictive_control.problem import linearisation
     from predictive_control.sim import step_kernels
-    from predictive_control.solvers import multisegment_plan, one_linearisation
+    from predictive_control.solvers import one_linearisation
     from predictive_control.task import trajectory
 
     load_kernels()
@@ -274,7 +313,7 @@ def test_load_kernels_compiles_what_a_run_calls():
         kernels.states_in_segments, kernels.propagate,
         kernels.balance, stacked_model.copy_blocks, trajectory._circle_positions,
         linearisation._linear_models, dynamics._generalised_force, dynamics._motor_torques,
-        multisegment_plan._propagate_chain, step_kernels.stage_state, step_kernels.rk4_update,
+        kernels.propagate_chain, step_kernels.stage_state, step_kernels.rk4_update,
         step_kernels.within_bounds, step_kernels.finite_state, one_linearisation._plan,
         one_linearisation._growth, kernels.torque_samples, observer._window_fit,
     ]  # fmt: skip

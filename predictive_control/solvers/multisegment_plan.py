@@ -15,7 +15,6 @@ from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
-from ..compiled import jit
 from . import compiled as kernels
 from .junction_system import JunctionSystem
 
@@ -86,7 +85,7 @@ class MultiSegmentPlan:
         self.torque_rows = torque_rows
         self.nz = layout.size
         self._reference = reference
-        self._step_cache: dict[float, list[np.ndarray]] = {}
+        self._step_cache: dict[float, np.ndarray] = {}
         self.states_at = states_at
         """w_k(sigma) of every segment at some local times sigma [s] (from the series of
         the flows), shape (K, nz + n) each."""
@@ -183,10 +182,7 @@ class MultiSegmentPlan:
         jr = round(j)
         if abs(j - jr) > 1e-6 or jr < 0 or (jr * step) > self.segment_s + 1e-12:
             return self.state(s)
-        states = self._step_cache.setdefault(step, [self.starts[0]])
-        while len(states) <= jr:
-            states.append(kernels.propagate(self.augmented[0], states[-1], step, self.balance))
-        return states[jr][: self.nz]
+        return self._stepped(step, jr + 1)[jr, : self.nz]
 
     def stage_states(self, count: int, step: float) -> np.ndarray:
         """z(j step) for j = 0 .. count - 1, shape (count, nz): :meth:`state_near_start`
@@ -198,16 +194,26 @@ class MultiSegmentPlan:
         while inside * step <= end:
             inside += 1
         inside = min(inside, count)
-        states = self._step_cache.setdefault(step, [self.starts[0]])
-        if len(states) < inside:
-            more = _propagate_chain(
-                self.augmented[0], states[-1], step, self.balance, inside - len(states)
-            )
-            states.extend(more)
-        Z = np.array(states[:inside])[:, : self.nz]
+        Z = self._stepped(step, inside)[:inside, : self.nz]
         if inside == count:
             return Z
         return np.vstack([Z, self.states(np.arange(inside, count) * step)])
+
+    def _stepped(self, step: float, count: int) -> np.ndarray:
+        """w(j step) in segment 0 for j = 0 .. at least count - 1, each propagated from
+        the one before and cached per step, shape (>= count, nz + n)."""
+        count = max(count, 1)
+        W = self._step_cache.get(step)
+        if W is None:
+            W = self._step_cache[step] = kernels.propagate_chain(
+                self.augmented[0], self.starts[0], step, self.balance, count
+            )
+        elif W.shape[0] < count:
+            more = kernels.propagate_chain(
+                self.augmented[0], W[-1], step, self.balance, count - W.shape[0] + 1
+            )
+            W = self._step_cache[step] = np.vstack([W, more[1:]])
+        return W
 
     def motion(self, s: float, step: float | None = None) -> tuple[np.ndarray, ...]:
         """(y, y', y'') of the planned motion at section time s."""
@@ -281,20 +287,9 @@ class MultiSegmentPlan:
         }
 
 
-@jit
-def _propagate_chain(A, w, step, d, count):
-    """w propagated by ``step`` count times, each :func:`propagate
-    <predictive_control.solvers.compiled.propagate>` of the one before (the states of
-    :meth:`MultiSegmentPlan.state_near_start`'s cache, in one call), shape (count, N)."""
-    out = np.empty((count, w.shape[0]))
-    for j in range(count):
-        w = kernels.propagate(A, w, step, d)
-        out[j] = w
-    return out
-
-
 def warm_up() -> None:
-    """Load (the first time on a machine: compile) :func:`_propagate_chain` with a run's
-    argument types (C-contiguous float64 arrays, a Python float and int)."""
+    """Load (the first time on a machine: compile) :func:`propagate_chain
+    <predictive_control.solvers.compiled.propagate_chain>` with a run's argument types
+    (C-contiguous float64 arrays, a Python float and int)."""
     A, w = np.zeros((2, 2)), np.ones(2)
-    _propagate_chain(A, w, 0.5, w, 2)
+    kernels.propagate_chain(A, w, 0.5, w, 2)

@@ -438,6 +438,53 @@ def propagate(A, w0, sigma, d):
 
 
 @jit
+def propagate_chain(A, w0, sigma, d, count):
+    """w0, e^{sigma A} w0, e^{2 sigma A} w0, ...: ``count`` states, each :func:`propagate`
+    of the one before, shape (count, N) (row 0 is w0).
+
+    The same arithmetic as ``count - 1`` calls of :func:`propagate` (so the same numbers),
+    with the balanced pattern of sigma A built once and no arrays allocated per step."""
+    n = w0.shape[0]
+    out = np.empty((count, n))
+    for i in range(n):
+        out[0, i] = w0[i]
+    if count <= 1:
+        return out
+    start, cols, vals = _balanced_pattern(A, sigma, d)
+    term = np.empty(n)
+    nxt = np.empty(n)
+    total = np.empty(n)
+    for row in range(1, count):
+        for i in range(n):
+            term[i] = out[row - 1, i] / d[i]
+            total[i] = term[i]
+        biggest, norm = 0.0, 0.0
+        converged = False
+        for j in range(1, MAX_VECTOR_TERMS + 1):
+            size, norm = 0.0, 0.0
+            for i in range(n):
+                acc = 0.0
+                for e in range(start[i], start[i + 1]):
+                    acc += vals[e] * term[cols[e]]
+                nxt[i] = acc / j
+                size += nxt[i] * nxt[i]
+                total[i] += nxt[i]
+                norm += total[i] * total[i]
+            term, nxt = nxt, term
+            biggest = max(biggest, size)
+            if size <= TAYLOR_TOL**2 * norm:
+                converged = True
+                break
+        if converged and biggest <= TAYLOR_GROWTH_MAX**2 * norm:
+            for i in range(n):
+                out[row, i] = total[i] * d[i]
+        else:  # as propagate: the exponential of the whole matrix
+            E, _ = expm_balanced(A, 1.0 * sigma, d)
+            out[row] = E @ out[row - 1]
+    return out
+
+
+@jit
 def states_in_segments(A, starts, sigma, d):
     """w_k(sigma_k) = e^{sigma_k A_k} w_k(0) of every row k, shape (K, N)."""
     K, n = starts.shape
