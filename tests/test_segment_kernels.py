@@ -313,7 +313,8 @@ def test_load_kernels_compiles_what_a_run_calls():
         kernels.states_in_segments, kernels.propagate,
         kernels.balance, stacked_model.copy_blocks, trajectory._circle_positions,
         linearisation._linear_models, dynamics._generalised_force, dynamics._motor_torques,
-        kernels.propagate_chain, step_kernels.stage_state, step_kernels.rk4_update,
+        kernels.propagate_chain, step_kernels.stage_state, step_kernels.stage_force,
+        step_kernels.rk4_update,
         step_kernels.within_bounds, step_kernels.finite_state, one_linearisation._plan,
         one_linearisation._growth, kernels.torque_samples, observer._window_fit,
     ]  # fmt: skip

@@ -272,3 +272,113 @@ def test_delay_off_the_stage_grid_falls_back_to_direct_evaluation():
     for t, applied, tau in recorder.calls:
         if applied is not None and applied.t_start > 0:
             np.testing.assert_allclose(tau, _direct(controller, applied, t), rtol=0, atol=0)
+
+
+class _PerStage:
+    """A controller passed through without ``step_torques``: the plant asks for the torque
+    at every stage (the path the open-loop one must reproduce)."""
+
+    def __init__(self, controller):
+        self.controller, self.name = controller, controller.name
+
+    def reset(self, t0, q, v):
+        self.controller.reset(t0, q, v)
+
+    def update(self, t, q, v, acceleration):
+        self.controller.update(t, q, v, acceleration)
+
+    def torque(self, t, q, v):
+        return self.controller.torque(t, q, v)
+
+    section_times = property(lambda self: self.controller.section_times)
+    solve_times = property(lambda self: self.controller.solve_times)
+
+
+OPEN_LOOP_CASES = {
+    **{name: ("vpc-multisegment", settings) for name, settings in MULTISEGMENT_VARIANTS.items()},
+    "paper": ("vpc-paper", PredictiveSettings()),
+}
+
+
+@pytest.mark.parametrize("case", list(OPEN_LOOP_CASES))
+def test_open_loop_steps_are_the_per_stage_steps(case):
+    """The plant integrating a step from the controller's stage torques taken in advance
+    (step_torques, start_open_loop) runs the closed loop of the per-stage torque calls bit
+    for bit (the same compiled arithmetic in the same order), and step_torques gives what
+    torque gives at the three stage times."""
+    method, settings = OPEN_LOOP_CASES[case]
+    problem = load_benchmark("3dof")
+    runs, used = [], []
+    for wrap in (lambda c: c, _PerStage):
+        controller = registry.make_controller(method, problem, settings, PLANT_STEP_S)
+        calls = []
+        if wrap is not _PerStage:
+            original = controller.step_torques
+
+            def spy(t, dt_s, original=original, calls=calls):
+                known = original(t, dt_s)
+                calls.append(known is not None)
+                return known
+
+            controller.step_torques = spy
+        result = simulate(
+            problem.dynamics, wrap(controller), problem.trajectory, problem.q0,
+            settings=SimulationSettings(RUN_S),
+        )  # fmt: skip
+        assert result.status == "ok", result.message
+        runs.append(result)
+        used.append(calls)
+    if case.startswith("delay"):  # both paths ran: the per-stage one while a plan pends
+        assert 0 < sum(used[0]) < len(used[0])
+    else:  # the open-loop path on every step (the first plan applies from t = 0)
+        assert all(used[0])
+    fast, slow = runs
+    for name in ("q", "v", "a", "tau", "tcp"):
+        np.testing.assert_array_equal(getattr(fast, name), getattr(slow, name), err_msg=name)
+    # step_torques against torque at the stage times of the last plan's interval
+    controller = registry.make_controller(method, problem, settings, PLANT_STEP_S)
+    simulate(problem.dynamics, controller, problem.trajectory, problem.q0,
+             settings=SimulationSettings(RUN_S))  # fmt: skip
+    t = controller._applied.t_start + PLANT_STEP_S
+    known = controller.step_torques(t, PLANT_STEP_S)
+    if known is not None:
+        for tau, s in zip(known, (t, t + PLANT_STEP_S / 2, t + PLANT_STEP_S)):
+            np.testing.assert_array_equal(tau, controller.torque(s, None, None))
+
+
+def test_open_loop_step_with_a_non_finite_torque_ends_as_the_per_stage_one():
+    """A non-finite torque taken in advance goes through the per-stage call (the
+    simulator's check): the run ends at the same step with the same reason."""
+    problem = load_benchmark("3dof")
+    results = []
+    for per_stage in (False, True):
+        controller = registry.make_controller(
+            "vpc-multisegment", problem, MultiSegmentSettings(), PLANT_STEP_S
+        )
+        original_torque = controller.torque
+
+        def torque(t, q, v, original_torque=original_torque):
+            tau = original_torque(t, q, v)
+            return np.full_like(tau, np.nan) if t > 0.0104 else tau  # from a later stage
+
+        original_known = controller.step_torques
+
+        def step_torques(t, dt_s, original_known=original_known):
+            known = original_known(t, dt_s)
+            if known is None:
+                return None
+            times = (t, t + dt_s / 2, t + dt_s)
+            return tuple(np.full_like(x, np.nan) if s > 0.0104 else x
+                         for x, s in zip(known, times))  # fmt: skip
+
+        controller.torque, controller.step_torques = torque, step_torques
+        run = _PerStage(controller) if per_stage else controller
+        results.append(simulate(
+            problem.dynamics, run, problem.trajectory, problem.q0,
+            settings=SimulationSettings(RUN_S),
+        ))  # fmt: skip
+    fast, slow = results
+    assert fast.status == slow.status == "diverged"
+    assert "non-finite torque" in fast.message and fast.message == slow.message
+    assert fast.t.size == slow.t.size and fast.diverged_at_s == slow.diverged_at_s
+    np.testing.assert_array_equal(fast.q, slow.q)

@@ -395,6 +395,23 @@ class RecedingHorizonController:
                 return table[jr] if jr < len(table) else self.stage_torques(applied, jr + 1)[jr]
         return self.limits.clip(self._torque(applied, t, q))
 
+    def step_torques(self, t: float, dt_s: float) -> tuple[np.ndarray, ...] | None:
+        """The torques :meth:`torque` gives at a plant step's stages t, t + dt_s / 2 and
+        t + dt_s, when they do not depend on the state: the applied plan's table at its
+        stage times, no other plan due within the step (else None; the plan is open
+        loop between re-plans, so the plant may take them before the stages' states)."""
+        applied = self._applied
+        if applied is None or self._pending or dt_s != self.plant_step_s:
+            return None
+        j = (t - applied.t_start) * self._stages_per_s
+        jr = round(j)
+        if jr < 0 or abs(j - jr) > STAGE_TOL:
+            return None
+        table = applied.torques
+        if jr + 2 >= len(table):
+            table = self.stage_torques(applied, jr + 3)
+        return table[jr], table[jr + 1], table[jr + 2]
+
     def _torque(self, applied: AppliedPlan | None, t: float, q: np.ndarray) -> np.ndarray:
         """The torque at any time t before clipping, evaluated directly [N m]."""
         if applied is None:

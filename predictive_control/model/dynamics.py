@@ -111,6 +111,13 @@ class PartitionedDynamics:
         """Number of unactuated rows f - rank(H) (size of g and of mu)."""
         return self.T_u.shape[0]
 
+    @property
+    def force_terms(self) -> np.ndarray | None:
+        """[H, -k, q_rest, c], shape (f, m + 3): the coefficients of Eq. (1)'s right-hand
+        side ``H tau + tau_passive(q, q')`` that :meth:`forward_dynamics` hands to ABA, for
+        compiled callers that build it themselves (None where q is not Euclidean)."""
+        return self._rhs_terms
+
     # -- Eq. (1) -------------------------------------------------------------------------
     def mass_matrix(self, q: np.ndarray) -> np.ndarray:
         """M(q) by CRBA [kg m^2], shape (f, f), symmetric."""

@@ -18,6 +18,7 @@ or the controller's with scaled parameters, :mod:`predictive_control.model.model
 
 from __future__ import annotations
 
+import math
 import os
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -36,6 +37,7 @@ ENGINES = ("pinocchio", "mujoco")
 """Plant engines."""
 
 _stage_state, _rk4_update = step_kernels.stage_state, step_kernels.rk4_update
+_stage_force, _aba = step_kernels.stage_force, pin.aba
 
 StageTorque = Callable[[float, np.ndarray, np.ndarray], np.ndarray]
 """``torque(t, q, v)``: the actuator torque [N m] at an integrator stage, shape (m,)."""
@@ -82,6 +84,11 @@ class PinocchioPlant:
         self._model = dynamics.model
         self._euclidean = self._model.nq == self._model.nv
         self._step: tuple | None = None
+        self._known: tuple | None = None
+        n = self._model.nv
+        self._scratch = np.empty((7, n))
+        """The later stages' states and force when their torques are known in advance
+        (:meth:`start_open_loop`; no controller sees those states)."""
 
     def start(
         self, t: float, q: np.ndarray, v: np.ndarray, torque: StageTorque
@@ -90,12 +97,33 @@ class PinocchioPlant:
         tau = torque(t, q, v)
         a = self.dynamics.forward_dynamics(q, v, tau)
         self._step = (t, q, v, a, torque)
+        self._known = None
+        return a, tau
+
+    def start_open_loop(
+        self, t: float, q: np.ndarray, v: np.ndarray, torque: StageTorque, known: tuple
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`start` for a step whose stage torques do not depend on the state (an
+        open-loop plan between re-plans): ``known`` = (tau(t), tau(t + h/2), tau(t + h)).
+        The step is the same as with ``torque`` at every stage (its numbers bit for bit);
+        ``torque`` is called only where a known torque is not finite (the caller's check)
+        or the configuration is not Euclidean."""
+        if not self._euclidean:
+            return self.start(t, q, v, torque)
+        tau = known[0]
+        if not math.isfinite(sum(tau.tolist())):
+            return self.start(t, q, v, torque)
+        a = self.dynamics.forward_dynamics(q, v, tau)
+        self._step = (t, q, v, a, torque)
+        self._known = known
         return a, tau
 
     def advance(self) -> tuple[np.ndarray, np.ndarray]:
         """Stages k2-k4 and the RK4 update."""
         if not self._euclidean:
             return self._advance_manifold()
+        if self._known is not None:
+            return self._advance_known()
         t, q, v, a1, torque = self._step
         h, fd, stage, empty = self.dt_s, self.dynamics.forward_dynamics, _stage_state, np.empty
         n, half = q.shape[0], 0.5 * h
@@ -108,6 +136,33 @@ class PinocchioPlant:
         stage(q, v, v3, a3, h, q4, v4)
         a4 = fd(q4, v4, torque(t + h, q4, v4))
         q_new, v_new = empty(n), empty(n)
+        _rk4_update(q, v, v2, v3, v4, a1, a2, a3, a4, h, q_new, v_new)
+        return q_new, v_new
+
+    def _advance_known(self) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`advance` with the stage torques known (:meth:`start_open_loop`): each
+        stage's state and force in one compiled call, then ABA."""
+        t, q, v, a1, torque = self._step
+        _, tau_half, tau_end = self._known
+        h, model, data = self.dt_s, self._model, self.dynamics.data
+        half, terms = 0.5 * h, self.dynamics.force_terms
+        q2, v2, q3, v3, q4, v4, force = self._scratch
+        fd = self.dynamics.forward_dynamics
+        # (A torque that is not finite goes through ``torque``: the caller's verdict.)
+        if _stage_force(q, v, v, a1, half, terms, tau_half, q2, v2, force):
+            a2 = _aba(model, data, q2, v2, force)
+        else:
+            a2 = fd(q2, v2, torque(t + half, q2.copy(), v2.copy()))
+        if _stage_force(q, v, v2, a2, half, terms, tau_half, q3, v3, force):
+            a3 = _aba(model, data, q3, v3, force)
+        else:
+            a3 = fd(q3, v3, torque(t + half, q3.copy(), v3.copy()))
+        if _stage_force(q, v, v3, a3, h, terms, tau_end, q4, v4, force):
+            a4 = _aba(model, data, q4, v4, force)
+        else:
+            a4 = fd(q4, v4, torque(t + h, q4.copy(), v4.copy()))
+        n = q.shape[0]
+        q_new, v_new = np.empty(n), np.empty(n)
         _rk4_update(q, v, v2, v3, v4, a1, a2, a3, a4, h, q_new, v_new)
         return q_new, v_new
 

@@ -25,6 +25,7 @@ from dataclasses import dataclass
 from typing import Protocol
 
 import numpy as np
+import pinocchio as pin
 from threadpoolctl import threadpool_limits
 
 from ..errors import PredictiveControlError, SettingsError, caused_by_interrupt
@@ -194,6 +195,13 @@ def simulate(
     hold = dynamics.static_torque(q) if dynamics.static_force_varies else np.zeros(m)
 
     controller_torque = controller.torque
+    # An open-loop controller (a plan's torque table) may give a step's stage torques
+    # before the stages' states, which a plant that takes them integrates in fewer calls
+    # (the same numbers); not with a noisy sensor (it measures every stage).
+    start_open_loop = getattr(sim_plant, "start_open_loop", None)
+    step_torques = getattr(controller, "step_torques", None)
+    if sensor is not None or start_open_loop is None:
+        step_torques = None
 
     def stage_torque(t: float, q_: np.ndarray, v_: np.ndarray) -> np.ndarray:
         if sensor is not None:
@@ -202,6 +210,21 @@ def simulate(
         if not math.isfinite(sum(tau.tolist())):  # NaN/inf propagate (cheaper than numpy's)
             raise _Diverged("the controller returned a non-finite torque")
         return tau
+
+    forward_dynamics = dynamics.forward_dynamics
+    k, t, q_seen, v_seen = 0, 0.0, q, v
+
+    def acceleration() -> np.ndarray:
+        # q'' at the state the controller sees now (step k) under the torque applied just
+        # before; before the run the motors held the start at rest (tau_s; zero where no
+        # gravity or spring loads them). Called by ``update`` at once: reads k, t, q_seen.
+        tau_ = hold if k == 0 else controller_torque(t, q_seen, v_seen)
+        return forward_dynamics(q_seen, v_seen, tau_)
+
+    frame_model, frame_data = plant_dynamics.model, plant_dynamics.data
+    forward_kinematics, frame_placement = pin.forwardKinematics, pin.updateFramePlacement
+    within_bounds, finite_state = step_kernels.within_bounds, step_kernels.finite_state
+    advance = sim_plant.advance
 
     status, reason, diverged_at = "ok", "", None
     k_done = -1
@@ -221,27 +244,25 @@ def simulate(
             if sensor is not None and k > 0:
                 sensor.next_reading()
             q_seen, v_seen = (q, v) if sensor is None else sensor.measure(q, v)
-            # Before the run the motors held the start at rest (tau_s; zero where no
-            # gravity or spring loads them).
-            tau_before = hold if k == 0 else None
-
-            def acceleration(t=t, q=q_seen, v=v_seen, tau_before=tau_before) -> np.ndarray:
-                tau_ = controller.torque(t, q, v) if tau_before is None else tau_before
-                return dynamics.forward_dynamics(q, v, tau_)
-
             controller.update(t, q_seen, v_seen, acceleration)
-            a, tau = sim_plant.start(t, q, v, stage_torque)
+            known = None if step_torques is None else step_torques(t, h)
+            if known is None:
+                a, tau = sim_plant.start(t, q, v, stage_torque)
+            else:
+                a, tau = start_open_loop(t, q, v, stage_torque, known)
             Q[k], V[k], A[k], TAU[k] = q, v, a, tau
-            TCP[k] = tcp = plant_dynamics.frame_position(q, output_frame)
+            forward_kinematics(frame_model, frame_data, q)  # (the plant's TCP, logged)
+            TCP[k] = frame_placement(frame_model, frame_data, output_frame).translation
+            tcp = TCP[k]
             k_done = k
-            if not step_kernels.within_bounds(q, v, tau, tcp, axes_index, desired_all[k], *limits_):
+            if not within_bounds(q, v, tau, tcp, axes_index, desired_all[k], *limits_):
                 _check(bounds, v, tau, tcp[axes_index] - desired_all[k], q)
             if k == n_steps:
                 break
             if progress is not None and k % 100 == 0:
                 progress(t)
-            q, v = sim_plant.advance()
-            if not step_kernels.finite_state(q, v):
+            q, v = advance()
+            if not finite_state(q, v):
                 raise _Diverged("the state became non-finite")
     except _Diverged as exc:
         status, reason, diverged_at = "diverged", exc.reason, float(T[max(k_done, 0)])

@@ -36,6 +36,33 @@ def stage_state(q, v, dq, a, step, q_s, v_s):
 
 
 @jit_exact
+def stage_force(q, v, dq, a, step, terms, tau, q_s, v_s, out):
+    """:func:`stage_state` and, for a torque known before the stage's state (an open-loop
+    plan's), the right-hand side of Eq. (1) there, ``H tau + tau_passive(q_s, v_s)``,
+    written into ``out`` (``terms = [H, -k, q_rest, c]`` of
+    :attr:`PartitionedDynamics.force_terms
+    <predictive_control.model.dynamics.PartitionedDynamics.force_terms>``): one call for
+    the two, rounding as they do (the force as ``forward_dynamics`` builds it with no
+    further force). Returns False, leaving ``out`` unwritten, if tau is not finite."""
+    for i in range(q.shape[0]):
+        q_s[i] = q[i] + step * dq[i]
+        v_s[i] = v[i] + step * a[i]
+    total = 0.0
+    for j in range(tau.shape[0]):
+        total += tau[j]
+    if not math.isfinite(total):
+        return False
+    f, m = terms.shape[0], terms.shape[1] - 3
+    for i in range(f):
+        acc = 0.0
+        for j in range(m):
+            acc += terms[i, j] * tau[j]
+        passive = terms[i, m] * (q_s[i] - terms[i, m + 1]) - terms[i, m + 2] * v_s[i]
+        out[i] = (acc + passive) + 0.0
+    return True
+
+
+@jit_exact
 def rk4_update(q, v, v2, v3, v4, a1, a2, a3, a4, h, q_new, v_new):
     """(q+, v+) of the RK4 update from the stage slopes (module docstring; the first
     stage's position slope is v itself), written into ``q_new`` and ``v_new``."""
@@ -86,6 +113,10 @@ def warm_up() -> None:
     types (C-contiguous float64 vectors, the torque also read-only, Python floats)."""
     x = np.zeros(2)
     stage_state(x, x, x, x, 0.5, np.empty(2), np.empty(2))
+    locked = np.zeros(2)
+    locked.setflags(write=False)
+    for tau in (x, locked):
+        stage_force(x, x, x, x, 0.5, np.zeros((2, 5)), tau, np.empty(2), np.empty(2), np.empty(2))
     rk4_update(x, x, x, x, x, x, x, x, x, 1e-3, np.empty(2), np.empty(2))
     finite_state(x, x)
     axes = np.arange(2)
