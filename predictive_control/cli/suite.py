@@ -78,7 +78,10 @@ def run_suite(args: argparse.Namespace) -> int:
                 model_warnings_as_notes(),
             ):
                 result, limits = suites.run_suite_case(case, progress=bar)
-            rows.append(row_of(case.case, case.method, result, limits))
+            row = row_of(case.case, case.method, result, limits)
+            settings = result.meta.get("settings") or {}
+            row.update({k: settings[k] for k in ("horizon_s", "segments") if k in settings})
+            rows.append(row)
             save_rows()
             if result.status == "interrupted":
                 interrupted = True
