@@ -8,7 +8,8 @@ floors (RMS <= 0.3 mm, max <= 1 mm, joints <= 10 rad/s) and whose RMS is at most
 :data:`PEER_RMS_MARGIN` times the Crocoddyl peer's RMS on the same case
 (``docs/suite_arms.json``, the peer with state and gravity-control regularisation).
 
-    python benchmarks/spatial_settings.py --json docs/spatial_settings.json
+    python benchmarks/spatial_settings.py --json docs/spatial_settings.json \
+        --plot docs/figures/spatial_settings.png
 """
 
 from __future__ import annotations
@@ -54,11 +55,43 @@ def peer_rms(path: Path) -> dict[str, float]:
     return {r["case"]: r["rms_error_m"] for r in rows if r["method"] == "crocoddyl-fddp"}
 
 
+def plot(rows: list[dict], picks: dict, path: Path) -> None:
+    """RMS against the solve-time ratio per arm (log-log), the peer's RMS dashed, the
+    picks circled."""
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(6.5, 4.2), dpi=110)
+    ax = fig.add_subplot()
+    for arm in ARMS:
+        mine = [r for r in rows if r["arm"] == arm]
+        line = ax.loglog([r["ratio_mean_to_3dof"] for r in mine],
+                         [1e3 * r["rms_error_m"] for r in mine], "o", label=arm)  # fmt: skip
+        color = line[0].get_color()
+        for r in mine:
+            ax.annotate(f"{r['horizon_s']:g}/{r['segments']}", (r["ratio_mean_to_3dof"],
+                        1e3 * r["rms_error_m"]), fontsize=6, xytext=(3, 3),
+                        textcoords="offset points")  # fmt: skip
+            if picks.get(arm) == {"horizon_s": r["horizon_s"], "segments": r["segments"]}:
+                ax.loglog(r["ratio_mean_to_3dof"], 1e3 * r["rms_error_m"], "o", ms=13,
+                          mfc="none", color=color)  # fmt: skip
+        if mine[0]["peer_rms_error_m"]:
+            ax.axhline(1e3 * mine[0]["peer_rms_error_m"], color=color, ls="--", lw=0.8)
+    ax.set_xlabel("mean t_opt / 3DoF H = 0.4 s, K = 16 of the same repeat [-]")
+    ax.set_ylabel("RMS |E_r| [mm]")
+    ax.set_title("Spatial arms: horizon / segments (circled: the suite's pick; dashed: peer)",
+                 fontsize=8)  # fmt: skip
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path)
+
+
 def main(argv: list[str] | None = None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--json", type=Path, default=Path("spatial_settings.json"))
     parser.add_argument("--peer-suite", type=Path, default=Path("docs/suite_arms.json"))
     parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--plot", type=Path, default=None, help="the grid as a PNG")
     args = parser.parse_args(argv)
     peer = peer_rms(args.peer_suite)
     load_kernels()
@@ -133,6 +166,9 @@ def main(argv: list[str] | None = None) -> dict:
     }
     write_json(args.json, doc)
     print(f"wrote {args.json}")
+    if args.plot is not None:
+        plot(rows, picks, args.plot)
+        print(f"wrote {args.plot}")
     return doc
 
 
