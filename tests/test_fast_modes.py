@@ -143,3 +143,16 @@ def test_command_line_refuses_too_few_segments_before_the_run(capsys, tmp_path):
     assert "segments=16" in err and "--segments 44" in err and "--velocity-weight" in err
     assert "Traceback" not in err
     assert not (tmp_path / "run").exists()
+
+
+def test_command_line_prints_the_raised_segments_as_a_note(capsys, tmp_path):
+    """Without --segments the run goes ahead with more segments and one note line (not a
+    Python warning with a source line). The half circle in 1 s, no hold (~3 s here)."""
+    code = main(["track", "xarm7", "--velocity-weight", "0.3", "--path-duration", "1",
+                 "--hold", "0", "--quiet", "--no-plots",
+                 "--out", str(tmp_path / "run")])  # fmt: skip
+    err = capsys.readouterr().err
+    assert code == 0
+    notes = [line for line in err.splitlines() if "running with 44 segments" in line]
+    assert len(notes) == 1 and notes[0].startswith("predictive-control: note: ")
+    assert "SettingsNote" not in err and "warnings.warn" not in err
