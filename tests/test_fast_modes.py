@@ -29,7 +29,7 @@ from predictive_control.errors import ModelWarning, SettingsError, SettingsNote
 from predictive_control.experiments import registry
 from predictive_control.experiments.benchmark_arms import load_benchmark
 from predictive_control.experiments.scenario import TrackingProblem
-from predictive_control.experiments.tracking import prepare_track
+from predictive_control.experiments.tracking import MAX_ADAPTED_SEGMENTS, prepare_track
 from predictive_control.sim.simulator import SimulationSettings
 from predictive_control.solvers.compiled import SegmentData, plan_section
 
@@ -156,3 +156,17 @@ def test_command_line_prints_the_raised_segments_as_a_note(capsys, tmp_path):
     notes = [line for line in err.splitlines() if "running with 44 segments" in line]
     assert len(notes) == 1 and notes[0].startswith("predictive-control: note: ")
     assert "SettingsNote" not in err and "warnings.warn" not in err
+
+
+def test_an_arm_far_off_the_default_scale_is_refused_not_given_hundreds_of_segments():
+    """The SO-101 hobby arm (links of 1e-5 kg m^2) would need 445 segments with a uniform
+    velocity weight: refused before the run, with the alternatives."""
+    with warnings.catch_warnings(), pytest.raises(SettingsError, match="--w-tau") as info:
+        warnings.simplefilter("ignore", ModelWarning)
+        problem = TrackingProblem.from_source("so101", locked_joints={"gripper": 0.0})
+        q0 = np.zeros(problem.robot.nv)
+        start = problem.tcp_position(q0)
+        path = HalfCircle(center=tuple(start - [0.02, 0.0, 0.0]), radius=0.02, plane="xz")
+        prepare_track(problem.robot, path, q0=q0, settings=UNIFORM)
+    needed = int(str(info.value).split("--segments ")[1].split(")")[0])
+    assert needed > MAX_ADAPTED_SEGMENTS

@@ -36,6 +36,12 @@ from .registry import DEFAULT_METHOD
 from .scenario import TrackingProblem
 from .warmup import load_kernels
 
+MAX_ADAPTED_SEGMENTS = 64
+"""Most segments :func:`prepare_track` raises a section to by itself: an arm that needs
+more has modes so fast (a hobby arm's 1e-5 kg m^2 links under the default torque weight)
+that the run would be far from real time and its cost weights are off its scale; it gets
+the error with the alternatives instead."""
+
 
 @dataclass(frozen=True, eq=False)
 class PreparedRun:
@@ -185,8 +191,9 @@ def _segments_for_fast_modes(
     adapt: bool,
 ) -> MultiSegmentController:  # fmt: skip
     """The controller, with more segments when the first section's fastest mode would grow
-    beyond e^MAX_SEGMENT_GROWTH over one segment (``adapt``; a :class:`SettingsNote`
-    says so), or a SettingsError naming the segments needed (``adapt=False``)."""
+    beyond e^MAX_SEGMENT_GROWTH over one segment (``adapt``, up to
+    :data:`MAX_ADAPTED_SEGMENTS`; a :class:`SettingsNote` says so), or a SettingsError
+    naming the segments needed (``adapt=False``, or more than that)."""
     settings = controller.settings
     needed, rho = controller.segments_needed(problem.q0, problem.v0)
     if needed <= settings.segments:
@@ -203,7 +210,7 @@ def _segments_for_fast_modes(
         f"larger --w-tau or a smaller --velocity-weight (light links under a cheap torque "
         f"make the fast modes)"
     )
-    if not adapt:
+    if not adapt or needed > MAX_ADAPTED_SEGMENTS:
         raise SettingsError("segments", settings.segments, f"{why}; {fixes}")
     warnings.warn(
         f"{why}; running with {needed} segments instead of {settings.segments} (or: {fixes})",
