@@ -382,3 +382,43 @@ def test_open_loop_step_with_a_non_finite_torque_ends_as_the_per_stage_one():
     assert "non-finite torque" in fast.message and fast.message == slow.message
     assert fast.t.size == slow.t.size and fast.diverged_at_s == slow.diverged_at_s
     np.testing.assert_array_equal(fast.q, slow.q)
+
+
+@pytest.mark.parametrize("method", ["vpc-multisegment", "vpc-paper"])
+def test_stage_points_are_the_stage_states_split(method):
+    """A plan's stage_points(first, count, step, q_start) are q_start + y, y', y'' of its
+    stage_states rows first .. first + count - 1, bit for bit: computed with the
+    propagation (cold cache), from the cache, and beyond segment 0."""
+    settings = MultiSegmentSettings() if method == "vpc-multisegment" else PredictiveSettings()
+    _, recorder = _run(method, settings)
+    applied = recorder.applied[-1]
+    plan, q_start, step = applied.plan, applied.q_start, PLANT_STEP_S / 2
+    beyond = int(plan.segment_s / step) + 5  # a few stage times into segment 1
+    cases = [(0, 11), (3, 8), (0, 1)]
+    if method == "vpc-multisegment":
+        cases.append((beyond - 20, 20))
+    plan._step_cache.clear()
+    for first, count in cases:  # the first case with the cache empty
+        Q, V, A = plan.stage_points(first, count, step, q_start)
+        Z = plan.stage_states(first + count, step)[first:]
+        lay = plan.layout
+        for got, want in ((Q, q_start + Z[:, lay.y0]), (V, Z[:, lay.y1]), (A, Z[:, lay.y2])):
+            assert got.flags.c_contiguous
+            np.testing.assert_array_equal(got, want, err_msg=f"{first}, {count}")
+
+
+def test_log_step_writes_the_rows_and_checks_the_bounds():
+    """log_step sets row k of every logged series to the step's values, leaves the other
+    rows alone, and returns within_bounds of the step."""
+    rng = np.random.default_rng(11)
+    q, v, a, tau, tcp = (rng.normal(size=n) for n in (3, 3, 3, 2, 3))
+    series = [np.full((4, n), np.nan) for n in (3, 3, 3, 2, 3)]
+    axes, desired = np.array([0, 1]), rng.normal(size=(4, 2))
+    for limits in ((10.0, 10.0, 10.0), (10.0, 1e-3, 10.0)):
+        inside = step_kernels.log_step(2, q, v, a, tau, tcp, *series, axes, desired, *limits)
+        assert inside is step_kernels.within_bounds(q, v, tau, tcp, axes, desired[2], *limits)
+    assert not step_kernels.log_step(2, q, v, a, tau, tcp, *series, axes, desired, 10.0, 1e-3,
+                                     10.0)  # fmt: skip
+    for logged, value in zip(series, (q, v, a, tau, tcp)):
+        np.testing.assert_array_equal(logged[2], value)
+        assert np.isnan(np.delete(logged, 2, axis=0)).all()

@@ -47,7 +47,8 @@ class DisturbanceObserver:
         self._t[:] = -np.inf
         self._next = 0
         self._integral = np.zeros(self.dynamics.nv)
-        self._last: tuple[float, np.ndarray] | None = None
+        self._t_last = -np.inf  # (no sample yet)
+        self._a_last = np.zeros(self.dynamics.nv)
         self.estimate = np.zeros(self.dynamics.nv)
         """The current estimate of d [N m], shape (f,)."""
 
@@ -55,18 +56,15 @@ class DisturbanceObserver:
         self, t: float, q: np.ndarray, v: np.ndarray, tau: np.ndarray, used: np.ndarray
     ) -> None:
         """One plant step's measurement: state, applied torque, the estimate in use."""
-        if self._last is not None and t <= self._last[0]:
+        t_last = self._t_last
+        if t <= t_last:
             return  # (one sample per time)
         a = self.dynamics.forward_dynamics(q, v, tau, used)
         i = self._next
-        if self._last is None:
-            _record(v, used, self._integral, self._drift[i], self._used[i])
-        else:
-            t_prev, a_prev = self._last
-            _record_after(0.5 * (t - t_prev), a, a_prev, v, used, self._integral,
-                          self._drift[i], self._used[i])  # fmt: skip
-        self._last = (t, a)
-        self._t[i] = t
+        first = t_last == -np.inf
+        _record(0.0 if first else 0.5 * (t - t_last), first, t, a, self._a_last, v, used,
+                self._integral, self._t, self._drift, self._used, i)  # fmt: skip
+        self._t_last = t
         self._next = (i + 1) % self._t.size
 
     def update(self, t: float, q: np.ndarray) -> np.ndarray:
@@ -119,21 +117,18 @@ def _window_fit(times, drift, used, t_min):
 
 
 @jit_exact
-def _record(v, used, integral, drift, used_row):
-    """A sample's ring-buffer rows: ``drift = v - integral``, ``used_row = used``."""
+def _record(half_dt, first, t, a, a_last, v, used, integral, times, drift, used_rows, i):
+    """A sample's ring-buffer row i: the trapezoidal step ``integral += half_dt (a +
+    a_last)`` (``half_dt`` = (t - t_last) / 2; none at the ``first`` sample), then
+    ``times[i] = t``, ``drift[i] = v - integral``, ``used_rows[i] = used``, and ``a`` kept
+    as ``a_last``, in one call that rounds as the numpy expressions."""
     for j in range(v.shape[0]):
-        drift[j] = v[j] - integral[j]
-        used_row[j] = used[j]
-
-
-@jit_exact
-def _record_after(half_dt, a, a_prev, v, used, integral, drift, used_row):
-    """The trapezoidal step ``integral += half_dt (a + a_prev)`` (``half_dt`` = (t -
-    t_prev) / 2), then :func:`_record`, in one call that rounds as the numpy expressions."""
-    for j in range(v.shape[0]):
-        integral[j] += half_dt * (a[j] + a_prev[j])
-        drift[j] = v[j] - integral[j]
-        used_row[j] = used[j]
+        if not first:
+            integral[j] += half_dt * (a[j] + a_last[j])
+        drift[i, j] = v[j] - integral[j]
+        used_rows[i, j] = used[j]
+        a_last[j] = a[j]
+    times[i] = t
 
 
 def warm_up() -> None:
@@ -142,6 +137,7 @@ def warm_up() -> None:
     t = np.array([0.0, 1e-3, 2e-3, -np.inf])
     drift, used = np.zeros((4, 2)), np.zeros((4, 2))
     _window_fit(t, drift, used, -1.0)
-    x = np.zeros(2)
-    _record(x, x, x, drift[0], used[0])
-    _record_after(0.5, x, x, x, x, x, drift[0], used[0])
+    x, locked = np.zeros(2), np.zeros(2)
+    locked.setflags(write=False)
+    for estimate in (x, locked):
+        _record(0.5, False, 0.0, x, np.zeros(2), x, estimate, np.zeros(2), t, drift, used, 0)

@@ -452,18 +452,18 @@ class RecedingHorizonController:
         """:meth:`_torque` at the stage times s_j = j h / 2, j = first .. first + count - 1,
         from the plan's states there (one pass) [N m], shape (count, m)."""
         plan, step = applied.plan, 0.5 * self.plant_step_s
-        Z = plan.stage_states(first + count, step)[first:]
         if self.settings.torque_evaluation == "linear":
+            Z = plan.stage_states(first + count, step)[first:]
             s, rows = np.arange(first, first + count) * step, plan.torque_rows
             E = np.array([plan.error_vector(x, z)[rows] for x, z in zip(s, Z)])
             return E / self.settings.w_tau
         lay, model = plan.layout, self.dynamics.model
-        Y = Z[:, lay.y0]
-        if model.nq == model.nv:
-            Q = applied.q_start + Y
-        else:
-            Q = np.array([pin.integrate(model, applied.q_start, y) for y in Y])
         # (Subtracting a zero estimate changes no bit: the same numbers as without it.)
+        if model.nq == model.nv:
+            Q, V, A = plan.stage_points(first, count, step, applied.q_start)
+            return self.dynamics.torque_many(Q, V, A, applied.disturbance)
+        Z = plan.stage_states(first + count, step)[first:]
+        Q = np.array([pin.integrate(model, applied.q_start, y) for y in Z[:, lay.y0]])
         return self.dynamics.torque_many(Q, Z[:, lay.y1], Z[:, lay.y2], applied.disturbance)
 
     # -- computation delay, disturbance observer ------------------------------------------

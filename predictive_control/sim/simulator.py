@@ -223,7 +223,7 @@ def simulate(
 
     frame_model, frame_data = plant_dynamics.model, plant_dynamics.data
     forward_kinematics, frame_placement = pin.forwardKinematics, pin.updateFramePlacement
-    within_bounds, finite_state = step_kernels.within_bounds, step_kernels.finite_state
+    log_step, finite_state = step_kernels.log_step, step_kernels.finite_state
     advance = sim_plant.advance
 
     status, reason, diverged_at = "ok", "", None
@@ -250,13 +250,13 @@ def simulate(
                 a, tau = sim_plant.start(t, q, v, stage_torque)
             else:
                 a, tau = start_open_loop(t, q, v, stage_torque, known)
-            Q[k], V[k], A[k], TAU[k] = q, v, a, tau
             forward_kinematics(frame_model, frame_data, q)  # (the plant's TCP, logged)
-            TCP[k] = frame_placement(frame_model, frame_data, output_frame).translation
-            tcp = TCP[k]
+            tcp = frame_placement(frame_model, frame_data, output_frame).translation
             k_done = k
-            if not within_bounds(q, v, tau, tcp, axes_index, desired_all[k], *limits_):
-                _check(bounds, v, tau, tcp[axes_index] - desired_all[k], q)
+            # The step's row of Q, V, A, TAU, TCP, and the bounds, in one compiled call.
+            if not log_step(k, q, v, a, tau, tcp, Q, V, A, TAU, TCP, axes_index, desired_all,
+                            *limits_):  # fmt: skip
+                _check(bounds, v, tau, TCP[k][axes_index] - desired_all[k], q)
             if k == n_steps:
                 break
             if progress is not None and k % 100 == 0:

@@ -98,6 +98,23 @@ def within_bounds(q, v, tau, tcp, axes, desired, max_speed, max_error_m, max_tor
 
 
 @jit_exact
+def log_step(k, q, v, a, tau, tcp, Q, V, A, TAU, TCP, axes, desired, max_speed, max_error_m,
+             max_torque):  # fmt: skip
+    """Row k of the logged series (Q, V, A, TAU, TCP) set to the step's (q, v, a, tau,
+    tcp), then :func:`within_bounds` of the step against ``desired[k]``, in one call."""
+    for i in range(q.shape[0]):
+        Q[k, i] = q[i]
+    for i in range(v.shape[0]):
+        V[k, i] = v[i]
+        A[k, i] = a[i]
+    for j in range(tau.shape[0]):
+        TAU[k, j] = tau[j]
+    for i in range(3):
+        TCP[k, i] = tcp[i]
+    return within_bounds(q, v, tau, tcp, axes, desired[k], max_speed, max_error_m, max_torque)
+
+
+@jit_exact
 def finite_state(q, v):
     """Whether every entry of q and v is finite."""
     total = 0.0
@@ -122,5 +139,8 @@ def warm_up() -> None:
     axes = np.arange(2)
     locked = np.zeros(2)
     locked.setflags(write=False)
+    log = np.zeros((2, 2)), np.zeros((2, 3))
     for tau in (x, locked):
         within_bounds(x, x, tau, np.zeros(3), axes, x, 1.0, 1.0, 1.0)
+        log_step(0, x, x, x, tau, np.zeros(3), log[0], log[0], log[0], log[0], log[1], axes,
+                 log[0], 1.0, 1.0, 1.0)  # fmt: skip

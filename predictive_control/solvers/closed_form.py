@@ -126,6 +126,16 @@ class SectionSolution:
             Z[j] = self.state(j * step)
         return Z
 
+    def stage_points(
+        self, first: int, count: int, step: float, q_start: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The planned motion (q_start + y, y', y'') at s = j step, j = first .. first +
+        count - 1, on a Euclidean configuration (nq = f, ``q_start`` (f,)), shapes
+        (count, f): :meth:`stage_states`' rows."""
+        Z = self.stage_states(first + count, step)[first:]
+        lay = self.layout
+        return q_start + Z[:, lay.y0], Z[:, lay.y1], Z[:, lay.y2]
+
     @property
     def torque_rows(self) -> slice:
         """Rows of E holding w_tau * tau."""

@@ -15,6 +15,7 @@ from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
+from ..compiled import jit_exact
 from . import compiled as kernels
 from .junction_system import JunctionSystem
 
@@ -199,6 +200,27 @@ class MultiSegmentPlan:
             return Z
         return np.vstack([Z, self.states(np.arange(inside, count) * step)])
 
+    def stage_points(
+        self, first: int, count: int, step: float, q_start: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The planned motion (q_start + y, y', y'') at s = j step, j = first .. first +
+        count - 1, on a Euclidean configuration (nq = f, ``q_start`` (f,)), as
+        C-contiguous arrays (count, f) each: :meth:`stage_states`' rows split by a
+        compiled call (with the propagation where it is not cached yet), the same numbers
+        as slicing them and adding q_start."""
+        lay, end = self.layout, first + count
+        offsets = (lay.y0.start, lay.y1.start, lay.y2.start)
+        if (end - 1) * step > self.segment_s + 1e-12:  # beyond segment 0
+            W = np.ascontiguousarray(self.stage_states(end, step))
+            P = _split_states(W, first, count, q_start, *offsets)
+        elif step not in self._step_cache:  # the propagation and the split in one call
+            W, P = _chain_points(self.augmented[0], self.starts[0], step, self.balance,
+                                 max(end, 1), first, count, q_start, *offsets)  # fmt: skip
+            self._step_cache[step] = W
+        else:
+            P = _split_states(self._stepped(step, end), first, count, q_start, *offsets)
+        return P[0], P[1], P[2]
+
     def _stepped(self, step: float, count: int) -> np.ndarray:
         """w(j step) in segment 0 for j = 0 .. at least count - 1, each propagated from
         the one before and cached per step, shape (>= count, nz + n)."""
@@ -287,9 +309,35 @@ class MultiSegmentPlan:
         }
 
 
+@jit_exact
+def _split_states(W, first, count, q_start, y0, y1, y2):
+    """(q_start + y, y', y'') of the states W[first : first + count] (y, y', y'' at
+    the offsets y0, y1, y2 of z), shape (3, count, f): one array, each (count, f) block
+    C-contiguous (for the stacked RNEA without copies)."""
+    f = q_start.shape[0]
+    out = np.empty((3, count, f))
+    for r in range(count):
+        for i in range(f):
+            out[0, r, i] = q_start[i] + W[first + r, y0 + i]
+            out[1, r, i] = W[first + r, y1 + i]
+            out[2, r, i] = W[first + r, y2 + i]
+    return out
+
+
+@jit_exact
+def _chain_points(A, w0, sigma, d, chain, first, count, q_start, y0, y1, y2):
+    """:func:`propagate_chain <predictive_control.solvers.compiled.propagate_chain>` of
+    ``chain`` states and :func:`_split_states` of rows first .. first + count - 1 in one
+    call: (W (chain, N), (3, count, f))."""
+    W = kernels.propagate_chain(A, w0, sigma, d, chain)
+    return W, _split_states(W, first, count, q_start, y0, y1, y2)
+
+
 def warm_up() -> None:
     """Load (the first time on a machine: compile) :func:`propagate_chain
-    <predictive_control.solvers.compiled.propagate_chain>` with a run's argument types
-    (C-contiguous float64 arrays, a Python float and int)."""
+    <predictive_control.solvers.compiled.propagate_chain>` and the stage points' split
+    with a run's argument types (C-contiguous float64 arrays, Python floats and ints)."""
     A, w = np.zeros((2, 2)), np.ones(2)
-    kernels.propagate_chain(A, w, 0.5, w, 2)
+    W = kernels.propagate_chain(A, w, 0.5, w, 2)
+    _split_states(W, 0, 2, np.zeros(1), 0, 0, 1)
+    _chain_points(A, w, 0.5, w, 2, 0, 2, np.zeros(1), 0, 0, 1)
