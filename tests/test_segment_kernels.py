@@ -304,7 +304,7 @@ def test_load_kernels_compiles_what_a_run_calls():
     from predictive_control.model import dynamics, stacked_model
     from predictive_control.problem import linearisation
     from predictive_control.sim import step_kernels
-    from predictive_control.solvers import one_linearisation
+    from predictive_control.solvers import multisegment_plan, one_linearisation
     from predictive_control.task import trajectory
 
     load_kernels()
@@ -315,8 +315,9 @@ def test_load_kernels_compiles_what_a_run_calls():
         linearisation._linear_models, dynamics._generalised_force, dynamics._motor_torques,
         kernels.propagate_chain, step_kernels.stage_state, step_kernels.stage_force,
         step_kernels.rk4_update,
-        step_kernels.within_bounds, step_kernels.finite_state, one_linearisation._plan,
-        one_linearisation._growth, kernels.torque_samples, observer._window_fit,
+        step_kernels.log_step, step_kernels.finite_state, one_linearisation._plan,
+        kernels.torque_samples, observer._window_fit, observer._record,
+        multisegment_plan._chain_points, multisegment_plan._split_states,
     ]  # fmt: skip
     assert all(len(f.signatures) >= 1 for f in entries), [f.__name__ for f in entries]
     before = [len(f.signatures) for f in entries]

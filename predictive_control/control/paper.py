@@ -133,12 +133,12 @@ class VariationalPredictiveController(RecedingHorizonController):
             )
 
     def _plan(self, t: float, q: np.ndarray, v: np.ndarray, a: np.ndarray) -> None:
-        st = self.settings
-        points = (q[None, :], v[None, :], a[None, :])
         terms = self.section_terms(q)
         if self.compiled is not None:
             self.plan = self.compiled.solve(t, q, v, a, **terms)
             return
+        st = self.settings
+        points = (q[None, :], v[None, :], a[None, :])
         problem = self._linearisation.problem(t, q, points, **terms).segment(0)
         self.plan = solve_section(
             problem,

@@ -31,7 +31,9 @@ from ..problem.basis import BasisOnInterval
 from ..problem.costs import SectionCost
 from ..problem.euler_lagrange import StateLayout
 from ..problem.linearisation import (
+    CostData,
     LinearisedProblem,
+    PointModels,
     SectionArrays,
     SectionLinearisation,
     _linear_models,
@@ -99,6 +101,7 @@ class OneLinearisationSolver:
         self.layout = StateLayout(dynamics.nv, dynamics.n_constraints)
         self.torque_model = torque_model
         self._torque_map = np.ascontiguousarray(dynamics.torque_map)
+        self._no_force = np.zeros(dynamics.nv)
 
     def split(self, n: int) -> tuple:
         """(h, phi(h), P shifts e^{khD} (n, n_b, n_b), phi(kh) (n, n_b), zero points) of n
@@ -132,24 +135,25 @@ class OneLinearisationSolver:
         section = self.linearisation
         disturbance = terms.pop("disturbance", None)  # (terms: this call's own dict)
         lin = section.point_models(q, points)
-        if disturbance is not None:  # (as SectionLinearisation.arrays applies it)
-            lin = lin._replace(ID=lin.ID - disturbance[None, :])
         cost = section.cost_data(t, **terms)
+        # (The estimate is subtracted from ID in the kernel, as SectionLinearisation.arrays
+        # does; a zero one changes no bit.)
+        force = self._no_force if disturbance is None else disturbance
         n = self.n
         if n > self.least and self._growth < _GROWTH_HALVE:
             n //= 2  # twice as long sub-intervals stay below the growth limit
+        lin_t, cost_t = tuple(lin), tuple(cost)  # (plain tuples: cheaper to pass)
         while True:
             h, phih, shifts, phi_starts, no_points = self.split(n)
             # (no mid-segment states: the points' deviations Y are not read)
-            seg = kernels.SegmentData(self._D, h, self._phi0, phih, v, self._thetas,
-                                      no_points, phi_starts)  # fmt: skip
+            seg = (self._D, h, self._phi0, phih, v, self._thetas, no_points, phi_starts)
             # One compiled call: coefficients, their sub-intervals, the section's plan.
-            out = _plan(lin, cost, seg, shifts)
-            status, _, aug, flow, starts, _, d, gap, aE, bE, cE, PE, id_const = out
+            out = _plan(lin_t, cost_t, force, seg, shifts)
+            status, aug, flow, starts, d, gap, growth, aE, bE, cE, PE, id_const = out
             if status != kernels.OK or n >= MAX_SUBINTERVALS:
                 break
-            self._growth = _growth(flow, d)
-            if self._growth <= GROWTH_MAX:
+            self._growth = growth
+            if growth <= GROWTH_MAX:
                 break
             n *= 2
         self.n = n
@@ -172,7 +176,8 @@ class OneLinearisationSolver:
 
         def reference():
             cost = section.cost_data(t, **terms)
-            return self.reference(t, self.sub_arrays(linear_models(lin, cost), n), lin, v, n)
+            lin_d = lin if disturbance is None else lin._replace(ID=lin.ID - disturbance[None, :])
+            return self.reference(t, self.sub_arrays(linear_models(lin_d, cost), n), lin_d, v, n)
 
         return MultiSegmentPlan(
             augmented=aug, flow=flow, starts=starts, segment_s=h, q_start=q,
@@ -217,16 +222,35 @@ def _growth(flow, d):
 
 
 @jit
-def _plan(lin, cost, seg, shifts):
+def _plan(lin, cost, force, seg, shifts):
     """The coefficients (:func:`~predictive_control.problem.linearisation.linear_models`),
     their sub-intervals (:func:`_subdivide`) and the plan
-    (:func:`~predictive_control.solvers.compiled.plan_section`) in one compiled call (a
-    plain tuple: the plan's fields, then a_E, b_E, c_E, P_E and the constant of ID of the
-    sub-intervals)."""
-    one = SectionArrays(*_linear_models(lin, cost))
+    (:func:`~predictive_control.solvers.compiled.plan_section`) in one compiled call.
+
+    Args:
+        lin, cost, seg: The fields of :class:`PointModels`, :class:`CostData` and
+            :class:`~predictive_control.solvers.compiled.SegmentData` as plain tuples (a
+            named tuple argument costs numba a Python-level type check per call).
+        force: The disturbance estimate d, subtracted from ID (M q'' + h - d) [N m], (f,).
+        shifts: e^{khD} of the sub-intervals, (n, n_b, n_b).
+
+    Returns:
+        A plain tuple: status, the plan's aug, flow, starts and balance, its consistency
+        gap, the flows' growth (:func:`_growth`), then a_E, b_E, c_E, P_E and the constant
+        of ID of the sub-intervals.
+    """
+    ID = np.empty_like(lin[3])
+    for k in range(ID.shape[0]):
+        for i in range(ID.shape[1]):
+            ID[k, i] = lin[3][k, i] - force[i]
+    points = PointModels(lin[0], lin[1], lin[2], ID, lin[4], lin[5], lin[6], lin[7], lin[8],
+                         lin[9], lin[10])  # fmt: skip
+    one = SectionArrays(*_linear_models(points, CostData(*cost)))
     sub = SectionArrays(*_subdivide(one, shifts))
-    out = _plan_section(sub, seg)
-    return out + (sub.aE, sub.bE, sub.cE, sub.PE, sub.id_const)  # noqa: RUF005 (numba)
+    status, _, aug, flow, starts, _, d, gap = _plan_section(sub, kernels.SegmentData(*seg))
+    growth = _growth(flow, d) if status == kernels.OK else np.inf
+    return (status, aug, flow, starts, d, gap, growth, sub.aE, sub.bE, sub.cE, sub.PE,
+            sub.id_const)  # fmt: skip
 
 
 @jit
@@ -259,10 +283,13 @@ def warm_up() -> None:
     lin, cost = synthetic_section(1)
     f, n, subintervals = lin.ID.shape[1], cost.ones.shape[0], 2
     D = np.diag(np.arange(1.0, n), -1)
-    seg = kernels.SegmentData(D, 0.1, np.ones(n), np.ones(n), np.ones(f), np.zeros(0),
-                              np.zeros((subintervals, f)), np.ones((subintervals, n)))  # fmt: skip
-    out = _plan(lin, cost, seg, np.tile(np.eye(n), (subintervals, 1, 1)))
-    _growth(out[3], out[6])
+    seg = (D, 0.1, np.ones(n), np.ones(n), np.ones(f), np.zeros(0),
+           np.zeros((subintervals, f)), np.ones((subintervals, n)))  # fmt: skip
+    shifts = np.tile(np.eye(n), (subintervals, 1, 1))
+    locked = np.zeros(f)
+    locked.setflags(write=False)
+    for force in (np.zeros(f), locked):  # (a zero estimate, or a plan's read-only one)
+        _plan(tuple(lin), tuple(cost), force, seg, shifts)
     one = linear_models(lin, cost)
     _subdivide(one, np.tile(np.eye(n), (subintervals, 1, 1)))
 
