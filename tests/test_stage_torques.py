@@ -422,3 +422,70 @@ def test_log_step_writes_the_rows_and_checks_the_bounds():
     for logged, value in zip(series, (q, v, a, tau, tcp)):
         np.testing.assert_array_equal(logged[2], value)
         assert np.isnan(np.delete(logged, 2, axis=0)).all()
+
+
+def _open_loop_step_case(seed: int):
+    """A 3DoF plant, a state and three finite stage torques."""
+    robot = load_robot("planar_3dof", load_visuals=False)
+    plant = PinocchioPlant(PartitionedDynamics(robot), PLANT_STEP_S)
+    rng = np.random.default_rng(seed)
+    q, v, t = rng.normal(size=3), rng.normal(size=3), float(rng.uniform(0, 1))
+    known = tuple(rng.normal(size=2) * 5.0 for _ in range(3))
+    return plant, q, v, t, known
+
+
+def _never(t, q, v):
+    raise AssertionError("the stage torque was called though the torques were known")
+
+
+def test_step_open_loop_is_start_open_loop_then_advance():
+    """The whole open-loop step in one call gives start_open_loop's (q'', tau) and then
+    advance's (q+, v+) bit for bit, with the finiteness of the new state."""
+    for seed in range(4):
+        plant, q, v, t, known = _open_loop_step_case(seed)
+        a, tau, q_new, v_new, finite = plant.step_open_loop(t, q, v, _never, known)
+        a_ref, tau_ref = plant.start_open_loop(t, q, v, _never, known)
+        q_ref, v_ref = plant.advance()
+        for x, y in ((a, a_ref), (tau, tau_ref), (q_new, q_ref), (v_new, v_ref)):
+            np.testing.assert_array_equal(x, y)
+        assert finite is True
+
+
+def test_step_open_loop_leaves_non_finite_torques_to_the_per_stage_path():
+    """A first known torque that is not finite: nothing is begun (None). A later one: the
+    step is begun as start_open_loop begins it, and advance finishes it through the stage
+    torque, as before."""
+    plant, q, v, t, known = _open_loop_step_case(7)
+    nan = np.full(2, np.nan)
+    assert plant.step_open_loop(t, q, v, _never, (nan, known[1], known[2])) is None
+    later = (known[0], known[1], nan)
+    calls = []
+
+    def torque(t_, q_, v_):
+        calls.append(t_)
+        return nan
+
+    a, tau, q_new, v_new, finite = plant.step_open_loop(t, q, v, torque, later)
+    assert q_new is None and v_new is None and finite is False and not calls
+    a_ref, _ = plant.start_open_loop(t, q, v, torque, later)
+    np.testing.assert_array_equal(a, a_ref)
+    np.testing.assert_array_equal(tau, known[0])
+    q_end, v_end = plant.advance()
+    assert calls == [t + PLANT_STEP_S]  # the last stage went through the stage torque
+    assert not step_kernels.finite_state(q_end, v_end)
+
+
+def test_rk4_update_finite_is_the_update_and_its_finite_check():
+    """rk4_update_finite writes rk4_update's state bit for bit and returns finite_state's
+    verdict on it, for finite and non-finite slopes."""
+    rng = np.random.default_rng(5)
+    for bad in (None, np.nan, np.inf):
+        args = [rng.normal(size=3) for _ in range(9)]
+        if bad is not None:
+            args[6][1] = bad  # a stage's acceleration
+        out, ref = (np.empty(3), np.empty(3)), (np.empty(3), np.empty(3))
+        verdict = step_kernels.rk4_update_finite(*args, PLANT_STEP_S, *out)
+        step_kernels.rk4_update(*args, PLANT_STEP_S, *ref)
+        np.testing.assert_array_equal(out[0], ref[0])
+        np.testing.assert_array_equal(out[1], ref[1])
+        assert verdict == step_kernels.finite_state(*ref) == (bad is None)

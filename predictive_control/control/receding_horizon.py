@@ -480,7 +480,7 @@ class RecedingHorizonController:
         return t + delay, q, v, accel(t + delay, q, v)
 
 
-@dataclass(frozen=True, eq=False)
+@dataclass(frozen=True, eq=False, slots=True)
 class AppliedPlan:
     """A section's plan with what applying it needs.
 

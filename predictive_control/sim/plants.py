@@ -38,6 +38,7 @@ ENGINES = ("pinocchio", "mujoco")
 
 _stage_state, _rk4_update = step_kernels.stage_state, step_kernels.rk4_update
 _stage_force, _aba = step_kernels.stage_force, pin.aba
+_rk4_update_finite = step_kernels.rk4_update_finite
 
 StageTorque = Callable[[float, np.ndarray, np.ndarray], np.ndarray]
 """``torque(t, q, v)``: the actuator torque [N m] at an integrator stage, shape (m,)."""
@@ -117,6 +118,44 @@ class PinocchioPlant:
         self._step = (t, q, v, a, torque)
         self._known = known
         return a, tau
+
+    def step_open_loop(
+        self, t: float, q: np.ndarray, v: np.ndarray, torque: StageTorque, known: tuple
+    ) -> tuple | None:
+        """:meth:`start_open_loop` and :meth:`advance` in one call, for a step whose
+        three stage torques ``known`` are all finite (the same numbers bit for bit).
+
+        Returns:
+            (q'' (f,), tau (m,), q+, v+, whether q+ and v+ are finite); (q'', tau, None,
+            None, False) when a later stage's known torque is not finite (the step is then
+            begun as :meth:`start_open_loop` begins it: :meth:`advance` finishes it, calling
+            ``torque`` there, after the caller has looked at the step start); None, with
+            nothing begun, where the step needs :meth:`start_open_loop` (the first torque
+            not finite, or q not Euclidean).
+        """
+        tau = known[0]
+        if not (self._euclidean and math.isfinite(sum(tau.tolist()))):
+            return None
+        a1 = self.dynamics.forward_dynamics(q, v, tau)
+        _, tau_half, tau_end = known
+        h, model, data = self.dt_s, self._model, self.dynamics.data
+        half, terms = 0.5 * h, self.dynamics.force_terms
+        q2, v2, q3, v3, q4, v4, force = self._scratch
+        if (
+            _stage_force(q, v, v, a1, half, terms, tau_half, q2, v2, force)
+            and (a2 := _aba(model, data, q2, v2, force)) is not None
+            and _stage_force(q, v, v2, a2, half, terms, tau_half, q3, v3, force)
+            and (a3 := _aba(model, data, q3, v3, force)) is not None
+            and _stage_force(q, v, v3, a3, h, terms, tau_end, q4, v4, force)
+        ):
+            a4 = _aba(model, data, q4, v4, force)
+            n = q.shape[0]
+            q_new, v_new = np.empty(n), np.empty(n)
+            finite = _rk4_update_finite(q, v, v2, v3, v4, a1, a2, a3, a4, h, q_new, v_new)
+            return a1, tau, q_new, v_new, finite
+        self._step = (t, q, v, a1, torque)
+        self._known = known
+        return a1, tau, None, None, False
 
     def advance(self) -> tuple[np.ndarray, np.ndarray]:
         """Stages k2-k4 and the RK4 update."""

@@ -199,6 +199,8 @@ def simulate(
     # before the stages' states, which a plant that takes them integrates in fewer calls
     # (the same numbers); not with a noisy sensor (it measures every stage).
     start_open_loop = getattr(sim_plant, "start_open_loop", None)
+    # (and may take the whole step in one call, its start still looked at first)
+    step_open_loop = getattr(sim_plant, "step_open_loop", None)
     step_torques = getattr(controller, "step_torques", None)
     if sensor is not None or start_open_loop is None:
         step_torques = None
@@ -246,8 +248,13 @@ def simulate(
             q_seen, v_seen = (q, v) if sensor is None else sensor.measure(q, v)
             controller.update(t, q_seen, v_seen, acceleration)
             known = None if step_torques is None else step_torques(t, h)
+            stepped = None
             if known is None:
                 a, tau = sim_plant.start(t, q, v, stage_torque)
+            elif step_open_loop is not None and (
+                stepped := step_open_loop(t, q, v, stage_torque, known)
+            ):
+                a, tau = stepped[0], stepped[1]
             else:
                 a, tau = start_open_loop(t, q, v, stage_torque, known)
             forward_kinematics(frame_model, frame_data, q)  # (the plant's TCP, logged)
@@ -261,6 +268,11 @@ def simulate(
                 break
             if progress is not None and k % 100 == 0:
                 progress(t)
+            if stepped is not None and stepped[2] is not None:  # (the step already taken)
+                q, v = stepped[2], stepped[3]
+                if not stepped[4]:
+                    raise _Diverged("the state became non-finite")
+                continue
             q, v = advance()
             if not finite_state(q, v):
                 raise _Diverged("the state became non-finite")

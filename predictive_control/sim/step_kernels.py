@@ -73,6 +73,14 @@ def rk4_update(q, v, v2, v3, v4, a1, a2, a3, a4, h, q_new, v_new):
 
 
 @jit_exact
+def rk4_update_finite(q, v, v2, v3, v4, a1, a2, a3, a4, h, q_new, v_new):
+    """:func:`rk4_update`, then :func:`finite_state` of (q+, v+), in one call: whether
+    every entry of the new state is finite."""
+    rk4_update(q, v, v2, v3, v4, a1, a2, a3, a4, h, q_new, v_new)
+    return finite_state(q_new, v_new)
+
+
+@jit_exact
 def within_bounds(q, v, tau, tcp, axes, desired, max_speed, max_error_m, max_torque):
     """Whether a logged step is certainly inside the divergence bounds: q finite, every
     |v_i| <= max_speed, |tcp[axes] - desired| <= max_error_m, every |tau_j| <= max_torque
@@ -136,6 +144,7 @@ def warm_up() -> None:
         stage_force(x, x, x, x, 0.5, np.zeros((2, 5)), tau, np.empty(2), np.empty(2), np.empty(2))
     rk4_update(x, x, x, x, x, x, x, x, x, 1e-3, np.empty(2), np.empty(2))
     finite_state(x, x)
+    rk4_update_finite(x, x, x, x, x, x, x, x, x, 1e-3, np.empty(2), np.empty(2))
     axes = np.arange(2)
     locked = np.zeros(2)
     locked.setflags(write=False)
