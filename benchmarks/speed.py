@@ -370,6 +370,11 @@ def floors(closed: list[dict], rows: list[dict]) -> dict:
         r = closed_row(arm, "vpc-multisegment")
         if r is not None:
             out[f"{arm}_default_settings_to_3dof_mean"] = r["ratio_mean_to_base"]
+    multi = closed_row("3dof", "vpc-multisegment")
+    if multi is not None:  # issue 16: the whole closed loop against the sum of its solves
+        loops = [r["t_sim_s"] / (r["t_opt_mean_s"] * multi["sections"]) for r in multi["runs"]]
+        out["3dof_closed_loop_to_solve_sum"] = float(np.median(loops))
+        out["3dof_closed_loop_to_solve_sum_range"] = [float(min(loops)), float(max(loops))]
     for arm in ("3dof", "4dof"):
         paper, multi = closed_row(arm, "vpc-paper", 1), closed_row(arm, "vpc-multisegment")
         if paper is not None and multi is not None:

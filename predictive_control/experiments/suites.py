@@ -54,14 +54,15 @@ LIMITED_HORIZONS = ((0.4, 16), (0.8, 32), (1.2, 48))
 """(H [s], K) of the limited suite's multi-segment rows."""
 ARM_REAL_TIME_SETTINGS = {
     "ur5": MultiSegmentSettings(horizon_s=0.25, segments=5),
+    "ur10": MultiSegmentSettings(horizon_s=0.4, segments=8),
     "panda": MultiSegmentSettings(horizon_s=0.2, segments=4),
 }
-"""The multi-segment settings of the suite's spatial arms with a solve-time floor (issue
-13): 50 ms segments over the shortest horizon that keeps the case accurate. Picked by
-``benchmarks/spatial_settings.py`` (``docs/spatial_settings.json``): the fastest run of a
-grid over H in {0.2, 0.25, 0.3, 0.4} s whose RMS stays within the suite's floors and
-within 1.5x the Crocoddyl peer's. The UR10 (no such floor) keeps the defaults, which are
-also the fastest admissible there; ``track`` keeps the defaults for every arm."""
+"""The multi-segment settings of the suite's spatial arms (issue 13's solve-time floors
+are on the UR5 and the Panda): 50 ms segments over the shortest horizon that keeps the
+case accurate. Picked by ``benchmarks/spatial_settings.py`` (``docs/spatial_settings.json``):
+the fastest run of a grid over H in {0.2, 0.25, 0.3, 0.4} s (and the defaults) whose RMS
+stays within the suite's floors and within 1.5x the Crocoddyl peer's. ``track`` keeps
+the defaults for every arm."""
 
 
 @lru_cache(maxsize=8)
