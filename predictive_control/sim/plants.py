@@ -39,6 +39,8 @@ ENGINES = ("pinocchio", "mujoco")
 _stage_state, _rk4_update = step_kernels.stage_state, step_kernels.rk4_update
 _stage_force, _aba = step_kernels.stage_force, pin.aba
 _rk4_update_finite = step_kernels.rk4_update_finite
+_open_loop_start, _open_loop_stage = step_kernels.open_loop_start, step_kernels.open_loop_stage
+_open_loop_update = step_kernels.open_loop_update
 
 StageTorque = Callable[[float, np.ndarray, np.ndarray], np.ndarray]
 """``torque(t, q, v)``: the actuator torque [N m] at an integrator stage, shape (m,)."""
@@ -90,6 +92,15 @@ class PinocchioPlant:
         self._scratch = np.empty((7, n))
         """The later stages' states and force when their torques are known in advance
         (:meth:`start_open_loop`; no controller sees those states)."""
+        self._work = np.empty((step_kernels.OPEN_LOOP_ROWS, n))
+        """The work array of :meth:`step_open_loop` (``step_kernels.open_loop_stage``)."""
+        rows = tuple(self._work)
+        self._open_loop = (
+            self._model, dynamics.data, dynamics.force_terms, self._work, dt_s, 0.5 * dt_s,
+            rows[2], rows[3], rows[4], rows[5], rows[6], rows[7], rows[8],
+        )  # fmt: skip
+        """What :meth:`step_open_loop` reads, in one tuple (the rows: views of the work
+        array, the stages' states and their force)."""
 
     def start(
         self, t: float, q: np.ndarray, v: np.ndarray, torque: StageTorque
@@ -134,25 +145,26 @@ class PinocchioPlant:
             not finite, or q not Euclidean).
         """
         tau = known[0]
-        if not (self._euclidean and math.isfinite(sum(tau.tolist()))):
+        if not self._euclidean:
             return None
-        a1 = self.dynamics.forward_dynamics(q, v, tau)
+        model, data, terms, W, h, half, q2, v2, q3, v3, q4, v4, force = self._open_loop
+        # The first stage's force with (q, v) kept in the work array (False: tau is not
+        # finite), ABA; then each later stage's state and force in one call, ABA.
+        if not _open_loop_start(q, v, tau, terms, W):
+            return None
+        a1 = _aba(model, data, q, v, force)
         _, tau_half, tau_end = known
-        h, model, data = self.dt_s, self._model, self.dynamics.data
-        half, terms = 0.5 * h, self.dynamics.force_terms
-        q2, v2, q3, v3, q4, v4, force = self._scratch
         if (
-            _stage_force(q, v, v, a1, half, terms, tau_half, q2, v2, force)
+            _open_loop_stage(W, 1, a1, tau_half, half, terms)
             and (a2 := _aba(model, data, q2, v2, force)) is not None
-            and _stage_force(q, v, v2, a2, half, terms, tau_half, q3, v3, force)
+            and _open_loop_stage(W, 2, a2, tau_half, half, terms)
             and (a3 := _aba(model, data, q3, v3, force)) is not None
-            and _stage_force(q, v, v3, a3, h, terms, tau_end, q4, v4, force)
+            and _open_loop_stage(W, 3, a3, tau_end, h, terms)
         ):
             a4 = _aba(model, data, q4, v4, force)
             n = q.shape[0]
             q_new, v_new = np.empty(n), np.empty(n)
-            finite = _rk4_update_finite(q, v, v2, v3, v4, a1, a2, a3, a4, h, q_new, v_new)
-            return a1, tau, q_new, v_new, finite
+            return a1, tau, q_new, v_new, _open_loop_update(W, a4, h, q_new, v_new)
         self._step = (t, q, v, a1, torque)
         self._known = known
         return a1, tau, None, None, False

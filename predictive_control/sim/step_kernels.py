@@ -63,6 +63,76 @@ def stage_force(q, v, dq, a, step, terms, tau, q_s, v_s, out):
 
 
 @jit_exact
+def open_loop_start(q, v, tau, terms, W):
+    """The first stage of an open-loop step (its torque known): (q, v) kept as rows 0 and
+    1 of the step's work array ``W`` (:data:`OPEN_LOOP_ROWS`) and the right-hand side of
+    Eq. (1) at (q, v) under ``tau``, ``H tau + tau_passive(q, v)``, written into its force
+    row, rounding as :meth:`PartitionedDynamics.forward_dynamics
+    <predictive_control.model.dynamics.PartitionedDynamics.forward_dynamics>` builds it
+    (``terms`` as in :func:`stage_force`). Returns False, writing nothing, if tau is not
+    finite."""
+    total = 0.0
+    for j in range(tau.shape[0]):
+        total += tau[j]
+    if not math.isfinite(total):
+        return False
+    f, m = terms.shape[0], terms.shape[1] - 3
+    for i in range(f):
+        W[0, i] = q[i]
+        W[1, i] = v[i]
+        acc = 0.0
+        for j in range(m):
+            acc += terms[i, j] * tau[j]
+        passive = terms[i, m] * (q[i] - terms[i, m + 1]) - terms[i, m + 2] * v[i]
+        W[8, i] = (acc + passive) + 0.0
+    return True
+
+
+@jit_exact
+def open_loop_stage(W, k, a, tau, step, terms):
+    """:func:`stage_force` of RK4 stage k + 1 (k = 1, 2, 3) on the work array ``W`` of
+    :func:`open_loop_start`: the previous stage's slope ``a`` kept as row 8 + k, the
+    stage's state (q + step v_k, v + step a) as rows 2k, 2k + 1 (v_1 = v), its force in
+    row 8; the same arithmetic in the same order as :func:`stage_force`, with four array
+    arguments instead of nine. Returns False, leaving the force row unwritten, if tau is
+    not finite."""
+    n = W.shape[1]
+    dq = 1 if k == 1 else 2 * k - 1
+    qs, vs = 2 * k, 2 * k + 1
+    for i in range(n):
+        W[8 + k, i] = a[i]
+        W[qs, i] = W[0, i] + step * W[dq, i]
+        W[vs, i] = W[1, i] + step * a[i]
+    total = 0.0
+    for j in range(tau.shape[0]):
+        total += tau[j]
+    if not math.isfinite(total):
+        return False
+    f, m = terms.shape[0], terms.shape[1] - 3
+    for i in range(f):
+        acc = 0.0
+        for j in range(m):
+            acc += terms[i, j] * tau[j]
+        passive = terms[i, m] * (W[qs, i] - terms[i, m + 1]) - terms[i, m + 2] * W[vs, i]
+        W[8, i] = (acc + passive) + 0.0
+    return True
+
+
+@jit_exact
+def open_loop_update(W, a4, h, q_new, v_new):
+    """:func:`rk4_update_finite` from the work array of :func:`open_loop_stage` (rows
+    0, 1: q, v; 3, 5, 7: v_2, v_3, v_4; 9, 10, 11: q''_1, q''_2, q''_3) and the last
+    slope ``a4``: (q+, v+) into ``q_new``, ``v_new``, and whether they are finite."""
+    rk4_update(W[0], W[1], W[3], W[5], W[7], W[9], W[10], W[11], a4, h, q_new, v_new)
+    return finite_state(q_new, v_new)
+
+
+OPEN_LOOP_ROWS = 12
+"""Rows of the open-loop step's work array: q, v, (q_i, v_i) of stages 2-4, the force
+of the stage at hand, the slopes q''_1 .. q''_3."""
+
+
+@jit_exact
 def rk4_update(q, v, v2, v3, v4, a1, a2, a3, a4, h, q_new, v_new):
     """(q+, v+) of the RK4 update from the stage slopes (module docstring; the first
     stage's position slope is v itself), written into ``q_new`` and ``v_new``."""
@@ -145,6 +215,11 @@ def warm_up() -> None:
     rk4_update(x, x, x, x, x, x, x, x, x, 1e-3, np.empty(2), np.empty(2))
     finite_state(x, x)
     rk4_update_finite(x, x, x, x, x, x, x, x, x, 1e-3, np.empty(2), np.empty(2))
+    W = np.zeros((OPEN_LOOP_ROWS, 2))
+    for tau in (x, locked):
+        open_loop_start(x, x, tau, np.zeros((2, 5)), W)
+        open_loop_stage(W, 1, x, tau, 0.5, np.zeros((2, 5)))
+    open_loop_update(W, x, 1e-3, np.empty(2), np.empty(2))
     axes = np.arange(2)
     locked = np.zeros(2)
     locked.setflags(write=False)
