@@ -316,6 +316,7 @@ def test_load_kernels_compiles_what_a_run_calls():
         kernels.propagate_chain, step_kernels.stage_state, step_kernels.stage_force,
         step_kernels.rk4_update, step_kernels.rk4_update_finite,
         step_kernels.log_step, step_kernels.finite_state, one_linearisation._plan,
+        step_kernels.open_loop_start, step_kernels.open_loop_stage, step_kernels.open_loop_update,
         kernels.torque_samples, observer._window_fit, observer._record,
         multisegment_plan._chain_points, multisegment_plan._split_states,
     ]  # fmt: skip

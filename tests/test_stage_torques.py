@@ -408,20 +408,22 @@ def test_stage_points_are_the_stage_states_split(method):
 
 
 def test_log_step_writes_the_rows_and_checks_the_bounds():
-    """log_step sets row k of every logged series to the step's values, leaves the other
-    rows alone, and returns within_bounds of the step."""
+    """log_step sets row k of the log to the step's (q, v, a, tau, tcp) side by side, in
+    the columns log_columns names, leaves the other rows alone, and returns within_bounds
+    of the step."""
     rng = np.random.default_rng(11)
     q, v, a, tau, tcp = (rng.normal(size=n) for n in (3, 3, 3, 2, 3))
-    series = [np.full((4, n), np.nan) for n in (3, 3, 3, 2, 3)]
+    columns = step_kernels.log_columns(3, 3, 2)
+    log = np.full((4, 14), np.nan)
     axes, desired = np.array([0, 1]), rng.normal(size=(4, 2))
     for limits in ((10.0, 10.0, 10.0), (10.0, 1e-3, 10.0)):
-        inside = step_kernels.log_step(2, q, v, a, tau, tcp, *series, axes, desired, *limits)
+        inside = step_kernels.log_step(2, q, v, a, tau, tcp, log, axes, desired, *limits)
         assert inside is step_kernels.within_bounds(q, v, tau, tcp, axes, desired[2], *limits)
-    assert not step_kernels.log_step(2, q, v, a, tau, tcp, *series, axes, desired, 10.0, 1e-3,
-                                     10.0)  # fmt: skip
-    for logged, value in zip(series, (q, v, a, tau, tcp)):
-        np.testing.assert_array_equal(logged[2], value)
-        assert np.isnan(np.delete(logged, 2, axis=0)).all()
+    assert not step_kernels.log_step(2, q, v, a, tau, tcp, log, axes, desired, 10.0, 1e-3, 10.0)
+    assert [c.stop - c.start for c in columns] == [3, 3, 3, 2, 3] and columns[-1].stop == 14
+    for c, value in zip(columns, (q, v, a, tau, tcp)):
+        np.testing.assert_array_equal(log[2, c], value)
+    assert np.isnan(np.delete(log, 2, axis=0)).all()
 
 
 def _open_loop_step_case(seed: int):

@@ -178,10 +178,10 @@ def simulate(
     v = np.zeros(model.nv) if v0 is None else np.array(v0, dtype=float)
     nq, nv, m = model.nq, model.nv, robot.H.shape[1]
     T = np.arange(n_steps + 1) * h
-    Q, V = np.full((n_steps + 1, nq), np.nan), np.full((n_steps + 1, nv), np.nan)
-    A = np.full((n_steps + 1, nv), np.nan)
-    TAU = np.full((n_steps + 1, m), np.nan)
-    TCP = np.full((n_steps + 1, 3), np.nan)
+    # The logged q, v, a, tau and TCP side by side, one row per step (one array for the
+    # compiled call that logs a step; split into the series after the run).
+    log = np.full((n_steps + 1, nq + 2 * nv + m + 3), np.nan)
+    columns = step_kernels.log_columns(nq, nv, m)
     desired_all = np.ascontiguousarray(
         np.asarray(trajectory.position(T)).reshape(n_steps + 1, len(axes)), dtype=float
     )
@@ -248,29 +248,28 @@ def simulate(
             q_seen, v_seen = (q, v) if sensor is None else sensor.measure(q, v)
             controller.update(t, q_seen, v_seen, acceleration)
             known = None if step_torques is None else step_torques(t, h)
-            stepped = None
+            q_next = None  # (the step's end when the plant took the whole step at once)
             if known is None:
                 a, tau = sim_plant.start(t, q, v, stage_torque)
             elif step_open_loop is not None and (
                 stepped := step_open_loop(t, q, v, stage_torque, known)
             ):
-                a, tau = stepped[0], stepped[1]
+                a, tau, q_next, v_next, finite = stepped
             else:
                 a, tau = start_open_loop(t, q, v, stage_torque, known)
             forward_kinematics(frame_model, frame_data, q)  # (the plant's TCP, logged)
             tcp = frame_placement(frame_model, frame_data, output_frame).translation
             k_done = k
-            # The step's row of Q, V, A, TAU, TCP, and the bounds, in one compiled call.
-            if not log_step(k, q, v, a, tau, tcp, Q, V, A, TAU, TCP, axes_index, desired_all,
-                            *limits_):  # fmt: skip
-                _check(bounds, v, tau, TCP[k][axes_index] - desired_all[k], q)
+            # The step's row of the log, and the bounds, in one compiled call.
+            if not log_step(k, q, v, a, tau, tcp, log, axes_index, desired_all, *limits_):
+                _check(bounds, v, tau, tcp[axes_index] - desired_all[k], q)
             if k == n_steps:
                 break
             if progress is not None and k % 100 == 0:
                 progress(t)
-            if stepped is not None and stepped[2] is not None:  # (the step already taken)
-                q, v = stepped[2], stepped[3]
-                if not stepped[4]:
+            if q_next is not None:  # (the step already taken)
+                q, v = q_next, v_next
+                if not finite:
                     raise _Diverged("the state became non-finite")
                 continue
             q, v = advance()
@@ -295,6 +294,7 @@ def simulate(
     finally:
         errstate.__exit__(None, None, None)
         limits.restore_original_limits()
+        Q, V, A, TAU, TCP = (np.ascontiguousarray(log[:, c]) for c in columns)
     wall = time.perf_counter() - wall0
 
     n = k_done + 1

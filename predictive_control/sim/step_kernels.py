@@ -176,20 +176,31 @@ def within_bounds(q, v, tau, tcp, axes, desired, max_speed, max_error_m, max_tor
 
 
 @jit_exact
-def log_step(k, q, v, a, tau, tcp, Q, V, A, TAU, TCP, axes, desired, max_speed, max_error_m,
-             max_torque):  # fmt: skip
-    """Row k of the logged series (Q, V, A, TAU, TCP) set to the step's (q, v, a, tau,
-    tcp), then :func:`within_bounds` of the step against ``desired[k]``, in one call."""
+def log_step(k, q, v, a, tau, tcp, log, axes, desired, max_speed, max_error_m, max_torque):
+    """Row k of the run's log set to the step's (q, v, a, tau, tcp), side by side (``log``
+    of shape (steps, nq + 2 f + m + 3): columns q, v, a, tau, tcp in turn), then
+    :func:`within_bounds` of the step against ``desired[k]``, in one call."""
+    c = 0
     for i in range(q.shape[0]):
-        Q[k, i] = q[i]
-    for i in range(v.shape[0]):
-        V[k, i] = v[i]
-        A[k, i] = a[i]
+        log[k, c + i] = q[i]
+    c += q.shape[0]
+    n = v.shape[0]
+    for i in range(n):
+        log[k, c + i] = v[i]
+        log[k, c + n + i] = a[i]
+    c += 2 * n
     for j in range(tau.shape[0]):
-        TAU[k, j] = tau[j]
+        log[k, c + j] = tau[j]
+    c += tau.shape[0]
     for i in range(3):
-        TCP[k, i] = tcp[i]
+        log[k, c + i] = tcp[i]
     return within_bounds(q, v, tau, tcp, axes, desired[k], max_speed, max_error_m, max_torque)
+
+
+def log_columns(nq: int, nv: int, m: int) -> tuple[slice, ...]:
+    """The column ranges of q, v, a, tau and the TCP in :func:`log_step`'s log."""
+    ends = np.cumsum([nq, nv, nv, m, 3]).tolist()
+    return tuple(slice(start, end) for start, end in zip([0, *ends[:-1]], ends))
 
 
 @jit_exact
@@ -223,8 +234,7 @@ def warm_up() -> None:
     axes = np.arange(2)
     locked = np.zeros(2)
     locked.setflags(write=False)
-    log = np.zeros((2, 2)), np.zeros((2, 3))
+    log, desired = np.zeros((2, 13)), np.zeros((2, 2))
     for tau in (x, locked):
         within_bounds(x, x, tau, np.zeros(3), axes, x, 1.0, 1.0, 1.0)
-        log_step(0, x, x, x, tau, np.zeros(3), log[0], log[0], log[0], log[0], log[1], axes,
-                 log[0], 1.0, 1.0, 1.0)  # fmt: skip
+        log_step(0, x, x, x, tau, np.zeros(3), log, axes, desired, 1.0, 1.0, 1.0)
