@@ -386,6 +386,36 @@ def test_stacked_pass_equals_one_pass_per_point(key):
                 assert_close(x[k], y, STACKED_ATOL, f"{name} of point {k}, frame {frame_id}")
 
 
+@pytest.mark.parametrize("key", FD_ROBOTS)
+def test_one_point_linearisation_is_the_one_copy_stacked_pass(key):
+    """linearise_many at one point (its one-point path: Pinocchio's pass on the robot's
+    model and one compiled call for the blocks and the spring-damper law) gives the
+    one-copy stacked pass with the passive terms taken off by the numpy statements, bit
+    for bit, and the independent per-point pass within STACKED_ATOL; for the TCP and a
+    frame halfway along the chain."""
+    from predictive_control.model.stacked_model import StackedPasses
+
+    dyn = dynamics_of(key)
+    Q, V, A = points_of(dyn, 3)
+    halfway = dyn.model.frames[dyn.robot.tcp_frame_id].parentJoint // 2 + 1
+    frames = {dyn.robot.tcp_frame_id, dyn.model.getFrameId(dyn.model.names[halfway])}
+    dK, dC = dyn.robot.passive_torque_derivatives()
+    names = ("d_dq", "d_dv", "M", "ID", "r", "J")
+    for frame_id in frames:
+        passes = StackedPasses(dyn.model, frame_id)
+        for k in range(Q.shape[0]):
+            point = Q[k : k + 1], V[k : k + 1], A[k : k + 1]
+            got = dyn.linearise_many(*point, frame_id)
+            Dq, Dv, M, ID, r, J = passes.evaluate(*point)
+            ID -= dyn.robot.passive_torque(Q[k], V[k])
+            expected = (Dq - dK, Dv - dC, M, ID, r, J)
+            direct = one_point(dyn, Q[k], V[k], A[k], frame_id)
+            for name, x, y, z in zip(names, got, expected, direct):
+                assert x.shape == y.shape and x.flags.c_contiguous, name
+                np.testing.assert_array_equal(x, y, err_msg=f"{name}, frame {frame_id}")
+                assert_close(x[0], z, STACKED_ATOL, f"{name} of point {k}, frame {frame_id}")
+
+
 BRANCHED_URDF = """<?xml version="1.0"?>
 <robot name="two_branches">
   <link name="base"/>

@@ -317,6 +317,7 @@ def test_load_kernels_compiles_what_a_run_calls():
         step_kernels.rk4_update, step_kernels.rk4_update_finite,
         step_kernels.log_step, step_kernels.finite_state, one_linearisation._plan,
         step_kernels.open_loop_start, step_kernels.open_loop_stage, step_kernels.open_loop_update,
+        dynamics._point_blocks,
         kernels.torque_samples, observer._window_fit, observer._record,
         multisegment_plan._chain_points, multisegment_plan._split_states,
     ]  # fmt: skip

@@ -477,6 +477,46 @@ def test_step_open_loop_leaves_non_finite_torques_to_the_per_stage_path():
     assert not step_kernels.finite_state(q_end, v_end)
 
 
+def test_open_loop_kernels_are_the_stage_kernels_on_one_work_array():
+    """open_loop_start's force is forward_dynamics' right-hand side (_generalised_force
+    with no further force), open_loop_stage writes stage_force's state and force into the
+    work array's rows (keeping the previous slope), open_loop_update is
+    rk4_update_finite of those rows, all bit for bit; a torque that is not finite gives
+    False and leaves the force row (open_loop_start: the whole array) unwritten."""
+    from predictive_control.model.dynamics import _generalised_force
+
+    plant, q, v, _, known = _open_loop_step_case(3)
+    terms, h = plant.dynamics.force_terms, PLANT_STEP_S
+    rng = np.random.default_rng(5)
+    W = np.full((step_kernels.OPEN_LOOP_ROWS, 3), np.nan)
+    assert step_kernels.open_loop_start(q, v, known[0], terms, W)
+    force = np.empty(3)
+    _generalised_force(terms, known[0], q, v, np.zeros(3), force)
+    np.testing.assert_array_equal(W[8], force)
+    np.testing.assert_array_equal(W[:2], [q, v])
+    slopes, dq = rng.normal(size=(4, 3)), v
+    for k, step, tau in ((1, h / 2, known[1]), (2, h / 2, known[1]), (3, h, known[2])):
+        q_s, v_s, out = np.empty(3), np.empty(3), np.empty(3)
+        assert step_kernels.stage_force(q, v, dq, slopes[k - 1], step, terms, tau, q_s, v_s, out)
+        assert step_kernels.open_loop_stage(W, k, slopes[k - 1], tau, step, terms)
+        for got, want in ((W[2 * k], q_s), (W[2 * k + 1], v_s), (W[8], out),
+                          (W[8 + k], slopes[k - 1])):  # fmt: skip
+            np.testing.assert_array_equal(got, want)
+        dq = v_s
+    new, ref = (np.empty(3), np.empty(3)), (np.empty(3), np.empty(3))
+    finite = step_kernels.open_loop_update(W, slopes[3], h, *new)
+    args = (q, v, W[3], W[5], W[7], *slopes[:3], slopes[3], h)
+    assert finite is step_kernels.rk4_update_finite(*args, *ref) is True
+    np.testing.assert_array_equal(new, ref)
+    nan = np.full(2, np.nan)
+    before = W.copy()
+    assert not step_kernels.open_loop_stage(W, 2, slopes[1], nan, h / 2, terms)
+    np.testing.assert_array_equal(W[8], before[8])
+    fresh = np.full_like(W, 7.0)
+    assert not step_kernels.open_loop_start(q, v, nan, terms, fresh)
+    assert (fresh == 7.0).all()
+
+
 def test_rk4_update_finite_is_the_update_and_its_finite_check():
     """rk4_update_finite writes rk4_update's state bit for bit and returns finite_state's
     verdict on it, for finite and non-finite slopes."""

@@ -26,7 +26,13 @@ import pinocchio as pin
 
 from ..compiled import jit_exact
 from .robot import Robot
-from .stacked_model import STACKED_MAX_DOF, StackedModel, StackedPasses, stackable
+from .stacked_model import (
+    STACKED_MAX_DOF,
+    StackedModel,
+    StackedPasses,
+    copy_blocks,
+    stackable,
+)
 
 _aba = pin.aba
 
@@ -85,6 +91,8 @@ class PartitionedDynamics:
         """Scratch of :meth:`forward_dynamics`: the right-hand side of Eq. (1)."""
         self._tcp = robot.tcp_frame_id
         self._passes: dict[int, StackedPasses] = {}
+        self._point_data = self.model.createData()
+        """Pinocchio data of :meth:`_linearise_point` (as a one-copy stacked pass has)."""
         self._stackable = stackable(self.model)
         self._rnea_stacks: dict[int, StackedModel] = {}
         M0 = pin.crba(self.model, self.data, pin.neutral(self.model))
@@ -244,6 +252,8 @@ class PartitionedDynamics:
         passes = self._passes.get(frame_id)
         if passes is None:
             passes = self._passes[frame_id] = StackedPasses(self.model, frame_id)
+        if self._euclidean and Q.shape[0] == 1:  # (one point: the same numbers, fewer calls)
+            return self._linearise_point(Q, V, A, frame_id, passes.support)
         Dq, Dv, M, ID, R, J = passes.evaluate(Q, V, A)
         if self._euclidean:
             _remove_passive(ID, Dq, Dv, Q, V, self._rhs_terms, self._dK, self._dC)
@@ -253,6 +263,17 @@ class PartitionedDynamics:
         Dq -= self._dK
         Dv -= self._dC
         return Dq, Dv, M, ID, R, J
+
+    def _linearise_point(self, Q, V, A, frame_id, support) -> tuple[np.ndarray, ...]:
+        """:meth:`linearise_many` at one point on a Euclidean configuration: the pass
+        :class:`~predictive_control.model.stacked_model.StackedPasses` makes with one copy
+        (the robot's own model, a data of its own), its blocks and the spring-damper law
+        in one compiled call (:func:`_point_blocks`); the same numbers."""
+        model, data = self.model, self._point_data
+        d_dq, d_dv, M = pin.computeRNEADerivatives(model, data, Q[0], V[0], A[0])
+        r = pin.updateFramePlacement(model, data, frame_id).translation
+        return _point_blocks(d_dq, d_dv, M, data.tau, data.J, support, r, Q, V,
+                             self._rhs_terms, self._dK, self._dC)  # fmt: skip
 
     # -- Static equilibrium ----------------------------------------------------------------
     def static_force(self, q: np.ndarray) -> np.ndarray:
@@ -383,6 +404,24 @@ def _remove_passive(ID, d_dq, d_dv, Q, V, terms, dK, dC):
 
 
 @jit_exact
+def _point_blocks(d_dq, d_dv, M, tau, J_world, support, r, Q, V, terms, dK, dC):
+    """One point's (d_dq, d_dv, M, ID, r, J) of :meth:`PartitionedDynamics.linearise_many`
+    from Pinocchio's pass at it (``computeRNEADerivatives``' results, ``data.tau``, the
+    joint Jacobians ``data.J`` and the frame origin ``r`` (3,)): the blocks as
+    :func:`~predictive_control.model.stacked_model.copy_blocks` forms them, then
+    :func:`_remove_passive`, in one call (the same compiled arithmetic); shapes (1, f, f)
+    x 3, (1, f), (1, 3), (1, 3, f)."""
+    f = support.shape[0]
+    o_dq, o_dv, o_M = np.empty((1, f, f)), np.empty((1, f, f)), np.empty((1, f, f))
+    o_ID, o_r, o_J = np.empty((1, f)), np.empty((1, 3)), np.empty((1, 3, f))
+    for i in range(3):
+        o_r[0, i] = r[i]
+    copy_blocks(d_dq, d_dv, M, tau, J_world, support, o_dq, o_dv, o_M, o_ID, o_r, o_J, 0)
+    _remove_passive(o_ID, o_dq, o_dv, Q, V, terms, dK, dC)
+    return o_dq, o_dv, o_M, o_ID, o_r, o_J
+
+
+@jit_exact
 def _motor_torques(ID, Q, V, terms, force, torque_map):
     """H_a^+ T_a (ID - tau_passive(q, q') - force) at K points (Eq. (5) from Pinocchio's
     RNEA ``ID``), shapes (K, f) in, (K, m) out; ``terms`` as in
@@ -405,7 +444,8 @@ def _motor_torques(ID, Q, V, terms, force, torque_map):
 
 def warm_up() -> None:
     """Load (the first time on a machine: compile) :func:`_generalised_force`,
-    :func:`_remove_passive` and :func:`_motor_torques` with a run's argument types
+    :func:`_remove_passive`, :func:`_motor_torques` and :func:`_point_blocks` with a run's
+    argument types
     (C-contiguous float64 arrays; the torque also read-only, the velocities also a
     strided view)."""
     terms, x = np.zeros((2, 4)), np.zeros(2)
@@ -418,6 +458,15 @@ def warm_up() -> None:
     X, Z = np.zeros((3, 2)), np.zeros((3, 5))
     for V in (X, Z[:, 1:3]):  # velocities as an array or as columns of plan states
         _motor_torques(X, X, V, terms, x, np.zeros((1, 2)))
+    # (one point's blocks: Pinocchio's own result arrays, of its sample manipulator)
+    model = pin.buildSampleModelManipulator()
+    data, f = model.createData(), model.nv
+    Q, V = pin.neutral(model).reshape(1, -1), np.zeros((1, f))
+    d_dq, d_dv, M = pin.computeRNEADerivatives(model, data, Q[0], V[0], V[0])
+    r = pin.updateFramePlacement(model, data, model.nframes - 1).translation
+    terms, dK = np.zeros((f, f + 3)), np.zeros((f, f))
+    _point_blocks(d_dq, d_dv, M, data.tau, data.J, np.ones(f, dtype=np.bool_), r, Q, V, terms,
+                  dK, dK)  # fmt: skip
 
 
 def _static_torque_varies(dynamics: PartitionedDynamics, samples: int = 4) -> bool:
