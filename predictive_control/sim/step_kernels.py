@@ -36,6 +36,29 @@ def stage_state(q, v, dq, a, step, q_s, v_s):
 
 
 @jit_exact
+def _finite(tau):
+    """Whether every entry of tau is finite (their sum is: NaN and inf propagate)."""
+    total = 0.0
+    for j in range(tau.shape[0]):
+        total += tau[j]
+    return math.isfinite(total)
+
+
+@jit_exact
+def _force_into(terms, tau, q_s, v_s, out):
+    """The right-hand side of Eq. (1) at (q_s, v_s) under a known torque, H tau +
+    tau_passive(q_s, v_s) = H tau - k (q_s - q_rest) - c v_s, into ``out`` (``terms =
+    [H, -k, q_rest, c]``), rounding as ``forward_dynamics`` builds it."""
+    f, m = terms.shape[0], terms.shape[1] - 3
+    for i in range(f):
+        acc = 0.0
+        for j in range(m):
+            acc += terms[i, j] * tau[j]
+        passive = terms[i, m] * (q_s[i] - terms[i, m + 1]) - terms[i, m + 2] * v_s[i]
+        out[i] = (acc + passive) + 0.0
+
+
+@jit_exact
 def stage_force(q, v, dq, a, step, terms, tau, q_s, v_s, out):
     """:func:`stage_state` and, for a torque known before the stage's state (an open-loop
     plan's), the right-hand side of Eq. (1) there, ``H tau + tau_passive(q_s, v_s)``,
@@ -47,18 +70,9 @@ def stage_force(q, v, dq, a, step, terms, tau, q_s, v_s, out):
     for i in range(q.shape[0]):
         q_s[i] = q[i] + step * dq[i]
         v_s[i] = v[i] + step * a[i]
-    total = 0.0
-    for j in range(tau.shape[0]):
-        total += tau[j]
-    if not math.isfinite(total):
+    if not _finite(tau):
         return False
-    f, m = terms.shape[0], terms.shape[1] - 3
-    for i in range(f):
-        acc = 0.0
-        for j in range(m):
-            acc += terms[i, j] * tau[j]
-        passive = terms[i, m] * (q_s[i] - terms[i, m + 1]) - terms[i, m + 2] * v_s[i]
-        out[i] = (acc + passive) + 0.0
+    _force_into(terms, tau, q_s, v_s, out)
     return True
 
 
@@ -71,20 +85,12 @@ def open_loop_start(q, v, tau, terms, W):
     <predictive_control.model.dynamics.PartitionedDynamics.forward_dynamics>` builds it
     (``terms`` as in :func:`stage_force`). Returns False, writing nothing, if tau is not
     finite."""
-    total = 0.0
-    for j in range(tau.shape[0]):
-        total += tau[j]
-    if not math.isfinite(total):
+    if not _finite(tau):
         return False
-    f, m = terms.shape[0], terms.shape[1] - 3
-    for i in range(f):
+    for i in range(q.shape[0]):
         W[0, i] = q[i]
         W[1, i] = v[i]
-        acc = 0.0
-        for j in range(m):
-            acc += terms[i, j] * tau[j]
-        passive = terms[i, m] * (q[i] - terms[i, m + 1]) - terms[i, m + 2] * v[i]
-        W[8, i] = (acc + passive) + 0.0
+    _force_into(terms, tau, q, v, W[8])
     return True
 
 
@@ -103,18 +109,9 @@ def open_loop_stage(W, k, a, tau, step, terms):
         W[8 + k, i] = a[i]
         W[qs, i] = W[0, i] + step * W[dq, i]
         W[vs, i] = W[1, i] + step * a[i]
-    total = 0.0
-    for j in range(tau.shape[0]):
-        total += tau[j]
-    if not math.isfinite(total):
+    if not _finite(tau):
         return False
-    f, m = terms.shape[0], terms.shape[1] - 3
-    for i in range(f):
-        acc = 0.0
-        for j in range(m):
-            acc += terms[i, j] * tau[j]
-        passive = terms[i, m] * (W[qs, i] - terms[i, m + 1]) - terms[i, m + 2] * W[vs, i]
-        W[8, i] = (acc + passive) + 0.0
+    _force_into(terms, tau, W[qs], W[vs], W[8])
     return True
 
 
