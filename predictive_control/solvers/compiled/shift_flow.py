@@ -124,42 +124,6 @@ def _rows_times_one(B, start, cols, nz, X, out):
 
 
 @jit
-def _rows_times_one_phi(B, start, cols, nz, q, X, out):
-    """out = M X for one segment (K = 1) over every column of the row pattern: the
-    columns j < nz as :func:`_rows_times_one`, then the phi columns j >= nz (last in each
-    row, taken from the last) on the phi columns r >= q of X (its only nonzero ones in
-    the phi rows), in the order :func:`flows_shifted` adds them for K > 1: the same
-    numbers, in one pass over flat rows."""
-    N, C = out.shape[0], out.shape[1]
-    B2, X2, out2 = B.reshape(N, B.shape[1]), X.reshape(X.shape[0], C), out.reshape(N, C)
-    for i in range(N):
-        acc, b = out2[i], B2[i]
-        for c in range(C):
-            acc[c] = 0.0
-        e, end = start[i], start[i + 1]
-        while end > e and cols[end - 1] >= nz:
-            end -= 1
-        while e + 3 < end:
-            j0, j1, j2, j3 = cols[e], cols[e + 1], cols[e + 2], cols[e + 3]
-            b0, b1, b2, b3 = b[j0], b[j1], b[j2], b[j3]
-            x0, x1, x2, x3 = X2[j0], X2[j1], X2[j2], X2[j3]
-            for c in range(C):
-                acc[c] += b0 * x0[c] + b1 * x1[c] + b2 * x2[c] + b3 * x3[c]
-            e += 4
-        while e < end:
-            bj, x = b[cols[e]], X2[cols[e]]
-            for c in range(C):
-                acc[c] += bj * x[c]
-            e += 1
-        e = start[i + 1] - 1
-        while e >= end:
-            bj, x = b[cols[e]], X2[cols[e]]
-            for c in range(q, C):
-                acc[c] += bj * x[c]
-            e -= 1
-
-
-@jit
 def _times(B, start, cols, nz, X, out):
     """out = M X over the columns j < nz (:func:`_rows_times`; one segment: its own loop)."""
     if out.shape[2] == 1:
@@ -253,19 +217,16 @@ def flows_shifted(A, t, d, f, p, phis, stack):
     for term in range(1, MAX_SHIFTED_TERMS + 1):
         inv = 1.0 / term
         old, new = X[(term - 1) & 1], X[term & 1]
-        if K == 1:  # one segment: both parts of the product in one flat pass
-            _rows_times_one_phi(B, start, cols, nz, q, old, new)
-        else:
-            _times(B, start, cols, nz, old, new)
-            for i in range(N):  # the phi columns of M (last in each row) act on the phi columns
-                e = start[i + 1] - 1
-                while e >= start[i] and cols[e] >= nz:
-                    b = B[i, cols[e]]
-                    for r in range(q, W):
-                        x, o = old[cols[e], r], new[i, r]
-                        for k in range(K):
-                            o[k] += b[k] * x[k]
-                    e -= 1
+        _times(B, start, cols, nz, old, new)
+        for i in range(N):  # the phi columns of M (last in each row) act on the phi columns
+            e = start[i + 1] - 1
+            while e >= start[i] and cols[e] >= nz:
+                b = B[i, cols[e]]
+                for r in range(q, W):
+                    x, o = old[cols[e], r], new[i, r]
+                    for k in range(K):
+                        o[k] += b[k] * x[k]
+                e -= 1
         norms[:, :] = 0.0
         if K == 1:  # one segment: one flat loop
             x, s = new.reshape(N * W), total.reshape(N * W)
