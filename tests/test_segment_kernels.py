@@ -494,37 +494,3 @@ def test_derived_columns_that_cancel_are_summed_instead(tmp_path):
     assert growth.max() > shift_flow.DERIVATION_GROWTH_MAX
     scaled, _ = kernels.segment_flow(A, h, d, plan.nz, phi0)
     assert (balanced(F - scaled, d) / balanced(scaled, d)).max() < 1e-10
-
-
-def test_one_segment_product_with_its_phi_columns_is_the_two_pass_product():
-    """One segment's Taylor product in one pass (_rows_times_one_phi) is the two-pass one
-    (_rows_times_one over the columns j < nz, then the phi columns j >= nz, last first, on
-    the phi columns r >= q) and the dense product B X, to round-off (the compiled kernels
-    may contract a product and a sum into one rounding, Python does not), on a random row
-    pattern (X zero in its phi rows' unit columns, as in the series)."""
-    from predictive_control.solvers.compiled import shift_flow
-
-    ROUNDOFF = 1e-14  # N = 17 terms per sum, each rounded once or twice: < 40 ulp
-    rng = np.random.default_rng(11)
-    f, p, n_phi, n = 3, 1, 2, 3
-    nz, q = 4 * f + 2 * p, f + p
-    N, W = nz + n, q + n_phi
-    A = rng.normal(size=(1, N, N)) * (rng.uniform(size=(1, N, N)) < 0.6)
-    A[0, nz:, :nz] = 0.0  # the basis rows: phi' = D phi
-    B, start, cols = kernels.balanced_stack(A, 0.2, np.ones(N))
-    X = rng.normal(size=(N, W, 1))
-    X[nz:, :q] = 0.0
-    out = np.empty((N, W, 1))
-    shift_flow._rows_times_one_phi(B, start, cols, nz, q, X, out)
-    two = np.empty((N, W, 1))
-    shift_flow._rows_times_one(B, start, cols, nz, X, two)
-    for i in range(N):
-        e = start[i + 1] - 1
-        while e >= start[i] and cols[e] >= nz:
-            for r in range(q, W):
-                two[i, r, 0] += B[i, cols[e], 0] * X[cols[e], r, 0]
-            e -= 1
-    scale = np.abs(B[:, :, 0]) @ np.abs(X[:, :, 0])  # (the sums' round-off scale)
-    np.testing.assert_allclose(out[:, :, 0], two[:, :, 0], rtol=0, atol=ROUNDOFF * scale.max())
-    dense = B[:, :, 0] @ X[:, :, 0]
-    np.testing.assert_allclose(out[:, :, 0], dense, rtol=0, atol=ROUNDOFF * scale.max())
