@@ -49,8 +49,9 @@ link, H_ii = 1.4e-4 kg m^2) 2100 1/s, which needs segments of 10 ms or less
 (:data:`~predictive_control.control.multisegment.MAX_SEGMENT_GROWTH`). The default w_v,i
 is therefore min(w_v, rate w_tau H_ii) with H_ii at the neutral configuration: the
 xArm7 then runs at the default 16 segments (1.2 ms per section, 0.006 mm RMS on a 5 cm
-half circle), the UR10's wrist_3 gets 0.105 instead of 0.3 (the same 0.030 mm RMS, 25 %
-less solve time); the UR5's and Panda's weights are unchanged."""
+half circle), the UR10's wrist_3 gets 0.105 instead of 0.3 (the same 0.030 mm RMS; its
+solve time 7.9x the 3DoF benchmark's instead of 10.3x); the UR5's and Panda's weights are
+unchanged."""
 STAGE_TOL = 1e-6
 """A time counts as the plant's stage time j h / 2 when it is this close to it, in
 half-steps (the tolerance of the plans' cached propagation)."""
