@@ -377,13 +377,24 @@ def _generalised_force(terms, tau, q, v, force, out):
     <predictive_control.model.robot.Robot.passive_torque>`'s spring-damper law
     -k (q - q_rest) - c q' from its parameters, in one compiled call that rounds as the
     numpy expression ``H @ tau + passive_torque(q, v) + force`` does."""
+    known_torque_force(terms, tau, q, v, out)
+    for i in range(out.shape[0]):
+        out[i] += force[i]
+
+
+@jit_exact
+def known_torque_force(terms, tau, q, v, out):
+    """H tau + tau_passive(q, v) = H tau - k (q - q_rest) - c q' [N m] into ``out``,
+    shape (f,) (``terms`` as in :func:`_generalised_force`): the part of Eq. (1)'s
+    right-hand side that a known motor torque and the springs give, rounded once (the
+    plant's RK4 stages use it where an open-loop plan gives the torque in advance)."""
     f, m = terms.shape[0], terms.shape[1] - 3
     for i in range(f):
         acc = 0.0
         for j in range(m):
             acc += terms[i, j] * tau[j]
         passive = terms[i, m] * (q[i] - terms[i, m + 1]) - terms[i, m + 2] * v[i]
-        out[i] = (acc + passive) + force[i]
+        out[i] = acc + passive
 
 
 @jit_exact

@@ -23,6 +23,7 @@ import math
 import numpy as np
 
 from ..compiled import jit_exact
+from ..model.dynamics import known_torque_force
 
 
 @jit_exact
@@ -45,20 +46,6 @@ def _finite(tau):
 
 
 @jit_exact
-def _force_into(terms, tau, q_s, v_s, out):
-    """The right-hand side of Eq. (1) at (q_s, v_s) under a known torque, H tau +
-    tau_passive(q_s, v_s) = H tau - k (q_s - q_rest) - c v_s, into ``out`` (``terms =
-    [H, -k, q_rest, c]``), rounding as ``forward_dynamics`` builds it."""
-    f, m = terms.shape[0], terms.shape[1] - 3
-    for i in range(f):
-        acc = 0.0
-        for j in range(m):
-            acc += terms[i, j] * tau[j]
-        passive = terms[i, m] * (q_s[i] - terms[i, m + 1]) - terms[i, m + 2] * v_s[i]
-        out[i] = (acc + passive) + 0.0
-
-
-@jit_exact
 def stage_force(q, v, dq, a, step, terms, tau, q_s, v_s, out):
     """:func:`stage_state` and, for a torque known before the stage's state (an open-loop
     plan's), the right-hand side of Eq. (1) there, ``H tau + tau_passive(q_s, v_s)``,
@@ -72,7 +59,7 @@ def stage_force(q, v, dq, a, step, terms, tau, q_s, v_s, out):
         v_s[i] = v[i] + step * a[i]
     if not _finite(tau):
         return False
-    _force_into(terms, tau, q_s, v_s, out)
+    known_torque_force(terms, tau, q_s, v_s, out)
     return True
 
 
@@ -90,7 +77,7 @@ def open_loop_start(q, v, tau, terms, W):
     for i in range(q.shape[0]):
         W[0, i] = q[i]
         W[1, i] = v[i]
-    _force_into(terms, tau, q, v, W[8])
+    known_torque_force(terms, tau, q, v, W[8])
     return True
 
 
@@ -111,7 +98,7 @@ def open_loop_stage(W, k, a, tau, step, terms):
         W[vs, i] = W[1, i] + step * a[i]
     if not _finite(tau):
         return False
-    _force_into(terms, tau, W[qs], W[vs], W[8])
+    known_torque_force(terms, tau, W[qs], W[vs], W[8])
     return True
 
 
