@@ -41,8 +41,6 @@ in 0.3 s is tracked with ~90 mm error, so the tolerance is raised: these tests a
 files and exit codes, not accuracy."""
 SUBPROCESS_TIMEOUT_S = 120.0
 """Upper bound for one console-script run on a busy 2-core machine."""
-SIGINT_AFTER_START_S = 1.5
-"""Time between 'the simulation has started' and Ctrl-C."""
 
 EXIT_CODES = {
     errors.PredictiveControlError: 2,
@@ -393,12 +391,34 @@ def test_divergence_is_saved_and_explained(tmp_path):
 # --- Ctrl-C during a long run (console script) ---------------------------------------------
 
 
-def _start(*argv: str) -> subprocess.Popen:
-    assert SCRIPT is not None, "the console script predictive-control is not installed"
-    env = dict(os.environ, PYTHONUNBUFFERED="1")
-    return subprocess.Popen(
-        [SCRIPT, *map(str, argv)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env
-    )
+PAUSE_AT = Path(__file__).with_name("pause_at.py")
+"""The launcher that pauses a run at a simulated time until a signal arrives."""
+PAUSE_AT_S = 0.5
+"""Simulated time [s] at which an interrupted run waits for Ctrl-C: under way, not at its end."""
+
+
+@pytest.fixture
+def spawn():
+    """Start console-script processes; each is ended and its pipes closed at teardown,
+    also when the test fails (no unclosed pipe leaks into a later test)."""
+    started: list[subprocess.Popen] = []
+
+    def start(*argv: str, pause_at_s: float | None = None) -> subprocess.Popen:
+        assert SCRIPT is not None, "the console script predictive-control is not installed"
+        env = dict(os.environ, PYTHONUNBUFFERED="1")
+        if pause_at_s is None:
+            command = [SCRIPT, *map(str, argv)]
+        else:
+            command = [sys.executable, str(PAUSE_AT), str(pause_at_s), *map(str, argv)]
+        proc = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env)
+        started.append(proc)
+        return proc
+
+    yield start
+    for proc in started:
+        if proc.poll() is None:
+            proc.kill()
+        proc.communicate(timeout=SUBPROCESS_TIMEOUT_S)  # reads and closes both pipes
 
 
 def _wait_for(proc: subprocess.Popen, stream, needle: bytes, timeout: float) -> None:
@@ -412,44 +432,42 @@ def _wait_for(proc: subprocess.Popen, stream, needle: bytes, timeout: float) -> 
             seen += os.read(stream.fileno(), 4096)
 
 
-def _interrupt(proc: subprocess.Popen) -> tuple[int, str, str]:
-    time.sleep(SIGINT_AFTER_START_S)
+def _interrupt_when_paused(proc: subprocess.Popen) -> tuple[int, str, str]:
+    """Ctrl-C once the run waits at :data:`PAUSE_AT_S`: (exit code, stdout, stderr)."""
+    _wait_for(proc, proc.stderr, b"paused at t = ", SUBPROCESS_TIMEOUT_S)
     assert proc.poll() is None, "the run ended before Ctrl-C"
     proc.send_signal(signal.SIGINT)
     out, err = proc.communicate(timeout=SUBPROCESS_TIMEOUT_S)
     return proc.returncode, out.decode(), err.decode()
 
 
-def test_ctrl_c_during_track_keeps_partial_result(tmp_path):
-    """SIGINT during a long track run: exit 130, DIR/summary.json with status 'interrupted'
-    and a loadable result.npz of the samples simulated so far."""
+def test_ctrl_c_during_track_keeps_partial_result(tmp_path, spawn):
+    """SIGINT during a track run (at 0.5 s of 25 s): exit 130, DIR/summary.json with status
+    'interrupted' and a loadable result.npz of the samples simulated so far."""
     out = tmp_path / "run"
-    proc = _start(
-        "track", "planar_3dof", "--path-duration", "5", "--hold", "20", "--out", out, "--quiet"
-    )
-    _wait_for(proc, proc.stdout, b"robot planar_3dof", SUBPROCESS_TIMEOUT_S)
-    code, _, err = _interrupt(proc)
+    proc = spawn(
+        "track", "planar_3dof", "--path-duration", "5", "--hold", "20", "--out", out, "--quiet",
+        pause_at_s=PAUSE_AT_S,
+    )  # fmt: skip
+    code, _, err = _interrupt_when_paused(proc)
     assert code == EXIT_INTERRUPTED, err
     assert "Traceback" not in err
     summary = _summary(out)
     assert summary["status"] == "interrupted"
-    assert 0.0 < summary["simulated_until_s"] < 25.0
+    assert PAUSE_AT_S <= summary["simulated_until_s"] < 25.0
     res = _assert_finite_result(out)
     assert res.status == "interrupted"
     assert math.isclose(res.t[-1], summary["simulated_until_s"])
     assert "partial result" in err
 
 
-def test_ctrl_c_during_benchmark_keeps_interrupted_row(tmp_path):
-    """SIGINT during benchmark --arm 3dof --method vpc-paper: exit 130 and the JSON holds
-    the interrupted row (status 'interrupted', the time reached). (With the closed form,
-    --homogeneous direct: the compiled solve runs the whole 10 s in ~1.5 s, about the time
-    this test waits before Ctrl-C.)"""
+def test_ctrl_c_during_benchmark_keeps_interrupted_row(tmp_path, spawn):
+    """SIGINT during benchmark --arm 3dof --method vpc-paper (at 0.5 s of 10 s): exit 130
+    and the JSON holds the interrupted row (status 'interrupted', the time reached)."""
     file = tmp_path / "rows.json"
-    proc = _start("benchmark", "--arm", "3dof", "--method", "vpc-paper", "--homogeneous",
-                  "direct", "--json", file)  # fmt: skip
-    _wait_for(proc, proc.stderr, b"3dof vpc-paper", SUBPROCESS_TIMEOUT_S)  # the progress bar
-    code, _, err = _interrupt(proc)
+    proc = spawn("benchmark", "--arm", "3dof", "--method", "vpc-paper", "--homogeneous",
+                 "direct", "--json", file, "--quiet", pause_at_s=PAUSE_AT_S)  # fmt: skip
+    code, _, err = _interrupt_when_paused(proc)
     assert code == EXIT_INTERRUPTED, err
     assert "Traceback" not in err
     doc = json.loads(file.read_text())
@@ -457,7 +475,7 @@ def test_ctrl_c_during_benchmark_keeps_interrupted_row(tmp_path):
     (row,) = doc["rows"]
     assert row["status"] == "interrupted"
     assert row["arm"] == "3dof" and row["method"] == "vpc-paper"
-    assert 0.0 < row["simulated_until_s"] < 10.0
+    assert PAUSE_AT_S <= row["simulated_until_s"] < 10.0
 
 
 def _children(pid: int) -> list[int]:
@@ -475,20 +493,20 @@ def _children(pid: int) -> list[int]:
 
 
 @pytest.mark.skipif(not Path("/proc").is_dir(), reason="needs /proc to list child processes")
-def test_sigterm_to_replay_stops_its_meshcat_server(tmp_path):
+def test_sigterm_to_replay_stops_its_meshcat_server(tmp_path, spawn):
     """SIGTERM to `replay DIR` while it serves (a meshcat server on localhost, started as
     its child process): the command ends and the server process is gone."""
     out = tmp_path / "run"
     run_script("track", "planar_3dof", *SHORT_RUN, "--out", out, "--no-plots", "--quiet")
-    proc = _start("replay", out)
+    proc = spawn("replay", out)
     _wait_for(proc, proc.stdout, b"meshcat viewer: open", SUBPROCESS_TIMEOUT_S)
     servers = _children(proc.pid)
     assert servers, "replay started no server process"
     proc.send_signal(signal.SIGTERM)
     proc.communicate(timeout=SUBPROCESS_TIMEOUT_S)
-    deadline = time.monotonic() + 10.0
+    deadline = time.monotonic() + SUBPROCESS_TIMEOUT_S  # a bound, not a synchronisation
     while time.monotonic() < deadline and any(_running(p) for p in servers):
-        time.sleep(0.1)
+        time.sleep(0.1)  # polling: the loop ends as soon as the servers are gone
     alive = [p for p in servers if _running(p)]
     assert not alive, f"meshcat server(s) {alive} still running after SIGTERM"
 
