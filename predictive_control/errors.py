@@ -156,6 +156,21 @@ class SettingsError(PredictiveControlError):
         super().__init__(f"setting {name}={value!r} is invalid: {requirement}")
 
 
+class FastModeError(SettingsError):
+    """The segments of a section are too long for the arm's fastest mode, and the toolkit
+    will not raise their number that far by itself; the message says where the mode comes
+    from (the arm's own springs and dampers, or the cost weights) and what would help.
+
+    Attributes:
+        needed: The segments the first section needs.
+    """
+
+    def __init__(self, message: str, needed: int):
+        self.needed = needed
+        self.name, self.value = "segments", needed
+        PredictiveControlError.__init__(self, message)
+
+
 class BracketError(SettingsError):
     """The values given to ``find_boundary`` do not bracket a stability edge.
 

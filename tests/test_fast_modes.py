@@ -168,5 +168,5 @@ def test_an_arm_far_off_the_default_scale_is_refused_not_given_hundreds_of_segme
         start = problem.tcp_position(q0)
         path = HalfCircle(center=tuple(start - [0.02, 0.0, 0.0]), radius=0.02, plane="xz")
         prepare_track(problem.robot, path, q0=q0, settings=UNIFORM)
-    needed = int(str(info.value).split("--segments ")[1].split(")")[0])
-    assert needed > MAX_ADAPTED_SEGMENTS
+    assert info.value.needed > MAX_ADAPTED_SEGMENTS
+    assert f"--segments {info.value.needed}" in str(info.value)

@@ -126,10 +126,15 @@ def test_robot_without_name_is_urdf_error(tmp_path):
 
 
 def test_example_robot_data_macro_file_names_the_robot_files(capfd):
-    """example-robot-data's ur3.urdf is an empty xacro output beside ur3_robot.urdf."""
+    """example-robot-data's ur3.urdf is an empty xacro output beside ur3_robot.urdf (the
+    file the name ``ur3`` loads, as the package's loaders did)."""
+    from predictive_control.model.sources import erd_robots
+
+    macro = erd_robots()["ur3"].with_name("ur3.urdf")
     with pytest.raises(URDFError, match=r"robots beside it: .*ur3_robot"):
-        load_robot("ur3")
+        load_robot(macro)
     assert "No name given" not in capfd.readouterr().err
+    assert load_robot("ur3", load_visuals=False).nv == 6
 
 
 def test_binary_file_is_urdf_error(tmp_path):

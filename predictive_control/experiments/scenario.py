@@ -133,9 +133,7 @@ class TrackingProblem:
         model = self.robot.model
         problem = self
         if q0 is not None:
-            q0 = np.asarray(q0, dtype=float)
-            if q0.shape != (model.nq,) or not np.all(np.isfinite(q0)):
-                raise SettingsError("q0", q0.tolist(), f"needs {model.nq} finite values")
+            q0 = self.robot.configuration(q0)
             note = "given initial configuration"
             sag, rest = static_sag(self.dynamics, q0)
             if balance_springs and rest:

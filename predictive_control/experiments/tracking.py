@@ -23,10 +23,12 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from ..control.multisegment import MAX_SEGMENT_GROWTH, MultiSegmentController
-from ..errors import SettingsError, SettingsNote
+from ..errors import FastModeError, SettingsError, SettingsNote
 from ..model.model_error import ModelScale, as_scale, load_plant_robot
 from ..model.passive_joints import PassiveJoint
+from ..model.passive_modes import fastest_passive_mode
 from ..model.robot import Robot
+from ..sim.memory import check_result_memory
 from ..sim.result import SimulationResult
 from ..sim.simulator import SimulationSettings
 from ..task.feasibility import START_TOLERANCE_M, check_path_feasible, error_tolerance
@@ -36,6 +38,9 @@ from .registry import DEFAULT_METHOD
 from .scenario import TrackingProblem
 from .warmup import load_kernels
 
+ARM_MODE_SHARE = 0.5
+"""A fast mode is blamed on the arm itself (its springs and dampers) when the passive
+joints' own fastest mode with the motors held is at least this fraction of the plan's."""
 MAX_ADAPTED_SEGMENTS = 64
 """Most segments :func:`prepare_track` raises a section to by itself: an arm that needs
 more has modes so fast (a hobby arm's 1e-5 kg m^2 links under the default torque weight)
@@ -121,11 +126,16 @@ def prepare_track(
         balance_springs=balance_springs,
     )
     if start_tolerance_m is not None:
-        check_path_feasible(problem.dynamics, trajectory, problem.q0, start_tolerance_m)
+        check_path_feasible(
+            problem.dynamics, trajectory, problem.q0, start_tolerance_m, q0_given=q0 is not None
+        )
     duration = duration_s if duration_s is not None else problem.default_duration_s()
     if not (math.isfinite(duration) and duration > 0):
         raise SettingsError("duration_s", duration, "must be positive")
     sim = SimulationSettings(duration_s=duration, dt_s=dt_s)
+    model = problem.robot.model
+    check_result_memory(duration, dt_s, model.nq, model.nv, problem.robot.n_actuators,
+                        len(trajectory.axes))  # fmt: skip
     controller = registry.make_controller(method, problem, settings, dt_s)
     if isinstance(controller, MultiSegmentController):
         controller = _segments_for_fast_modes(controller, problem, method, dt_s, adapt_segments)
@@ -199,25 +209,48 @@ def _segments_for_fast_modes(
     if needed <= settings.segments:
         return controller
     h = settings.segment_s
-    why = (
-        f"segments of {1e3 * h:.3g} ms are too long for {problem.robot.name}: its fastest "
-        f"optimal mode ({rho:.0f} 1/s at the start) would grow by e^{h * rho:.0f} over one "
-        f"segment, beyond what the junction system resolves in double precision "
-        f"(e^{MAX_SEGMENT_GROWTH:g})"
+    own = fastest_passive_mode(problem.robot, problem.q0)
+    growth = (
+        f"would grow by e^{h * rho:.0f} over a segment of {1e3 * h:.3g} ms, beyond what the "
+        f"junction system resolves in double precision (e^{MAX_SEGMENT_GROWTH:g})"
     )
-    fixes = (
-        f"use {needed} segments or more (--segments {needed}), a shorter --horizon, a "
-        f"larger --w-tau or a smaller --velocity-weight (light links under a cheap torque "
-        f"make the fast modes)"
+    if own.rate >= ARM_MODE_SHARE * rho:
+        why = (
+            f"{problem.robot.name} has a fast mode of its own: {own.describe()} moves at "
+            f"{own.rate:.0f} 1/s with the motors held, and the plan's fastest mode "
+            f"({rho:.0f} 1/s at the start) {growth}"
+        )
+        fixes = (
+            "the cost weights do not change this mode: a shorter --horizon, or a model "
+            "with less damping on that joint or more inertia on its link"
+        )
+    else:
+        why = (
+            f"the plan's fastest optimal mode for {problem.robot.name} ({rho:.0f} 1/s at "
+            f"the start; the arm's own fastest is {own.rate:.0f} 1/s) {growth}"
+        )
+        fixes = (
+            "a shorter --horizon, a larger --w-tau or a smaller --velocity-weight (light "
+            "links under a cheap torque make the fast modes)"
+        )
+    if adapt and needed <= MAX_ADAPTED_SEGMENTS:
+        warnings.warn(
+            f"{why}; running with {needed} segments instead of {settings.segments} (or: {fixes})",
+            SettingsNote,
+            stacklevel=3,
+        )
+        return registry.make_controller(method, problem, replace(settings, segments=needed), dt_s)
+    if adapt:
+        raise FastModeError(
+            f"{why}; it needs {needed} segments, more than the {MAX_ADAPTED_SEGMENTS} "
+            f"track raises them to by itself (--segments {needed} to run it anyway, or {fixes})",
+            needed,
+        )
+    raise FastModeError(
+        f"segments={settings.segments} are too few: {why}; use {needed} segments or more "
+        f"(--segments {needed}), or {fixes}",
+        needed,
     )
-    if not adapt or needed > MAX_ADAPTED_SEGMENTS:
-        raise SettingsError("segments", settings.segments, f"{why}; {fixes}")
-    warnings.warn(
-        f"{why}; running with {needed} segments instead of {settings.segments} (or: {fixes})",
-        SettingsNote,
-        stacklevel=3,
-    )
-    return registry.make_controller(method, problem, replace(settings, segments=needed), dt_s)
 
 
 def _velocity(v0, nv: int) -> np.ndarray:

@@ -44,6 +44,7 @@ from .passive_joints import (
     urdf_joints_checked,
 )
 from .urdf_content import floating_base, ignored_dynamics, mimic_locks
+from .validation import check_inertias, validate_mjcf, validate_urdf
 
 
 @dataclass(frozen=True, eq=False)
@@ -144,6 +145,52 @@ class Robot:
     def neutral(self) -> np.ndarray:
         """Neutral configuration with the springs at their rest positions."""
         return self._q_rest.copy()
+
+    def configuration(self, values: Sequence[float] | np.ndarray, name: str = "q0") -> np.ndarray:
+        """Pinocchio's configuration q, shape (nq,), from one value per joint.
+
+        Args:
+            values: One position per joint in velocity order [rad or m], shape (nv,); a
+                continuous joint's as its angle (stored as cos, sin). A configuration of
+                shape (nq,) (e.g. a row of a result's ``q``) is taken as it is, its
+                continuous joints' (cos, sin) pairs normalised.
+            name: The setting's name for the error message.
+
+        Raises:
+            SettingsError: Neither shape, or a value that is not finite; the message names
+                the joints in order.
+        """
+        q = np.asarray(values, dtype=float).ravel()
+        model = self.model
+        if not np.all(np.isfinite(q)) or q.size not in (model.nv, model.nq):
+            continuous = [n for n, j in self._joints() if j.nq == 2 and j.nv == 1]
+            also = (
+                f" (continuous joints {', '.join(continuous)} as an angle, or {model.nq} "
+                "values of Pinocchio's configuration with their cos, sin)"
+                if continuous
+                else ""
+            )
+            raise SettingsError(
+                name,
+                np.asarray(values).tolist(),
+                f"needs {model.nv} finite values, one per joint in this order [rad or m]: "
+                f"{', '.join(self.joint_names_by_velocity)}{also}",
+            )
+        if model.nq == model.nv:
+            return q
+        if q.size == model.nq:
+            return pin.normalize(model, q)
+        out = pin.neutral(model)
+        for _, joint in self._joints():
+            part = q[joint.idx_v : joint.idx_v + joint.nv]
+            if joint.nq == 2 and joint.nv == 1:
+                out[joint.idx_q : joint.idx_q + 2] = np.cos(part[0]), np.sin(part[0])
+            else:
+                out[joint.idx_q : joint.idx_q + joint.nq] = part
+        return out
+
+    def _joints(self) -> list[tuple[str, pin.JointModel]]:
+        return [(self.model.names[j], self.model.joints[j]) for j in range(1, self.model.njoints)]
 
     def passive_torque(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
         """Spring-damper joint torque ``-k (q - q_rest) - c v`` [N m], shape (f,).
@@ -264,7 +311,7 @@ def load_robot(
             hint="pass --fixed-base (fixed_base=True) to weld its base to the world, or "
             "pick a fixed-base model",
         )
-    notes: list[str] = []
+    notes: list[str] = list(content.checks)
 
     passive_by_name = dict(content.passive)
     given: dict[str, PassiveJoint] = {}
@@ -308,7 +355,7 @@ def load_robot(
                 file=file,
                 hint="remove its spring declaration or its <mimic>",
             )
-    if mimic_positions:
+    if content.mimic_note:
         notes.append(content.mimic_note)
     locks: dict[str, float | None] = {**user_locks, **mimic_positions}
     ignored = content.ignored(set(passive_by_name), set(locks))
@@ -436,6 +483,8 @@ class _FileContent:
     gears: dict[str, float] = field(default_factory=dict)
     mimic_locks: Callable[[dict[str, float]], dict[str, float]] = lambda locked: {}
     mimic_note: str = ""
+    checks: list[str] = field(default_factory=list)
+    """Notes of the validity check (:mod:`.validation`): readings and welded links."""
 
     def gear(self, joint: str) -> float:
         """Joint torque per unit input of the joint's motor (1 when the file gives none)."""
@@ -445,6 +494,7 @@ class _FileContent:
 def _read_urdf(path: Path, text: str, file: str) -> _FileContent:
     """A URDF's model, springs (``<pc:passive>``, Gazebo), mimic locks and notes."""
     root = parse_urdf_xml(text, file)
+    issues = validate_urdf(root, file)
     declared = merge_declarations(
         [read_passive_joints(root, file), read_gazebo_springs(root, file)], file
     )
@@ -460,6 +510,7 @@ def _read_urdf(path: Path, text: str, file: str) -> _FileContent:
         ignored=lambda passive, locked: ignored_dynamics(root, passive, locked),
         floating=floating_base(root, path),
         visuals=lambda m, dirs: _load_visuals(m, text, dirs),
+        checks=check_inertias(model, issues, file),
     )
     note: list[str] = []
 
@@ -475,11 +526,13 @@ def _read_urdf(path: Path, text: str, file: str) -> _FileContent:
 
 def _read_mjcf(path: Path, root, file: str) -> _FileContent:
     """An MJCF file's model (Pinocchio), springs, motors and notes (:mod:`.mjcf`)."""
+    issues = validate_mjcf(root, file)
     description = read_mjcf(root, file)
     try:
         model = pin.buildModelFromMJCF(str(path))
     except Exception as exc:  # Pinocchio raises plain RuntimeError/ValueError
         raise URDFError(f"Pinocchio cannot build a model: {exc}", file=file) from None
+    checks = check_inertias(model, issues, file)
     names = {model.names[j]: model.joints[j].shortname() for j in range(1, model.njoints)}
     for name in [*description.passive, *description.gears]:
         if name not in names:
@@ -507,6 +560,7 @@ def _read_mjcf(path: Path, root, file: str) -> _FileContent:
         floating=description.floating,
         visuals=visuals,
         gears=description.gears,
+        checks=checks,
     )
 
 

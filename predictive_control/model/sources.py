@@ -2,11 +2,14 @@
 
 Bundled robots live in the top-level ``robots/`` folder, installed as the package
 ``predictive_control.robots``; ``example-robot-data`` (6.x) ships URDF files only, under
-``cmeel.prefix/share/example-robot-data/robots/<robot>_description/urdf``.
+``cmeel.prefix/share/example-robot-data/robots/<folder>/urdf`` or ``.../<folder>/robots``.
+Its robots are known by their file stems and by the names its former Python loaders gave
+them (:data:`ERD_LOADER_NAMES`); a misspelt name is answered with the nearest names.
 """
 
 from __future__ import annotations
 
+import difflib
 import os
 import re
 import sys
@@ -16,8 +19,30 @@ from pathlib import Path
 
 from ..errors import URDFError
 
-ERD_ALIASES = {"ur3": "ur3_robot", "ur5": "ur5_robot", "ur10": "ur10_robot"}
-"""Short names for example-robot-data files whose stem is not the robot's name."""
+ERD_LOADER_NAMES = {
+    "ur3": "ur_description/ur3_robot",
+    "ur5": "ur_description/ur5_robot",
+    "ur10": "ur_description/ur10_robot",
+    "ur3_limited": "ur_description/ur3_joint_limited_robot",
+    "ur5_limited": "ur_description/ur5_joint_limited_robot",
+    "ur10_limited": "ur_description/ur10_joint_limited_robot",
+    "anymal": "anymal_b_simple_description/anymal",
+    "anymal_c": "anymal_c_simple_description/anymal",
+    "anymal_kinova": "anymal_b_simple_description/anymal-kinova",
+    "asr_twodof": "asr_twodof_description/TwoDofs",
+    "b1_z1": "b1_description/b1-z1",
+    "hector": "hector_description/quadrotor_base",
+    "hyq": "hyq_description/hyq_no_sensors",
+    "iris": "iris_description/iris_simple",
+    "solo8": "solo_description/solo",
+    "talos": "talos_data/talos_reduced",
+    "talos_box": "talos_data/talos_reduced_box",
+    "talos_arm": "talos_data/talos_left_arm",
+    "talos_full": "talos_data/talos_full_v2",
+    "talos_full_box": "talos_data/talos_full_v2_box",
+}
+"""Names of example-robot-data robots whose file stem is another name (or is shared by two
+folders), as the package's Python loaders (4.x) named them: name -> folder/stem."""
 
 
 def bundled_dir() -> Path:
@@ -53,16 +78,26 @@ def erd_share_dir() -> Path | None:
 
 @lru_cache(maxsize=1)
 def erd_robots() -> dict[str, Path]:
-    """example-robot-data robot names and their URDF files."""
+    """example-robot-data robot names (file stems and loader names) and their URDF files."""
     share = erd_share_dir()
     if share is None:
         return {}
-    files = sorted((share / "example-robot-data" / "robots").glob("*/urdf/*.urdf"))
-    found = {p.stem: p for p in files}
-    for alias, stem in ERD_ALIASES.items():
-        if stem in found:
-            found.setdefault(alias, found[stem])
+    robots = share / "example-robot-data" / "robots"
+    files = sorted(robots.glob("*/urdf/*.urdf")) + sorted(robots.glob("*/robots/*.urdf"))
+    found: dict[str, Path] = {}
+    for path in files:
+        found.setdefault(path.stem, path)
+    for name, where in ERD_LOADER_NAMES.items():
+        folder, stem = where.split("/")
+        matches = [p for p in files if p.parent.parent.name == folder and p.stem == stem]
+        if matches:
+            found[name] = matches[0]
     return found
+
+
+def close_names(name: str, known: list[str], count: int = 3) -> list[str]:
+    """The known names nearest to a misspelt one (difflib's ratio, at least 0.6)."""
+    return difflib.get_close_matches(name, known, n=count, cutoff=0.6)
 
 
 def resolve(source: str | os.PathLike[str]) -> tuple[Path, list[str]]:
@@ -82,13 +117,13 @@ def resolve(source: str | os.PathLike[str]) -> tuple[Path, list[str]]:
     if text in erd:
         share = erd_share_dir()
         return erd[text], [str(share)] if share else []
+    near = close_names(text, [*bundled_robots(), *erd])
     names = ", ".join(sorted(bundled_robots()))
-    erd_names = ", ".join(sorted(n for n in erd if "_" not in n or n in ERD_ALIASES.values())[:25])
-    raise URDFError(
-        "neither a file nor a known robot name",
-        file=text,
-        hint=f"bundled robots: {names}; example-robot-data robots include: {erd_names}",
-    )
+    erd_names = ", ".join(sorted(erd))
+    hint = f"bundled robots: {names}; example-robot-data robots: {erd_names}"
+    if near:
+        hint = f"did you mean {' or '.join(near)}?"
+    raise URDFError("neither a file nor a known robot name", file=text, hint=hint)
 
 
 _PACKAGE_URI = re.compile(r"package://([^/\"'\s]+)/")

@@ -61,6 +61,9 @@ class Mimic:
 def mimic_joints(root: Element, file: str) -> dict[str, Mimic]:
     """The ``<mimic>`` relations of a parsed URDF, by follower name.
 
+    A ``<mimic>`` inside a fixed joint relates nothing (the joint cannot move; TALOS's
+    gripper has such joints) and is left out; :func:`fixed_mimics` names them for a note.
+
     Raises:
         URDFError: A mimic without ``joint``, naming an unknown joint, with a non-finite
             number, or whose leader itself mimics another joint.
@@ -69,7 +72,7 @@ def mimic_joints(root: Element, file: str) -> dict[str, Mimic]:
     found = {}
     for joint in root.findall("joint"):
         element = joint.find("mimic")
-        if element is None:
+        if element is None or joint.get("type") == "fixed":
             continue
         name = joint.get("name", "")
         leader = element.get("joint", "")
@@ -103,6 +106,15 @@ def mimic_joints(root: Element, file: str) -> dict[str, Mimic]:
     return found
 
 
+def fixed_mimics(root: Element) -> list[str]:
+    """Fixed joints that carry a ``<mimic>`` (which cannot act: the joint does not move)."""
+    return [
+        j.get("name", "")
+        for j in root.findall("joint")
+        if j.get("type") == "fixed" and j.find("mimic") is not None
+    ]
+
+
 def mimic_locks(
     root: Element, file: str, locked: dict[str, float]
 ) -> tuple[dict[str, float], str | None]:
@@ -124,8 +136,14 @@ def mimic_locks(
         URDFError: Given positions that break a mimic relation.
     """
     mimics = mimic_joints(root, file)
+    fixed = fixed_mimics(root)
+    fixed_note = (
+        f"<mimic> on fixed joints, which do not move, has no effect: {_names(fixed)}"
+        if fixed
+        else None
+    )
     if not mimics:
-        return {}, None
+        return {}, fixed_note
     limits = _limits(root)
     groups: dict[str, list[Mimic]] = {}
     for mimic in mimics.values():
@@ -160,7 +178,7 @@ def mimic_locks(
         f"mimic joints are locked, not modelled (Pinocchio's aba and RNEA derivatives do not "
         f"support them): {shown}; --lock LEADER=VALUE sets another position"
     )
-    return positions, note
+    return positions, note if fixed_note is None else f"{note} | {fixed_note}"
 
 
 def _limits(root: Element) -> dict[str, tuple[float, float]]:

@@ -35,6 +35,7 @@ from ..model.robot import Robot
 from ..task.tracking_task import TrackingTask
 from ..task.trajectory import Trajectory
 from . import step_kernels
+from .memory import check_result_memory
 from .noise import MeasurementNoise, NoisySensor
 from .plants import Plant, PlantSpec, build_plant
 from .result import SimulationResult
@@ -177,6 +178,7 @@ def simulate(
     q = np.array(q0, dtype=float)
     v = np.zeros(model.nv) if v0 is None else np.array(v0, dtype=float)
     nq, nv, m = model.nq, model.nv, robot.H.shape[1]
+    check_result_memory(settings.duration_s, h, nq, nv, m, len(axes))
     T = np.arange(n_steps + 1) * h
     # The logged q, v, a, tau and TCP side by side, one row per step (one array for the
     # compiled call that logs a step; split into the series after the run).

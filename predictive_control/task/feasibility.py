@@ -104,6 +104,7 @@ def check_path_feasible(
     q0: np.ndarray,
     start_tolerance_m: float = START_TOLERANCE_M,
     check_workspace: bool = True,
+    q0_given: bool = True,
 ) -> None:
     """Refuse a path the robot cannot follow from ``q0`` (see the module docstring).
 
@@ -114,6 +115,8 @@ def check_path_feasible(
         start_tolerance_m: Largest distance between the path start and the TCP at q0 [m].
         check_workspace: Also check that sampled points are reachable (a few inverse
             kinematics solves).
+        q0_given: Whether the user gave q0 (else it was searched on the path start, and
+            the message says that no configuration was found there).
 
     Raises:
         InfeasiblePathError: What is wrong and where (time, point, axis).
@@ -144,12 +147,19 @@ def check_path_feasible(
     start = points[0]
     gap = float(np.linalg.norm(start - tcp0[axes]))
     if gap > start_tolerance_m:
+        found = "initial configuration" if q0_given else "closest configuration found"
+        hint = (
+            "give a --q0 whose TCP is on the path start, move the path, or leave q0 out "
+            "so the start configuration is found on the path"
+            if q0_given
+            else "no configuration puts the TCP on the path start: move the path into the "
+            "robot's reach, or give a --q0 whose TCP is on it"
+        )
         raise InfeasiblePathError(
-            f"the path starts {1000 * gap:.1f} mm from the TCP of {name} at the initial "
-            f"configuration (start {_point(start, axes)}, TCP {_point(tcp0[axes], axes)}; "
+            f"the path starts {1000 * gap:.1f} mm from the TCP of {name} at the {found} "
+            f"(start {_point(start, axes)}, TCP {_point(tcp0[axes], axes)}; "
             f"tolerance {1000 * start_tolerance_m:g} mm)",
-            hint="give a --q0 whose TCP is on the path start, move the path, or leave q0 out "
-            "so the start configuration is found on the path",
+            hint=hint,
         )
     if check_workspace:
         ok, t_bad = path_reachable(dynamics, trajectory)

@@ -185,14 +185,25 @@ def viewer_session():
     """A meshcat viewer for as long as the block runs: its server (a child process) is
     closed on exit, and SIGTERM ends the block as Ctrl-C does (so a killed replay leaves
     no server behind)."""
-    viewer = open_viewer()
+
+    starting, pending = True, False
 
     def interrupt(signum, frame) -> None:
+        nonlocal pending
+        if starting:  # the server may be up before `viewer` is set: stop once it is
+            pending = True
+            return
         raise KeyboardInterrupt
 
     previous = signal.signal(signal.SIGTERM, interrupt)
+    viewer = None
     try:
+        viewer = open_viewer()
+        starting = False
+        if pending:
+            raise KeyboardInterrupt
         yield viewer
     finally:
         signal.signal(signal.SIGTERM, previous)
-        close_viewer(viewer)
+        if viewer is not None:
+            close_viewer(viewer)
