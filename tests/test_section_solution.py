@@ -306,10 +306,28 @@ COMPILED_PAPER_TOL = 1e-7
 exact, the closed form's Sylvester and dichotomy against exponentials on sub-intervals;
 the start jerk y''' is the most sensitive quantity (the growing modes cancel there)."""
 
-SUB_INTERVAL_RESIDUAL_TOL = 1e-8
-"""Relative residuals of the compiled paper's plan in the reference equations: rounding
-amplified by one sub-interval's growth (up to GROWTH_MAX = 1e6: 1e-16 x 1e6 x a margin of
-50; the 4DoF arm's corners: 3e-9)."""
+FLOW_ROUNDOFF_MARGIN = 10.0
+"""Margin of :func:`flow_roundoff_bound` over the dot-product bound it is built on: for the
+sub-intervals' evaluation at both ends and the scaling and squaring of the flows."""
+
+
+def flow_roundoff_bound(plan) -> float:
+    """The relative rounding a plan's states can carry at a sub-interval's end.
+
+    A state at the end is its flow e^{h A} times the start; each entry of the flow is a sum
+    over at most MAX_TAYLOR_TERMS products of nz-long dot products of the balanced matrix
+    (fast-math: any order, fused or not), so its error is at most
+    MAX_TAYLOR_TERMS x nz x eps x the flow's largest balanced entry (its growth). That
+    holds whatever the CPU's vector width, FMA or summation order. Measured on the 4DoF arm
+    (growth 5e5, nz 20): 3e-9 to 8e-8 on four CPUs and code generations; the bound: 6.6e-7.
+    """
+    from predictive_control.solvers.compiled.expm import MAX_TAYLOR_TERMS
+
+    d = plan.balance
+    flows = plan.flow[:, : plan.nz, : plan.nz] * d[None, None, : plan.nz] / d[None, : plan.nz, None]
+    growth = max(1.0, float(np.abs(flows).max()))
+    eps = np.finfo(float).eps
+    return FLOW_ROUNDOFF_MARGIN * MAX_TAYLOR_TERMS * plan.nz * eps * growth
 
 
 def moving_state(bench, t=2.0):
@@ -342,9 +360,9 @@ def test_compiled_paper_section_equals_the_closed_form(arm):
         got = np.array([compiled.state(s)[part] for s in np.linspace(0, H, 9)])
         scale = np.max(np.abs(want)) + 1e-12
         assert np.max(np.abs(got - want)) < COMPILED_PAPER_TOL * scale, key
-    res = compiled.residuals()
+    res, bound = compiled.residuals(), flow_roundoff_bound(compiled)
     for key in ("system", "corners", "end", "constraint"):
-        assert res[key] < SUB_INTERVAL_RESIDUAL_TOL, res
+        assert res[key] < bound, (key, res, bound)
 
 
 def test_sub_intervals_double_where_one_grows_too_much():
