@@ -16,6 +16,7 @@ the number of segments before the run (with a note), or refuses an explicit
 from __future__ import annotations
 
 import math
+import re
 import warnings
 
 import numpy as np
@@ -30,6 +31,9 @@ from predictive_control.experiments import registry
 from predictive_control.experiments.benchmark_arms import load_benchmark
 from predictive_control.experiments.scenario import TrackingProblem
 from predictive_control.experiments.tracking import MAX_ADAPTED_SEGMENTS, prepare_track
+from predictive_control.model.passive_modes import fastest_passive_mode
+from predictive_control.model.planar_chain import PlanarChainSpec, planar_chain_urdf
+from predictive_control.model.robot import load_robot
 from predictive_control.sim.simulator import SimulationSettings
 from predictive_control.solvers.compiled import SegmentData, plan_section
 
@@ -170,3 +174,53 @@ def test_an_arm_far_off_the_default_scale_is_refused_not_given_hundreds_of_segme
         prepare_track(problem.robot, path, q0=q0, settings=UNIFORM)
     assert info.value.needed > MAX_ADAPTED_SEGMENTS
     assert f"--segments {info.value.needed}" in str(info.value)
+
+
+FLEXIBLE = PlanarChainSpec(
+    name="flexible_chain",
+    masses=[0.3, 0.3, 0.25, 0.25, 0.25, 0.2, 0.2, 0.2, 0.2],
+    inertias=[2.5e-4] * 9,
+    lengths=[0.1, 0.1, 0.09, 0.09, 0.09, 0.08, 0.08, 0.08, 0.08],
+    tip_mass=0.05,
+    passive={i: (200.0, 0.5) for i in (1, 2, 3, 5, 6, 7, 8)},
+)
+"""A beam lumped into nine light links: 2 motors (A1, A5), 7 stiff damped springs, the
+flexible chain of the issue; its fastest mode comes from the dampers on the light links."""
+
+
+def test_passive_mode_is_the_dampers_rate_on_a_single_light_link(tmp_path):
+    """fastest_passive_mode on a chain with one passive joint at the tip: the overdamped
+    mode's rate is the larger root of m s^2 - c s + k = 0 with m the link's inertia about
+    the joint (an analytic answer)."""
+    spec = PlanarChainSpec("one_spring", [1.0, 0.2], [0.01, 2e-4], [0.3, 0.1], 0.0,
+                           passive={1: (50.0, 0.5)})  # fmt: skip
+    path = tmp_path / "one.urdf"
+    path.write_text(planar_chain_urdf(spec))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ModelWarning)
+        robot = load_robot(path)
+    mode = fastest_passive_mode(robot, robot.neutral())
+    m = 2e-4 + 0.2 * 0.05**2  # the link's centroidal inertia + m (l/2)^2 about its joint
+    c, k = 0.5, 50.0
+    fast = (c + math.sqrt(c * c - 4 * m * k)) / (2 * m)
+    assert mode.joint == "A2"
+    assert mode.rate == pytest.approx(fast, rel=1e-12)
+    assert mode.damping_rate == pytest.approx(c / m, rel=1e-12)
+
+
+def test_a_stiff_damped_chain_is_told_its_mode_is_its_own(tmp_path, capsys):
+    """The flexible chain, refused for its fast mode: the message names the passive joint
+    and its damper's rate, says the cost weights do not change it, and names no
+    --segments value the user did not give (it names the count needed)."""
+    path = tmp_path / "flexible.urdf"
+    path.write_text(planar_chain_urdf(FLEXIBLE))
+    code = main(["track", str(path), "--shape", "half-circle", "--radius", "0.1",
+                 "--path-duration", "2", "--hold", "0", "--quiet", "--no-plots",
+                 "--out", str(tmp_path / "run")])  # fmt: skip
+    err = capsys.readouterr().err
+    assert code == SettingsError.exit_code, err
+    assert "fast mode of its own: the passive joint" in err and "c / m" in err
+    assert "the cost weights do not change this mode" in err
+    assert "--w-tau" not in err and "segments=16" not in err
+    assert re.search(r"needs \d+ segments", err)
+    assert "Traceback" not in err and not (tmp_path / "run").exists()

@@ -25,9 +25,11 @@ class PassiveMode:
     Attributes:
         rate: Its eigenvalue modulus [1/s] (0 without passive joints).
         joint: The passive joint that dominates it (largest share of the eigenvector).
-        damping_rate: c / m_uu of that joint [1/s], the rate of its damper on its own
-            inertia (the overdamped mode's rate).
-        stiffness_rate: sqrt(k / m_uu) of that joint [1/s], its spring's frequency.
+        damping_rate: c_i (M_uu^-1)_ii of that joint [1/s]: its damper on the inertia it
+            sees with the other passive joints free (c / m for a single joint, the
+            overdamped mode's rate).
+        stiffness_rate: sqrt(k_i (M_uu^-1)_ii) of that joint [1/s], its spring's frequency
+            on the same inertia.
     """
 
     rate: float
@@ -36,10 +38,11 @@ class PassiveMode:
     stiffness_rate: float
 
     def describe(self) -> str:
-        """e.g. ``the passive joint J5 (c / m = 14000 1/s, sqrt(k / m) = 280 1/s)``."""
+        """e.g. ``the passive joint J5 (damper on the inertia it moves: c / m = 3000 1/s,
+        spring: sqrt(k / m) = 280 1/s)``."""
         return (
-            f"the passive joint {self.joint} (damper on its inertia c / m = "
-            f"{self.damping_rate:.0f} 1/s, spring sqrt(k / m) = {self.stiffness_rate:.0f} 1/s)"
+            f"the passive joint {self.joint} (damper on the inertia it moves: c / m = "
+            f"{self.damping_rate:.0f} 1/s, spring: sqrt(k / m) = {self.stiffness_rate:.0f} 1/s)"
         )
 
 
@@ -71,13 +74,13 @@ def fastest_passive_mode(robot: Robot, q: np.ndarray) -> PassiveMode:
     fastest = int(np.argmax(np.abs(values)))
     share = np.abs(vectors[:p, fastest]) + np.abs(vectors[p:, fastest])
     i = int(np.argmax(share))
-    m = M_uu[i, i]
+    inverse = np.linalg.inv(M_uu)[i, i]
     names = robot.joint_names_by_velocity
     return PassiveMode(
         rate=float(np.abs(values[fastest])),
         joint=names[passive[i]],
-        damping_rate=float(C[i, i] / m),
-        stiffness_rate=float(np.sqrt(K[i, i] / m)),
+        damping_rate=float(C[i, i] * inverse),
+        stiffness_rate=float(np.sqrt(K[i, i] * inverse)),
     )
 
 
