@@ -2,7 +2,9 @@
 
 Every toolkit error (:class:`~predictive_control.errors.PredictiveControlError`) becomes a
 one-line message on stderr and the exit code of its class (README, "Exit codes"); a
-diverged run exits with 7, an interrupted one with 130.
+diverged run exits with 7, an interrupted one with 130. A value that begins with a minus
+sign may follow its option as any other value does (``--q0 -1.57,0,0``, see
+:mod:`.arguments`).
 """
 
 from __future__ import annotations
@@ -12,6 +14,7 @@ import sys
 from collections.abc import Sequence
 
 from ..errors import PredictiveControlError, caused_by_interrupt
+from .arguments import Parser, join_negative_values
 
 EXIT_INTERRUPTED = 130
 
@@ -23,7 +26,7 @@ def build_parser() -> argparse.ArgumentParser:
     from . import sweep as sweep_cmd
     from . import track as track_cmd
 
-    parser = argparse.ArgumentParser(
+    parser = Parser(
         prog="predictive-control",
         description="Variational predictive trajectory tracking for underactuated arms "
         "with passive spring-damper joints.",
@@ -39,7 +42,7 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the console script; returns the exit code."""
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args = parser.parse_args(join_negative_values(parser, sys.argv[1:] if argv is None else argv))
     try:
         return int(args.run(args) or 0)
     except PredictiveControlError as exc:
