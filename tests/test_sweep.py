@@ -9,13 +9,16 @@ from __future__ import annotations
 import collections
 import importlib.util
 import math
+import os
 import sys
+import threading
 from pathlib import Path
 
 import pytest
 
 from predictive_control.cli import main as cli_main
 from predictive_control.errors import SettingsError
+from predictive_control.experiments.benchmark import benchmark_row
 from predictive_control.experiments.sweeps import (
     BracketError,
     Execution,
@@ -31,12 +34,17 @@ from predictive_control.experiments.sweeps import (
     run_sweep,
     simulate_point,
 )
+from predictive_control.experiments.warmup import kernels_loaded
 from predictive_control.sim.result import SimulationResult
 
 SHORT_S = 0.3
 """Simulated time of the closed-loop runs in this file [s]: enough to exercise the loop."""
 KNOWN_EDGE = 653.0
 """Edge of the synthetic stability function: stable for w_r >= 653 [1/m]."""
+DASK_START_TIMEOUT_S = 60.0
+"""Upper bound for two Dask worker processes to start on a busy 2-core machine [s]."""
+DASK_SWEEP_TIMEOUT_S = 120.0
+"""Upper bound for a 2-run sweep of ``SHORT_S`` runs on that cluster [s] (a hang fails)."""
 EXAMPLE = Path(__file__).resolve().parent.parent / "examples" / "table6.py"
 
 
@@ -60,6 +68,57 @@ class CountingRunner:
 
 def quiet(**kwargs) -> Execution:
     return Execution(progress=False, **kwargs)
+
+
+def warmth_reporting_runner(base: SweepBase, point: dict) -> dict:
+    """The real run's row, with whether its process had loaded the compiled kernels when
+    the run began (``kernels_loaded_at_start``) and the process id (``worker_pid``)."""
+    loaded = kernels_loaded()
+    row = benchmark_row(simulate_point(base, point))
+    return {**row, "kernels_loaded_at_start": loaded, "worker_pid": os.getpid()}
+
+
+def within(timeout_s: float, fn, *args):
+    """``fn(*args)`` in a daemon thread; fails the test if it has not returned in
+    ``timeout_s`` (a hang must not stop the suite)."""
+    out: dict = {}
+
+    def target() -> None:
+        try:
+            out["value"] = fn(*args)
+        except BaseException as exc:
+            out["error"] = exc
+
+    thread = threading.Thread(target=target, daemon=True)
+    thread.start()
+    thread.join(timeout_s)
+    if thread.is_alive():
+        pytest.fail(f"{fn.__name__} did not return within {timeout_s:g} s")
+    if "error" in out:
+        raise out["error"]
+    return out["value"]
+
+
+@pytest.fixture
+def dask_cluster():
+    """(cluster, client): two one-thread Dask worker processes on loopback, closed after
+    the test whatever its outcome."""
+    try:
+        import distributed
+    except ImportError as exc:
+        pytest.skip(f"dask.distributed is not installed ({exc}); pip install '.[sweep]'")
+    with (
+        distributed.LocalCluster(
+            n_workers=2,
+            threads_per_worker=1,
+            processes=True,
+            host="127.0.0.1",
+            dashboard_address=None,
+        ) as cluster,
+        distributed.Client(cluster, set_as_default=False) as client,
+    ):
+        client.wait_for_workers(2, timeout=DASK_START_TIMEOUT_S)
+        yield cluster, client
 
 
 # -- grids ------------------------------------------------------------------------------
@@ -210,29 +269,52 @@ def test_interrupted_sweep_resumes_without_recomputing(tmp_path):
     assert len(calls) == 3 and set(calls.values()) == {1}
 
 
-def test_sweep_runs_on_a_dask_cluster(tmp_path):
+def test_sweep_runs_on_a_dask_cluster(tmp_path, dask_cluster):
     """The same sweep through a Dask LocalCluster on loopback gives the same rows."""
-    try:
-        import distributed
-    except ImportError as exc:
-        pytest.skip(f"dask.distributed is not installed ({exc}); pip install '.[sweep]'")
+    cluster, _ = dask_cluster
     base = SweepBase(duration_s=SHORT_S)
-    with distributed.LocalCluster(
-        n_workers=1,
-        threads_per_worker=1,
-        processes=True,
-        host="127.0.0.1",
-        dashboard_address=None,
-    ) as cluster:
-        report = run_sweep(
-            base,
-            [parse_parameter("w_r=1000,2000")],
-            tmp_path / "dask.csv",
-            quiet(scheduler=cluster.scheduler_address),
-        )
+    report = within(
+        DASK_SWEEP_TIMEOUT_S,
+        run_sweep,
+        base,
+        [parse_parameter("w_r=1000,2000")],
+        tmp_path / "dask.csv",
+        quiet(scheduler=cluster.scheduler_address),
+    )
     assert report.ran == 2
     assert [r["status"] for r in report.rows] == ["ok", "ok"]
     assert report.rows[0]["key"] == run_key(base, {"w_r": 1000.0})
+
+
+def test_dask_workers_load_the_kernels_before_their_first_run(tmp_path, dask_cluster):
+    """Dask workers start with the kernels not loaded, and each run of a sweep finds them
+    loaded in its worker when it starts, so that no solve time includes the loading."""
+    cluster, client = dask_cluster
+    assert set(client.run(kernels_loaded).values()) == {False}
+    report = within(
+        DASK_SWEEP_TIMEOUT_S,
+        run_sweep,
+        SweepBase(duration_s=SHORT_S),
+        [parse_parameter("w_r=1000,2000")],
+        tmp_path / "dask.csv",
+        quiet(scheduler=cluster.scheduler_address, runner=warmth_reporting_runner),
+    )
+    assert [r["status"] for r in report.rows] == ["ok", "ok"]
+    assert [r["kernels_loaded_at_start"] for r in report.rows] == [True, True]
+    assert os.getpid() not in {r["worker_pid"] for r in report.rows}
+
+
+def test_pool_workers_load_the_kernels_before_their_first_run(tmp_path):
+    """A local worker process finds the kernels loaded when its first run starts."""
+    report = run_sweep(
+        SweepBase(duration_s=SHORT_S),
+        [parse_parameter("w_r=1000")],
+        tmp_path / "pool.csv",
+        quiet(workers=1, runner=warmth_reporting_runner),
+    )
+    (row,) = report.rows
+    assert row["status"] == "ok" and row["kernels_loaded_at_start"] is True
+    assert row["worker_pid"] != os.getpid()
 
 
 # -- stability --------------------------------------------------------------------------

@@ -3,8 +3,12 @@
 A kernel compiled inside a run would count in that run's first solve time, and numba's
 compiler can swallow a Ctrl-C that arrives during compilation (in llvmlite's callbacks),
 so that the run would go on. The command line therefore calls :func:`load_kernels` before
-a run starts (and the test suite once, in a session fixture); the controllers themselves
-do no hidden work.
+a run starts (and the test suite once, in a session fixture); :func:`track` calls it, and
+so does every sweep worker (process pool, Dask, this process) before its run
+(``sweeps.execution.execute_run``). The controllers themselves do no hidden work: a
+program that builds a controller and runs its own loop (:func:`simulate`,
+``TrackingProblem.simulate``, ``benchmark.run_case``) calls :func:`load_kernels` first,
+or its first solve time includes the loading.
 """
 
 from __future__ import annotations
@@ -47,3 +51,8 @@ def load_kernels() -> None:
     for module in KERNEL_MODULES:
         module.warm_up()
     _loaded = True
+
+
+def kernels_loaded() -> bool:
+    """Whether :func:`load_kernels` has run in this process."""
+    return _loaded

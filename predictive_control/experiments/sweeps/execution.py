@@ -1,7 +1,8 @@
 """Executing runs: one point in a worker, and the ``concurrent.futures`` executors.
 
 Every grid point is one closed-loop run (:func:`simulate_point`: ``run_case`` with the
-settings replaced), executed by :func:`execute_run` with one BLAS thread. Runs go through
+settings replaced), executed by :func:`execute_run` with one BLAS thread and the compiled
+kernels loaded (in every worker, whatever started it). Runs go through
 the ``concurrent.futures`` interface (:func:`open_executor`): a local process pool, a Dask
 cluster (``distributed.Client(address).get_executor()``), or this process
 (:class:`InlineExecutor`).
@@ -24,6 +25,7 @@ from threadpoolctl import threadpool_limits
 from ...errors import PredictiveControlError, SettingsError
 from ...sim.result import SimulationResult
 from ..benchmark import benchmark_row, run_case, run_scenario
+from ..warmup import load_kernels
 from .grid import Point
 from .rows import flatten_row
 from .runs import Run, SweepBase, configure
@@ -50,10 +52,15 @@ def execute_run(
 ) -> tuple[dict[str, Any], SimulationResult | None]:
     """Worker side: run one point with one BLAS thread; its flat row and (maybe) result.
 
+    The worker's first run loads the compiled kernels before it starts, so that no solve
+    time (``t_opt_max``) includes the loading; a Dask worker or a pool worker is warmed
+    the same way, by the task itself.
+
     A :class:`~predictive_control.errors.PredictiveControlError` of the set-up (e.g. a
     singular section problem) is a finding about the settings: it becomes a row with
     ``status = "error"``. Any other exception propagates and the run is not recorded.
     """
+    load_kernels()  # once per process; later calls return at once
     with threadpool_limits(limits=1):
         try:
             out = runner(run.base, run.point)
