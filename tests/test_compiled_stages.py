@@ -13,6 +13,7 @@ import pytest
 import scipy.linalg as sla
 from direct_transcription import direct_solve_torque_rate
 from test_segment_kernels import moving_points
+from tolerances import solve_bound, sum_bound
 
 from predictive_control import MultiSegmentSettings
 from predictive_control.errors import SettingsError
@@ -24,16 +25,25 @@ from predictive_control.solvers import compiled as kernels
 from predictive_control.solvers.junction_system import assemble
 from predictive_control.solvers.multisegment import SectionSolver
 
-MATRIX_TOL = 1e-12
-"""A, P of a segment (relative to its largest entry): the KKT matrix A_ho (plain variant)
-or M (torque-rate variant) solved by Gaussian elimination against numpy's solve and
-inverse, products summed in another order (measured: up to 1.4e-13)."""
-ROWS_TOL = 1e-14
-"""Boundary rows: the same products of the same numbers (relative)."""
-JUNCTION_TOL = 1e-14
+
+def matrix_tol(system, rate: bool) -> float:
+    """A, P of a segment (relative to its largest entry): the KKT matrix A_ho (plain
+    variant) or M (torque-rate variant) solved by Gaussian elimination against numpy's
+    solve, so their condition x their size x eps (the bound: 2e-12 to 4e-10 on the
+    benchmark arms; measured 3e-15 to 4e-13 on four code generations)."""
+    K = system.problem.mass if rate else system.A_ho
+    condition = max(float(np.linalg.cond(k)) for k in K)
+    return solve_bound(condition, K.shape[-1])
+
+
+ROWS_TOL = sum_bound(4)
+"""Boundary rows: the same products of the same few numbers (relative): a reordered sum of
+a handful of terms."""
+JUNCTION_TOL = sum_bound(20)
 """Junction rows R_k Phi_k and their right-hand sides, relative to the same sums of
-|terms| (the flows' entries span ten decades and cancel in these sums, so the rows' own
-size is no scale for their rounding)."""
+|terms|: sums of up to nz (<= 20 here) products in another order (the flows' entries span
+ten decades and cancel in these sums, so the rows' own size is no scale for their
+rounding)."""
 SOLVE_TOL = 1e-9
 """The junction solve: block elimination against LAPACK's banded LU of the same system,
 whose condition (~1e6-1e8 after equilibration) amplifies the rounding (relative)."""
@@ -136,7 +146,7 @@ def test_first_order_matrices_equal_the_reference(arm, rate, cost):
     system, keys = numpy_system(problem, arm[1], solver, rate)
     want = system.augmented()
     assert aug.shape == want.shape
-    assert relative(aug, want, axis=(1, 2)) < MATRIX_TOL
+    assert relative(aug, want, axis=(1, 2)) < matrix_tol(system, rate)
     R_np, C_np = stacked_rows(system, keys)
     assert relative(R, R_np, axis=(1, 2)) < ROWS_TOL
     assert relative(C, C_np, axis=(1, 2)) < ROWS_TOL

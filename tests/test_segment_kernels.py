@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import scipy.linalg as sla
+from tolerances import sum_bound
 
 from predictive_control import MultiSegmentSettings, PartitionedDynamics, TrackingTask
 from predictive_control.control.multisegment import MultiSegmentController
@@ -145,9 +146,10 @@ def test_stiff_matrix_is_scaled_and_squared():
     assert np.max(np.abs(F[0] - ref)) < EXPM_TOL * np.max(np.abs(ref))
 
 
-CHAIN_TOL = 1e-15
+CHAIN_TOL = sum_bound(20)
 """The chained propagation against step-by-step :func:`propagate` (the same arithmetic:
-equal up to the compiler's freedom to vectorise a sum differently; relative, balanced)."""
+equal up to the compiler's freedom to vectorise a sum of nz <= 20 products differently;
+relative, balanced)."""
 
 
 @pytest.mark.parametrize("stiff", [False, True])
@@ -237,11 +239,12 @@ def test_batched_kernels_equal_per_segment_ones(arm):
     stack = kernels.balanced_stack(A, h, d)
     F1, _ = kernels.segment_flow(A, h, d, nz, phi0)
     F2, _ = kernels.segment_flow_batched(A, h, d, nz, phi0, stack)
-    assert balanced(F1 - F2, d).max() < 1e-14 * balanced(F1, d).max()
+    # the same series, its sums of nz products ordered differently per batch
+    assert balanced(F1 - F2, d).max() < sum_bound(plan.nz) * balanced(F1, d).max()
     thetas = np.array([0.5, 0.7, 1.0])
     W1 = kernels.states_within(A, plan.starts, h, d, thetas)
     W2 = kernels.states_within_batched(A, plan.starts, h, d, thetas, stack)
-    assert np.max(np.abs((W1 - W2) / d)) < 1e-13 * np.max(np.abs(W1 / d))
+    assert np.max(np.abs((W1 - W2) / d)) < sum_bound(plan.nz) * np.max(np.abs(W1 / d))
 
 
 @pytest.mark.parametrize("links", [3, 12])
@@ -338,10 +341,11 @@ def test_load_kernels_compiles_what_a_run_calls():
     assert [len(f.signatures) for f in entries] == before
 
 
-SHIFTED_TOL = 1e-13
+SHIFTED_TOL = sum_bound(20, growth=5.0)
 """The flows from the few summed columns and the shift structure against the series on
 every column (balanced, relative): the derived columns carry the summed ones' rounding
-times the cancellation the guard admits (at most 100)."""
+(sums of nz <= 20 products) times the cancellation seen on the benchmark arms (up to ~5;
+the guard admits 100, tested separately)."""
 
 
 def shifted_flows(bench, dyn, task):
@@ -409,7 +413,9 @@ def test_shared_flow_equals_the_flows_of_the_sub_intervals(arm):
     shared, _ = kernels.shared_segment_flow(A, h, d, f, p, phi_starts, phih)
     each, _ = kernels.segment_flow(A, h, d, nz, solver.basis.values(0.0))
     diff = balanced(shared - each, d) / balanced(each, d)
-    assert diff.max() < 1e-12, diff.max()
+    # the same series moved along the basis: nz-long sums reordered, through the
+    # derivation's cancellation (bounded by DERIVATION_GROWTH_MAX = 100)
+    assert diff.max() < sum_bound(nz, growth=100.0), diff.max()
 
 
 def test_blocked_elimination_equals_the_plain_one(arm):

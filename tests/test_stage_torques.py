@@ -12,6 +12,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 from recorders import Recorder
+from tolerances import sum_bound
 
 from predictive_control import MultiSegmentSettings, PartitionedDynamics, load_robot
 from predictive_control.control.paper import PredictiveSettings
@@ -23,13 +24,15 @@ from predictive_control.sim import step_kernels
 from predictive_control.sim.plants import PinocchioPlant
 from predictive_control.sim.simulator import DivergenceBounds, SimulationSettings, simulate
 
-TABLE_TOL = 1e-12
+TABLE_TOL = sum_bound(64, growth=100.0)
 """Tabulated against directly evaluated torque, relative to the largest |tau|: the same
-formula on the same plan states (only the order of the last sums may differ)."""
-ROUNDING_TOL = 1e-14
-"""Compiled against numpy arithmetic of the same expression, relative: the same operations
-in the same order, so at most a few units in the last place (exactly equal on IEEE
-hardware without fused multiply-adds)."""
+formula on the same plan states, its sums (up to ~64 products of the plan's state and
+basis) in another order; the torque is a difference of terms up to ~100 times its size
+(the inertial and spring terms of a near-static arm)."""
+ROUNDING_TOL = sum_bound(8)
+"""Compiled against numpy arithmetic of the same expression, relative: the same
+operations, whose few sums (of up to f + 2 terms) a CPU may fuse or reorder (exactly
+equal on IEEE hardware without fused multiply-adds)."""
 PLANT_STEP_S = 1e-3
 RUN_S = 0.03
 """Long enough for six sections (and, with a delay, pending plans)."""
