@@ -13,7 +13,7 @@ import pytest
 import scipy.linalg as sla
 from direct_transcription import direct_solve_torque_rate
 from test_segment_kernels import moving_points
-from tolerances import solve_bound, sum_bound
+from tolerances import flow_bound, solve_bound, sum_bound
 
 from predictive_control import MultiSegmentSettings
 from predictive_control.errors import SettingsError
@@ -276,6 +276,7 @@ def test_torque_rate_plan_compiled_equals_numpy(arm, K, cost):
     ref = numpy_solver.solve(*args, tau_start=tau0)
     lay = fast.layout
     assert lay == ref.layout
+    # the start condition tau(0) = tau0 out of the junction solve (cond ~1e6): 1e-12
     np.testing.assert_allclose(fast.starts[0, lay.tau], tau0, rtol=1e-12)
     for part in ("y0", "y1", "y2", "y3", "tau", "tau1"):
         sl = getattr(lay, part)
@@ -285,7 +286,7 @@ def test_torque_rate_plan_compiled_equals_numpy(arm, K, cost):
     assert relative(tau_fast, tau_ref) < PLAN_TOL
     assert abs(fast.consistency_gap - ref.consistency_gap) <= PLAN_TOL * ref.consistency_gap
     res = fast.residuals()
-    assert max(res["system"], res["corners"], res["end"], res["constraint"]) < 1e-9, res
+    assert max(res["system"], res["corners"], res["end"], res["constraint"]) < flow_bound(fast), res
 
 
 def test_torque_rate_with_posture_and_velocity_matches_direct_transcription(arm3):
@@ -306,6 +307,8 @@ def test_torque_rate_with_posture_and_velocity_matches_direct_transcription(arm3
     )
     Z = plan.states(s)
     lay = plan.layout
+    # the direct transcription's discretisation error at 1600 nodes (its O(h^2) error on
+    # the motion, O(h) on the torque's kinks at the junctions), not rounding
     assert np.max(np.abs(Z[:, lay.y0] - Y)) / np.max(np.abs(Y)) < 2e-3
     assert np.max(np.abs(Z[:, lay.tau] - TAU)) / np.max(np.abs(TAU)) < 1e-2
 

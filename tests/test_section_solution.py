@@ -7,6 +7,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 from direct_transcription import direct_solve
+from tolerances import flow_bound
 
 from predictive_control import (
     HalfCircle,
@@ -56,6 +57,8 @@ def test_section_satisfies_its_ode_and_boundary_conditions(arm3):
     _, sol = paper_section(dyn, task, state_at(bench))
     res = sol.residuals()
     assert res["ode"] < RESIDUAL_TOL, res
+    # Eq. (48) solved by LU (cond ~1e4 on the 3DoF arm) and Eq. (43)'s Sylvester solve:
+    # condition x n x eps ~ 1e-10; the 1e-9 / 1e-10 bounds leave that margin
     assert res["boundary"] < 1e-9, res
     assert res["constraint"] < 1e-9, res
     assert res["sylvester"] < 1e-10, res
@@ -93,6 +96,8 @@ def test_dichotomy_equals_direct_exponential(arm3):
     _, s1 = paper_section(dyn, task, x, homogeneous="dichotomy")
     _, s2 = paper_section(dyn, task, x, homogeneous="direct")
     for s in np.linspace(0, H, 9):
+        # the dichotomy's and the direct exponential's rounding, through the 3DoF
+        # section's growth e^{H rho} ~ 1e4: 1e-16 x 1e4 x margin, relative
         assert np.allclose(s1.motion(s)[0], s2.motion(s)[0], rtol=1e-6, atol=1e-9)
 
 
@@ -118,7 +123,7 @@ def test_resonance_is_reported_with_a_suggestion(arm3):
     from predictive_control.problem.euler_lagrange import EulerLagrangeSystem
 
     lam = np.linalg.eigvals(EulerLagrangeSystem(problem).A_fof)
-    real = lam[np.abs(lam.imag) < 1e-9].real
+    real = lam[np.abs(lam.imag) < 1e-9].real  # real eigenvalues: |imag| at rounding level
     rate = real[np.argmax(np.abs(real))]
     basis = problem.basis
     fake = type(basis).__new__(type(basis))
@@ -167,7 +172,7 @@ def test_multisegment_residuals_vanish(arm3):
     plan = multiseg(dyn, task, x, 8, varied_points(bench, dyn, x, 8))
     res = plan.residuals()
     for key in ("system", "corners", "end", "constraint"):
-        assert res[key] < 1e-9, res
+        assert res[key] < flow_bound(plan), res
     assert res["ode"] < RESIDUAL_TOL, res
 
 
@@ -247,6 +252,7 @@ def test_redundant_actuation_gives_least_norm_torque(tmp_path):
     y, dy, ddy = sol.motion(0.05)
     tau = dyn.torque(q + y, dy, ddy)
     force = dyn.inverse_dynamics(q + y, dy, ddy)
+    # projections of torques of ~10 N m: rounding of a few products, 1e-15 x 10 x margin
     assert np.allclose(robot.H @ tau, force - dyn.T_u.T @ (dyn.T_u @ force), atol=1e-9)
     assert np.allclose(tau, np.linalg.pinv(robot.H) @ (robot.H @ tau), atol=1e-9)
 
@@ -289,7 +295,7 @@ def test_torque_rate_plan_matches_direct_transcription(arm3):
     points = varied_points(bench, dyn, (t, q, v, a), K)
     plan = solve_multisegment(dyn, task, st, t, q, v, points, tau_start=tau0)
     res = plan.residuals()
-    assert max(res["system"], res["corners"], res["end"], res["constraint"]) < 1e-9, res
+    assert max(res["system"], res["corners"], res["end"], res["constraint"]) < flow_bound(plan), res
     assert np.allclose(plan.starts[0, plan.layout.tau], tau0)
     problems = [plan.system.problem.segment(k) for k in range(K)]
     s, Y, TAU = direct_solve_torque_rate(
@@ -305,29 +311,6 @@ COMPILED_PAPER_TOL = 1e-7
 """The compiled solve of the paper's section against the closed form (relative): both
 exact, the closed form's Sylvester and dichotomy against exponentials on sub-intervals;
 the start jerk y''' is the most sensitive quantity (the growing modes cancel there)."""
-
-FLOW_ROUNDOFF_MARGIN = 10.0
-"""Margin of :func:`flow_roundoff_bound` over the dot-product bound it is built on: for the
-sub-intervals' evaluation at both ends and the scaling and squaring of the flows."""
-
-
-def flow_roundoff_bound(plan) -> float:
-    """The relative rounding a plan's states can carry at a sub-interval's end.
-
-    A state at the end is its flow e^{h A} times the start; each entry of the flow is a sum
-    over at most MAX_TAYLOR_TERMS products of nz-long dot products of the balanced matrix
-    (fast-math: any order, fused or not), so its error is at most
-    MAX_TAYLOR_TERMS x nz x eps x the flow's largest balanced entry (its growth). That
-    holds whatever the CPU's vector width, FMA or summation order. Measured on the 4DoF arm
-    (growth 5e5, nz 20): 3e-9 to 8e-8 on four CPUs and code generations; the bound: 6.6e-7.
-    """
-    from predictive_control.solvers.compiled.expm import MAX_TAYLOR_TERMS
-
-    d = plan.balance
-    flows = plan.flow[:, : plan.nz, : plan.nz] * d[None, None, : plan.nz] / d[None, : plan.nz, None]
-    growth = max(1.0, float(np.abs(flows).max()))
-    eps = np.finfo(float).eps
-    return FLOW_ROUNDOFF_MARGIN * MAX_TAYLOR_TERMS * plan.nz * eps * growth
 
 
 def moving_state(bench, t=2.0):
@@ -360,7 +343,7 @@ def test_compiled_paper_section_equals_the_closed_form(arm):
         got = np.array([compiled.state(s)[part] for s in np.linspace(0, H, 9)])
         scale = np.max(np.abs(want)) + 1e-12
         assert np.max(np.abs(got - want)) < COMPILED_PAPER_TOL * scale, key
-    res, bound = compiled.residuals(), flow_roundoff_bound(compiled)
+    res, bound = compiled.residuals(), flow_bound(compiled)
     for key in ("system", "corners", "end", "constraint"):
         assert res[key] < bound, (key, res, bound)
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import scipy.linalg as sla
-from tolerances import sum_bound
+from tolerances import flow_bound, sum_bound
 
 from predictive_control import MultiSegmentSettings, PartitionedDynamics, TrackingTask
 from predictive_control.control.multisegment import MultiSegmentController
@@ -59,7 +59,7 @@ def test_compiled_plan_equals_numpy_reference(arm, K, H, terminal):
         assert np.max(np.abs(zf - zr)) <= SAME_SOLUTION_TOL * 1e2 * np.max(np.abs(zr)), part
     res = fast.residuals()  # the kernels' solution in the reference equations
     for key in ("system", "corners", "end", "constraint"):
-        assert res[key] < 1e-9, res
+        assert res[key] < flow_bound(fast), res
     # The consistency gap: from the kernel, from the reference, and by hand from the plan.
     mids = fast.states_in_segments(0.5 * fast.segment_s)[:, fast.layout.y0]
     by_hand = np.max(np.abs(q[None] + mids - points[0]))
@@ -206,6 +206,8 @@ def test_states_from_the_series_equal_propagation(arm):
     assert sigma in plan.states_at
     cached = plan.states_in_segments(sigma)
     direct = np.array([plan.state(k * st.segment_s + sigma) for k in range(16)])
+    # the series' partial sums against the full propagation: the growth of half a
+    # segment (e^{h rho / 2} < e^10) x nz x eps, relative
     assert np.max(np.abs(cached - direct)) < 1e-10 * np.max(np.abs(direct))
 
 
@@ -435,6 +437,8 @@ def test_blocked_elimination_equals_the_plain_one(arm):
     Z2, ok2 = kernels.solve_junctions_blocked(X.copy(), Y.copy(), b.copy(), rows)
     assert ok1 and ok2
     scale = np.abs(Z1).max(axis=0)
+    # two elimination orders of one system whose condition after equilibration is
+    # ~1e6-1e8 (see SOLVE_TOL of test_compiled_stages): condition x n x eps
     assert np.max(np.abs(Z1 - Z2) / scale) < 1e-8
     assert A.shape[0] == 16
 
@@ -468,6 +472,8 @@ def test_torque_samples_equal_the_linear_model(arm):
                 + np.einsum("kij,kj->ki", model.d_dv, Z[:, lay.y1])
                 + np.einsum("kij,kj->ki", model.d_dq, Z[:, lay.y0]) + model.constant)  # fmt: skip
         want = rows @ model.torque_map.T
+        # the torque model's sums against einsum: nz products through the torque's
+        # cancellation (inertial against spring terms, up to ~1e4 here), relative
         assert np.allclose(got[:, s], want, rtol=1e-10, atol=1e-10 * np.abs(want).max())
 
 
@@ -499,4 +505,6 @@ def test_derived_columns_that_cancel_are_summed_instead(tmp_path):
     )
     assert growth.max() > shift_flow.DERIVATION_GROWTH_MAX
     scaled, _ = kernels.segment_flow(A, h, d, plan.nz, phi0)
+    # summed where the derivation cancels: the flows' own rounding through their growth
+    # (above DERIVATION_GROWTH_MAX = 100): 30 terms x nz x eps x 1e3, relative
     assert (balanced(F - scaled, d) / balanced(scaled, d)).max() < 1e-10

@@ -38,4 +38,24 @@ def solve_bound(condition: float, n: int) -> float:
     return MARGIN * n * EPS * max(condition, 1.0)
 
 
-__all__ = ["EPS", "MARGIN", "solve_bound", "sum_bound"]
+def flow_bound(plan) -> float:
+    """Relative rounding a plan's states carry at its segments' ends (and so its residuals
+    in the reference equations: corners, end and constraint rows, the junction system).
+
+    A state at a segment's end is the segment's flow e^{h A} times its start. Each entry of
+    the flow sums at most MAX_TAYLOR_TERMS products of nz-long dot products of the balanced
+    matrix, so it errs by at most MAX_TAYLOR_TERMS x nz x eps x the flow's largest
+    balanced entry (its growth e^{h rho}), whatever the CPU's vector width, FMA or order.
+
+    Args:
+        plan: A multi-segment or sub-interval plan (``balance``, ``flow``, ``nz``).
+    """
+    from predictive_control.solvers.compiled.expm import MAX_TAYLOR_TERMS
+
+    d, nz = plan.balance, plan.nz
+    flows = plan.flow[:, :nz, :nz] * d[None, None, :nz] / d[None, :nz, None]
+    growth = max(1.0, float(np.abs(flows).max()))
+    return sum_bound(MAX_TAYLOR_TERMS * nz, growth)
+
+
+__all__ = ["EPS", "MARGIN", "flow_bound", "solve_bound", "sum_bound"]
