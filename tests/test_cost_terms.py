@@ -153,6 +153,7 @@ def test_static_force_derivative_matches_finite_differences(ur5):
     """d(g - tau_passive(q, 0))/dq of static_force_many equals central differences."""
     _, dyn, q0 = ur5
     G, dG = dyn.static_force_many(q0[None, :])
+    # one RNEA pass stacked or not: the same operations on gravity torques of ~10 N m
     assert np.allclose(G[0], dyn.static_force(q0), rtol=0, atol=1e-12)
     fd = np.empty((6, 6))
     for j in range(6):
@@ -172,6 +173,7 @@ def test_equilibrium_start_satisfies_the_static_equations(ur5):
     problem = TrackingProblem.from_source(robot).with_trajectory(path)
     scale = np.max(np.abs(dyn.static_force(problem.q0)))
     assert np.max(np.abs(dyn.static_imbalance(problem.q0))) <= STATIC_TOL * scale
+    # the start search's own stopping tolerance on the TCP position (1e-10 m)
     assert np.linalg.norm(dyn.tcp_position(problem.q0) - start) < 1e-9
     assert "static equilibrium" in problem.start_note
 
@@ -303,4 +305,5 @@ def test_a_start_the_springs_cannot_hold_is_named(ur5):
     assert "wrist_1_joint=" in problem.start_note
     balanced = TrackingProblem(robot, dyn).with_trajectory(path, q0=q0, balance_springs=True)
     assert "WARNING" not in balanced.start_note
+    # rest positions solved from k (q - q_rest) = g(q): rounding of N m torques
     assert np.max(np.abs(balanced.dynamics.static_imbalance(q0))) < 1e-9

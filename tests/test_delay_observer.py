@@ -38,6 +38,7 @@ def test_delayed_plans_start_from_the_predicted_state():
     assert result.status == "ok"
     assert len(probe.applied) > 50
     for applied in probe.applied[1:]:  # (the first is planned from the start state)
+        # times as multiples of the 1 ms step: the rounding of a few additions of ~1 s
         assert applied.t_start - applied.t_measured == pytest.approx(0.010, abs=1e-12)
         k = int(round(applied.t_start / 1e-3))
         assert np.max(np.abs(applied.q_start - result.q[k])) < PREDICTION_TOL

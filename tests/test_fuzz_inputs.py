@@ -109,6 +109,7 @@ def test_passive_joints_round_trip_through_load_robot(fuzz_dir, passive):
     expected = np.zeros(3)
     for n, pj in passive.items():
         expected[JOINTS.index(n)] = -pj.stiffness - pj.damping
+    # -k (q - q_rest) - c v with q - q_rest = 1 computed from q_rest + 1: 1 ulp of q
     np.testing.assert_allclose(robot.passive_torque(q, np.ones(3)), expected, rtol=1e-12)
 
 

@@ -284,6 +284,9 @@ def test_spline_derivatives_match_finite_differences(tmp_path):
     p_minus, v_minus, _ = path.evaluate(t - h)
     p_plus, v_plus, _ = path.evaluate(t + h)
     _, v, a = path.evaluate(t)
+    # central differences with h = 1e-5 s: truncation h^2 / 6 x the third (fourth)
+    # derivative, < 1e-9 for jerks below 50, plus rounding eps |p| / h ~ 1e-11; the
+    # tolerances also cover the spline's jumps of the third derivative at the waypoints
     np.testing.assert_allclose((p_plus - p_minus) / (2 * h), v, atol=1e-6)
     np.testing.assert_allclose((v_plus - v_minus) / (2 * h), a, atol=1e-5)
 

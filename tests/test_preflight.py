@@ -36,7 +36,7 @@ def test_planar_arm_has_z_as_its_only_fixed_direction(arm):
     """The 3DoF arm's TCP moves in the x-y plane: the fixed direction is +-z."""
     fixed = fixed_directions(arm)
     assert fixed.shape == (3, 1)
-    np.testing.assert_allclose(np.abs(fixed[:, 0]), [0, 0, 1], atol=1e-12)
+    np.testing.assert_allclose(np.abs(fixed[:, 0]), [0, 0, 1], atol=1e-12)  # an SVD's rounding
 
 
 def test_3d_path_on_planar_arm_is_refused(arm, tmp_path):
@@ -78,7 +78,7 @@ def test_path_out_of_reach_is_refused(arm):
     q0 = np.array([0.0, 0.0, 0.0])
     q0[1] = np.arccos((1.9**2 - 0.8**2 - 1.2**2) / (2 * 0.8 * 1.2))
     q0[0] = -np.arctan2(1.2 * np.sin(q0[1]), 0.8 + 1.2 * np.cos(q0[1]))
-    np.testing.assert_allclose(arm.tcp_position(q0)[:2], [1.9, 0.0], atol=1e-9)
+    np.testing.assert_allclose(arm.tcp_position(q0)[:2], [1.9, 0.0], atol=1e-9)  # cosine law
     with pytest.raises(errors.InfeasiblePathError, match="leaves the workspace"):
         check_path_feasible(arm, path, q0)
 

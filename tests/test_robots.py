@@ -340,4 +340,4 @@ def test_joint_and_link_of_the_same_name_give_one_tcp(tmp_path):
     dyn = PartitionedDynamics(robot)
     q = np.array([0.3, -0.2, 0.5])
     reference = PartitionedDynamics(load_robot("planar_3dof"))
-    assert np.allclose(dyn.tcp_position(q), reference.tcp_position(q), atol=1e-12)
+    assert np.allclose(dyn.tcp_position(q), reference.tcp_position(q), atol=1e-12)  # FK, 2 m

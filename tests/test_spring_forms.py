@@ -104,7 +104,7 @@ def test_mimic_group_is_locked_consistently_with_a_warning():
     pin.framesForwardKinematics(full, data, np.array([0.0, 0.2, 0.0]))
     expected = data.oMf[full.getFrameId("tcp")].translation
     tcp = PartitionedDynamics(robot).tcp_position(np.zeros(1))
-    np.testing.assert_allclose(tcp, expected, atol=1e-12)
+    np.testing.assert_allclose(tcp, expected, atol=1e-12)  # forward kinematics, ~1 m arm
 
 
 def test_unmodelled_dynamics_are_named_in_one_warning():
@@ -153,6 +153,8 @@ def test_mjcf_classes_match_mujoco():
     for i, name in enumerate(names):
         if name in by_name:
             p = by_name[name]
+            # the numbers of the file as both parsers read them: equal up to the
+            # decimal-to-binary conversion (1 ulp of values ~10)
             assert p.stiffness == pytest.approx(mj.jnt_stiffness[i], abs=1e-12)
             assert p.damping == pytest.approx(mj.dof_damping[i], abs=1e-12)
             if p.stiffness:
@@ -286,7 +288,7 @@ def test_random_mjcf_springs_round_trip(case):
     for name, (k, c, q, _) in springs.items():
         pj = passive[name]
         assert (pj.stiffness, pj.damping) == (k, c)
-        assert pj.rest_position == pytest.approx(q, abs=1e-9)
+        assert pj.rest_position == pytest.approx(q, abs=1e-9)  # written with %.12g
 
 
 MUTATIONS = st.sampled_from(

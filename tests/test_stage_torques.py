@@ -197,6 +197,8 @@ def test_torque_many_is_eq5_point_by_point(points):
     many = dyn.torque_many(Q, V, A, force)
     for k in range(points):
         generalised = dyn.inverse_dynamics(Q[k], V[k], A[k]) - force
+        # the same RNEA on the stacked model and a compiled Eq. (5): reordered sums of ~f
+        # products on torques of ~10 N m
         np.testing.assert_allclose(many[k], dyn.torque_map @ generalised, rtol=1e-13, atol=1e-12)
     np.testing.assert_allclose(
         dyn.torque_many(Q, V, A), [dyn.torque(*x) for x in zip(Q, V, A)], rtol=1e-13, atol=1e-12
