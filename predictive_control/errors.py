@@ -27,8 +27,8 @@ class PredictiveControlError(Exception):
         super().__init__(message if hint is None else f"{message} ({hint})")
 
 
-class ModelError(PredictiveControlError):
-    """A robot description (URDF, passive joints, TCP frame) is invalid.
+class ModelError(PredictiveControlError, ValueError):
+    """A robot description (URDF, passive joints, TCP frame) is invalid (a ``ValueError``).
 
     Attributes:
         reason: The message without the location prefix, for re-raising the error with
@@ -116,8 +116,8 @@ class SettingsNote(UserWarning):
     prints it as a note line."""
 
 
-class PathError(PredictiveControlError):
-    """A reference path (CSV file or shape parameters) is invalid."""
+class PathError(PredictiveControlError, ValueError):
+    """A reference path (CSV file or shape parameters) is invalid (a ``ValueError``)."""
 
     exit_code = 4
 
@@ -145,8 +145,8 @@ class InfeasiblePathError(PathError):
     starts away from the TCP); raised before the run."""
 
 
-class SettingsError(PredictiveControlError):
-    """A controller or simulation setting is out of range."""
+class SettingsError(PredictiveControlError, ValueError):
+    """A controller or simulation setting is out of range (a ``ValueError``)."""
 
     exit_code = 5
 
@@ -154,6 +154,11 @@ class SettingsError(PredictiveControlError):
         self.name = name
         self.value = value
         super().__init__(f"setting {name}={value!r} is invalid: {requirement}")
+
+
+class SettingsTypeError(SettingsError, TypeError):
+    """A setting is not of the kind its field takes (a string for a number, say); also a
+    ``TypeError``."""
 
 
 class FastModeError(SettingsError):

@@ -12,7 +12,7 @@ import predictive_control
 PACKAGE = Path(predictive_control.__file__).resolve().parent
 
 STAGES = (
-    ("errors", "compiled"),
+    ("errors", "compiled", "checks"),
     ("model", "robots"),  # robots/: the bundled robot files (installed into the package)
     ("task",),
     ("problem",),

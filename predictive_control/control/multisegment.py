@@ -26,6 +26,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 import pinocchio as pin
 
+from ..checks import integer, non_negative, one_of, positive
 from ..errors import NumericalError, SettingsError
 from ..model.dynamics import PartitionedDynamics
 from ..solvers.multisegment import SectionSolver
@@ -93,23 +94,14 @@ class MultiSegmentSettings(RecedingHorizonSettings):
     def __post_init__(self) -> None:
         super().__post_init__()
         for name in ("max_relinearisations", "max_limit_iterations"):
-            value = getattr(self, name)
-            if not (isinstance(value, int) and not isinstance(value, bool) and value >= 0):
-                raise SettingsError(name, value, "an integer >= 0")
-        if not self.consistency_tol_rad > 0:
-            raise SettingsError("consistency_tol_rad", self.consistency_tol_rad, "must be > 0")
-        if not isinstance(self.segments, int) or not 1 <= self.segments <= 512:
+            integer(name, getattr(self, name), minimum=0)
+        positive("consistency_tol_rad", self.consistency_tol_rad, "rad")
+        if not 1 <= integer("segments", self.segments, minimum=1) <= 512:
             raise SettingsError("segments", self.segments, "an integer in [1, 512]")
-        if self.linearisation not in LINEARISATION_POINTS:
-            raise SettingsError(
-                "linearisation", self.linearisation, f"use one of {LINEARISATION_POINTS}"
-            )
-        for name in ("terminal_weight_s", "w_torque_rate"):
-            w = getattr(self, name)
-            if not (isinstance(w, (int, float)) and math.isfinite(w) and w >= 0):
-                raise SettingsError(name, w, "must be a finite number >= 0")
-        if not (isinstance(self.limit_weight, (int, float)) and self.limit_weight > 0):
-            raise SettingsError("limit_weight", self.limit_weight, "must be > 0")
+        one_of("linearisation", self.linearisation, LINEARISATION_POINTS)
+        non_negative("terminal_weight_s", self.terminal_weight_s, "s")
+        non_negative("w_torque_rate", self.w_torque_rate, "s/(N m)")
+        positive("limit_weight", self.limit_weight)
 
     @property
     def segment_s(self) -> float:

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..compiled import jit, jit_exact
+from ..compiled import jit, jit_exact, register_warm_up
 from ..model.dynamics import PartitionedDynamics
 
 
@@ -141,3 +141,6 @@ def warm_up() -> None:
     locked.setflags(write=False)
     for estimate in (x, locked):
         _record(0.5, False, 0.0, x, np.zeros(2), x, estimate, np.zeros(2), t, drift, used, 0)
+
+
+register_warm_up(__name__, warm_up)

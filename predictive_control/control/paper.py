@@ -24,6 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..checks import integer, one_of
 from ..errors import SettingsError
 from ..model.dynamics import PartitionedDynamics
 from ..problem.linearisation import SectionLinearisation
@@ -61,19 +62,10 @@ class PredictiveSettings(RecedingHorizonSettings):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        if self.particular not in ("sylvester", "integration"):
-            raise SettingsError("particular", self.particular, "use sylvester or integration")
-        if self.homogeneous not in ("dichotomy", "direct"):
-            raise SettingsError("homogeneous", self.homogeneous, "use dichotomy or direct")
-        if self.section_solver not in SECTION_SOLVERS:
-            raise SettingsError(
-                "section_solver", self.section_solver, f"use one of {SECTION_SOLVERS}"
-            )
-        if not (
-            isinstance(self.subintervals, int)
-            and not isinstance(self.subintervals, bool)
-            and 1 <= self.subintervals <= 64
-        ):
+        one_of("particular", self.particular, ("sylvester", "integration"))
+        one_of("homogeneous", self.homogeneous, ("dichotomy", "direct"))
+        one_of("section_solver", self.section_solver, SECTION_SOLVERS)
+        if not 1 <= integer("subintervals", self.subintervals, minimum=1) <= 64:
             raise SettingsError("subintervals", self.subintervals, "an integer in [1, 64]")
         if self.section_solver == "compiled" and self.needs_closed_form:
             raise SettingsError(

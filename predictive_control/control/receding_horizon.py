@@ -25,7 +25,9 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 import pinocchio as pin
 
-from ..errors import SettingsError
+from ..checks import boolean, non_negative, one_of, positive, real
+from ..compiled import load_kernels
+from ..errors import SettingsError, SettingsTypeError
 from ..model.dynamics import PartitionedDynamics
 from ..model.integration import rk4_predict
 from ..problem.basis import TimeBasis
@@ -108,10 +110,9 @@ class RecedingHorizonSettings:
     observer_window_s: float = 0.02
 
     def __post_init__(self) -> None:
-        for name in ("w_r", "w_tau", "dt_apply_s", "horizon_s"):
-            value = getattr(self, name)
-            if not (_is_number(value) and math.isfinite(value) and value > 0):
-                raise SettingsError(name, value, "must be a positive finite number")
+        for name, unit in (("w_r", "1/m"), ("w_tau", "1/(N m)"), ("dt_apply_s", "s"),
+                           ("horizon_s", "s")):  # fmt: skip
+            positive(name, getattr(self, name), unit)
         if self.horizon_s < self.dt_apply_s:
             raise SettingsError(
                 "horizon_s",
@@ -119,25 +120,19 @@ class RecedingHorizonSettings:
                 f"the horizon must not be shorter than the application interval "
                 f"dt_apply_s={self.dt_apply_s}",
             )
-        if self.torque_evaluation not in TORQUE_EVALUATIONS:
-            raise SettingsError(
-                "torque_evaluation", self.torque_evaluation, f"use one of {TORQUE_EVALUATIONS}"
-            )
-        for name in ("w_posture", "w_velocity"):
-            value = getattr(self, name)
-            valid = value is None or (_is_number(value) and math.isfinite(value) and value >= 0)
-            if not valid:
-                raise SettingsError(name, value, "must be a finite number >= 0 (or None: auto)")
-        if not (_is_number(self.delay_s) and math.isfinite(self.delay_s) and self.delay_s >= 0):
-            raise SettingsError("delay_s", self.delay_s, "a delay >= 0 in s")
-        if not (_is_number(self.observer_window_s) and self.observer_window_s > 0):
-            raise SettingsError("observer_window_s", self.observer_window_s, "a window > 0 in s")
-        if not (_is_number(self.observer_gain) and 0 < self.observer_gain <= 1):
+        if not isinstance(self.basis, TimeBasis):
+            raise SettingsTypeError("basis", self.basis, "a TimeBasis")
+        one_of("torque_evaluation", self.torque_evaluation, TORQUE_EVALUATIONS)
+        for name, unit in (("w_posture", "1/rad"), ("w_velocity", "s/rad")):
+            if getattr(self, name) is not None:  # None: chosen per robot
+                non_negative(name, getattr(self, name), unit)
+        non_negative("delay_s", self.delay_s, "s")
+        positive("observer_window_s", self.observer_window_s, "s")
+        if not 0 < real("observer_gain", self.observer_gain) <= 1:
             raise SettingsError("observer_gain", self.observer_gain, "a gain in (0, 1]")
-        if self.disturbance_observer not in (True, False):
-            raise SettingsError("disturbance_observer", self.disturbance_observer, "True/False")
-        if self.static_effort not in (None, True, False):
-            raise SettingsError("static_effort", self.static_effort, "True, False or None")
+        boolean("disturbance_observer", self.disturbance_observer)
+        if self.static_effort is not None:  # None: on when gravity or springs load the motors
+            boolean("static_effort", self.static_effort)
         if self.posture_reference is not None:
             ref = np.asarray(self.posture_reference, dtype=float)
             if ref.ndim != 1 or not np.all(np.isfinite(ref)):
@@ -148,20 +143,13 @@ class RecedingHorizonSettings:
         if self.torque_limits is not None:
             limits = dict(self.torque_limits)
             for joint, value in limits.items():
-                if not (_is_number(value) and value > 0 and not math.isnan(value)):
-                    raise SettingsError(
-                        f"torque_limits[{joint!r}]", value, "a positive limit in N m (inf: none)"
-                    )
+                positive(f"torque_limits[{joint!r}]", value, "N m (inf: none)", allow_inf=True)
             object.__setattr__(self, "torque_limits", limits)
 
     @property
     def weights(self) -> Weights:
         """The paper's W of Eq. (9) (the regularising terms are resolved per robot)."""
         return Weights(self.w_r, self.w_tau)
-
-
-def _is_number(value) -> bool:
-    return isinstance(value, (int, float)) and not isinstance(value, bool)
 
 
 def is_redundant(dynamics: PartitionedDynamics, task: TrackingTask) -> bool:
@@ -243,6 +231,7 @@ class RecedingHorizonController:
         plant_step_s: float = 1e-3,
         terminal_weight_s: float = 0.0,
     ):
+        load_kernels()  # once per process: no solve time holds the loading
         self.dynamics = dynamics
         self.task = task
         self.settings = settings

@@ -1,20 +1,18 @@
-"""Loading the compiled kernels before a run (the application layer's job).
+"""Every compiled kernel of the toolkit loaded before a run.
 
 A kernel compiled inside a run would count in that run's first solve time, and numba's
 compiler can swallow a Ctrl-C that arrives during compilation (in llvmlite's callbacks),
-so that the run would go on. The command line therefore calls :func:`load_kernels` before
-a run starts (and the test suite once, in a session fixture); :func:`track` calls it, and
-so does every sweep worker (process pool, Dask, this process) before its run
-(``sweeps.execution.execute_run``). The controllers themselves do no hidden work: a
-program that builds a controller and runs its own loop (:func:`simulate`,
-``TrackingProblem.simulate``, ``benchmark.run_case``) calls :func:`load_kernels` first,
-or its first solve time includes the loading.
+so that the run would go on. :func:`load_kernels` imports every module with kernels and
+loads them all (:func:`predictive_control.compiled.load_kernels`); the command line calls
+it before a run starts, the test suite once in a session fixture, :func:`track` and every
+sweep worker (process pool, Dask, this process) before its run. The controllers'
+constructors and ``simulate`` load the kernels they use themselves, so a program that runs
+its own loop gets no loading in its first solve either.
 """
 
 from __future__ import annotations
 
-import logging
-
+from .. import compiled
 from ..control import observer
 from ..model import dynamics, stacked_model
 from ..problem import linearisation
@@ -22,9 +20,6 @@ from ..sim import step_kernels
 from ..solvers import compiled as solver_kernels
 from ..solvers import multisegment_plan, one_linearisation
 from ..task import trajectory
-
-_log = logging.getLogger(__name__)
-_loaded = False
 
 KERNEL_MODULES = (
     trajectory,
@@ -37,22 +32,15 @@ KERNEL_MODULES = (
     step_kernels,
     observer,
 )
-"""Every module with compiled kernels, each with its ``warm_up()``."""
+"""Every module with compiled kernels, each with its ``warm_up()`` (registered at import)."""
 
 
 def load_kernels() -> None:
     """Load every compiled function of the toolkit, compiling it the first time on a
     machine (~40 s, with one warning); later calls in the same process do nothing."""
-    global _loaded
-    if _loaded:
-        return
-    if not solver_kernels.compiled_here():
-        _log.warning("compiling the toolkit's kernels for this machine (once, ~45 s)")
-    for module in KERNEL_MODULES:
-        module.warm_up()
-    _loaded = True
+    compiled.load_kernels()
 
 
 def kernels_loaded() -> bool:
-    """Whether :func:`load_kernels` has run in this process."""
-    return _loaded
+    """Whether every module's kernels are loaded in this process."""
+    return {m.__name__ for m in KERNEL_MODULES} <= compiled.loaded_modules()

@@ -24,7 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from ..compiled import jit_exact
+from ..compiled import jit_exact, register_warm_up
 from .robot import Robot
 from .stacked_model import (
     STACKED_MAX_DOF,
@@ -511,3 +511,6 @@ def _transformation(H: np.ndarray) -> tuple[np.ndarray, int]:
     U, s, _ = np.linalg.svd(H)
     rank = int(np.sum(s > RANK_TOL * max(s[0], 1.0)))
     return U.T, rank
+
+
+register_warm_up(__name__, warm_up)

@@ -24,7 +24,7 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
-from ..compiled import jit
+from ..compiled import jit, register_warm_up
 
 STACKED_MAX_DOF = 48
 """Most DoF in one stacked model (16 copies of a 3DoF arm; memory grows with its cube)."""
@@ -199,3 +199,6 @@ def warm_up() -> None:
     passes = StackedPasses(model, model.nframes - 1)
     Q = np.tile(pin.neutral(model), (2, 1))
     passes.evaluate(Q, np.zeros((2, model.nv)), np.zeros((2, model.nv)))
+
+
+register_warm_up(__name__, warm_up)

@@ -32,7 +32,7 @@ from typing import NamedTuple
 import numpy as np
 import pinocchio as pin
 
-from ..compiled import jit
+from ..compiled import jit, register_warm_up
 from ..model.dynamics import PartitionedDynamics
 from ..task.tracking_task import TrackingTask
 from ..task.trajectory import Trajectory
@@ -557,3 +557,6 @@ def warm_up() -> None:
     """Load (the first time on a machine: compile) the compiled builder, on synthetic
     arrays of the types a section passes (C-contiguous, writable)."""
     linear_models(*synthetic_section(2))
+
+
+register_warm_up(__name__, warm_up)

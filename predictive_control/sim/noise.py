@@ -11,14 +11,12 @@ is that of the one reading. The configuration noise is added in the tangent spac
 
 from __future__ import annotations
 
-import math
-import numbers
 from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
 
-from ..errors import SettingsError
+from ..checks import integer, non_negative
 
 
 @dataclass(frozen=True)
@@ -36,13 +34,9 @@ class MeasurementNoise:
     seed: int = 0
 
     def __post_init__(self) -> None:
-        for name, value in (("noise_q", self.q_std_rad), ("noise_v", self.v_std_rad_s)):
-            if not (isinstance(value, numbers.Real) and math.isfinite(value) and value >= 0):
-                raise SettingsError(name, value, "a standard deviation: finite and >= 0")
-        if isinstance(self.seed, bool) or not isinstance(self.seed, numbers.Integral):
-            raise SettingsError("seed", self.seed, "an integer")
-        if self.seed < 0:
-            raise SettingsError("seed", self.seed, "must be >= 0")
+        non_negative("noise_q", self.q_std_rad, "rad")
+        non_negative("noise_v", self.v_std_rad_s, "rad/s")
+        integer("seed", self.seed, minimum=0)
 
     @property
     def active(self) -> bool:

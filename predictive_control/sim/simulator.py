@@ -28,7 +28,9 @@ import numpy as np
 import pinocchio as pin
 from threadpoolctl import threadpool_limits
 
-from ..errors import PredictiveControlError, SettingsError, caused_by_interrupt
+from ..checks import positive
+from ..compiled import load_kernels
+from ..errors import PredictiveControlError, SettingsError, SettingsTypeError, caused_by_interrupt
 from ..model.dynamics import PartitionedDynamics
 from ..model.model_error import ModelScale, check_same_joints, load_plant_robot, scaled_robot
 from ..model.robot import Robot
@@ -85,6 +87,11 @@ class DivergenceBounds:
     max_tracking_error_m: float = 5.0
     max_torque: float = 1e6
 
+    def __post_init__(self) -> None:
+        positive("max_speed", self.max_speed, "rad/s", allow_inf=True)
+        positive("max_tracking_error_m", self.max_tracking_error_m, "m", allow_inf=True)
+        positive("max_torque", self.max_torque, "N m", allow_inf=True)
+
 
 @dataclass(frozen=True)
 class SimulationSettings:
@@ -101,10 +108,10 @@ class SimulationSettings:
     bounds: DivergenceBounds = DivergenceBounds()
 
     def __post_init__(self) -> None:
-        if not (self.dt_s > 0 and math.isfinite(self.dt_s)):
-            raise SettingsError("dt_s", self.dt_s, "the time step must be positive")
-        if not (self.duration_s > 0 and math.isfinite(self.duration_s)):
-            raise SettingsError("duration_s", self.duration_s, "must be positive")
+        positive("dt_s", self.dt_s, "s")
+        positive("duration_s", self.duration_s, "s")
+        if not isinstance(self.bounds, DivergenceBounds):
+            raise SettingsTypeError("bounds", self.bounds, "a DivergenceBounds")
 
 
 class _Diverged(Exception):
@@ -163,6 +170,7 @@ def simulate(
     Returns:
         The result; ``status`` is "ok", "diverged" or "interrupted".
     """
+    load_kernels()  # the plant's step kernels (the controller loads its own)
     h = settings.dt_s
     sim_plant, plant_meta = _resolve_plant(plant, dynamics, h, plant_robot, plant_scale)
     noise = MeasurementNoise(noise_q, noise_v, seed)

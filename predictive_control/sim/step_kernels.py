@@ -22,7 +22,7 @@ import math
 
 import numpy as np
 
-from ..compiled import jit_exact
+from ..compiled import jit_exact, register_warm_up
 from ..model.dynamics import known_torque_force
 
 
@@ -222,3 +222,6 @@ def warm_up() -> None:
     for tau in (x, locked):
         within_bounds(x, x, tau, np.zeros(3), axes, x, 1.0, 1.0, 1.0)
         log_step(0, x, x, x, tau, np.zeros(3), log, axes, desired, 1.0, 1.0, 1.0)
+
+
+register_warm_up(__name__, warm_up)

@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
-from ..compiled import jit_exact
+from ..compiled import jit_exact, register_warm_up
 from . import compiled as kernels
 from .junction_system import JunctionSystem
 
@@ -341,3 +341,6 @@ def warm_up() -> None:
     W = kernels.propagate_chain(A, w, 0.5, w, 2)
     _split_states(W, 0, 2, np.zeros(1), 0, 0, 1)
     _chain_points(A, w, 0.5, w, 2, 0, 2, np.zeros(1), 0, 0, 1)
+
+
+register_warm_up(__name__, warm_up)

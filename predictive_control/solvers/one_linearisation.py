@@ -24,7 +24,7 @@ from __future__ import annotations
 import numpy as np
 import scipy.linalg as sla
 
-from ..compiled import jit
+from ..compiled import jit, register_warm_up
 from ..errors import SettingsError, SingularSystemError
 from ..model.dynamics import PartitionedDynamics
 from ..problem.basis import BasisOnInterval
@@ -301,3 +301,6 @@ class _SubSettings:
 
     def __init__(self, h: float):
         self.segment_s = h
+
+
+register_warm_up(__name__, warm_up)

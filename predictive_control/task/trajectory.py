@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..compiled import jit
+from ..compiled import jit, register_warm_up
 from ..errors import PathError
 
 PLANES = {"xy": (0, 1), "xz": (0, 2), "yz": (1, 2)}
@@ -250,3 +250,6 @@ class WaypointPath(Trajectory):
 def warm_up() -> None:
     """Load (the first time on a machine: compile) this module's compiled sampler."""
     _circle_positions(np.linspace(0.0, 1.0, 3), 1.0, 0.0, np.pi, 1.0, np.zeros(3), 0, 1)
+
+
+register_warm_up(__name__, warm_up)

@@ -6,6 +6,7 @@ system (:mod:`.junction`) and the whole section (:mod:`.section`). :func:`warm_u
 (or, the first time on a machine, compiles) them.
 """
 
+from ...compiled import register_warm_up
 from .elimination import solve_junctions, solve_junctions_blocked
 from .euler_lagrange import OK, SINGULAR_JUNCTION, SINGULAR_KKT, euler_lagrange
 from .expm import (
@@ -96,3 +97,6 @@ def warm_up() -> None:
     torque_samples(r(1, f), r(K, f, f), r(K, f, f), r(K, f, f), r(K, f), plan.starts,
                    plan.starts, plan.flow, 2, 1, 0)  # fmt: skip
     balance(np.eye(3))
+
+
+register_warm_up(__name__, warm_up, cached=compiled_here)
