@@ -1,10 +1,12 @@
 """Actuator torque limits: the box |tau_j| <= tau_max,j, hard for the applied torque, known
 to the plan through an active set.
 
-The limits come from the robot file's ``<limit effort>`` of each motor-driven joint (0 or
-absent: unlimited) and may be overridden per joint (settings ``torque_limits``, the
-command line's ``--torque-limit JOINT=N``). The applied torque is clipped to the box, so
-it never leaves it, by construction.
+The limits come from the robot file (``Robot.motor_limits``: a URDF's ``<limit effort>``,
+an MJCF motor's ranges; absent: unlimited) and may be overridden per joint (settings
+``torque_limits``, the command line's ``--torque-limit JOINT=N``). Both are joint torques
+[N m]; a motor whose column of H has one nonzero entry g (an MJCF gear) has the input
+limit |tau| <= limit / |g|. The applied torque is clipped to the box, so it never leaves
+it, by construction.
 
 The multi-segment plan sees the box through an active set (:class:`ActiveSet`): where a
 plan's torque of motor j leaves the box on segment k, the next plan of the section adds
@@ -34,35 +36,44 @@ LEAVE_TOL = 1e-3
 
 @dataclass(frozen=True, eq=False)
 class TorqueLimits:
-    """|tau_i| <= upper_i per motor [N m] (inf: unlimited).
+    """|tau_i| <= upper_i per motor (inf: unlimited).
 
     Attributes:
-        upper: Limit of each motor (column of H) [N m], shape (m,).
+        upper: Limit of each motor's input (column of H), shape (m,) [N m for a motor
+            with gear 1; joint torque / |gear| otherwise].
         joints: The joint each motor drives (None for a motor of a general H).
+        gears: Joint torque per unit input of each motor (its column's one entry; 1 for
+            a motor of a general H).
+        sources: Where each finite limit comes from (empty for unlimited motors).
     """
 
     upper: np.ndarray
     joints: tuple[str | None, ...]
+    gears: tuple[float, ...] = ()
+    sources: tuple[str, ...] = ()
 
     @classmethod
     def of(cls, robot: Robot, overrides: Mapping[str, float] | None = None) -> TorqueLimits:
-        """The robot file's efforts, overridden by joint name.
+        """The robot file's limits, overridden by joint name (both joint torques [N m]).
 
         Raises:
             SettingsError: An override names no motor-driven joint.
         """
         H = robot.H
         names = robot.joint_names_by_velocity
-        joints, upper = [], np.full(H.shape[1], math.inf)
+        file_limits = {m.joint: m for m in robot.motor_limits}
+        joints, gears, sources = [], [], []
+        upper = np.full(H.shape[1], math.inf)
         for i in range(H.shape[1]):
             rows = np.flatnonzero(H[:, i])
-            if rows.size == 1 and abs(H[rows[0], i]) == 1.0:
-                joints.append(names[rows[0]])
-                effort = float(robot.model.effortLimit[rows[0]])
-                if effort > 0 and math.isfinite(effort):
-                    upper[i] = effort
-            else:
-                joints.append(None)
+            gear = float(abs(H[rows[0], i])) if rows.size == 1 else 1.0
+            joint = names[rows[0]] if rows.size == 1 else None
+            joints.append(joint)
+            gears.append(gear)
+            limit = file_limits.get(joint) if joint is not None else None
+            if limit is not None:
+                upper[i] = limit.joint_torque / gear
+            sources.append(limit.source if limit is not None else "")
         for joint, value in (overrides or {}).items():
             if joint not in joints:
                 driven = ", ".join(j for j in joints if j) or "none"
@@ -71,9 +82,17 @@ class TorqueLimits:
                     f"{joint}={value}",
                     f"{joint!r} is not a motor-driven joint (motor-driven: {driven})",
                 )
-            upper[joints.index(joint)] = float(value)
+            i = joints.index(joint)
+            upper[i] = float(value) / gears[i]
+            sources[i] = "torque_limits setting (--torque-limit)"
         upper.setflags(write=False)
-        return cls(upper, tuple(joints))
+        return cls(upper, tuple(joints), tuple(gears), tuple(sources))
+
+    @property
+    def joint_torque(self) -> np.ndarray:
+        """Each motor's limit at its joint, |gear| x upper [N m], shape (m,)."""
+        gears = np.array(self.gears) if self.gears else np.ones(self.upper.size)
+        return gears * self.upper
 
     @cached_property
     def any(self) -> bool:
@@ -87,9 +106,16 @@ class TorqueLimits:
         return np.clip(tau, -self.upper, self.upper)
 
     def describe(self) -> str:
-        """e.g. ``A1 33 N m, A2 26 N m``."""
-        items = [f"{j or f'motor {i}'} {u:g} N m" for i, (j, u) in
-                 enumerate(zip(self.joints, self.upper)) if math.isfinite(u)]  # fmt: skip
+        """e.g. ``A1 33 N m, knee 195.2 N m (|u| <= 12.2 x gear 16)``."""
+        items = []
+        for i, (joint, bound) in enumerate(zip(self.joints, self.joint_torque)):
+            if not math.isfinite(bound):
+                continue
+            gear = self.gears[i] if self.gears else 1.0
+            text = f"{joint or f'motor {i}'} {bound:g} N m"
+            if gear != 1.0:
+                text += f" (|u| <= {self.upper[i]:g} x gear {gear:g})"
+            items.append(text)
         return ", ".join(items) or "none"
 
 

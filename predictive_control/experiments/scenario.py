@@ -190,7 +190,8 @@ class TrackingProblem:
         r = self.robot
         return (
             f"robot {r.name}: f = {r.nv} DoF, m = {r.n_actuators} actuators, "
-            f"passive: {r.describe_passive()}; TCP frame '{r.tcp_frame}'; "
+            f"passive: {r.describe_passive()}; "
+            f"motor limits in the file: {r.describe_limits()}; TCP frame '{r.tcp_frame}'; "
             f"path with l = {self.trajectory.dim if self.trajectory else 0} outputs; "
             f"start: {self.start_note}"
         )
@@ -240,6 +241,7 @@ class TrackingProblem:
             "method": getattr(controller, "name", type(controller).__name__),
             "start": self.start_note,
             "passive_joints": self.robot.passive_summary(),
+            "motor_limits": self.robot.limits_summary(),
             "tcp_frame": self.robot.tcp_frame,
         }
         if self.arm is not None:

@@ -1,31 +1,33 @@
-"""MuJoCo's MJCF: joint springs, dampers and motors, read from the file itself.
+"""MuJoCo's MJCF: joint springs, dampers, motors and options, read from the file itself.
 
-Pinocchio's ``buildModelFromMJCF`` builds the kinematic tree, the inertias and the
-armature (and reads ``damping`` and ``springref``), but it has no joint stiffness, so a
-spring declared the MuJoCo way would be lost::
+Pinocchio's ``buildModelFromMJCF`` builds the kinematic tree, the inertias and the joint
+armature (and reads ``damping`` and ``springref``), but it has no joint stiffness, no
+actuators and no ``<option>``, so a spring or a motor's torque limit declared the MuJoCo
+way would be lost::
 
     <default>
       <default class="spring"><joint stiffness="10" damping="2" springref="0"/></default>
     </default>
     <worldbody> ... <joint name="A3" class="spring"/> ... </worldbody>
-    <actuator> <motor joint="A1"/> <motor joint="A2" gear="2"/> </actuator>
+    <actuator> <motor joint="A1"/> <motor joint="A2" gear="16" ctrlrange="-12 12"/> </actuator>
 
 :func:`read_mjcf` reads what MuJoCo would apply, with the ``<default>`` classes resolved as
-MuJoCo does (an element's ``class``, else the ``childclass`` of the nearest enclosing body
-or frame, else the top-level ``main`` class; a nested class inherits its parent's
-attributes) and ``springref`` converted from degrees when ``<compiler angle="degree">``
-(MJCF's default) is in force:
+MuJoCo does (:mod:`.mjcf_classes`) and angles converted from degrees when ``<compiler
+angle="degree">`` (MJCF's default) is in force:
 
-* MJCF's ``<motor>`` elements say which joints are actuated; their ``gear`` is the joint's
-  column of the distribution matrix ``H`` (joint torque = gear * actuator input).
-* Every other hinge or slide joint is passive, with MuJoCo's passive force
+* the actuators (:mod:`.mjcf_actuators`) say which joints are motor-driven, their entry of
+  ``H`` (gear x gain), their torque limit and the rotor inertia they add;
+* every other hinge or slide joint is passive, with MuJoCo's passive force
   ``-stiffness (q - springref) - damping q'``; a joint without ``stiffness`` is a free
-  (or purely damped) joint, as in MuJoCo.
+  (or purely damped) joint, as in MuJoCo;
+* ``<option gravity>`` and ``<flag gravity="disable">`` give the gravity, ``<flag
+  clampctrl="disable">`` switches the control limits off.
 
-What MuJoCo would apply and the toolkit cannot model is refused or noted: a free joint
-(floating base), ``<include>``, equality constraints, springs on motor-driven or ball
-joints and ``springdamper`` are errors; damping on motor-driven joints, ``frictionloss``,
-actuators other than ``<motor>``, and tendons are named in a note.
+Every attribute of ``<joint>`` and of the actuators is read, noted, refused or inert as
+:mod:`.mjcf_attributes` lists it. Beyond them: a free joint (floating base), ``<include>``,
+equality constraints, springs on motor-driven or ball joints are errors; damping on
+motor-driven joints, tendons, body ``gravcomp``, sensor noise, fluid forces, MuJoCo's own
+step and integrator and disabled springs, dampers or actuation are named in a note.
 """
 
 from __future__ import annotations
@@ -35,17 +37,17 @@ from dataclasses import dataclass, field
 from xml.etree.ElementTree import Element
 
 from ..errors import PassiveJointError, UnsupportedModelError, URDFError
+from .mjcf_actuators import MJCFMotor, read_actuators
+from .mjcf_attributes import JOINT, NOTED, REFUSED, differs, unknown_attributes
+from .mjcf_classes import CLASS_KEY, Compiler, default_classes, is_limited, joints, numbers
 from .passive_joints import PassiveJoint
 
-ACTUATOR_TAGS = (
-    "motor", "general", "position", "velocity", "intvelocity", "damper", "cylinder",
-    "muscle", "adhesion", "plugin",
-)  # fmt: skip
-"""MJCF actuator elements."""
-EXACT_ACTUATORS = ("motor",)
-"""Actuators whose force is gear * input, as the toolkit's motors."""
 SPRING_JOINT_TYPES = {"hinge": "revolute", "slide": "prismatic"}
 """MJCF joint types that can be passive, and their URDF names (for units)."""
+DEFAULT_GRAVITY = (0.0, 0.0, -9.81)
+"""MuJoCo's default ``<option gravity>`` [m/s^2]."""
+NOTED_FLAGS = ("spring", "damper", "actuation")
+"""``<option><flag>`` switches that, disabled, take away what the toolkit models."""
 
 
 @dataclass(frozen=True)
@@ -55,16 +57,27 @@ class MJCFDescription:
     Attributes:
         name: The ``<mujoco model>`` name.
         passive: Passive joints (no actuator) by name, with k, c, q_rest and their source.
-        gears: Actuated joint -> gear (joint torque per unit actuator input).
+        motors: Motor-driven joint -> its actuator (H entry, torque limit, rotor inertia).
         notes: Content MuJoCo applies that the toolkit does not model.
         floating: Why the robot has a floating base, or None.
+        gravity: The file's gravity in the world frame [m/s^2].
+        joint_types: Every joint of the file -> its MJCF type.
+        compiler: The compiler settings (angle unit, autolimits).
     """
 
     name: str
     passive: dict[str, PassiveJoint]
-    gears: dict[str, float]
+    motors: dict[str, MJCFMotor]
     notes: list[str] = field(default_factory=list)
     floating: str | None = None
+    gravity: tuple[float, float, float] = DEFAULT_GRAVITY
+    joint_types: dict[str, str] = field(default_factory=dict)
+    compiler: Compiler = field(default_factory=Compiler)
+
+    @property
+    def gears(self) -> dict[str, float]:
+        """Motor-driven joint -> joint torque per unit input (its entry of H)."""
+        return {joint: motor.h_entry for joint, motor in self.motors.items()}
 
 
 def is_mjcf(root: Element) -> bool:
@@ -73,15 +86,16 @@ def is_mjcf(root: Element) -> bool:
 
 
 def read_mjcf(root: Element, file: str = "<string>") -> MJCFDescription:
-    """Springs, dampers and motors of a parsed MJCF file (see the module docstring).
+    """Springs, dampers, motors and options of a parsed MJCF file (see the module docstring).
 
     Raises:
         UnsupportedModelError: ``<include>``, ``<equality>`` constraints, a spring on a
-            motor-driven or ball joint, ``springdamper``, an actuator on something other
-            than a joint.
+            motor-driven or ball joint, a refused attribute or actuator
+            (:mod:`.mjcf_attributes`).
         PassiveJointError: A value that is not a finite number, negative stiffness or
             damping, an unnamed passive joint.
-        URDFError: A motor naming an unknown joint or two actuators on one joint.
+        URDFError: An actuator naming an unknown joint, two actuators on one joint, a bad
+            range.
     """
     if not is_mjcf(root):
         raise URDFError(f"root element is <{root.tag}>, not <mujoco>", file=file)
@@ -98,35 +112,26 @@ def read_mjcf(root: Element, file: str = "<string>") -> MJCFDescription:
                 file=file,
                 hint="the toolkit models open kinematic trees: remove <equality>",
             )
-    degree = True
-    for compiler in root.iter("compiler"):
-        if compiler.get("angle") is not None:
-            degree = compiler.get("angle") != "radian"
-    classes = _default_classes(root)
-    joints = _joints(root, classes, file)
+    compiler = Compiler.of(root)
+    classes = default_classes(root)
+    found = joints(root, classes, file)
     floating = next(
-        (f"its body '{b}' has a free joint" for b, j in joints.values() if j["type"] == "free"),
+        (f"its body '{b}' has a free joint" for b, j in found.values() if j["type"] == "free"),
         None,
     )
-    gears, notes = _actuators(root, classes, joints, file)
+    gravity, clamp_ctrl, notes = _options(root, file)
+    actuation = read_actuators(root, classes, found, compiler, clamp_ctrl, file)
+    motors = actuation.motors
     passive: dict[str, PassiveJoint] = {}
-    damped_motors, frictional = [], []
-    for name, (_body, attrs) in joints.items():
+    noted: dict[str, list[str]] = {}
+    damped_motors = []
+    for name, (_body, attrs) in found.items():
         kind = attrs["type"]
-        stiffness = _number(attrs, "stiffness", name, file)
-        damping = _number(attrs, "damping", name, file)
-        if _number(attrs, "frictionloss", name, file) != 0:
-            frictional.append(name)
-        if "springdamper" in attrs:
-            raise UnsupportedModelError(
-                "springdamper is not supported",
-                file=file,
-                element=f"joint '{name}'",
-                hint="give stiffness and damping instead",
-            )
         if kind == "free":
             continue
-        if name in gears:
+        stiffness, damping = _spring(attrs, name, file)
+        _check_attributes(attrs, name, compiler, file, noted)
+        if name in motors:
             if stiffness != 0:
                 raise UnsupportedModelError(
                     f"has a spring (stiffness={stiffness:g}) and an actuator",
@@ -147,10 +152,10 @@ def read_mjcf(root: Element, file: str = "<string>") -> MJCFDescription:
                     hint="only hinge and slide joints can be passive",
                 )
             continue
-        rest = _number(attrs, "springref", name, file)
-        if kind == "hinge" and degree:
+        rest = numbers(attrs, "springref", "0", f"joint '{name}'", file)[0]
+        if kind == "hinge" and compiler.degree:
             rest = math.radians(rest)
-        cls = attrs.get("__class__")
+        cls = attrs.get(CLASS_KEY)
         origin = f" (class '{cls}')" if cls not in (None, "main") else ""
         form = "stiffness" if stiffness != 0 else "no <motor>"
         try:
@@ -164,137 +169,128 @@ def read_mjcf(root: Element, file: str = "<string>") -> MJCFDescription:
             f"joint damping on the motor-driven joints {', '.join(damped_motors)} (the "
             "motors are taken to supply it)"
         )
-    if frictional:
-        notes.append(f"frictionloss on {', '.join(frictional)}")
+    notes += [f"{what} on {', '.join(names)}" for what, names in noted.items()]
+    notes += actuation.notes
+    notes += _body_and_sensor_notes(root)
+    return MJCFDescription(
+        name=root.get("model", ""),
+        passive=passive,
+        motors=motors,
+        notes=notes,
+        floating=floating,
+        gravity=gravity,
+        joint_types={name: attrs["type"] for name, (_b, attrs) in found.items()},
+        compiler=compiler,
+    )
+
+
+def _spring(attrs: dict[str, str], joint: str, file: str) -> tuple[float, float]:
+    """The linear stiffness and damping of a joint; MuJoCo's polynomial terms are refused.
+
+    Raises:
+        PassiveJointError: A value that is not a finite number.
+        UnsupportedModelError: A nonzero quadratic or cubic coefficient.
+    """
+    values = []
+    for key in ("stiffness", "damping"):
+        try:
+            coefficients = numbers(attrs, key, "0", f"joint '{joint}'", file)
+        except URDFError:
+            raise PassiveJointError(
+                f"{key}={attrs.get(key)!r} is not a finite number", joint=joint, file=file
+            ) from None
+        if any(c != 0 for c in coefficients[1:]):
+            raise UnsupportedModelError(
+                f"a polynomial {key} ({attrs[key]!r}) is not supported",
+                file=file,
+                element=f"joint '{joint}'",
+                hint=f"give one {key} coefficient (the linear one)",
+            )
+        values.append(coefficients[0])
+    return values[0], values[1]
+
+
+def _check_attributes(attrs, joint: str, compiler: Compiler, file: str, noted) -> None:
+    """Refuse a joint's unknown and refused attributes; collect its noted ones."""
+    where = f"joint '{joint}'"
+    unknown = unknown_attributes("joint", attrs)
+    if unknown:
+        raise UnsupportedModelError(
+            f"attribute(s) {', '.join(unknown)}, which the toolkit does not know",
+            file=file,
+            element=where,
+            hint="see predictive_control/model/mjcf_attributes.py for what is read",
+        )
+    limited, _ = is_limited(attrs, "limited", "range", compiler, where, file)
+    if limited:
+        noted.setdefault(
+            "joint limits (limited / range: the plants do not stop the joints there)", []
+        ).append(joint)
+    for name, treatment in JOINT.items():
+        if name in ("limited", "range") or not differs(attrs.get(name), treatment.default):
+            continue
+        if treatment.kind == REFUSED:
+            raise UnsupportedModelError(
+                f"{name}={attrs[name]!r} is not supported ({treatment.how})",
+                file=file,
+                element=where,
+                hint=f"remove {name}",
+            )
+        if treatment.kind == NOTED:
+            noted.setdefault(f"joint {name} ({treatment.how})", []).append(joint)
+
+
+def _options(root: Element, file: str) -> tuple[tuple[float, float, float], bool, list[str]]:
+    """(gravity [m/s^2], whether controls are clamped, notes) of the ``<option>`` elements."""
+    gravity, clamp_ctrl, notes = DEFAULT_GRAVITY, True, []
+    for option in root.iter("option"):
+        if option.get("gravity") is not None:
+            values = numbers(option.attrib, "gravity", "", "<option>", file)
+            if len(values) != 3:
+                raise URDFError(
+                    f"gravity={option.get('gravity')!r} needs 3 numbers",
+                    file=file,
+                    element="<option>",
+                )
+            gravity = (values[0], values[1], values[2])
+        settings = [f"{k}={option.get(k)}" for k in ("timestep", "integrator") if option.get(k)]
+        if settings:
+            notes.append(
+                f"<option {' '.join(settings)}> (the plants step with the toolkit's dt and RK4)"
+            )
+        fluid = [k for k in ("density", "viscosity", "wind") if differs(option.get(k), "0")]
+        if fluid:
+            notes.append(f"fluid forces (<option {', '.join(fluid)}>)")
+        if option.get("actuatorgroupdisable"):
+            notes.append(f"<option actuatorgroupdisable={option.get('actuatorgroupdisable')}>")
+        for flag in option.findall("flag"):
+            if flag.get("gravity") == "disable":
+                gravity = (0.0, 0.0, 0.0)
+            if flag.get("clampctrl") == "disable":
+                clamp_ctrl = False
+            off = [k for k in NOTED_FLAGS if flag.get(k) == "disable"]
+            if off:
+                notes.append(f'<flag {", ".join(off)}="disable"> (the toolkit applies them)')
+    return gravity, clamp_ctrl, notes
+
+
+def _body_and_sensor_notes(root: Element) -> list[str]:
+    """Gravity compensation of bodies, noisy sensors and tendons."""
+    notes = []
+    compensated = [b.get("name", "?") for b in root.iter("body") if differs(b.get("gravcomp"), "0")]
+    if compensated:
+        notes.append(f"body gravcomp (gravity compensation) on {', '.join(compensated)}")
+    noisy = [
+        s.get("name", s.tag)
+        for sensors in root.iter("sensor")
+        for s in sensors
+        if isinstance(s.tag, str) and differs(s.get("noise"), "0")
+    ]
+    if noisy:
+        notes.append(f"sensor noise on {', '.join(noisy)} (see the toolkit's own --noise-q)")
     if any(len(t) for t in root.iter("tendon")):
         notes.append("tendons (<tendon>)")
-    return MJCFDescription(root.get("model", ""), passive, gears, notes, floating)
-
-
-def _default_classes(root: Element) -> dict[str, dict[str, dict[str, str]]]:
-    """class -> element tag -> attributes, each class with its parents' attributes."""
-    classes: dict[str, dict[str, dict[str, str]]] = {}
-
-    def visit(default: Element, inherited: dict[str, dict[str, str]], top: bool) -> None:
-        name = default.get("class", "main" if top else "")
-        own = {tag: dict(attrs) for tag, attrs in inherited.items()}
-        for child in default:
-            if child.tag != "default":
-                # MuJoCo keeps one actuator default per class, set by any shortcut element
-                tag = "actuator" if child.tag in ACTUATOR_TAGS else child.tag
-                own.setdefault(tag, {}).update(child.attrib)
-        classes[name] = own
-        for child in default.findall("default"):
-            visit(child, own, False)
-
-    for default in root.findall("default"):
-        visit(default, {}, True)
-    classes.setdefault("main", {})
-    return classes
-
-
-def _joints(root: Element, classes: dict, file: str) -> dict[str, tuple[str, dict[str, str]]]:
-    """Joint name -> (body name, attributes with the default classes applied)."""
-    joints: dict[str, tuple[str, dict[str, str]]] = {}
-
-    def visit(element: Element, childclass: str, body: str) -> None:
-        for child in element:
-            if child.tag in ("body", "frame"):
-                name = child.get("name", body) if child.tag == "body" else body
-                visit(child, child.get("childclass", childclass), name)
-            elif child.tag in ("joint", "freejoint"):
-                cls = child.get("class", childclass)
-                if cls not in classes:
-                    raise URDFError(
-                        f"joint uses class '{cls}', which no <default> defines",
-                        file=file,
-                        element=f"body '{body}'",
-                    )
-                attrs = dict(classes[cls].get("joint", {}))
-                attrs.update(child.attrib)
-                attrs["__class__"] = cls
-                if child.tag == "freejoint":
-                    attrs["type"] = "free"
-                attrs.setdefault("type", "hinge")
-                name = child.get("name")
-                if not name:
-                    if attrs["type"] == "free":
-                        name = f"{body}_freejoint"
-                    else:
-                        raise PassiveJointError(
-                            f"a {attrs['type']} joint in body '{body}' has no name",
-                            file=file,
-                            hint="give every joint a name='...'",
-                        )
-                joints[name] = (body, attrs)
-
-    for worldbody in root.findall("worldbody"):
-        visit(worldbody, "main", "world")
-    return joints
-
-
-def _actuators(
-    root: Element, classes: dict, joints: dict, file: str
-) -> tuple[dict[str, float], list[str]]:
-    gears: dict[str, float] = {}
-    other: list[str] = []
-    for section in root.findall("actuator"):
-        for element in section:
-            if element.tag not in ACTUATOR_TAGS:
-                continue
-            cls = element.get("class", "main")
-            if cls not in classes:
-                raise URDFError(
-                    f"<{element.tag}> uses class '{cls}', which no <default> defines", file=file
-                )
-            attrs = dict(classes[cls].get("actuator", {}))
-            attrs.update(element.attrib)
-            label = f"<{element.tag} name='{attrs.get('name', '')}'>"
-            joint = attrs.get("joint")
-            if joint is None:
-                raise UnsupportedModelError(
-                    f"{label} drives no joint (tendon, site or body transmission)",
-                    file=file,
-                    hint="the toolkit's motors act on joints: give joint='...'",
-                )
-            if joint not in joints:
-                raise URDFError(f"{label} names no joint '{joint}'", file=file)
-            if joint in gears:
-                raise URDFError(
-                    f"two actuators drive joint '{joint}'",
-                    file=file,
-                    hint="keep one actuator per joint",
-                )
-            try:
-                gear = float(attrs.get("gear", "1").split()[0])
-            except (ValueError, IndexError):
-                gear = math.nan
-            if not math.isfinite(gear) or gear == 0:
-                raise URDFError(
-                    f"{label} has gear {attrs.get('gear')!r}: a finite nonzero number needed",
-                    file=file,
-                )
-            gears[joint] = gear
-            if element.tag not in EXACT_ACTUATORS:
-                other.append(f"{label} on {joint}")
-    notes = []
-    if other:
-        notes.append(
-            "actuators other than <motor> are taken as torque motors (their gains and "
-            f"biases are not modelled): {', '.join(other)}"
-        )
-    return gears, notes
-
-
-def _number(attrs: dict[str, str], key: str, joint: str, file: str) -> float:
-    raw = attrs.get(key, "0")
-    try:
-        value = float(raw)
-    except ValueError:
-        value = math.nan
-    if not math.isfinite(value):
-        raise PassiveJointError(f"{key}={raw!r} is not a finite number", joint=joint, file=file)
-    return value
+    return notes
 
 
 __all__ = ["MJCFDescription", "is_mjcf", "read_mjcf"]

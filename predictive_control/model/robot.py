@@ -34,6 +34,8 @@ from ..errors import (
 from . import sources as robot_sources
 from .gazebo_springs import read_gazebo_springs
 from .mjcf import is_mjcf, read_mjcf
+from .mjcf_placement import restore_root_placement, restore_site_placements
+from .motor_limits import MotorLimit, urdf_motor_limits
 from .passive_joints import (
     MOVABLE_JOINT_TYPES,
     PassiveJoint,
@@ -63,6 +65,8 @@ class Robot:
         tcp_frame: Name of the frame whose origin is the tool centre point.
         tcp_frame_id: Its Pinocchio frame index.
         notes: Content of the robot file that is not modelled, or locked (one line each).
+        motor_limits: The file's torque limit of each limited motor-driven joint, with its
+            source (URDF ``<limit effort>``, MJCF actuator ranges).
     """
 
     name: str
@@ -77,6 +81,7 @@ class Robot:
     tcp_frame: str
     tcp_frame_id: int
     notes: tuple[str, ...]
+    motor_limits: tuple[MotorLimit, ...]
     _stiffness: np.ndarray = field(repr=False)
     _damping: np.ndarray = field(repr=False)
     _q_rest: np.ndarray = field(repr=False)
@@ -184,6 +189,17 @@ class Robot:
             + ")"
             for p in self.passive_joints
         )
+
+    def describe_limits(self) -> str:
+        """The file's motor torque limits with their sources (for ``describe``)."""
+        return ", ".join(limit.describe() for limit in self.motor_limits) or "none"
+
+    def limits_summary(self) -> list[dict[str, object]]:
+        """The file's motor torque limits as JSON-ready rows (for ``summary.json``)."""
+        return [
+            {"joint": m.joint, "joint_torque": m.joint_torque, "source": m.source}
+            for m in self.motor_limits
+        ]
 
     def passive_summary(self) -> list[dict[str, object]]:
         """The passive joints as JSON-ready rows (for ``summary.json``)."""
@@ -378,6 +394,7 @@ def load_robot(
             )
     else:
         H = _actuation_matrix(actuation_matrix, nv, file)
+    motor_limits = content.motor_limits(model, [_joint_of_v(model, iv) for iv in actuated_v_arr])
 
     frame = tcp_frame or ("tcp" if model.existFrame("tcp") else model.frames[-1].name)
     if not model.existFrame(frame):
@@ -400,6 +417,7 @@ def load_robot(
         tcp_frame=frame,
         tcp_frame_id=frame_index(model, frame),
         notes=tuple(notes),
+        motor_limits=motor_limits,
         _stiffness=stiffness,
         _damping=damping,
         _q_rest=q_rest,
@@ -426,6 +444,7 @@ class _FileContent:
     """What one robot file gives: the model and everything read beside it."""
 
     name: str
+    source: str
     model: pin.Model
     passive: dict[str, PassiveJoint]
     joint_types: dict[str, str]
@@ -434,12 +453,20 @@ class _FileContent:
     floating: str | None
     visuals: Callable[[pin.Model, list[str]], tuple[pin.GeometryModel | None, str]]
     gears: dict[str, float] = field(default_factory=dict)
+    limits: dict[str, MotorLimit] | None = None
+    """MJCF: the actuators' limits by joint; None: the URDF's ``<limit effort>``."""
     mimic_locks: Callable[[dict[str, float]], dict[str, float]] = lambda locked: {}
     mimic_note: str = ""
 
     def gear(self, joint: str) -> float:
         """Joint torque per unit input of the joint's motor (1 when the file gives none)."""
         return self.gears.get(joint, 1.0)
+
+    def motor_limits(self, model: pin.Model, actuated: list[str]) -> tuple[MotorLimit, ...]:
+        """The file's torque limits of the motor-driven joints (of the final model)."""
+        if self.limits is None:
+            return urdf_motor_limits(model, actuated, self.source)
+        return tuple(self.limits[j] for j in actuated if j in self.limits)
 
 
 def _read_urdf(path: Path, text: str, file: str) -> _FileContent:
@@ -454,6 +481,7 @@ def _read_urdf(path: Path, text: str, file: str) -> _FileContent:
         raise URDFError(f"Pinocchio cannot build a model: {exc}", file=file) from None
     content = _FileContent(
         name=root.get("name", path.stem),
+        source=file,
         model=model,
         passive=declared,
         joint_types={n: j.type for n, j in urdf_joints_checked(root, file).items()},
@@ -474,20 +502,31 @@ def _read_urdf(path: Path, text: str, file: str) -> _FileContent:
 
 
 def _read_mjcf(path: Path, root, file: str) -> _FileContent:
-    """An MJCF file's model (Pinocchio), springs, motors and notes (:mod:`.mjcf`)."""
+    """An MJCF file's model (Pinocchio, with what its parser leaves out put back: the
+    welded root body's placement, site placements, the actuators' rotor inertia, the
+    gravity), springs, motors and notes (:mod:`.mjcf`)."""
     description = read_mjcf(root, file)
     try:
         model = pin.buildModelFromMJCF(str(path))
     except Exception as exc:  # Pinocchio raises plain RuntimeError/ValueError
         raise URDFError(f"Pinocchio cannot build a model: {exc}", file=file) from None
     names = {model.names[j]: model.joints[j].shortname() for j in range(1, model.njoints)}
-    for name in [*description.passive, *description.gears]:
-        if name not in names:
-            raise URDFError(
-                f"Pinocchio's model has no joint '{name}'",
-                file=file,
-                hint=f"joints: {', '.join(names)}",
-            )
+    missing = [
+        n for n, kind in description.joint_types.items() if n not in names and kind != "free"
+    ]
+    if missing:
+        raise UnsupportedModelError(
+            f"Pinocchio's MJCF parser builds no joint {', '.join(missing)} (it builds only "
+            "the first body under <worldbody> and its subtree)",
+            file=file,
+            hint="put every moving body under one top-level body",
+        )
+    degree = description.compiler.degree
+    model = restore_root_placement(model, root, degree, file)
+    model = restore_site_placements(model, root, degree, file)
+    for joint, motor in description.motors.items():
+        model.armature[model.joints[model.getJointId(joint)].idx_v] += motor.armature
+    model.gravity.linear = np.array(description.gravity)
 
     def visuals(m: pin.Model, dirs: list[str]) -> tuple[pin.GeometryModel | None, str]:
         captured = io.StringIO()
@@ -500,6 +539,7 @@ def _read_mjcf(path: Path, root, file: str) -> _FileContent:
 
     return _FileContent(
         name=description.name or path.stem,
+        source=file,
         model=model,
         passive=description.passive,
         joint_types={},
@@ -507,6 +547,7 @@ def _read_mjcf(path: Path, root, file: str) -> _FileContent:
         floating=description.floating,
         visuals=visuals,
         gears=description.gears,
+        limits={j: m.limit for j, m in description.motors.items() if m.limit is not None},
     )
 
 

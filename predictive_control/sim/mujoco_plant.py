@@ -7,11 +7,14 @@ file; the toolkit then only sets what URDF cannot say or what its convention fix
   passive force ``-k (q - springref) - c q'`` is :meth:`Robot.passive_torque
   <predictive_control.model.robot.Robot.passive_torque>`; every other joint gets no
   stiffness or damping (the toolkit does not model the damping of motor-driven joints:
-  the motors supply it); friction loss and spring polynomials are zero; the armature is
-  the robot model's (zero from a URDF, the file's from MJCF, which Pinocchio reads);
-* no constraints (``mjDSBL_CONSTRAINT``: no joint limits, contacts or friction loss), no
-  actuators (the torque enters as ``qfrc_applied = H tau``), no fluid forces, no gravity
-  compensation, as in the Pinocchio plant;
+  the motors supply it); friction loss, spring polynomials and plastic yield are zero;
+  the armature is the robot model's (zero from a URDF; from MJCF the joint's, which
+  Pinocchio reads, plus its actuator's rotor inertia x gear^2, which the toolkit adds);
+  a joint's ``ref`` stays (Pinocchio reads it as MuJoCo does: q is MuJoCo's qpos);
+* no constraints (``mjDSBL_CONSTRAINT``: no joint limits, contacts or friction loss; the
+  file's other option flags are reset), no actuators (the torque enters as
+  ``qfrc_applied = H tau``; the torque limits are the controller's), no fluid forces, no
+  gravity compensation, as in the Pinocchio plant;
 * URDF: geometry is removed before compiling (it does not enter the dynamics, and
   ``package://`` meshes need not be found) with ``inertiafromgeom="false"``,
   ``balanceinertia="false"``, ``fusestatic="false"`` (links stay bodies, so link masses can
@@ -20,9 +23,11 @@ file; the toolkit then only sets what URDF cannot say or what its convention fix
 * the plant robot's gravity; ``mjINT_RK4`` at the plant step; link-mass factors on the
   bodies' mass and inertia (the convention of :mod:`~predictive_control.model.model_error`).
 
-At construction the plant checks MuJoCo's passive force against the toolkit's at a test
-state (:data:`PASSIVE_CHECK_TOL`), so a parameter MuJoCo applies that the toolkit does not
-(e.g. a tendon spring in an MJCF file) stops the build instead of the agreement.
+At construction the plant checks MuJoCo's body positions and passive force against the
+toolkit's at a test state (:data:`KINEMATICS_CHECK_TOL_M`, :data:`PASSIVE_CHECK_TOL`), so a
+file the two read differently (a joint ``ref``, a welded root body) or a parameter MuJoCo
+applies that the toolkit does not (e.g. a tendon spring in an MJCF file) stops the build
+instead of the agreement.
 
 Stage-dependent torque: ``mj_RungeKutta`` runs ``mj_forwardSkip`` at each of its stages with
 ``d.time``, ``d.qpos``, ``d.qvel`` set to the stage, and ``mj_forwardSkip`` calls the global
@@ -44,6 +49,7 @@ import contextlib
 from collections.abc import Callable, Iterator
 
 import numpy as np
+import pinocchio as pin
 
 from ..errors import ModelError, SettingsError, URDFError
 from ..model.dynamics import PartitionedDynamics
@@ -58,6 +64,11 @@ StageTorque = Callable[[float, np.ndarray, np.ndarray], np.ndarray]
 PASSIVE_CHECK_TOL = 1e-9
 """Relative agreement of MuJoCo's passive force with ``Robot.passive_torque`` required
 when the model is built (a check of the parameters set here, not of the engine)."""
+
+
+KINEMATICS_CHECK_TOL_M = 1e-9
+"""Agreement of MuJoCo's body positions with the robot model's at the test state [m]
+(rounding of products of a few transforms of metre-sized links)."""
 
 
 MIN_MUJOCO = (4, 1)
@@ -135,7 +146,8 @@ class MujocoPlant:
         m.opt.timestep = dt_s
         m.opt.integrator = mujoco.mjtIntegrator.mjINT_RK4
         m.opt.gravity[:] = robot.model.gravity.linear
-        m.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONSTRAINT)
+        m.opt.disableflags = int(mujoco.mjtDisableBit.mjDSBL_CONSTRAINT)
+        m.opt.enableflags = 0
         m.opt.density, m.opt.viscosity = 0.0, 0.0
         m.opt.wind[:] = 0.0
         self.data = mujoco.MjData(m)
@@ -148,6 +160,7 @@ class MujocoPlant:
         ]
         self._torque: StageTorque | None = None
         self._tau = np.zeros(robot.n_actuators)
+        self._check_kinematics()
         self._check_passive()
 
     # -- building --------------------------------------------------------------------
@@ -199,13 +212,9 @@ class MujocoPlant:
             joint.armature = float(model.armature[iv])
             joint.frictionloss = 0.0
             joint.springdamper[:] = 0.0
+            joint.springyield = 0.0
             joint.limited = mujoco.mjtLimited.mjLIMITED_FALSE
-            if joint.ref != 0.0:
-                raise ModelError(
-                    f"MuJoCo plant: joint reference ref={joint.ref} (expected 0)",
-                    file=robot.source,
-                    element=f"joint '{joint.name}'",
-                )
+            joint.actfrclimited = mujoco.mjtLimited.mjLIMITED_FALSE
         bodies = [b.name for b in spec.bodies]
         for link, factor in link_mass:
             body = spec.body(link)
@@ -246,6 +255,35 @@ class MujocoPlant:
         self._unit = np.array(self._unit, dtype=bool)
         self._euclidean = not self._unit.any()
         self._iq = np.array([model.joints[j].idx_q for j in range(1, model.njoints)])
+
+    def _check_kinematics(self) -> None:
+        """Every body of the robot's model is where MuJoCo puts it at a test state (a joint
+        ``ref`` or a welded root body read differently would show here)."""
+        mujoco, m, d = self._mj, self.model, self.data
+        model = self.robot.model
+        data = model.createData()
+        q_mj = np.random.default_rng(1).uniform(-1.0, 1.0, m.nq)
+        d.qpos[:] = q_mj
+        mujoco.mj_kinematics(m, d)
+        pin.framesForwardKinematics(model, data, self._to_pin(d.qpos))
+        worst, where = 0.0, ""
+        for fid, frame in enumerate(model.frames):
+            if frame.type != pin.FrameType.BODY:
+                continue
+            bid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, frame.name)
+            if bid <= 0:
+                continue
+            gap = float(np.abs(data.oMf[fid].translation - d.xpos[bid]).max())
+            if gap > worst:
+                worst, where = gap, frame.name
+        if worst > KINEMATICS_CHECK_TOL_M:
+            raise ModelError(
+                f"MuJoCo puts body '{where}' {worst:.3g} m from where the toolkit's model "
+                "(Pinocchio's reading of the file) does",
+                file=self.robot.source,
+                hint="the two readers of the file disagree on its kinematics; report it",
+            )
+        mujoco.mj_resetData(m, d)
 
     def _check_passive(self) -> None:
         """MuJoCo's passive force equals ``Robot.passive_torque`` at a test state."""
