@@ -125,18 +125,18 @@ def read_actuators(
 
 def _motor(tag, attrs, label, joints, compiler, clamp_ctrl, file, noted) -> MJCFMotor:
     table = ATTRIBUTES[tag]
+    if SERVO_KEY in attrs:
+        raise UnsupportedModelError(
+            f"{label} inherits a <{attrs[SERVO_KEY]}> servo from its class "
+            f"'{attrs.get('__class__')}': {REFUSED_ACTUATORS[attrs[SERVO_KEY]]}",
+            file=file,
+        )
     unknown = unknown_attributes(tag, attrs)
     if unknown:
         raise UnsupportedModelError(
             f"{label} has attribute(s) {', '.join(unknown)}, which the toolkit does not know",
             file=file,
             hint="see predictive_control/model/mjcf_attributes.py for what is read",
-        )
-    if SERVO_KEY in attrs:
-        raise UnsupportedModelError(
-            f"{label} inherits a <{attrs[SERVO_KEY]}> servo from its class "
-            f"'{attrs.get('__class__')}': {REFUSED_ACTUATORS[attrs[SERVO_KEY]]}",
-            file=file,
         )
     for name, treatment in table.items():
         if treatment.kind != REFUSED or not differs(attrs.get(name), treatment.default):

@@ -63,11 +63,10 @@ def restore_root_placement(model: pin.Model, root: Element, degree: bool, file: 
 
 
 def restore_site_placements(model: pin.Model, root: Element, degree: bool, file: str) -> pin.Model:
-    """``model`` with each ``<site>`` frame at its body frame times the site's own
-    placement (Pinocchio 4.1 misplaces the sites of a body welded to a welded body).
-
-    Sites inside ``<frame>`` elements get the frames' placements too.
-    """
+    """``model`` with a frame for each named ``<site>`` at its body frame times the site's
+    own placement (and those of the ``<frame>`` elements around it): Pinocchio 4.1
+    misplaces the sites of a body welded to a welded body and drops those of the root body
+    and of ``<frame>`` elements."""
     sequence = _euler_sequence(root)
     model = model.copy()
 
@@ -91,15 +90,23 @@ def restore_site_placements(model: pin.Model, root: Element, degree: bool, file:
 
 
 def _place(model: pin.Model, site: str, body: str, local: pin.SE3) -> None:
-    """Put the site's frame at its body's frame times ``local``."""
+    """Put the site's frame at its body's frame times ``local`` (adding the frame where
+    Pinocchio built none: it drops the sites of a welded root body and of ``<frame>``)."""
     frames = list(enumerate(model.frames))
     sites = [i for i, f in frames if f.name == site and f.type == pin.FrameType.OP_FRAME]
     bodies = [i for i, f in frames if f.name == body and f.type == pin.FrameType.BODY]
-    if len(sites) != 1 or len(bodies) != 1:
-        return  # (a name Pinocchio made unique or did not build: left as it is)
-    frame, parent = model.frames[sites[0]], model.frames[bodies[0]]
+    if len(bodies) != 1 or len(sites) > 1 or any(f.name == site for _, f in frames) != bool(sites):
+        return  # (a name Pinocchio made unique or gave another frame: left as it is)
+    parent = model.frames[bodies[0]]
+    placement = parent.placement * local
+    if not sites:
+        model.addFrame(
+            pin.Frame(site, parent.parentJoint, bodies[0], placement, pin.FrameType.OP_FRAME)
+        )
+        return
+    frame = model.frames[sites[0]]
     frame.parentJoint = parent.parentJoint
-    frame.placement = parent.placement * local
+    frame.placement = placement
     model.frames[sites[0]] = frame
 
 
