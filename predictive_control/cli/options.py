@@ -99,8 +99,8 @@ def add_controller_options(parser: argparse.ArgumentParser) -> None:
         action="append",
         default=[],
         metavar="JOINT=N",
-        help="limit |tau| of a motor-driven joint [N m] (repeatable; default the robot "
-        "file's <limit effort>, 0 there = unlimited)",
+        help="limit the torque of a motor-driven joint [N m at the joint] (repeatable; "
+        "default the robot file's: URDF <limit effort>, MJCF motor ranges)",
     )
     g.add_argument(
         "--limit-weight",

@@ -79,8 +79,9 @@ class RecedingHorizonSettings:
             configuration the run starts from.
         static_effort: Penalise the torque above static equilibrium, tau - tau_s(q),
             instead of tau; None: on when gravity or springs load the motors.
-        torque_limits: |tau_j| limits [N m] by joint name, overriding the robot file's
-            ``<limit effort>`` (0 or absent there: unlimited).
+        torque_limits: Joint-torque limits [N m at the joint] by joint name, overriding
+            the robot file's (``Robot.motor_limits``: URDF ``<limit effort>``, MJCF motor
+            ranges; absent: unlimited).
         delay_s: Computation delay [s]: each plan applies from the measurement time plus
             this, computed from the state predicted over it (0: none).
         disturbance_observer: Estimate the generalised force the model misses from the
