@@ -16,6 +16,7 @@ from predictive_control.cli import main
 from predictive_control.control.torque_limits import TorqueLimits
 from predictive_control.errors import ModelError, ModelWarning, UnsupportedModelError, URDFError
 from predictive_control.experiments.scenario import TrackingProblem
+from predictive_control.model.dynamics import PartitionedDynamics
 from predictive_control.model.robot import load_robot
 from predictive_control.sim.result import SimulationResult
 
@@ -85,13 +86,13 @@ def test_limits_equal_the_joint_force_mujocos_actuators_saturate_at(path):
     robot = _load(path)
     saturated = mujoco_joint_force_limits(path)
     limits = TorqueLimits.of(robot)
+    m = mujoco.MjModel.from_xml_path(str(path))
     assert sorted(j for j in limits.joints) == sorted(saturated)
     for col, joint in enumerate(limits.joints):
         low, high = saturated[joint]
         assert limits.joint_torque[col] == pytest.approx(high, rel=LIMIT_TOL)
         assert limits.joint_torque[col] == pytest.approx(-low, rel=LIMIT_TOL)
         row = robot.joint_names.index(joint)
-        m = mujoco.MjModel.from_xml_path(str(path))
         gear = m.actuator_gear[list(m.actuator_trnid[:, 0]).index(m.joint(joint).id), 0]
         assert robot.H[row, col] == gear
 
@@ -108,8 +109,6 @@ def test_the_two_link_arms_limits_and_rotor_inertia_are_mujocos():
     mujoco.mj_forward(m, d)
     M = np.zeros((2, 2))
     mujoco.mj_fullM(m, d, M)
-    from predictive_control.model.dynamics import PartitionedDynamics
-
     np.testing.assert_allclose(
         PartitionedDynamics(robot).mass_matrix(np.array([0.4, -0.9])), M, rtol=0, atol=1e-12
     )
@@ -155,7 +154,7 @@ def test_torque_limit_override_is_a_joint_torque():
     motor input to 1.2."""
     limits = TorqueLimits.of(_load(ARM), {"J1": 12.0})
     np.testing.assert_allclose(limits.upper, [1.2, 3.0], rtol=LIMIT_TOL)
-    assert limits.describe().startswith("J1 12 N m (|u| <= 1.2 x gear 10)")
+    assert limits.describe().startswith("J1 12 N m (|u| <= 1.2 x gear 10) (set by --torque")
 
 
 # -- the rules of ctrlrange, forcerange, actuatorfrcrange, gain, autolimits --------------------

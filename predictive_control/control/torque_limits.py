@@ -32,6 +32,8 @@ ENTER_TOL = 1e-3
 """A planned torque counts as beyond the limit when it exceeds it by this fraction."""
 LEAVE_TOL = 1e-3
 """An active segment is released when its mean penalised torque is this fraction inside."""
+OVERRIDE_SOURCE = "torque_limits setting (--torque-limit)"
+"""The source of a limit given by the settings rather than the robot file."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -84,7 +86,7 @@ class TorqueLimits:
                 )
             i = joints.index(joint)
             upper[i] = float(value) / gears[i]
-            sources[i] = "torque_limits setting (--torque-limit)"
+            sources[i] = OVERRIDE_SOURCE
         upper.setflags(write=False)
         return cls(upper, tuple(joints), tuple(gears), tuple(sources))
 
@@ -115,6 +117,8 @@ class TorqueLimits:
             text = f"{joint or f'motor {i}'} {bound:g} N m"
             if gear != 1.0:
                 text += f" (|u| <= {self.upper[i]:g} x gear {gear:g})"
+            if self.sources and self.sources[i] == OVERRIDE_SOURCE:
+                text += " (set by --torque-limit)"
             items.append(text)
         return ", ".join(items) or "none"
 
