@@ -4,8 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from predictive_control.control.contract import ControllerBase
 
-class Recorder:
+
+class Recorder(ControllerBase):
     """Passes a controller through and keeps every plan it applied (``applied``) and
     every (stage time, applied plan, torque) it was asked for (``calls``)."""
 

@@ -17,6 +17,7 @@ from predictive_control import (
     TrackingTask,
     load_robot,
 )
+from predictive_control.control.contract import ControllerBase
 from predictive_control.control.multisegment import MultiSegmentController
 from predictive_control.control.torque_limits import TorqueLimits
 from predictive_control.errors import SettingsError
@@ -199,9 +200,10 @@ def test_sag_and_balancing_rest_positions(ur5):
     assert np.allclose(moved, sag, atol=0.1 * np.max(np.abs(sag)) + 1e-6)
 
 
-class BoxProbe:
+class BoxProbe(ControllerBase):
     """Runs a controller and records the largest excess of its plans' torque over a box
-    and of the torques it applies (the simulator's Controller protocol)."""
+    and of the torques it applies (the Controller contract; no open-loop fast path, so
+    every applied torque passes through :meth:`torque`)."""
 
     def __init__(self, controller, box):
         self.controller, self.box = controller, box

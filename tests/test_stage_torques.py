@@ -15,6 +15,7 @@ from recorders import Recorder
 from tolerances import sum_bound
 
 from predictive_control import MultiSegmentSettings, PartitionedDynamics, load_robot
+from predictive_control.control.contract import ControllerBase
 from predictive_control.control.paper import PredictiveSettings
 from predictive_control.errors import ModelWarning
 from predictive_control.experiments import registry
@@ -279,9 +280,10 @@ def test_delay_off_the_stage_grid_falls_back_to_direct_evaluation():
             np.testing.assert_allclose(tau, _direct(controller, applied, t), rtol=0, atol=0)
 
 
-class _PerStage:
-    """A controller passed through without ``step_torques``: the plant asks for the torque
-    at every stage (the path the open-loop one must reproduce)."""
+class _PerStage(ControllerBase):
+    """A controller passed through without its ``step_torques`` (ControllerBase's: None):
+    the plant asks for the torque at every stage (the path the open-loop one must
+    reproduce)."""
 
     def __init__(self, controller):
         self.controller, self.name = controller, controller.name

@@ -329,9 +329,9 @@ def run(args: argparse.Namespace) -> int:
         else:
             warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
     problem, controller = prepared.problem, prepared.controller
-    settings = getattr(controller, "settings", settings)
+    settings = controller.settings or settings
     print(problem.describe(), flush=True)
-    limits = getattr(controller, "limits", None)
+    limits = controller.limits
     if limits is not None and limits.any:
         print(f"torque limits: {limits.describe()}", flush=True)
     if not plant.is_default or noise.active:

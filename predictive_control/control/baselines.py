@@ -20,9 +20,10 @@ import numpy as np
 from ..errors import NumericalError, SettingsError
 from ..model.dynamics import PartitionedDynamics
 from ..task.trajectory import Trajectory
+from .contract import ControllerBase
 
 
-class ServoConstraintController:
+class ServoConstraintController(ControllerBase):
     """Computed-torque control with a servo-constraint on one output point.
 
     Args:

@@ -33,6 +33,7 @@ from ..model.integration import rk4_predict
 from ..problem.basis import TimeBasis
 from ..problem.costs import SectionCost, Weights
 from ..task.tracking_task import TrackingTask
+from .contract import ControllerBase
 from .observer import DisturbanceObserver
 from .torque_limits import TorqueLimits
 
@@ -204,7 +205,7 @@ def resolve_cost(
     return cost
 
 
-class RecedingHorizonController:
+class RecedingHorizonController(ControllerBase):
     """What the predictive controllers share: sections, re-planning, torque evaluation.
 
     Subclasses implement ``_plan(t, q, v, a)``, which sets :attr:`plan` to an object

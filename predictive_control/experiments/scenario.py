@@ -236,7 +236,7 @@ class TrackingProblem:
         run_meta = {
             "robot": self.robot.name,
             "robot_source": self.robot.source,
-            "method": getattr(controller, "name", type(controller).__name__),
+            "method": controller.name,
             "start": self.start_note,
             "passive_joints": self.robot.passive_summary(),
             "motor_limits": self.robot.limits_summary(),
@@ -244,7 +244,7 @@ class TrackingProblem:
         }
         if self.arm is not None:
             run_meta["arm"] = self.arm
-        st = getattr(controller, "settings", None)
+        st = controller.settings
         if st is not None:
             run_meta.update({"w_r": st.w_r, "w_tau": st.w_tau, "settings": settings_dict(st)})
         if check_reachable:

@@ -56,6 +56,7 @@ from ..model.dynamics import PartitionedDynamics
 from ..model.mjcf import is_mjcf
 from ..model.model_error import Factors
 from ..model.passive_joints import parse_xml, read_urdf_text
+from .plant_contract import PlantBase
 
 StageTorque = Callable[[float, np.ndarray, np.ndarray], np.ndarray]
 """``torque(t, q, v)`` at an RK4 stage [N m] (as :data:`.plants.StageTorque`, not imported:
@@ -103,7 +104,7 @@ def model_nq(robot, joint: str) -> int:
     return robot.model.joints[robot.model.getJointId(joint)].nq
 
 
-class MujocoPlant:
+class MujocoPlant(PlantBase):
     """MuJoCo's RK4 over MuJoCo's dynamics of the plant robot's file.
 
     Args:

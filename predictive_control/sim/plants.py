@@ -20,9 +20,7 @@ from __future__ import annotations
 
 import math
 import os
-from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Protocol
 
 import numpy as np
 import pinocchio as pin
@@ -32,6 +30,7 @@ from ..model.dynamics import PartitionedDynamics
 from ..model.model_error import ModelScale, load_plant_robot, scaled_robot
 from ..model.robot import Robot
 from . import step_kernels
+from .plant_contract import Plant, PlantBase, StageTorque
 
 ENGINES = ("pinocchio", "mujoco")
 """Plant engines."""
@@ -42,36 +41,8 @@ _rk4_update_finite = step_kernels.rk4_update_finite
 _open_loop_start, _open_loop_stage = step_kernels.open_loop_start, step_kernels.open_loop_stage
 _open_loop_update = step_kernels.open_loop_update
 
-StageTorque = Callable[[float, np.ndarray, np.ndarray], np.ndarray]
-"""``torque(t, q, v)``: the actuator torque [N m] at an integrator stage, shape (m,)."""
 
-
-class Plant(Protocol):
-    """What the simulator needs of a plant (states in the Pinocchio convention of the
-    plant robot: q of shape (nq,), v of shape (f,))."""
-
-    engine: str
-    dynamics: PartitionedDynamics
-    """The plant robot's dynamics (its kinematics give the logged TCP)."""
-
-    def start(
-        self, t: float, q: np.ndarray, v: np.ndarray, torque: StageTorque
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """Begin a step at (t, q, v): the first stage's torque and the plant's q'' under it.
-
-        Returns:
-            (q'' [rad/s^2] shape (f,), tau [N m] shape (m,)).
-        """
-
-    def advance(self) -> tuple[np.ndarray, np.ndarray]:
-        """Finish the step begun by :meth:`start`; ``torque`` is called at the later stages.
-
-        Returns:
-            The state (q, v) one step later.
-        """
-
-
-class PinocchioPlant:
+class PinocchioPlant(PlantBase):
     """Fixed-step classical RK4 over Pinocchio's forward dynamics (paper Sec. 3).
 
     Args:
@@ -80,6 +51,7 @@ class PinocchioPlant:
     """
 
     engine = "pinocchio"
+    supports_open_loop = True
 
     def __init__(self, dynamics: PartitionedDynamics, dt_s: float):
         self.dynamics = dynamics

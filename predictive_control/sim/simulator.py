@@ -22,7 +22,6 @@ import os
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Protocol
 
 import numpy as np
 import pinocchio as pin
@@ -30,6 +29,7 @@ from threadpoolctl import threadpool_limits
 
 from ..checks import positive
 from ..compiled import load_kernels
+from ..control.contract import Controller, ControllerBase
 from ..errors import PredictiveControlError, SettingsError, SettingsTypeError, caused_by_interrupt
 from ..model.dynamics import PartitionedDynamics
 from ..model.model_error import ModelScale, check_same_joints, load_plant_robot, scaled_robot
@@ -43,34 +43,9 @@ from .plants import Plant, PlantSpec, build_plant
 from .result import SimulationResult
 
 
-class Controller(Protocol):
-    """What the simulator needs of a controller."""
-
-    name: str
-
-    def reset(self, t0: float, q: np.ndarray, v: np.ndarray) -> None:
-        """Start a new run at time t0 from state (q, v)."""
-
-    def update(
-        self, t: float, q: np.ndarray, v: np.ndarray, acceleration: Callable[[], np.ndarray]
-    ) -> None:
-        """Called at every step start with the measured state; may re-plan.
-
-        ``acceleration()`` returns q'' at the measured (t, q, v) under the torque applied
-        just before t, by the controller's own model (evaluated only when called; without
-        model error or measurement noise it is the plant's acceleration).
-        """
-
-    def torque(self, t: float, q: np.ndarray, v: np.ndarray) -> np.ndarray:
-        """Actuator torque [N m] at an RK4 stage, shape (m,)."""
-
-    @property
-    def section_times(self) -> list[float]:
-        """Start times of the sections planned so far [s]."""
-
-    @property
-    def solve_times(self) -> list[float]:
-        """Wall time of each section's solve [s]."""
+CONTROLLER_MEMBERS = ("name", "settings", "limits", "reset", "update", "torque",
+                      "step_torques", "section_times", "solve_times")  # fmt: skip
+"""What :func:`simulate` uses of a controller (checked once, before the run)."""
 
 
 @dataclass(frozen=True)
@@ -171,6 +146,14 @@ def simulate(
         The result; ``status`` is "ok", "diverged" or "interrupted".
     """
     load_kernels()  # the plant's step kernels (the controller loads its own)
+    missing = [n for n in CONTROLLER_MEMBERS if not hasattr(controller, n)]
+    if missing:
+        raise SettingsTypeError(
+            "controller",
+            type(controller).__name__,
+            f"a Controller (predictive_control.control.contract): it lacks {', '.join(missing)}; "
+            "subclass ControllerBase for their defaults",
+        )
     h = settings.dt_s
     sim_plant, plant_meta = _resolve_plant(plant, dynamics, h, plant_robot, plant_scale)
     noise = MeasurementNoise(noise_q, noise_v, seed)
@@ -208,11 +191,10 @@ def simulate(
     # An open-loop controller (a plan's torque table) may give a step's stage torques
     # before the stages' states, which a plant that takes them integrates in fewer calls
     # (the same numbers); not with a noisy sensor (it measures every stage).
-    start_open_loop = getattr(sim_plant, "start_open_loop", None)
     # (and may take the whole step in one call, its start still looked at first)
-    step_open_loop = getattr(sim_plant, "step_open_loop", None)
-    step_torques = getattr(controller, "step_torques", None)
-    if sensor is not None or start_open_loop is None:
+    start_open_loop, step_open_loop = sim_plant.start_open_loop, sim_plant.step_open_loop
+    step_torques = controller.step_torques
+    if sensor is not None or not sim_plant.supports_open_loop:
         step_torques = None
 
     def stage_torque(t: float, q_: np.ndarray, v_: np.ndarray) -> np.ndarray:
@@ -261,9 +243,7 @@ def simulate(
             q_next = None  # (the step's end when the plant took the whole step at once)
             if known is None:
                 a, tau = sim_plant.start(t, q, v, stage_torque)
-            elif step_open_loop is not None and (
-                stepped := step_open_loop(t, q, v, stage_torque, known)
-            ):
+            elif stepped := step_open_loop(t, q, v, stage_torque, known):
                 a, tau, q_next, v_next, finite = stepped
             else:
                 a, tau = start_open_loop(t, q, v, stage_torque, known)
@@ -382,7 +362,7 @@ def _check(
         raise _Diverged(f"torque {torque:.3g} N m exceeds the bound {bounds.max_torque:g}")
 
 
-class ZeroTorque:
+class ZeroTorque(ControllerBase):
     """A controller that applies no torque (free motion of the arm, for tests)."""
 
     name = "zero-torque"
@@ -398,11 +378,3 @@ class ZeroTorque:
 
     def torque(self, t: float, q: np.ndarray, v: np.ndarray) -> np.ndarray:
         return self._zero
-
-    @property
-    def section_times(self) -> list[float]:
-        return []
-
-    @property
-    def solve_times(self) -> list[float]:
-        return []

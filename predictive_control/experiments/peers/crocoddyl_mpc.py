@@ -40,6 +40,7 @@ from collections.abc import Callable
 import numpy as np
 import pinocchio as pin
 
+from ...control.contract import ControllerBase
 from ...errors import NumericalError, SettingsError
 from ...model.dynamics import PartitionedDynamics
 from ...model.integration import rk4_predict
@@ -89,7 +90,7 @@ def shift_guess(
     return new_xs, new_us
 
 
-class CrocoddylMPC:
+class CrocoddylMPC(ControllerBase):
     """Receding-horizon FDDP peer implementing the simulator's ``Controller`` protocol.
 
     Args:
