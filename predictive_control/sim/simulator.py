@@ -42,7 +42,6 @@ from .noise import MeasurementNoise, NoisySensor
 from .plants import Plant, PlantSpec, build_plant
 from .result import SimulationResult
 
-
 CONTROLLER_MEMBERS = ("name", "settings", "limits", "reset", "update", "torque",
                       "step_torques", "section_times", "solve_times")  # fmt: skip
 """What :func:`simulate` uses of a controller (checked once, before the run)."""
