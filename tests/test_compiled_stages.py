@@ -94,13 +94,25 @@ def compiled_system(solver, arrays, lin, dyn, rate: bool):
     D = solver.basis.D
     if rate:
         aug, R, C, status, _ = kernels.torque_rate_system(
-            arrays.bE, arrays.cE, arrays.PE, arrays.id_const, rate_data(solver, lin, dyn), D
+            arrays.beta_E,
+            arrays.gamma_E,
+            arrays.P_E,
+            arrays.id_const,
+            rate_data(solver, lin, dyn),
+            D,
         )
     else:
         aug, R, C, status, _ = kernels.euler_lagrange(
-            arrays.aE, arrays.bE, arrays.cE, arrays.PE, arrays.ag, arrays.bg, arrays.cg,
-            arrays.Pg, D,
-        )  # fmt: skip
+            arrays.alpha_E,
+            arrays.beta_E,
+            arrays.gamma_E,
+            arrays.P_E,
+            arrays.alpha_g,
+            arrays.beta_g,
+            arrays.gamma_g,
+            arrays.P_g,
+            D,
+        )
     assert status == kernels.OK
     return aug, R, C
 

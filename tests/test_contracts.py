@@ -154,3 +154,20 @@ def test_section_solver_backends_satisfy_the_reference_equations(backend, arm):
     for key in ("system", "corners", "end", "constraint"):
         assert res[key] < flow_bound(plan), (backend, key, res)
     assert res["ode"] < 1e-6, res
+
+
+@pytest.mark.parametrize("method", ["vpc-paper", "vpc-multisegment"])
+def test_every_plan_meets_the_plan_contract(problem, method):
+    """The plans the predictive controllers keep are Plans (solvers/plan.py), the paper's
+    closed form and the compiled multi-segment solve alike."""
+    from predictive_control.control.paper import PredictiveSettings
+    from predictive_control.solvers.plan import Plan
+
+    settings = {"vpc-paper": [PredictiveSettings(section_solver="closed-form"),
+                              PredictiveSettings(section_solver="compiled")],
+                "vpc-multisegment": [None]}[method]  # fmt: skip
+    for st in settings:
+        controller = registry.make_controller(method, problem, st)
+        _run(problem, controller)
+        assert isinstance(controller.plan, Plan), type(controller.plan)
+        assert np.isfinite(list(controller.plan.residuals().values())).all()

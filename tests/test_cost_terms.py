@@ -86,7 +86,11 @@ def test_linear_models_match_finite_differences(ur5):
         vv, aa = v if dv is None else v + dv, a if da is None else a + da
         return nonlinear_error(dyn, task, cost, qq, vv, aa, q_post, limit_w[0], target[0])
 
-    for coeff, arg in ((arrays.aE[0], "da"), (arrays.bE[0], "dv"), (arrays.cE[0], "dq")):
+    for coeff, arg in (
+        (arrays.alpha_E[0], "da"),
+        (arrays.beta_E[0], "dv"),
+        (arrays.gamma_E[0], "dq"),
+    ):
         fd = np.empty_like(coeff)
         for j in range(dyn.nv):
             e = np.zeros(dyn.nv)
@@ -94,7 +98,9 @@ def test_linear_models_match_finite_differences(ur5):
             fd[:, j] = (E(**{arg: e}) - E(**{arg: -e})) / (2 * FD_STEP)
         assert np.max(np.abs(coeff - fd)) <= FD_TOL * np.max(np.abs(coeff)), arg
     y = pin.difference(dyn.model, q_ref, q)
-    linear = arrays.aE[0] @ a + arrays.bE[0] @ v + arrays.cE[0] @ y + arrays.E_const[0]
+    linear = (
+        arrays.alpha_E[0] @ a + arrays.beta_E[0] @ v + arrays.gamma_E[0] @ y + arrays.E_const[0]
+    )
     assert np.max(np.abs(linear - E())) <= 1e-9 * np.max(np.abs(E()))
 
 

@@ -407,8 +407,17 @@ def test_shared_flow_equals_the_flows_of_the_sub_intervals(arm):
     solver = ctrl.compiled
     arrays = solver.sub_arrays(solver.linearisation.arrays(t, q, (Q, V, Acc))[0], 4)
     h, phih, _, phi_starts, _ = solver.split(4)
-    A = kernels.euler_lagrange(arrays.aE, arrays.bE, arrays.cE, arrays.PE, arrays.ag,
-                               arrays.bg, arrays.cg, arrays.Pg, solver.basis.D)[0]  # fmt: skip
+    A = kernels.euler_lagrange(
+        arrays.alpha_E,
+        arrays.beta_E,
+        arrays.gamma_E,
+        arrays.P_E,
+        arrays.alpha_g,
+        arrays.beta_g,
+        arrays.gamma_g,
+        arrays.P_g,
+        solver.basis.D,
+    )[0]
     f, p = dyn.nv, dyn.n_constraints
     nz = 4 * f + 2 * p
     d = kernels.balance(A[0])
@@ -449,8 +458,17 @@ def _arrays_of(plan, dyn, task, st, t, q, points):
 
     solver = SectionSolver(dyn, task, st)
     arrays, _ = solver.linearisation.arrays(t, q, points)
-    return (arrays.aE, arrays.bE, arrays.cE, arrays.PE, arrays.ag, arrays.bg, arrays.cg,
-            arrays.Pg, solver.basis.D)  # fmt: skip
+    return (
+        arrays.alpha_E,
+        arrays.beta_E,
+        arrays.gamma_E,
+        arrays.P_E,
+        arrays.alpha_g,
+        arrays.beta_g,
+        arrays.gamma_g,
+        arrays.P_g,
+        solver.basis.D,
+    )
 
 
 def test_torque_samples_equal_the_linear_model(arm):

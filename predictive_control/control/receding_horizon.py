@@ -32,6 +32,7 @@ from ..model.dynamics import PartitionedDynamics
 from ..model.integration import rk4_predict
 from ..problem.basis import TimeBasis
 from ..problem.costs import SectionCost, Weights
+from ..solvers.plan import Plan
 from ..task.tracking_task import TrackingTask
 from .contract import ControllerBase
 from .observer import DisturbanceObserver
@@ -243,7 +244,7 @@ class RecedingHorizonController(ControllerBase):
         """The section cost (resolved for this robot and task)."""
         self.limits = TorqueLimits.of(dynamics.robot, settings.torque_limits)
         """The actuators' torque limits (applied torques are clipped to them)."""
-        self.plan = None
+        self.plan: Plan | None = None
         """The latest plan (the next section's linearisation points come from it)."""
         self.disturbance = np.zeros(dynamics.nv)
         """Estimate of the generalised force the model misses [N m] (disturbance

@@ -113,11 +113,13 @@ class CostData(NamedTuple):
 class SectionArrays(NamedTuple):
     """Eqs. (26)-(27) of the K segments of a section: what both solvers consume.
 
+    The names are those of :class:`LinearisedProblem` (one name per array).
+
     Attributes:
-        aE, bE, cE: Coefficients of y'', y', y in E, (K, nE, f).
-        PE: Fitted time-dependent and constant terms of E, (K, nE, n).
-        ag, bg, cg: Coefficients of y'', y', y in g, (K, p, f).
-        Pg: Constant terms of g, (K, p, n).
+        alpha_E, beta_E, gamma_E: Coefficients of y'', y', y in E, (K, nE, f).
+        P_E: Fitted time-dependent and constant terms of E, (K, nE, n).
+        alpha_g, beta_g, gamma_g: Coefficients of y'', y', y in g, (K, p, f).
+        P_g: Constant terms of g, (K, p, n).
         E_const: Constant (unfitted) part of E besides w_r r_d(t), (K, nE).
         g_const: Constant part of g, (K, p).
         id_const: Constant part of the linearised M q'' + h, (K, f).
@@ -125,14 +127,14 @@ class SectionArrays(NamedTuple):
             (l, f), (l, n) (zero without a terminal cost).
     """
 
-    aE: np.ndarray
-    bE: np.ndarray
-    cE: np.ndarray
-    PE: np.ndarray
-    ag: np.ndarray
-    bg: np.ndarray
-    cg: np.ndarray
-    Pg: np.ndarray
+    alpha_E: np.ndarray
+    beta_E: np.ndarray
+    gamma_E: np.ndarray
+    P_E: np.ndarray
+    alpha_g: np.ndarray
+    beta_g: np.ndarray
+    gamma_g: np.ndarray
+    P_g: np.ndarray
     E_const: np.ndarray
     g_const: np.ndarray
     id_const: np.ndarray
@@ -473,8 +475,8 @@ def as_problem(
 ) -> LinearisedProblem:
     """The numpy view of a section's coefficients."""
     return LinearisedProblem(
-        alpha_E=arrays.aE, beta_E=arrays.bE, gamma_E=arrays.cE, P_E=arrays.PE,
-        alpha_g=arrays.ag, beta_g=arrays.bg, gamma_g=arrays.cg, P_g=arrays.Pg,
+        alpha_E=arrays.alpha_E, beta_E=arrays.beta_E, gamma_E=arrays.gamma_E, P_E=arrays.P_E,
+        alpha_g=arrays.alpha_g, beta_g=arrays.beta_g, gamma_g=arrays.gamma_g, P_g=arrays.P_g,
         basis=section.basis, rows=section.rows, E_offset=arrays.E_const,
         g_offset=arrays.g_const, w_r=float(section.cost.weights.w_r), t_start=t0,
         trajectory=section.task.trajectory, s_offsets=section.s_offsets,

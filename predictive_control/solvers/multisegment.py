@@ -38,7 +38,7 @@ from .multisegment_plan import MultiSegmentPlan, TorqueModel
 from .reference import ReferenceSolve, first_order_system
 
 
-class MultiSegmentSettings(Protocol):
+class SegmentSolveSettings(Protocol):
     """What the section solve reads of a controller's settings (the multi-segment
     controller's :class:`~predictive_control.control.multisegment.MultiSegmentSettings`)."""
 
@@ -94,7 +94,7 @@ class SectionSolver:
         self,
         dynamics: PartitionedDynamics,
         task: TrackingTask,
-        settings: MultiSegmentSettings,
+        settings: SegmentSolveSettings,
         solver: str = "compiled",
         cost: SectionCost | None = None,
         torque_model: bool = False,
@@ -202,11 +202,19 @@ class SectionSolver:
             return ReferenceSolve(problem, dynamics, settings, v, tau_start)
 
         return self._plan(
-            lin, arrays.id_const, augmented=out.aug, flow=out.flow, starts=out.starts, q_start=q,
-            coefficients=(arrays.aE, arrays.bE, arrays.cE, arrays.PE), balance=out.balance,
-            reference=reference, states_at=dict(zip(self._sigmas, out.states)),
-            consistency_gap=out.gap, layout=self.layout,
-        )  # fmt: skip
+            lin,
+            arrays.id_const,
+            augmented=out.aug,
+            flow=out.flow,
+            starts=out.starts,
+            q_start=q,
+            coefficients=(arrays.alpha_E, arrays.beta_E, arrays.gamma_E, arrays.P_E),
+            balance=out.balance,
+            reference=reference,
+            states_at=dict(zip(self._sigmas, out.states)),
+            consistency_gap=out.gap,
+            layout=self.layout,
+        )
 
     def first_order_matrices(self, t, q, points, **terms) -> np.ndarray:
         """A_k of every segment (Eq. (36), or the torque-rate variant's), shape (K, nz, nz),
@@ -259,7 +267,7 @@ class SectionSolver:
 def solve_multisegment(
     dynamics: PartitionedDynamics,
     task: TrackingTask,
-    settings: MultiSegmentSettings,
+    settings: SegmentSolveSettings,
     t: float,
     q: np.ndarray,
     v: np.ndarray,

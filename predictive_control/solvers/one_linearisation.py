@@ -197,8 +197,8 @@ class OneLinearisationSolver:
             return np.repeat(x, n, axis=0)
 
         problem = LinearisedProblem(
-            alpha_E=arrays.aE, beta_E=arrays.bE, gamma_E=arrays.cE, P_E=arrays.PE,
-            alpha_g=arrays.ag, beta_g=arrays.bg, gamma_g=arrays.cg, P_g=arrays.Pg,
+            alpha_E=arrays.alpha_E, beta_E=arrays.beta_E, gamma_E=arrays.gamma_E, P_E=arrays.P_E,
+            alpha_g=arrays.alpha_g, beta_g=arrays.beta_g, gamma_g=arrays.gamma_g, P_g=arrays.P_g,
             basis=self.basis, rows=section.rows, E_offset=arrays.E_const,
             g_offset=arrays.g_const, w_r=float(self.cost.weights.w_r), t_start=t,
             trajectory=section.task.trajectory, s_offsets=np.arange(n) * h,
@@ -249,25 +249,37 @@ def _plan(lin, cost, force, seg, shifts):
     sub = SectionArrays(*_subdivide(one, shifts))
     status, _, aug, flow, starts, _, d, gap = _plan_section(sub, kernels.SegmentData(*seg))
     growth = _growth(flow, d) if status == kernels.OK else np.inf
-    return (status, aug, flow, starts, d, gap, growth, sub.aE, sub.bE, sub.cE, sub.PE,
-            sub.id_const)  # fmt: skip
+    return (
+        status,
+        aug,
+        flow,
+        starts,
+        d,
+        gap,
+        growth,
+        sub.alpha_E,
+        sub.beta_E,
+        sub.gamma_E,
+        sub.P_E,
+        sub.id_const,
+    )
 
 
 @jit
 def _subdivide(arrays, shifts):
     """:meth:`OneLinearisationSolver.sub_arrays`' compiled body (a plain tuple)."""
     n = shifts.shape[0]
-    _, nE, f = arrays.aE.shape
-    p, m = arrays.ag.shape[1], arrays.PE.shape[2]
+    _, nE, f = arrays.alpha_E.shape
+    p, m = arrays.alpha_g.shape[1], arrays.P_E.shape[2]
     aE, bE, cE = np.empty((n, nE, f)), np.empty((n, nE, f)), np.empty((n, nE, f))
     ag, bg, cg = np.empty((n, p, f)), np.empty((n, p, f)), np.empty((n, p, f))
     PE, Pg = np.empty((n, nE, m)), np.empty((n, p, m))
     E_const, g_const, id_const = np.empty((n, nE)), np.empty((n, p)), np.empty((n, f))
     for k in range(n):
-        aE[k], bE[k], cE[k] = arrays.aE[0], arrays.bE[0], arrays.cE[0]
-        ag[k], bg[k], cg[k] = arrays.ag[0], arrays.bg[0], arrays.cg[0]
-        PE[k] = arrays.PE[0] @ shifts[k]
-        Pg[k] = arrays.Pg[0] @ shifts[k]
+        aE[k], bE[k], cE[k] = arrays.alpha_E[0], arrays.beta_E[0], arrays.gamma_E[0]
+        ag[k], bg[k], cg[k] = arrays.alpha_g[0], arrays.beta_g[0], arrays.gamma_g[0]
+        PE[k] = arrays.P_E[0] @ shifts[k]
+        Pg[k] = arrays.P_g[0] @ shifts[k]
         E_const[k], g_const[k] = arrays.E_const[0], arrays.g_const[0]
         id_const[k] = arrays.id_const[0]
     terminal_c = np.zeros_like(arrays.terminal_c)

@@ -11,14 +11,11 @@ from __future__ import annotations
 import numpy as np
 
 from ...compiled import jit
+from ...problem.euler_lagrange import KKT_GROWTH_MAX
 from .dense import _gauss_solve, _max_abs, _tmm_into
 
 OK, SINGULAR_KKT, SINGULAR_JUNCTION = 0, 1, 2
 """Status codes of the compiled section solve."""
-
-KKT_GROWTH_MAX = 1e13
-"""A lower bound of cond(A_ho) above this means A_ho (Eq. (36)) is numerically singular
-(the value of :data:`predictive_control.problem.euler_lagrange.KKT_GROWTH_MAX`)."""
 
 
 @jit

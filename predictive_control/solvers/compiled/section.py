@@ -97,11 +97,18 @@ def _plan_section(arrays, seg):
     """:func:`plan_section`'s compiled body. It returns a plain tuple: boxing a named
     tuple calls its Python constructor, and a Ctrl-C arriving just then crashed numba's
     boxing code (segmentation fault, numba 0.68)."""
-    p, f = arrays.ag.shape[1], arrays.ag.shape[2]
+    p, f = arrays.alpha_g.shape[1], arrays.alpha_g.shape[2]
     aug, Rr, Cr, status, bad = euler_lagrange(
-        arrays.aE, arrays.bE, arrays.cE, arrays.PE, arrays.ag, arrays.bg, arrays.cg,
-        arrays.Pg, seg.D,
-    )  # fmt: skip
+        arrays.alpha_E,
+        arrays.beta_E,
+        arrays.gamma_E,
+        arrays.P_E,
+        arrays.alpha_g,
+        arrays.beta_g,
+        arrays.gamma_g,
+        arrays.P_g,
+        seg.D,
+    )
     start_values = np.zeros(2 * f)  # y = 0, y' = q'_s (Eqs. (14)-(15))
     start_values[f:] = seg.v0
     return _solve_segments(aug, Rr, Cr, status, bad, f, p, start_values, 4 * f, arrays, seg)
@@ -131,7 +138,7 @@ def _plan_torque_rate_section(arrays, rate, seg):
     :func:`_plan_section`)."""
     f, m = rate.H.shape
     aug, Rr, Cr, status, bad = torque_rate_system(
-        arrays.bE, arrays.cE, arrays.PE, arrays.id_const, rate, seg.D
+        arrays.beta_E, arrays.gamma_E, arrays.P_E, arrays.id_const, rate, seg.D
     )
     start_values = np.zeros(2 * f + m)  # y = 0, y' = q'_s, tau = the torque applied before
     start_values[f : 2 * f] = seg.v0
