@@ -171,3 +171,37 @@ def test_every_plan_meets_the_plan_contract(problem, method):
         _run(problem, controller)
         assert isinstance(controller.plan, Plan), type(controller.plan)
         assert np.isfinite(list(controller.plan.residuals().values())).all()
+
+
+def test_controller_plant_and_logger_each_own_a_workspace(problem):
+    """The controller's model, the plant and the problem share one description (the same
+    robot and matrices) but no Pinocchio data: a planning thread cannot write into the
+    plant's workspace."""
+    from predictive_control.sim.plants import PlantSpec, build_plant
+
+    controller = registry.make_controller("vpc-multisegment", problem)
+    plant = build_plant(PlantSpec(), problem.dynamics, 1e-3)
+    owners = [problem.dynamics, controller.dynamics, plant.dynamics,
+              controller.solver.dynamics]  # fmt: skip
+    assert all(d.robot is problem.dynamics.robot for d in owners)
+    assert all(d.torque_map is problem.dynamics.torque_map for d in owners)
+    assert controller.solver.dynamics is controller.dynamics  # the controller's parts share
+    datas = {id(problem.dynamics.data), id(controller.dynamics.data), id(plant.dynamics.data)}
+    assert len(datas) == 3
+
+
+def test_a_new_workspace_gives_the_same_numbers_and_the_description_is_fixed(problem):
+    """create_data(): forward dynamics, linearisation and the TCP equal the original's bit
+    for bit; rebinding a description attribute is an AttributeError."""
+    dyn = problem.dynamics
+    other = dyn.create_data()
+    rng = np.random.default_rng(4)
+    q, v, tau = rng.normal(size=3), rng.normal(size=3), rng.normal(size=2)
+    assert np.array_equal(dyn.forward_dynamics(q, v, tau), other.forward_dynamics(q, v, tau))
+    a = rng.normal(size=3)
+    for x, y in zip(dyn.linearise(q, v, a).__dict__.values(),
+                    other.linearise(q, v, a).__dict__.values()):  # fmt: skip
+        assert np.array_equal(x, y)
+    assert np.array_equal(dyn.tcp_position(q), other.tcp_position(q))
+    with pytest.raises(AttributeError, match="description"):
+        other.torque_map = np.eye(2)

@@ -42,7 +42,7 @@ class ServoConstraintController(ControllerBase):
         gains: tuple[float, float] = (400.0, 40.0),
         name: str = "ctc",
     ):
-        self.dynamics = dynamics
+        self.dynamics = dynamics.create_data()  # its own workspace
         self.frame_id = frame_id
         self.reference = reference
         self.kp, self.kd = gains

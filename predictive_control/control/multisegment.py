@@ -129,16 +129,18 @@ class MultiSegmentController(RecedingHorizonController):
         plant_step_s: float = 1e-3,
     ):
         super().__init__(dynamics, task, settings, plant_step_s, settings.terminal_weight_s)
-        self.solver = SectionSolver(dynamics, task, settings, cost=self.cost)
+        self.solver = SectionSolver(self.dynamics, task, settings, cost=self.cost)
         self.limited_solver: SectionSolver | None = None
         """The solver with the torque-limit rows (used while limits are active)."""
         self.active: ActiveSet | None = None
         """The active set of the torque limits (None without limits)."""
         if self.limits.any and settings.w_torque_rate == 0:
             limited = replace(self.cost, limit_weight=float(settings.limit_weight))
-            self.solver = SectionSolver(dynamics, task, settings, cost=self.cost, torque_model=True)
+            self.solver = SectionSolver(
+                self.dynamics, task, settings, cost=self.cost, torque_model=True
+            )
             self.limited_solver = SectionSolver(
-                dynamics, task, settings, cost=limited, torque_model=True
+                self.dynamics, task, settings, cost=limited, torque_model=True
             )
             self.active = ActiveSet(self.limits, settings.segments, settings.limit_weight)
         self.relinearisations = 0

@@ -116,12 +116,12 @@ class VariationalPredictiveController(RecedingHorizonController):
             settings.section_solver == "auto" and not settings.needs_closed_form and fits
         ):
             self.compiled = OneLinearisationSolver(
-                dynamics, task, self.cost, settings.basis.on(settings.horizon_s),
+                self.dynamics, task, self.cost, settings.basis.on(settings.horizon_s),
                 settings.subintervals,
             )  # fmt: skip
         else:
             self._linearisation = SectionLinearisation(
-                dynamics, task, self.cost, settings.basis.on(settings.horizon_s), 1
+                self.dynamics, task, self.cost, settings.basis.on(settings.horizon_s), 1
             )
 
     def _plan(self, t: float, q: np.ndarray, v: np.ndarray, a: np.ndarray) -> None:

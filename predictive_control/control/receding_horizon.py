@@ -235,7 +235,8 @@ class RecedingHorizonController(ControllerBase):
         terminal_weight_s: float = 0.0,
     ):
         load_kernels()  # once per process: no solve time holds the loading
-        self.dynamics = dynamics
+        self.dynamics = dynamics.create_data()
+        """The controller's model: the given description with a workspace of its own."""
         self.task = task
         self.settings = settings
         self.dt_apply_s = settings.dt_apply_s

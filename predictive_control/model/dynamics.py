@@ -19,6 +19,7 @@ drift ``Jdot q'`` by forward kinematics.
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass
 
 import numpy as np
@@ -58,16 +59,28 @@ class Linearisation:
 
 
 class PartitionedDynamics:
-    """Eqs. (1)-(5) of the paper for one :class:`Robot`, with its own Pinocchio workspace.
+    """Eqs. (1)-(5) of the paper for one :class:`Robot`: a description and a workspace.
+
+    The description (the robot, T, H_a, the torque map, the spring-damper coefficients)
+    is fixed at construction: its attributes cannot be rebound. The workspace (Pinocchio's
+    ``data``, scratch vectors, the stacked models' caches) is written by every call, so
+    each user owns one: :meth:`create_data` gives another user the same description with
+    a workspace of its own (the controller, the plant and the logger each take one, and a
+    planning thread cannot race the plant).
 
     Args:
         robot: The robot; its ``H`` defines the partition.
     """
 
+    _WORKSPACE = frozenset(
+        {"data", "_generalised", "_passes", "_point_data", "_rnea_stacks", "_sealed"}
+    )
+    """Attributes of the workspace: rebound by :meth:`create_data`; all others are the
+    description's."""
+
     def __init__(self, robot: Robot):
         self.robot = robot
         self.model = robot.model
-        self.data = robot.model.createData()
         self.T, self.n_actuated_rows = _transformation(robot.H)
         self.T_a = self.T[: self.n_actuated_rows]
         self.T_u = self.T[self.n_actuated_rows :]
@@ -87,14 +100,9 @@ class PartitionedDynamics:
         """[H, -k, q_rest, c], shape (f, m + 3): Eq. (1)'s right-hand side by
         :func:`_generalised_force` (Euclidean configurations only)."""
         self._no_force = np.zeros(self.model.nv)
-        self._generalised = np.empty(self.model.nv)
-        """Scratch of :meth:`forward_dynamics`: the right-hand side of Eq. (1)."""
         self._tcp = robot.tcp_frame_id
-        self._passes: dict[int, StackedPasses] = {}
-        self._point_data = self.model.createData()
-        """Pinocchio data of :meth:`_linearise_point` (as a one-copy stacked pass has)."""
         self._stackable = stackable(self.model)
-        self._rnea_stacks: dict[int, StackedModel] = {}
+        self._new_workspace()
         M0 = pin.crba(self.model, self.data, pin.neutral(self.model))
         self._symmetrise = not np.allclose(M0, M0.T)
         """Older Pinocchio versions fill only the upper triangle of M."""
@@ -102,6 +110,33 @@ class PartitionedDynamics:
         """Whether the motors' static torque tau_s(q) (gravity and springs on the actuated
         rows) is not identically zero; False e.g. for a planar arm in a horizontal plane
         whose springs sit on passive joints only."""
+        self._sealed = True
+
+    def _new_workspace(self) -> None:
+        self.data = self.model.createData()
+        self._generalised = np.empty(self.model.nv)
+        """Scratch of :meth:`forward_dynamics`: the right-hand side of Eq. (1)."""
+        self._passes: dict[int, StackedPasses] = {}
+        self._point_data = self.model.createData()
+        """Pinocchio data of :meth:`_linearise_point` (as a one-copy stacked pass has)."""
+        self._rnea_stacks: dict[int, StackedModel] = {}
+
+    def create_data(self) -> PartitionedDynamics:
+        """The same description with a workspace of its own, for another user (the same
+        numbers as this one's, bit for bit; nothing is recomputed)."""
+        other = copy.copy(self)
+        object.__setattr__(other, "_sealed", False)
+        other._new_workspace()
+        other._sealed = True
+        return other
+
+    def __setattr__(self, name: str, value) -> None:
+        if getattr(self, "_sealed", False) and name not in self._WORKSPACE:
+            raise AttributeError(
+                f"PartitionedDynamics.{name} is part of the description, fixed at "
+                "construction: build a new PartitionedDynamics(robot) for another robot"
+            )
+        object.__setattr__(self, name, value)
 
     # -- sizes -------------------------------------------------------------------------
     @property

@@ -277,8 +277,8 @@ def build_plant(
 
     Args:
         spec: Engine, plant robot file and scale.
-        controller_dynamics: The controller's model; the Pinocchio plant on the
-            controller's own robot shares it (the default closed loop, unchanged).
+        controller_dynamics: The controller's model; the plant on the controller's own
+            robot shares its description, with a workspace of its own.
         dt_s: Plant step [s].
         robot: The plant robot if already resolved (:func:`plant_robot`), else resolved
             here without load options.
@@ -286,7 +286,9 @@ def build_plant(
     if robot is None:
         robot = plant_robot(spec, controller_dynamics.robot)
     same = robot is controller_dynamics.robot
-    dynamics = controller_dynamics if same else PartitionedDynamics(robot)
+    # The plant owns its workspace: the same description as the controller's model when
+    # the plant robot is the controller's, never its Pinocchio data.
+    dynamics = controller_dynamics.create_data() if same else PartitionedDynamics(robot)
     if spec.engine == "pinocchio":
         return PinocchioPlant(dynamics, dt_s)
     from .mujoco_plant import MujocoPlant

@@ -214,7 +214,8 @@ def simulate(
         tau_ = hold if k == 0 else controller_torque(t, q_seen, v_seen)
         return forward_dynamics(q_seen, v_seen, tau_)
 
-    frame_model, frame_data = plant_dynamics.model, plant_dynamics.data
+    frame_model = plant_dynamics.model
+    frame_data = frame_model.createData()  # the TCP logger's own workspace
     forward_kinematics, frame_placement = pin.forwardKinematics, pin.updateFramePlacement
     log_step, finite_state = step_kernels.log_step, step_kernels.finite_state
     advance = sim_plant.advance
