@@ -27,6 +27,7 @@ import pinocchio as pin
 
 from ..compiled import jit_exact, register_warm_up
 from .robot import Robot
+from .spring_damper import spring_damper_torque_kernel as spring_damper
 from .stacked_model import (
     STACKED_MAX_DOF,
     StackedModel,
@@ -428,7 +429,7 @@ def known_torque_force(terms, tau, q, v, out):
         acc = 0.0
         for j in range(m):
             acc += terms[i, j] * tau[j]
-        passive = terms[i, m] * (q[i] - terms[i, m + 1]) - terms[i, m + 2] * v[i]
+        passive = spring_damper(terms[i, m], q[i] - terms[i, m + 1], terms[i, m + 2], v[i])
         out[i] = acc + passive
 
 
@@ -442,7 +443,8 @@ def _remove_passive(ID, d_dq, d_dv, Q, V, terms, dK, dC):
     n_in = terms.shape[1] - 3
     for k in range(K):
         for r in range(f):
-            passive = terms[r, n_in] * (Q[k, r] - terms[r, n_in + 1]) - terms[r, n_in + 2] * V[k, r]
+            deflection = Q[k, r] - terms[r, n_in + 1]
+            passive = spring_damper(terms[r, n_in], deflection, terms[r, n_in + 2], V[k, r])
             ID[k, r] -= passive
             for c in range(f):
                 d_dq[k, r, c] -= dK[r, c]
@@ -478,7 +480,8 @@ def _motor_torques(ID, Q, V, terms, force, torque_map):
     generalised = np.empty(f)
     for k in range(K):
         for r in range(f):
-            passive = terms[r, n_in] * (Q[k, r] - terms[r, n_in + 1]) - terms[r, n_in + 2] * V[k, r]
+            deflection = Q[k, r] - terms[r, n_in + 1]
+            passive = spring_damper(terms[r, n_in], deflection, terms[r, n_in + 2], V[k, r])
             generalised[r] = (ID[k, r] - passive) - force[r]
         for i in range(m):
             acc = 0.0

@@ -29,6 +29,7 @@ import pinocchio as pin
 from ..errors import ModelError, PassiveJointError, SettingsError
 from .passive_joints import parse_xml, read_urdf_text
 from .robot import Robot, load_robot
+from .spring_damper import spring_damper_arrays
 
 Factors = tuple[tuple[str, float], ...]
 """(name, factor) pairs, sorted by name."""
@@ -182,10 +183,7 @@ def scaled_robot(robot: Robot, scale: ModelScale) -> Robot:
         for pj in robot.passive_joints
     )
     model = robot.model.copy()
-    stiffness, damping = np.zeros(model.nv), np.zeros(model.nv)
-    for pj in passive:
-        iv = model.joints[model.getJointId(pj.name)].idx_v
-        stiffness[iv], damping[iv] = pj.stiffness, pj.damping
+    stiffness, damping, _ = spring_damper_arrays(model, passive, robot.source)
     for link, factor in scale.link_mass:
         joint_id, delta = _link_inertia_in_joint(robot, link)
         scaled = model.inertias[joint_id].toDynamicParameters() + (factor - 1.0) * delta

@@ -45,6 +45,7 @@ from .passive_joints import (
     read_urdf_text,
     urdf_joints_checked,
 )
+from .spring_damper import spring_damper_arrays, spring_damper_torque
 from .urdf_content import floating_base, ignored_dynamics, mimic_locks
 from .validation import check_inertias, validate_mjcf, validate_urdf
 
@@ -126,7 +127,6 @@ class Robot:
         Raises:
             PassiveJointError: A name is not a passive joint with a spring.
         """
-        q_rest = self._q_rest.copy()
         joints = {pj.name: pj for pj in self.passive_joints}
         for name, value in rest.items():
             if name not in joints:
@@ -136,16 +136,10 @@ class Robot:
                     file=self.source,
                     hint=f"passive joints: {', '.join(joints) or 'none'}",
                 )
-            joint = self.model.joints[self.model.getJointId(name)]
-            if joint.nq == 1:
-                q_rest[joint.idx_q] = value
-            else:
-                q_rest[joint.idx_q : joint.idx_q + 2] = np.cos(value), np.sin(value)
             joints[name] = replace(joints[name], rest_position=float(value), source=source)
-        q_rest.setflags(write=False)
-        return replace(
-            self, passive_joints=tuple(joints[n] for n in sorted(joints)), _q_rest=q_rest
-        )
+        passive = tuple(joints[n] for n in sorted(joints))
+        _, _, q_rest = spring_damper_arrays(self.model, passive, self.source)
+        return replace(self, passive_joints=passive, _q_rest=q_rest)
 
     def neutral(self) -> np.ndarray:
         """Neutral configuration with the springs at their rest positions."""
@@ -198,16 +192,15 @@ class Robot:
         return [(self.model.names[j], self.model.joints[j]) for j in range(1, self.model.njoints)]
 
     def passive_torque(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
-        """Spring-damper joint torque ``-k (q - q_rest) - c v`` [N m], shape (f,).
-
-        This is the only place the passive torque is computed; it enters the equation of
-        motion (1) through ``h`` (see :mod:`predictive_control.dynamics`).
+        """Spring-damper joint torque ``-k (q - q_rest) - c v`` [N m], shape (f,): the law
+        of :mod:`~predictive_control.model.spring_damper` (the one place it is written),
+        which enters the equation of motion (1) through ``h``.
         """
         if self._euclidean:
             deflection = q - self._q_rest
         else:
             deflection = pin.difference(self.model, self._q_rest, q)
-        return -self._stiffness * deflection - self._damping * v
+        return spring_damper_torque(-self._stiffness, deflection, self._damping, v)
 
     @property
     def _euclidean(self) -> bool:
@@ -410,21 +403,8 @@ def load_robot(
         raise PassiveJointError(reason, joint=name, file=file, hint=hint)
 
     nv = model.nv
-    stiffness, damping = np.zeros(nv), np.zeros(nv)
-    q_rest = pin.neutral(model)
-    passive_v = []
-    for name, pj in passive_by_name.items():
-        jid = model.getJointId(name)
-        joint = model.joints[jid]
-        if joint.nv != 1:
-            raise PassiveJointError("only 1-DoF joints can be passive", joint=name, file=file)
-        iv, iq = joint.idx_v, joint.idx_q
-        stiffness[iv], damping[iv] = pj.stiffness, pj.damping
-        if joint.nq == 1:
-            q_rest[iq] = pj.rest_position
-        else:  # continuous joint stored as (cos, sin)
-            q_rest[iq : iq + 2] = np.cos(pj.rest_position), np.sin(pj.rest_position)
-        passive_v.append(iv)
+    stiffness, damping, q_rest = spring_damper_arrays(model, passive_by_name.values(), file)
+    passive_v = [model.joints[model.getJointId(name)].idx_v for name in passive_by_name]
     passive_v_arr = np.array(sorted(passive_v), dtype=int)
     actuated_v_arr = np.array([i for i in range(nv) if i not in set(passive_v)], dtype=int)
 
