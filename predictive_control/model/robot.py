@@ -8,23 +8,16 @@ passive spring-damper torque (:meth:`Robot.passive_torque`, the one place it is 
 
 from __future__ import annotations
 
-import contextlib
-import io
-import math
-import numbers
 import os
 import warnings
-from collections.abc import Callable, Iterable, Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
-from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
 
 from ..errors import (
-    ActuationError,
     FrameNotFoundError,
-    ModelError,
     ModelWarning,
     PassiveJointError,
     SettingsError,
@@ -32,22 +25,12 @@ from ..errors import (
     URDFError,
 )
 from . import sources as robot_sources
-from .gazebo_springs import read_gazebo_springs
-from .mjcf import is_mjcf, read_mjcf
-from .mjcf_placement import restore_root_placement, restore_site_placements
-from .motor_limits import MotorLimit, urdf_motor_limits
-from .passive_joints import (
-    MOVABLE_JOINT_TYPES,
-    PassiveJoint,
-    parse_urdf_xml,
-    parse_xml,
-    read_passive_joints,
-    read_urdf_text,
-    urdf_joints_checked,
-)
+from .actuation import build_actuation, joint_of_coordinate
+from .joint_locks import FLOATING_JOINTS, check_lock_value, lock_joints
+from .motor_limits import MotorLimit
+from .passive_joints import MOVABLE_JOINT_TYPES, PassiveJoint, parse_xml, read_urdf_text
+from .robot_file import RobotFile, read_robot_file, show_passive
 from .spring_damper import spring_damper_arrays, spring_damper_torque
-from .urdf_content import floating_base, ignored_dynamics, mimic_locks
-from .validation import check_inertias, validate_mjcf, validate_urdf
 
 
 @dataclass(frozen=True, eq=False)
@@ -307,8 +290,7 @@ def load_robot(
     path, extra_dirs = robot_sources.resolve(source)
     file = str(path)
     text = read_urdf_text(path)
-    root = parse_xml(text, file)
-    content = _read_mjcf(path, root, file) if is_mjcf(root) else _read_urdf(path, text, file)
+    content = read_robot_file(path, text, parse_xml(text, file), file)
     model = content.model
     if model.nv == 0:
         raise URDFError("the robot has no movable joint", file=file)
@@ -321,7 +303,65 @@ def load_robot(
             "pick a fixed-base model",
         )
     notes: list[str] = list(content.checks)
+    passive_by_name, given = _passive_joints(content, passive, file)
+    locks = _locks(content, locked_joints, given, passive_by_name, fixed_base, notes, file)
 
+    inferred = robot_sources.package_dirs_for(path, text)
+    dirs = [*package_dirs, *extra_dirs, *inferred, str(path.parent)]
+    visual_model, visual_note = (None, "visuals not loaded")
+    if load_visuals:
+        visual_model, visual_note = content.visuals(model, dirs)
+    if locks:
+        model, visual_model = lock_joints(model, visual_model, locks, file)
+    if gravity_vec is not None:
+        model.gravity.linear = gravity_vec
+    _check_passive_names(model, content, passive_by_name, locks, file)
+
+    stiffness, damping, q_rest = spring_damper_arrays(model, passive_by_name.values(), file)
+    H, passive_v, actuated_v = build_actuation(
+        model, content.gear, passive_by_name, actuation_matrix, file
+    )
+    motor_limits = content.motor_limits(
+        model, [joint_of_coordinate(model, iv) for iv in actuated_v]
+    )
+
+    frame = tcp_frame or ("tcp" if model.existFrame("tcp") else model.frames[-1].name)
+    if not model.existFrame(frame):
+        raise FrameNotFoundError(frame, [f.name for f in model.frames], file=file)
+
+    if notes:
+        warnings.warn(
+            ModelWarning(f"{content.name or path.stem}: {' | '.join(notes)}"), stacklevel=2
+        )
+    return Robot(
+        name=content.name or path.stem,
+        source=file,
+        model=model,
+        visual_model=visual_model,
+        visual_note=visual_note,
+        passive_joints=tuple(passive_by_name[n] for n in sorted(passive_by_name)),
+        passive_v=passive_v,
+        actuated_v=actuated_v,
+        H=H,
+        tcp_frame=frame,
+        tcp_frame_id=frame_index(model, frame),
+        notes=tuple(notes),
+        motor_limits=motor_limits,
+        _stiffness=stiffness,
+        _damping=damping,
+        _q_rest=q_rest,
+    )
+
+
+def _passive_joints(
+    content: RobotFile, passive: Iterable[PassiveJoint], file: str
+) -> tuple[dict[str, PassiveJoint], dict[str, PassiveJoint]]:
+    """The file's passive joints with the given ones added or replacing them, and the
+    given ones by name.
+
+    Raises:
+        PassiveJointError: One joint given twice with different values.
+    """
     passive_by_name = dict(content.passive)
     given: dict[str, PassiveJoint] = {}
     for pj in passive:
@@ -329,7 +369,7 @@ def load_robot(
         if pj.name in given and given[pj.name] != pj:
             raise PassiveJointError(
                 f"declared twice with different values ({given[pj.name].source}: "
-                f"{_show(given[pj.name])}; {pj.source}: {_show(pj)})",
+                f"{show_passive(given[pj.name])}; {pj.source}: {show_passive(pj)})",
                 joint=pj.name,
                 file=file,
                 hint="give each passive joint once",
@@ -340,18 +380,29 @@ def load_robot(
         if old is not None and old != pj:
             pj = replace(pj, source=f"{pj.source} (replaces {old.source})")
         passive_by_name[name] = pj
+    return passive_by_name, given
 
+
+def _locks(
+    content: RobotFile,
+    locked_joints: Mapping[str, float] | None,
+    given: Mapping[str, PassiveJoint],
+    passive_by_name: dict[str, PassiveJoint],
+    fixed_base: bool,
+    notes: list[str],
+    file: str,
+) -> dict[str, float | None]:
+    """Every joint to lock and its position (None: the neutral one): the user's locks,
+    the mimic groups, a welded floating base. A joint the file marks passive and the user
+    locks is no longer passive (removed from ``passive_by_name``); notes are added.
+
+    Raises:
+        ModelError: A lock that is not a finite number. PassiveJointError: A mimic joint
+            declared passive.
+    """
     user_locks = dict(locked_joints or {})
     for name, value in user_locks.items():
-        if isinstance(value, bool) or not isinstance(value, numbers.Real):
-            value = math.nan
-        if not math.isfinite(value):
-            raise ModelError(
-                f"cannot lock the joint at {user_locks[name]!r}: not a finite number",
-                file=file,
-                element=f"joint '{name}'",
-                hint="give the locked position in rad (or m for a prismatic joint)",
-            )
+        check_lock_value(name, value, file)
     for name in user_locks:
         if name not in given:  # locked wins over the file's declaration
             passive_by_name.pop(name, None)
@@ -371,22 +422,26 @@ def load_robot(
     if ignored:
         notes.insert(0, f"not modelled: {'; '.join(ignored)}")
     if fixed_base and content.floating is not None:
+        model = content.model
         for jid in range(1, model.njoints):
-            if model.joints[jid].shortname() in _FLOATING_JOINTS:
+            if model.joints[jid].shortname() in FLOATING_JOINTS:
                 locks[model.names[jid]] = None
         notes.append(f"the floating base is welded to the world (fixed_base): {content.floating}")
+    return locks
 
-    inferred = robot_sources.package_dirs_for(path, text)
-    dirs = [*package_dirs, *extra_dirs, *inferred, str(path.parent)]
-    visual_model, visual_note = (None, "visuals not loaded")
-    if load_visuals:
-        visual_model, visual_note = content.visuals(model, dirs)
 
-    if locks:
-        model, visual_model = _lock_joints(model, visual_model, locks, file)
-    if gravity_vec is not None:
-        model.gravity.linear = gravity_vec
+def _check_passive_names(
+    model: pin.Model,
+    content: RobotFile,
+    passive_by_name: Mapping[str, PassiveJoint],
+    locks: Mapping[str, float | None],
+    file: str,
+) -> None:
+    """Every passive joint is a movable joint of the (reduced) model.
 
+    Raises:
+        PassiveJointError: Naming why (locked, not movable, unknown) and the movable joints.
+    """
     joint_names = [model.names[j] for j in range(1, model.njoints)]
     for name in passive_by_name:
         if name in joint_names:
@@ -402,216 +457,6 @@ def load_robot(
             reason, hint = "no such movable joint", f"movable joints: {', '.join(joint_names)}"
         raise PassiveJointError(reason, joint=name, file=file, hint=hint)
 
-    nv = model.nv
-    stiffness, damping, q_rest = spring_damper_arrays(model, passive_by_name.values(), file)
-    passive_v = [model.joints[model.getJointId(name)].idx_v for name in passive_by_name]
-    passive_v_arr = np.array(sorted(passive_v), dtype=int)
-    actuated_v_arr = np.array([i for i in range(nv) if i not in set(passive_v)], dtype=int)
-
-    if actuation_matrix is None:
-        H = np.zeros((nv, actuated_v_arr.size))
-        H[actuated_v_arr, np.arange(actuated_v_arr.size)] = 1.0
-        for col, iv in enumerate(actuated_v_arr):
-            H[iv, col] = content.gear(_joint_of_v(model, iv))
-        if H.shape[1] == 0:
-            raise ActuationError(
-                "every joint is passive: there is nothing to control",
-                file=file,
-                hint="leave at least one joint without a spring declaration (or --passive)",
-            )
-    else:
-        H = _actuation_matrix(actuation_matrix, nv, file)
-    motor_limits = content.motor_limits(model, [_joint_of_v(model, iv) for iv in actuated_v_arr])
-
-    frame = tcp_frame or ("tcp" if model.existFrame("tcp") else model.frames[-1].name)
-    if not model.existFrame(frame):
-        raise FrameNotFoundError(frame, [f.name for f in model.frames], file=file)
-
-    if notes:
-        warnings.warn(
-            ModelWarning(f"{content.name or path.stem}: {' | '.join(notes)}"), stacklevel=2
-        )
-    return Robot(
-        name=content.name or path.stem,
-        source=file,
-        model=model,
-        visual_model=visual_model,
-        visual_note=visual_note,
-        passive_joints=tuple(passive_by_name[n] for n in sorted(passive_by_name)),
-        passive_v=passive_v_arr,
-        actuated_v=actuated_v_arr,
-        H=H,
-        tcp_frame=frame,
-        tcp_frame_id=frame_index(model, frame),
-        notes=tuple(notes),
-        motor_limits=motor_limits,
-        _stiffness=stiffness,
-        _damping=damping,
-        _q_rest=q_rest,
-    )
-
-
-_FLOATING_JOINTS = ("JointModelFreeFlyer", "JointModelPlanar")
-
-
-def _show(pj: PassiveJoint) -> str:
-    return f"k={pj.stiffness:g}, c={pj.damping:g}, q_rest={pj.rest_position:g}"
-
-
-def _joint_of_v(model: pin.Model, iv: int) -> str:
-    for jid in range(1, model.njoints):
-        joint = model.joints[jid]
-        if joint.idx_v <= iv < joint.idx_v + joint.nv:
-            return model.names[jid]
-    return ""
-
-
-@dataclass
-class _FileContent:
-    """What one robot file gives: the model and everything read beside it."""
-
-    name: str
-    source: str
-    model: pin.Model
-    passive: dict[str, PassiveJoint]
-    joint_types: dict[str, str]
-    ignored: Callable[[set[str], set[str]], list[str]]
-    """(passive joints, locked joints) -> what the file has that is not modelled."""
-    floating: str | None
-    visuals: Callable[[pin.Model, list[str]], tuple[pin.GeometryModel | None, str]]
-    gears: dict[str, float] = field(default_factory=dict)
-    limits: dict[str, MotorLimit] | None = None
-    """MJCF: the actuators' limits by joint; None: the URDF's ``<limit effort>``."""
-    mimic_locks: Callable[[dict[str, float]], dict[str, float]] = lambda locked: {}
-    mimic_note: str = ""
-    checks: list[str] = field(default_factory=list)
-    """Notes of the validity check (:mod:`.validation`): readings and welded links."""
-
-    def gear(self, joint: str) -> float:
-        """Joint torque per unit input of the joint's motor (1 when the file gives none)."""
-        return self.gears.get(joint, 1.0)
-
-    def motor_limits(self, model: pin.Model, actuated: list[str]) -> tuple[MotorLimit, ...]:
-        """The file's torque limits of the motor-driven joints (of the final model)."""
-        if self.limits is None:
-            return urdf_motor_limits(model, actuated, self.source)
-        return tuple(self.limits[j] for j in actuated if j in self.limits)
-
-
-def _read_urdf(path: Path, text: str, file: str) -> _FileContent:
-    """A URDF's model, springs (``<pc:passive>``, Gazebo), mimic locks and notes."""
-    root = parse_urdf_xml(text, file)
-    issues = validate_urdf(root, file)
-    declared = merge_declarations(
-        [read_passive_joints(root, file), read_gazebo_springs(root, file)], file
-    )
-    try:
-        model = pin.buildModelFromXML(text)
-    except Exception as exc:  # Pinocchio raises plain RuntimeError/ValueError
-        raise URDFError(f"Pinocchio cannot build a model: {exc}", file=file) from None
-    content = _FileContent(
-        name=root.get("name", path.stem),
-        source=file,
-        model=model,
-        passive=declared,
-        joint_types={n: j.type for n, j in urdf_joints_checked(root, file).items()},
-        ignored=lambda passive, locked: ignored_dynamics(root, passive, locked),
-        floating=floating_base(root, path),
-        visuals=lambda m, dirs: _load_visuals(m, text, dirs),
-        checks=check_inertias(model, issues, file),
-    )
-    note: list[str] = []
-
-    def locks(locked: dict[str, float]) -> dict[str, float]:
-        positions, line = mimic_locks(root, file, locked)
-        note[:] = [line] if line else []
-        content.mimic_note = line or ""
-        return positions
-
-    content.mimic_locks = locks
-    return content
-
-
-def _read_mjcf(path: Path, root, file: str) -> _FileContent:
-    """An MJCF file's model (Pinocchio, with what its parser leaves out put back: the
-    welded root body's placement, site placements, the actuators' rotor inertia, the
-    gravity), springs, motors and notes (:mod:`.mjcf`)."""
-    issues = validate_mjcf(root, file)
-    description = read_mjcf(root, file)
-    try:
-        model = pin.buildModelFromMJCF(str(path))
-    except Exception as exc:  # Pinocchio raises plain RuntimeError/ValueError
-        raise URDFError(f"Pinocchio cannot build a model: {exc}", file=file) from None
-    checks = check_inertias(model, issues, file)
-    names = {model.names[j]: model.joints[j].shortname() for j in range(1, model.njoints)}
-    missing = [
-        n for n, kind in description.joint_types.items() if n not in names and kind != "free"
-    ]
-    if missing:
-        raise UnsupportedModelError(
-            f"Pinocchio's MJCF parser builds no joint {', '.join(missing)} (it builds only "
-            "the first body under <worldbody> and its subtree)",
-            file=file,
-            hint="put every moving body under one top-level body",
-        )
-    degree = description.compiler.degree
-    model = restore_root_placement(model, root, degree, file)
-    model = restore_site_placements(model, root, degree, file)
-    for joint, motor in description.motors.items():
-        model.armature[model.joints[model.getJointId(joint)].idx_v] += motor.armature
-    model.gravity.linear = np.array(description.gravity)
-
-    def visuals(m: pin.Model, dirs: list[str]) -> tuple[pin.GeometryModel | None, str]:
-        captured = io.StringIO()
-        try:
-            with contextlib.redirect_stderr(captured):
-                return pin.buildGeomFromMJCF(m, str(path), pin.GeometryType.VISUAL), ""
-        except Exception as exc:
-            first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-            return None, f"visual geometry could not be loaded ({first}); the viewer draws frames"
-
-    return _FileContent(
-        name=description.name or path.stem,
-        source=file,
-        model=model,
-        passive=description.passive,
-        joint_types={},
-        ignored=lambda passive, locked: list(description.notes),
-        floating=description.floating,
-        visuals=visuals,
-        gears=description.gears,
-        limits={j: m.limit for j, m in description.motors.items() if m.limit is not None},
-        checks=checks,
-    )
-
-
-def merge_declarations(
-    forms: Sequence[Mapping[str, PassiveJoint]], file: str
-) -> dict[str, PassiveJoint]:
-    """One :class:`PassiveJoint` per joint from several forms of declaration in one file.
-
-    Raises:
-        PassiveJointError: Two forms declare one joint with different values; the message
-            names both.
-    """
-    merged: dict[str, PassiveJoint] = {}
-    for form in forms:
-        for name, pj in form.items():
-            old = merged.get(name)
-            if old is None:
-                merged[name] = pj
-            elif old == pj:
-                merged[name] = replace(old, source=f"{old.source} and {pj.source}")
-            else:
-                raise PassiveJointError(
-                    f"two spring declarations disagree ({old.source}: {_show(old)}; "
-                    f"{pj.source}: {_show(pj)})",
-                    joint=name,
-                    file=file,
-                    hint="keep one of them",
-                )
-    return merged
-
 
 def _gravity_vector(gravity: Sequence[float] | None) -> np.ndarray | None:
     """``gravity`` as a finite float array of shape (3,) [m/s^2], or None."""
@@ -626,90 +471,6 @@ def _gravity_vector(gravity: Sequence[float] | None) -> np.ndarray | None:
             "gravity", gravity, "needs three finite numbers (x, y, z) in m/s^2, world frame"
         )
     return g
-
-
-def _actuation_matrix(matrix: object, nv: int, file: str) -> np.ndarray:
-    """A user's distribution matrix H as a finite (f, m) float array of rank >= 1."""
-    try:
-        H = np.array(matrix, dtype=float)
-    except (TypeError, ValueError):
-        raise ActuationError(
-            f"actuation matrix must be a finite ({nv}, m) array of numbers, "
-            f"got non-numeric entries",
-            file=file,
-        ) from None
-    if H.ndim != 2 or H.shape[0] != nv or not np.all(np.isfinite(H)):
-        raise ActuationError(
-            f"actuation matrix must be a finite ({nv}, m) array, got shape {H.shape}",
-            file=file,
-            hint="one row per degree of freedom, one column per motor",
-        )
-    if H.shape[1] == 0 or np.linalg.matrix_rank(H) == 0:
-        raise ActuationError(
-            f"the actuation matrix (shape {H.shape}) has rank 0: no joint is driven",
-            file=file,
-            hint="give at least one nonzero column (a motor acting on some joint)",
-        )
-    return H
-
-
-def _load_visuals(
-    model: pin.Model, text: str, package_dirs: list[str]
-) -> tuple[pin.GeometryModel | None, str]:
-    """Build the visual geometry; on missing meshes keep the model and say why."""
-    captured = io.StringIO()
-    try:
-        with contextlib.redirect_stderr(captured):
-            geom = pin.buildGeomFromUrdfString(
-                model, text, pin.GeometryType.VISUAL, package_dirs=package_dirs
-            )
-    except Exception as exc:
-        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        return None, f"visual meshes could not be loaded ({first}); the viewer draws frames"
-    return geom, ""
-
-
-def _lock_joints(
-    model: pin.Model,
-    visual_model: pin.GeometryModel | None,
-    locked: Mapping[str, float | None],
-    file: str,
-) -> tuple[pin.Model, pin.GeometryModel | None]:
-    """The reduced model with ``locked`` joints frozen (None: at the neutral position)."""
-    q_ref = pin.neutral(model)
-    ids = []
-    for name, value in locked.items():
-        if not model.existJointName(name):
-            names = [model.names[j] for j in range(1, model.njoints)]
-            raise URDFError(
-                "cannot lock unknown joint",
-                file=file,
-                element=f"joint '{name}'",
-                hint=f"movable joints: {', '.join(names)}",
-            )
-        if value is None:
-            ids.append(model.getJointId(name))
-            continue
-        if isinstance(value, bool) or not isinstance(value, numbers.Real):
-            value = math.nan
-        if not math.isfinite(value):
-            raise ModelError(
-                f"cannot lock the joint at {locked[name]!r}: not a finite number",
-                file=file,
-                element=f"joint '{name}'",
-                hint="give the locked position in rad (or m for a prismatic joint)",
-            )
-        jid = model.getJointId(name)
-        joint = model.joints[jid]
-        if joint.nq == 1:
-            q_ref[joint.idx_q] = float(value)
-        elif joint.nq == 2:
-            q_ref[joint.idx_q : joint.idx_q + 2] = np.cos(value), np.sin(value)
-        ids.append(jid)
-    if visual_model is not None:
-        reduced, reduced_geom = pin.buildReducedModel(model, visual_model, ids, q_ref)
-        return reduced, reduced_geom
-    return pin.buildReducedModel(model, ids, q_ref), None
 
 
 __all__ = ["Robot", "load_robot"]
