@@ -227,6 +227,56 @@ class OutputExistsError(OutputError):
         )
 
 
+class RecordError(PredictiveControlError):
+    """A motion record (a ``track`` result or a CSV log) cannot be identified from: a
+    missing column, a time that does not increase or is not uniform, a value that is not
+    finite, a record too short for the differentiator.
+
+    Attributes:
+        file: The record's file or directory, or None.
+        row: The row of a CSV file (1 = the first data row), or None.
+        column: The column, or None.
+    """
+
+    exit_code = 12
+
+    def __init__(
+        self,
+        message: str,
+        *,
+        file: str | None = None,
+        row: int | None = None,
+        column: str | None = None,
+        hint: str | None = None,
+    ):
+        self.file = file
+        self.row = row
+        self.column = column
+        parts = [p for p in (file, f"row {row}" if row is not None else None) if p]
+        if column is not None:
+            parts.append(f"column '{column}'")
+        where = ", ".join(parts)
+        super().__init__(f"{where}: {message}" if where else message, hint)
+
+
+class UnexcitedParameterError(RecordError):
+    """The record's motion does not excite a requested parameter (its regressor column is
+    zero or a combination of the others), so it cannot be identified from it.
+
+    Attributes:
+        parameters: The names of the parameters that are not excited.
+    """
+
+    def __init__(self, parameters: Iterable[str], why: str, *, file: str | None = None):
+        self.parameters = list(parameters)
+        super().__init__(
+            f"the motion does not excite {', '.join(self.parameters)} ({why})",
+            file=file,
+            hint="record a motion that moves these joints (predictive-control identify "
+            "--excite runs one on the plant), or leave the parameters out",
+        )
+
+
 def caused_by_interrupt(exc: BaseException) -> bool:
     """Whether a KeyboardInterrupt is among the causes (or contexts) of ``exc``."""
     seen = set()

@@ -13,7 +13,8 @@ mass are multiplied by the same factor s and the centre of mass stays where it i
 same shape of a uniformly denser material). Its spatial inertia becomes ``s Y_link``;
 spatial inertias add, so the body of the joint the link is attached to changes by
 ``(s - 1) Y_link`` expressed in that joint's frame. ``Y_link`` is read from the link's
-``<inertial>`` in the robot file (Pinocchio keeps only the sum per joint).
+``<inertial>`` in the robot file (Pinocchio keeps only the sum per joint;
+:func:`~predictive_control.model.physical_parameters.link_inertia`).
 """
 
 from __future__ import annotations
@@ -27,13 +28,12 @@ import numpy as np
 import pinocchio as pin
 
 from ..errors import ModelError, PassiveJointError, SettingsError
-from .passive_joints import parse_xml, read_urdf_text
+from .physical_parameters import link_inertia
 from .robot import Robot, load_robot
 
 Factors = tuple[tuple[str, float], ...]
 """(name, factor) pairs, sorted by name."""
 
-_INERTIA_KEYS = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
 _SCALE_SPEC = re.compile(r"^\s*(stiffness|damping|mass)\s*(?::\s*([^=\s]+)\s*)?=\s*(\S+)\s*$")
 
 
@@ -187,7 +187,8 @@ def scaled_robot(robot: Robot, scale: ModelScale) -> Robot:
         iv = model.joints[model.getJointId(pj.name)].idx_v
         stiffness[iv], damping[iv] = pj.stiffness, pj.damping
     for link, factor in scale.link_mass:
-        joint_id, delta = _link_inertia_in_joint(robot, link)
+        inertia = link_inertia(robot, link, f"--plant-scale mass:{link}")
+        joint_id, delta = inertia.joint_id, inertia.in_joint_frame()
         scaled = model.inertias[joint_id].toDynamicParameters() + (factor - 1.0) * delta
         model.inertias[joint_id] = pin.Inertia.FromDynamicParameters(scaled)
     return replace(
@@ -197,75 +198,6 @@ def scaled_robot(robot: Robot, scale: ModelScale) -> Robot:
         _stiffness=stiffness,
         _damping=damping,
     )
-
-
-def _link_inertia_in_joint(robot: Robot, link: str) -> tuple[int, np.ndarray]:
-    """The joint a link is attached to and the link's dynamic parameters in its frame.
-
-    Returns:
-        (joint index, the 10 dynamic parameters ``[m, m c, I]`` of the link's ``<inertial>``
-        expressed in the joint frame).
-    """
-    model = robot.model
-    frames = [f for f in model.frames if f.name == link and f.type == pin.FrameType.BODY]
-    root = parse_xml(read_urdf_text(robot.source), robot.source)
-    if root.tag != "robot":
-        raise ModelError(
-            f"--plant-scale mass:{link}: link masses can be scaled in URDF robots only",
-            file=robot.source,
-            hint="write the plant's masses into a copy of the file and pass it as --plant-robot",
-        )
-    links = [e.get("name", "") for e in root.findall("link")]
-    element = next((e for e in root.findall("link") if e.get("name") == link), None)
-    if not frames or element is None:
-        raise ModelError(
-            f"--plant-scale mass:{link}: no such link",
-            file=robot.source,
-            hint=f"links: {', '.join(links)}",
-        )
-    frame = frames[0]
-    if frame.parentJoint == 0:
-        raise ModelError(
-            f"--plant-scale mass:{link}: the link is fixed to the world, its mass does not "
-            "enter the dynamics",
-            file=robot.source,
-            hint="scale a link that moves",
-        )
-    inertial = element.find("inertial")
-    mass_el = inertial.find("mass") if inertial is not None else None
-    inertia_el = inertial.find("inertia") if inertial is not None else None
-    if mass_el is None or inertia_el is None:
-        raise ModelError(
-            f"--plant-scale mass:{link}: the link has no <inertial> with <mass> and <inertia>",
-            file=robot.source,
-            element=f"link '{link}'",
-            hint="scale a link that carries mass",
-        )
-    origin = inertial.find("origin")
-    xyz = _floats(origin.get("xyz", "0 0 0") if origin is not None else "0 0 0", 3, link)
-    rpy = _floats(origin.get("rpy", "0 0 0") if origin is not None else "0 0 0", 3, link)
-    i = {k: _floats(inertia_el.get(k, "0"), 1, link)[0] for k in _INERTIA_KEYS}
-    tensor = np.array(
-        [
-            [i["ixx"], i["ixy"], i["ixz"]],
-            [i["ixy"], i["iyy"], i["iyz"]],
-            [i["ixz"], i["iyz"], i["izz"]],
-        ]
-    )
-    R = pin.rpy.rpyToMatrix(*rpy)
-    mass = _floats(mass_el.get("value", "0"), 1, link)[0]
-    local = pin.Inertia(mass, xyz, R @ tensor @ R.T)
-    return frame.parentJoint, frame.placement.act(local).toDynamicParameters()
-
-
-def _floats(text: str, n: int, link: str) -> np.ndarray:
-    try:
-        values = np.array([float(x) for x in text.split()])
-    except ValueError:
-        values = np.zeros(0)
-    if values.size != n or not np.all(np.isfinite(values)):
-        raise ModelError(f"link '{link}': cannot read {text!r} as {n} number(s)")
-    return values
 
 
 def load_plant_robot(source: str, controller_robot: Robot, **load_options: object) -> Robot:

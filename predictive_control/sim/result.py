@@ -43,6 +43,10 @@ class SimulationResult:
         diverged_at_s: Time of divergence [s] or None.
         message: Human-readable note on the status.
         meta: Settings, robot and method names that produced the run.
+        q_measured: The configurations the controller measured at the sample times, shape
+            (N, nq), when the sensor was noisy (:mod:`~predictive_control.sim.noise`); None
+            when it measured the plant's state (``q``).
+        v_measured: The velocities it measured, shape (N, f), or None likewise.
     """
 
     t: np.ndarray
@@ -60,8 +64,12 @@ class SimulationResult:
     diverged_at_s: float | None = None
     message: str = ""
     meta: dict[str, Any] = field(default_factory=dict)
+    q_measured: np.ndarray | None = None
+    v_measured: np.ndarray | None = None
 
     ARRAYS = ("t", "q", "v", "a", "tau", "tcp", "desired", "output", "section_t", "t_opt")
+    OPTIONAL_ARRAYS = ("q_measured", "v_measured")
+    """Saved only when present (a noisy sensor's readings)."""
 
     # -- metrics ------------------------------------------------------------------------
     @property
@@ -165,6 +173,9 @@ class SimulationResult:
         out = Path(directory)
         out.mkdir(parents=True, exist_ok=True)
         arrays = {name: np.asarray(getattr(self, name)) for name in self.ARRAYS}
+        for name in self.OPTIONAL_ARRAYS:
+            if getattr(self, name) is not None:
+                arrays[name] = np.asarray(getattr(self, name))
         header = {
             "t_sim_s": self.t_sim_s,
             "status": self.status,
@@ -201,6 +212,7 @@ class SimulationResult:
         with np.load(path, allow_pickle=False) as data:
             header = json.loads(str(data["header_json"]))
             arrays = {name: data[name] for name in cls.ARRAYS}
+            arrays.update({name: data[name] for name in cls.OPTIONAL_ARRAYS if name in data})
         return cls(**arrays, **header)
 
 

@@ -133,7 +133,8 @@ def simulate(
     The controller plans with ``dynamics``; the plant (by default the RK4 plant on the
     same robot) may be another engine, another robot file or a scaled robot, and the
     controller may see a noisy state. The logged q, v, a, TCP and the error are the
-    plant's true ones.
+    plant's true ones; with a noisy sensor the readings the controller got at the sample
+    times are logged too (``q_measured``, ``v_measured``: what a robot's log would hold).
 
     Args:
         dynamics: The controller's model. Also the plant's unless ``plant_robot`` or
@@ -182,6 +183,7 @@ def simulate(
     # compiled call that logs a step; split into the series after the run).
     log = np.full((n_steps + 1, nq + 2 * nv + m + 3), np.nan)
     columns = step_kernels.log_columns(nq, nv, m)
+    measured = None if sensor is None else np.full((n_steps + 1, nq + nv), np.nan)
     desired_all = np.ascontiguousarray(
         np.asarray(trajectory.position(T)).reshape(n_steps + 1, len(axes)), dtype=float
     )
@@ -246,6 +248,8 @@ def simulate(
             if sensor is not None and k > 0:
                 sensor.next_reading()
             q_seen, v_seen = (q, v) if sensor is None else sensor.measure(q, v)
+            if measured is not None:
+                measured[k, :nq], measured[k, nq:] = q_seen, v_seen
             controller.update(t, q_seen, v_seen, acceleration)
             known = None if step_torques is None else step_torques(t, h)
             q_next = None  # (the step's end when the plant took the whole step at once)
@@ -300,6 +304,7 @@ def simulate(
     n = k_done + 1
     Tn = T[:n]
     run_meta = {"dt_s": h, "duration_s": settings.duration_s, "axes": axes, "plant": plant_meta}
+    run_meta["gravity_m_s2"] = [float(g) for g in model.gravity.linear]
     if noise.active:
         run_meta["noise"] = noise.describe()
     result = SimulationResult(
@@ -318,6 +323,8 @@ def simulate(
         diverged_at_s=diverged_at,
         message=reason,
         meta={**run_meta, **(meta or {})},
+        q_measured=None if measured is None else measured[:n, :nq],
+        v_measured=None if measured is None else measured[:n, nq:],
     )
     return result
 
