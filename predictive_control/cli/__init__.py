@@ -1,4 +1,4 @@
-"""The ``predictive-control`` command line: benchmark, track, replay, sweep.
+"""The ``predictive-control`` command line: benchmark, track, replay, sweep, identify.
 
 Every toolkit error (:class:`~predictive_control.errors.PredictiveControlError`) becomes a
 one-line message on stderr and the exit code of its class (README, "Exit codes"); a
@@ -19,6 +19,7 @@ EXIT_INTERRUPTED = 130
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser with all subcommands."""
     from . import benchmark as benchmark_cmd
+    from . import identify as identify_cmd
     from . import replay as replay_cmd
     from . import sweep as sweep_cmd
     from . import track as track_cmd
@@ -33,6 +34,7 @@ def build_parser() -> argparse.ArgumentParser:
     track_cmd.add_parser(sub)
     replay_cmd.add_parser(sub)
     sweep_cmd.add_parser(sub)
+    identify_cmd.add_parser(sub)
     return parser
 
 

@@ -310,8 +310,8 @@ class IdentificationResult:
         for link, params in self.regressor.link_parameters(self.x).items():
             inertia = self.regressor.links[link].from_joint_frame(params)
             low = float(np.linalg.eigvalsh(inertia.inertia).min())
-            about_joint = pin.Inertia.FromDynamicParameters(params).inertia
-            roundoff = ROUNDOFF_INERTIA * max(float(np.trace(about_joint)), 1e-12)
+            trace_about_joint = float(params[4] + params[6] + params[9])  # I_xx + I_yy + I_zz
+            roundoff = ROUNDOFF_INERTIA * max(abs(trace_about_joint), 1e-12)
             if inertia.mass <= 0:
                 out.append(f"{link}: identified mass {inertia.mass:.4g} kg is not positive")
             elif low < -roundoff:

@@ -49,9 +49,9 @@ class ExcitationSettings:
     """
 
     duration_s: float = 12.0
-    base_frequency_hz: float = 0.25
+    base_frequency_hz: float = 0.2
     harmonics: int = 4
-    amplitude_rad: float = 0.5
+    amplitude_rad: float = 0.3
     limit_margin: float = 0.8
     bandwidth_hz: float = 4.0
     damping_ratio: float = 0.7

@@ -295,3 +295,46 @@ def joint_positions(robot: Robot, q: np.ndarray) -> np.ndarray:
             angle = np.arctan2(q[:, joint.idx_q + 1], q[:, joint.idx_q])
             out[:, joint.idx_v] = np.unwrap(angle)  # continuous in time, for the filter
     return out
+
+
+def robot_of_result(path: str | Path) -> Robot:
+    """The controller's model of a ``track`` result (its meta: the robot file, the passive
+    joints with their values, locked joints, TCP frame, gravity).
+
+    Raises:
+        RecordError: No result there, or its meta names no robot.
+    """
+    from ..model.passive_joints import PassiveJoint
+    from ..model.robot import load_robot
+
+    p = Path(path)
+    npz = p / "result.npz" if p.is_dir() else p
+    if not npz.exists() or npz.suffix.lower() != ".npz":
+        raise RecordError(
+            "is not a track result, so it names no robot",
+            file=str(path),
+            hint="give the robot with --robot (and --passive as in the run)",
+        )
+    meta = SimulationResult.load(npz).meta
+    source = meta.get("robot_source") or meta.get("robot")
+    if not source:
+        raise RecordError(
+            "the result's meta names no robot", file=str(npz), hint="give it with --robot"
+        )
+    passive = [
+        PassiveJoint(
+            str(p["name"]), float(p["stiffness"]), float(p["damping"]),
+            float(p.get("rest_position", 0.0)), source=f"the run's model ({npz})",
+        )
+        for p in meta.get("passive_joints") or []
+    ]  # fmt: skip
+    gravity = meta.get("gravity_m_s2")
+    return load_robot(
+        source,
+        tcp_frame=meta.get("tcp_frame"),
+        passive=passive,
+        locked_joints=meta.get("locked_joints") or None,
+        gravity=gravity,
+        fixed_base=bool(meta.get("fixed_base", False)),
+        load_visuals=False,
+    )

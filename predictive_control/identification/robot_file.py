@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 import os
+import re
 import tempfile
 from collections.abc import Iterable, Mapping
 from pathlib import Path
@@ -95,7 +96,11 @@ def write_identified_urdf(
         comment.tail = "\n  "
         tree_root.insert(0, comment)
     body = ET.tostring(tree_root, encoding="unicode")
-    document = '<?xml version="1.0"?>\n' + body + "\n"
+    start = re.search(r"<robot[\s>]", text)
+    prolog = text[: start.start()] if start else ""  # declaration, comments before <robot>
+    if "<?xml" not in prolog:
+        prolog = '<?xml version="1.0"?>\n' + prolog
+    document = prolog + body + "\n"
     path = Path(out)
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
