@@ -7,6 +7,8 @@ reference path -> a controller (:class:`MultiSegmentController`, the paper's
 baseline) -> :func:`simulate` (RK4 plant: Pinocchio, or MuJoCo with ``plant="mujoco"``;
 optionally with model error, :class:`ModelScale`, and measurement noise) ->
 :class:`SimulationResult` -> plots and the meshcat replay (``predictive_control.viz``).
+:func:`identify` turns a record of measured motion back into the springs' k, c, q_rest and
+a payload's mass (``predictive_control.identification``).
 
 The shortest way in is :func:`track`.
 """
@@ -19,10 +21,21 @@ from .errors import (
     NumericalError,
     PathError,
     PredictiveControlError,
+    RecordError,
     SettingsError,
     SimulationDiverged,
+    UnexcitedParameterError,
 )
 from .experiments.tracking import TrackingProblem, track
+from .identification import (
+    ExcitationSettings,
+    IdentificationResult,
+    MotionRecord,
+    identify,
+    read_record,
+    run_excitation,
+    write_identified_urdf,
+)
 from .model.dynamics import PartitionedDynamics
 from .model.model_error import ModelScale
 from .model.passive_joints import PassiveJoint
@@ -39,10 +52,13 @@ __version__ = "0.1.0"
 
 __all__ = [
     "DivergenceBounds",
+    "ExcitationSettings",
     "HalfCircle",
+    "IdentificationResult",
     "MeasurementNoise",
     "ModelError",
     "ModelScale",
+    "MotionRecord",
     "MultiSegmentController",
     "MultiSegmentSettings",
     "NumericalError",
@@ -52,6 +68,7 @@ __all__ = [
     "PlantSpec",
     "PredictiveControlError",
     "PredictiveSettings",
+    "RecordError",
     "Robot",
     "ServoConstraintController",
     "SettingsError",
@@ -62,10 +79,15 @@ __all__ = [
     "TimeBasis",
     "TrackingProblem",
     "TrackingTask",
+    "UnexcitedParameterError",
     "VariationalPredictiveController",
     "WaypointPath",
     "__version__",
+    "identify",
     "load_robot",
+    "read_record",
+    "run_excitation",
     "simulate",
     "track",
+    "write_identified_urdf",
 ]

@@ -19,6 +19,7 @@ STAGES = (
     ("solvers",),
     ("control",),
     ("sim",),
+    ("identification",),  # reads sim results and runs the plant; viz plots its fit
     ("viz",),
     ("experiments",),
     ("cli",),

@@ -18,12 +18,14 @@ import sys
 import warnings
 from pathlib import Path
 
+import numpy as np
+
 from ..errors import ModelWarning, RecordError, SettingsError
 from ..identification.excitation import ExcitationSettings, run_excitation
 from ..identification.identify import identify
-from ..identification.records import robot_of_result
 from ..identification.report import describe, summary
 from ..identification.robot_file import write_identified_urdf
+from ..identification.sources import robot_of_result
 from ..model.passive_joints import parse_passive_spec
 from ..model.robot import load_robot
 from ..sim.preflight import check_writable_dir, check_writable_file
@@ -196,7 +198,10 @@ def excite(args: argparse.Namespace, robot) -> Path:
             f"{result.message}", file=str(args.out),
             hint="a smaller --amplitude or --base-frequency",
         )  # fmt: skip
-    print(f"excitation: {settings.duration_s:g} s on the {plant.engine} plant, record in "
+    peaks = ", ".join(f"{x:.3g}" for x in np.abs(result.tau).max(axis=0))
+    swing = ", ".join(f"{x:.2f}" for x in np.ptp(result.q, axis=0))
+    print(f"excitation: {settings.duration_s:g} s on the {plant.engine} plant; max |tau| "
+          f"{peaks} N m (clipped to the limits); joint ranges {swing} rad; record in "
           f"{args.out}", flush=True)  # fmt: skip
     return args.out
 

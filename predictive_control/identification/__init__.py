@@ -11,13 +11,17 @@ The stage comes after ``sim/`` (it reads its results and runs its plants) and be
 """
 
 from .estimates import Estimate, FitSeries, IdentificationResult
+from .excitation import ExcitationSettings, run_excitation
 from .identify import identify
 from .record_csv import read_record_csv, write_record_csv
-from .records import MotionRecord, read_record, record_from_result
+from .records import MotionRecord, record_from_result
 from .regressor import Parameters
+from .robot_file import write_identified_urdf
+from .sources import read_record, robot_of_result
 
 __all__ = [
     "Estimate",
+    "ExcitationSettings",
     "FitSeries",
     "IdentificationResult",
     "MotionRecord",
@@ -26,5 +30,8 @@ __all__ = [
     "read_record",
     "read_record_csv",
     "record_from_result",
+    "robot_of_result",
+    "run_excitation",
+    "write_identified_urdf",
     "write_record_csv",
 ]

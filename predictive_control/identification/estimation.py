@@ -22,8 +22,9 @@ the samples, ``A x = y``, are solved in three steps:
 
 Least squares is unbiased only if the regressor is exact. :func:`noise_bias` estimates the
 bias that noise in q, q', q'' causes (errors in variables) from one replay of the estimated
-noise through the filter and the regressor: ``E[x_hat - x] ~ (A^T W A)^-1 (dA^T W dy -
-dA^T W dA x)``.
+noise through the filter and the regressor: ``E[x_hat - x] ~ (A^T W A - dA^T W dA)^-1
+(dA^T W dy - dA^T W dA x_hat)`` (for one noisy column this is the attenuation
+x_hat s^2 / var, exactly).
 """
 
 from __future__ import annotations
@@ -88,7 +89,8 @@ def check_excitation(
     zero = scale <= 1e-12 * max(float(scale.max(initial=0.0)), 1e-300)
     refused = [names[j] for j in np.flatnonzero(zero & ~holdable)]
     if refused:
-        raise UnexcitedParameterError(refused, "its regressor column is zero", file=file)
+        why = "its regressor column is" if len(refused) == 1 else "their regressor columns are"
+        raise UnexcitedParameterError(refused, f"{why} zero", file=file)
     for j in np.flatnonzero(zero):
         free[j] = False
         held.append((names[j], "its column is zero"))
@@ -206,6 +208,9 @@ def noise_bias(
     normal = np.einsum("nrp,nrq->pq", Af * W2, Af)
     noise_normal = np.einsum("nrp,nrq->pq", dAf * W2, dAf)
     noise_cross = np.einsum("nrp,nr->p", dAf * W2, dy - dA[:, :, ~free] @ fit.x[~free])
+    clean = normal - noise_normal  # the normal matrix of the noise-free regressor
+    if np.linalg.eigvalsh(0.5 * (clean + clean.T)).min() <= 0:
+        clean = normal  # noise as large as the signal: the first-order estimate
     bias = np.zeros(A.shape[2])
-    bias[cols] = np.linalg.solve(normal, noise_cross - noise_normal @ fit.x[cols])
+    bias[cols] = np.linalg.solve(clean, noise_cross - noise_normal @ fit.x[cols])
     return bias

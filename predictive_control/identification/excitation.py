@@ -7,11 +7,16 @@ the harmonics k = j + 1, j + 1 + m, j + 1 + 2 m, ... so that no two joints share
 frequency and their columns in the regressor are uncorrelated), with Schroeder phases (a
 low peak for the sum), amplitudes falling as 1/k, a smooth envelope that starts and ends
 at rest, and a peak of ``amplitude_rad`` (less where a joint limit is nearer). The passive
-joints are driven through the arm's coupling and gravity.
+joints are driven through the arm's coupling and gravity; a harmonic near a spring's
+resonance would swing it far, so the references are scaled down until the swing the
+linearised model predicts (:func:`passive_swing`) is at most ``passive_amplitude_rad``.
 
-The :class:`ExcitationController` tracks the references with a PD on each motor-driven
-joint, gains from the model's mass matrix at q0 (``K_p = M_jj (2 pi f_c)^2``,
-``K_d = 2 zeta M_jj 2 pi f_c``), plus the model's static torque at the measured state
+The :class:`ExcitationController` tracks the references with a PD on the motor-driven
+joints whose gain matrices are the inertia the motors feel at q0 with the passive joints
+free, ``M_s = M_aa - M_au M_uu^-1 M_ua``: ``K_p = M_s (2 pi f_c)^2``, ``K_d = 2 zeta M_s
+2 pi f_c``, so that every mode of the loop has f_c and zeta (gains from the diagonal of M
+alone put a stretched arm's fastest mode beyond the RK4 step's stability, measured: it
+diverged), plus the model's static torque at the measured state
 (gravity and springs on the motor rows); the torque is clipped to the robot's limits
 (``<limit effort>``, where set). :func:`run_excitation` runs it on the plant the user
 names (engine, model error, sensor noise), with the sensor's readings in the result,
@@ -24,6 +29,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+import pinocchio as pin
 
 from ..errors import SettingsError
 from ..model.dynamics import PartitionedDynamics
@@ -46,6 +52,8 @@ class ExcitationSettings:
         bandwidth_hz: The PD's closed-loop frequency f_c [Hz].
         damping_ratio: The PD's zeta.
         ramp_s: Length of the envelope's rise and fall [s].
+        passive_amplitude_rad: Largest swing of a passive joint the linearised model
+            predicts; the references are scaled down until it holds [rad or m].
     """
 
     duration_s: float = 12.0
@@ -56,10 +64,11 @@ class ExcitationSettings:
     bandwidth_hz: float = 4.0
     damping_ratio: float = 0.7
     ramp_s: float = 1.0
+    passive_amplitude_rad: float = 0.5
 
     def __post_init__(self) -> None:
         for name in ("duration_s", "base_frequency_hz", "amplitude_rad", "bandwidth_hz",
-                     "damping_ratio"):  # fmt: skip
+                     "damping_ratio", "passive_amplitude_rad"):  # fmt: skip
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise SettingsError(f"excitation {name}", value, "a positive number")
@@ -94,6 +103,14 @@ class MultiSine:
         shape = np.sin(self.omega[:, :, None] * grid + self.phase[None, :, None])
         peak = np.abs(np.einsum("jn,jnt->jt", weights, shape)).max(axis=1)
         self.coefficients = weights * (np.asarray(amplitudes) / peak)[:, None]
+        """Each harmonic's amplitude, shape (m, n) [rad]."""
+
+    def scaled(self, factor: float) -> MultiSine:
+        """The same references with every amplitude times ``factor``."""
+        out = MultiSine.__new__(MultiSine)
+        out.__dict__.update(self.__dict__)
+        out.coefficients = self.coefficients * factor
+        return out
 
     def _envelope(self, t: float) -> tuple[float, float, float]:
         """e(t), e', e'': a raised-cosine rise over ramp_s and fall before the end."""
@@ -150,10 +167,13 @@ class ExcitationController:
         self._refs = references
         self._act = robot.actuated_v
         M = dynamics.mass_matrix(_start(robot, references))
+        u, a = robot.passive_v, self._act
+        felt = M[np.ix_(a, a)]
+        if u.size:  # what the motors feel with the passive joints free (Schur complement)
+            felt = felt - M[np.ix_(a, u)] @ np.linalg.solve(M[np.ix_(u, u)], M[np.ix_(u, a)])
         w = 2 * np.pi * settings.bandwidth_hz
-        diag = np.diag(M)[self._act]
-        self._kp = diag * w * w
-        self._kd = 2 * settings.damping_ratio * diag * w
+        self._kp = felt * w * w
+        self._kd = felt * 2 * settings.damping_ratio * w
         self._input = np.linalg.pinv(robot.H[self._act])
         """Joint torques on the motor-driven joints -> motor inputs, shape (m, m)."""
         self._limits = torque_limits
@@ -168,7 +188,7 @@ class ExcitationController:
     def torque(self, t: float, q: np.ndarray, v: np.ndarray) -> np.ndarray:
         """PD on the motor-driven joints plus the static torque, clipped [N m]."""
         q_ref, v_ref, _ = self._refs(t)
-        joint = self._kp * (q_ref - q[self._act]) + self._kd * (v_ref - v[self._act])
+        joint = self._kp @ (q_ref - q[self._act]) + self._kd @ (v_ref - v[self._act])
         u = self._input @ joint
         if self._static:
             u = u + self._dynamics.static_torque(q)
@@ -181,6 +201,29 @@ class ExcitationController:
     @property
     def solve_times(self) -> list[float]:
         return []
+
+
+def passive_swing(dynamics: PartitionedDynamics, q0: np.ndarray, refs: MultiSine) -> np.ndarray:
+    """The passive joints' swing [rad] that the linearised model at q0 predicts for the
+    references, shape (f - m,): each harmonic of each motor-driven joint drives the passive
+    rows ``M_uu q_u'' + C_u q_u' + K_u q_u = -M_ua q_a''`` (K_u the springs plus the
+    gravity's stiffness on the passive joints), and the magnitudes are summed (a bound)."""
+    robot = dynamics.robot
+    u, a = robot.passive_v, robot.actuated_v
+    if u.size == 0:
+        return np.zeros(0)
+    model, data = robot.model, robot.model.createData()
+    M = dynamics.mass_matrix(q0)
+    dK, dC = robot.passive_torque_derivatives()
+    gravity = pin.computeGeneralizedGravityDerivatives(model, data, q0)
+    K = gravity[np.ix_(u, u)] - dK[np.ix_(u, u)]
+    C = -dC[np.ix_(u, u)]
+    swing = np.zeros(u.size)
+    for j in range(a.size):
+        for w, amplitude in zip(refs.omega[j], refs.coefficients[j]):
+            G = np.linalg.solve(-w * w * M[np.ix_(u, u)] + 1j * w * C + K, w * w * M[u, a[j]])
+            swing += np.abs(G) * abs(amplitude)
+    return swing
 
 
 def _start(robot: Robot, refs: MultiSine) -> np.ndarray:
@@ -238,6 +281,9 @@ def run_excitation(
     dynamics = PartitionedDynamics(robot)
     q0 = robot.neutral() if q0 is None else np.asarray(q0, dtype=float)
     refs = MultiSine(q0[robot.actuated_v], joint_amplitudes(robot, q0, settings), settings)
+    swing = passive_swing(dynamics, q0, refs)
+    if swing.size and swing.max() > settings.passive_amplitude_rad:
+        refs = refs.scaled(settings.passive_amplitude_rad / float(swing.max()))
     limits = _limits(robot, torque_limits or {})
     controller = ExcitationController(dynamics, refs, settings, limits)
     tcp = dynamics.tcp_position(q0)
@@ -250,6 +296,8 @@ def run_excitation(
         "tcp_frame": robot.tcp_frame,
         "excitation": {k: getattr(settings, k) for k in settings.__dataclass_fields__},
         "q0": [float(x) for x in q0],
+        "reference_amplitudes_rad": [float(x) for x in np.abs(refs.coefficients).sum(axis=1)],
+        "passive_swing_predicted_rad": [float(x) for x in passive_swing(dynamics, q0, refs)],
     }
     sim = SimulationSettings(duration_s=settings.duration_s, dt_s=dt_s)
     return simulate(dynamics, controller, hold, q0, settings=sim, progress=progress, meta=meta,

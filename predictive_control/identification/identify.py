@@ -42,8 +42,9 @@ from .differentiation import (
 )
 from .estimates import IdentificationResult, NoiseReport
 from .estimation import Fit, check_excitation, noise_bias, solve
-from .records import MotionRecord, configurations, joint_positions, read_record
+from .records import MotionRecord, configurations, joint_positions
 from .regressor import Parameters, Regressor
+from .sources import read_record
 
 PRE_SIGMA_SAMPLES = 3.0
 """Sigma of the differentiation's smoother L1 [samples]: enough to difference twice, too
