@@ -165,6 +165,19 @@ def run_arm(name: str, arm: dict, workdir: Path) -> dict:
     return row
 
 
+def _without_paths(value, workdir: Path):
+    """``value`` with the temporary directory and the robots' directories cut from its
+    strings (the document names files, not this machine's paths)."""
+    if isinstance(value, dict):
+        return {k: _without_paths(v, workdir) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_without_paths(v, workdir) for v in value]
+    if isinstance(value, str) and value.startswith("/"):
+        path = Path(value)
+        return str(path.relative_to(workdir)) if path.is_relative_to(workdir) else path.name
+    return value
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--json", type=Path, help="write the figures here")
@@ -184,7 +197,7 @@ def main() -> None:
         for name, arm in arms(workdir).items():
             if args.arm and name not in args.arm:
                 continue
-            row = run_arm(name, arm, workdir)
+            row = _without_paths(run_arm(name, arm, workdir), workdir)
             doc["arms"][name] = row
             t = row["tracking"]
             print(

@@ -57,6 +57,8 @@ EXIT_CODES = {
     errors.SimulationDiverged: 7,
     errors.OutputError: 8,
     errors.OutputExistsError: 8,
+    errors.RecordError: 12,
+    errors.UnexcitedParameterError: 12,
 }
 """The exit-code table of the README, by class."""
 

@@ -16,6 +16,7 @@ from .identify import identify
 from .record_csv import read_record_csv, write_record_csv
 from .records import MotionRecord, record_from_result
 from .regressor import Parameters
+from .report import describe, summary
 from .robot_file import write_identified_urdf
 from .sources import read_record, robot_of_result
 
@@ -26,12 +27,14 @@ __all__ = [
     "IdentificationResult",
     "MotionRecord",
     "Parameters",
+    "describe",
     "identify",
     "read_record",
     "read_record_csv",
     "record_from_result",
     "robot_of_result",
     "run_excitation",
+    "summary",
     "write_identified_urdf",
     "write_record_csv",
 ]

@@ -1,8 +1,9 @@
 """``identify()``: the passive joints and a payload from a record of measured motion.
 
 >>> from predictive_control import identify
+>>> from predictive_control.identification import describe
 >>> found = identify("out/run", "planar_3dof", masses=["tip"])        # doctest: +SKIP
->>> print(found.describe())                                           # doctest: +SKIP
+>>> print(describe(found))                                            # doctest: +SKIP
 >>> robot = found.identified_robot()   # track(robot, ...) plans with it  # doctest: +SKIP
 
 The rows of :mod:`~predictive_control.identification.regressor` are built from the
