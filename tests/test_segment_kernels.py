@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import scipy.linalg as sla
+from tolerances import flow_bound, sum_bound
 
 from predictive_control import MultiSegmentSettings, PartitionedDynamics, TrackingTask
 from predictive_control.control.multisegment import MultiSegmentController
@@ -58,7 +59,7 @@ def test_compiled_plan_equals_numpy_reference(arm, K, H, terminal):
         assert np.max(np.abs(zf - zr)) <= SAME_SOLUTION_TOL * 1e2 * np.max(np.abs(zr)), part
     res = fast.residuals()  # the kernels' solution in the reference equations
     for key in ("system", "corners", "end", "constraint"):
-        assert res[key] < 1e-9, res
+        assert res[key] < flow_bound(fast), res
     # The consistency gap: from the kernel, from the reference, and by hand from the plan.
     mids = fast.states_in_segments(0.5 * fast.segment_s)[:, fast.layout.y0]
     by_hand = np.max(np.abs(q[None] + mids - points[0]))
@@ -145,9 +146,10 @@ def test_stiff_matrix_is_scaled_and_squared():
     assert np.max(np.abs(F[0] - ref)) < EXPM_TOL * np.max(np.abs(ref))
 
 
-CHAIN_TOL = 1e-15
+CHAIN_TOL = sum_bound(20)
 """The chained propagation against step-by-step :func:`propagate` (the same arithmetic:
-equal up to the compiler's freedom to vectorise a sum differently; relative, balanced)."""
+equal up to the compiler's freedom to vectorise a sum of nz <= 20 products differently;
+relative, balanced)."""
 
 
 @pytest.mark.parametrize("stiff", [False, True])
@@ -204,6 +206,8 @@ def test_states_from_the_series_equal_propagation(arm):
     assert sigma in plan.states_at
     cached = plan.states_in_segments(sigma)
     direct = np.array([plan.state(k * st.segment_s + sigma) for k in range(16)])
+    # the series' partial sums against the full propagation: the growth of half a
+    # segment (e^{h rho / 2} < e^10) x nz x eps, relative
     assert np.max(np.abs(cached - direct)) < 1e-10 * np.max(np.abs(direct))
 
 
@@ -237,11 +241,12 @@ def test_batched_kernels_equal_per_segment_ones(arm):
     stack = kernels.balanced_stack(A, h, d)
     F1, _ = kernels.segment_flow(A, h, d, nz, phi0)
     F2, _ = kernels.segment_flow_batched(A, h, d, nz, phi0, stack)
-    assert balanced(F1 - F2, d).max() < 1e-14 * balanced(F1, d).max()
+    # the same series, its sums of nz products ordered differently per batch
+    assert balanced(F1 - F2, d).max() < sum_bound(plan.nz) * balanced(F1, d).max()
     thetas = np.array([0.5, 0.7, 1.0])
     W1 = kernels.states_within(A, plan.starts, h, d, thetas)
     W2 = kernels.states_within_batched(A, plan.starts, h, d, thetas, stack)
-    assert np.max(np.abs((W1 - W2) / d)) < 1e-13 * np.max(np.abs(W1 / d))
+    assert np.max(np.abs((W1 - W2) / d)) < sum_bound(plan.nz) * np.max(np.abs(W1 / d))
 
 
 @pytest.mark.parametrize("links", [3, 12])
@@ -338,10 +343,11 @@ def test_load_kernels_compiles_what_a_run_calls():
     assert [len(f.signatures) for f in entries] == before
 
 
-SHIFTED_TOL = 1e-13
+SHIFTED_TOL = sum_bound(20, growth=5.0)
 """The flows from the few summed columns and the shift structure against the series on
 every column (balanced, relative): the derived columns carry the summed ones' rounding
-times the cancellation the guard admits (at most 100)."""
+(sums of nz <= 20 products) times the cancellation seen on the benchmark arms (up to ~5;
+the guard admits 100, tested separately)."""
 
 
 def shifted_flows(bench, dyn, task):
@@ -409,7 +415,9 @@ def test_shared_flow_equals_the_flows_of_the_sub_intervals(arm):
     shared, _ = kernels.shared_segment_flow(A, h, d, f, p, phi_starts, phih)
     each, _ = kernels.segment_flow(A, h, d, nz, solver.basis.values(0.0))
     diff = balanced(shared - each, d) / balanced(each, d)
-    assert diff.max() < 1e-12, diff.max()
+    # the same series moved along the basis: nz-long sums reordered, through the
+    # derivation's cancellation (bounded by DERIVATION_GROWTH_MAX = 100)
+    assert diff.max() < sum_bound(nz, growth=100.0), diff.max()
 
 
 def test_blocked_elimination_equals_the_plain_one(arm):
@@ -429,6 +437,8 @@ def test_blocked_elimination_equals_the_plain_one(arm):
     Z2, ok2 = kernels.solve_junctions_blocked(X.copy(), Y.copy(), b.copy(), rows)
     assert ok1 and ok2
     scale = np.abs(Z1).max(axis=0)
+    # two elimination orders of one system whose condition after equilibration is
+    # ~1e6-1e8 (see SOLVE_TOL of test_compiled_stages): condition x n x eps
     assert np.max(np.abs(Z1 - Z2) / scale) < 1e-8
     assert A.shape[0] == 16
 
@@ -462,6 +472,8 @@ def test_torque_samples_equal_the_linear_model(arm):
                 + np.einsum("kij,kj->ki", model.d_dv, Z[:, lay.y1])
                 + np.einsum("kij,kj->ki", model.d_dq, Z[:, lay.y0]) + model.constant)  # fmt: skip
         want = rows @ model.torque_map.T
+        # the torque model's sums against einsum: nz products through the torque's
+        # cancellation (inertial against spring terms, up to ~1e4 here), relative
         assert np.allclose(got[:, s], want, rtol=1e-10, atol=1e-10 * np.abs(want).max())
 
 
@@ -493,4 +505,6 @@ def test_derived_columns_that_cancel_are_summed_instead(tmp_path):
     )
     assert growth.max() > shift_flow.DERIVATION_GROWTH_MAX
     scaled, _ = kernels.segment_flow(A, h, d, plan.nz, phi0)
+    # summed where the derivation cancels: the flows' own rounding through their growth
+    # (above DERIVATION_GROWTH_MAX = 100): 30 terms x nz x eps x 1e3, relative
     assert (balanced(F - scaled, d) / balanced(scaled, d)).max() < 1e-10

@@ -12,8 +12,10 @@ import numpy as np
 import pinocchio as pin
 import pytest
 from recorders import Recorder
+from tolerances import sum_bound
 
 from predictive_control import MultiSegmentSettings, PartitionedDynamics, load_robot
+from predictive_control.control.contract import ControllerBase
 from predictive_control.control.paper import PredictiveSettings
 from predictive_control.errors import ModelWarning
 from predictive_control.experiments import registry
@@ -23,13 +25,15 @@ from predictive_control.sim import step_kernels
 from predictive_control.sim.plants import PinocchioPlant
 from predictive_control.sim.simulator import DivergenceBounds, SimulationSettings, simulate
 
-TABLE_TOL = 1e-12
+TABLE_TOL = sum_bound(64, growth=100.0)
 """Tabulated against directly evaluated torque, relative to the largest |tau|: the same
-formula on the same plan states (only the order of the last sums may differ)."""
-ROUNDING_TOL = 1e-14
-"""Compiled against numpy arithmetic of the same expression, relative: the same operations
-in the same order, so at most a few units in the last place (exactly equal on IEEE
-hardware without fused multiply-adds)."""
+formula on the same plan states, its sums (up to ~64 products of the plan's state and
+basis) in another order; the torque is a difference of terms up to ~100 times its size
+(the inertial and spring terms of a near-static arm)."""
+ROUNDING_TOL = sum_bound(8)
+"""Compiled against numpy arithmetic of the same expression, relative: the same
+operations, whose few sums (of up to f + 2 terms) a CPU may fuse or reorder (exactly
+equal on IEEE hardware without fused multiply-adds)."""
 PLANT_STEP_S = 1e-3
 RUN_S = 0.03
 """Long enough for six sections (and, with a delay, pending plans)."""
@@ -194,6 +198,8 @@ def test_torque_many_is_eq5_point_by_point(points):
     many = dyn.torque_many(Q, V, A, force)
     for k in range(points):
         generalised = dyn.inverse_dynamics(Q[k], V[k], A[k]) - force
+        # the same RNEA on the stacked model and a compiled Eq. (5): reordered sums of ~f
+        # products on torques of ~10 N m
         np.testing.assert_allclose(many[k], dyn.torque_map @ generalised, rtol=1e-13, atol=1e-12)
     np.testing.assert_allclose(
         dyn.torque_many(Q, V, A), [dyn.torque(*x) for x in zip(Q, V, A)], rtol=1e-13, atol=1e-12
@@ -274,9 +280,10 @@ def test_delay_off_the_stage_grid_falls_back_to_direct_evaluation():
             np.testing.assert_allclose(tau, _direct(controller, applied, t), rtol=0, atol=0)
 
 
-class _PerStage:
-    """A controller passed through without ``step_torques``: the plant asks for the torque
-    at every stage (the path the open-loop one must reproduce)."""
+class _PerStage(ControllerBase):
+    """A controller passed through without its ``step_torques`` (ControllerBase's: None):
+    the plant asks for the torque at every stage (the path the open-loop one must
+    reproduce)."""
 
     def __init__(self, controller):
         self.controller, self.name = controller, controller.name

@@ -31,6 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
+from ..control.contract import ControllerBase
 from ..errors import SettingsError
 from ..model.dynamics import PartitionedDynamics
 from ..model.robot import Robot
@@ -142,9 +143,10 @@ class MultiSine:
         return self.q0 + e * s0, de * s0 + e * s1, dde * s0 + 2 * de * s1 + e * s2
 
 
-class ExcitationController:
-    """A PD with static compensation tracking :class:`MultiSine` (the simulator's
-    ``Controller`` protocol).
+class ExcitationController(ControllerBase):
+    """A PD with static compensation tracking :class:`MultiSine` (a
+    :class:`~predictive_control.control.contract.Controller`: no plans, no open-loop fast
+    path; the torque limits are applied here, by clipping).
 
     Args:
         dynamics: The model (mass matrix for the gains, static torque).
@@ -193,14 +195,6 @@ class ExcitationController:
         if self._static:
             u = u + self._dynamics.static_torque(q)
         return np.clip(u, -self._limits, self._limits)
-
-    @property
-    def section_times(self) -> list[float]:
-        return []
-
-    @property
-    def solve_times(self) -> list[float]:
-        return []
 
 
 def passive_swing(dynamics: PartitionedDynamics, q0: np.ndarray, refs: MultiSine) -> np.ndarray:

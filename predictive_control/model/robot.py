@@ -34,6 +34,8 @@ from ..errors import (
 from . import sources as robot_sources
 from .gazebo_springs import read_gazebo_springs
 from .mjcf import is_mjcf, read_mjcf
+from .mjcf_placement import restore_root_placement, restore_site_placements
+from .motor_limits import MotorLimit, urdf_motor_limits
 from .passive_joints import (
     MOVABLE_JOINT_TYPES,
     PassiveJoint,
@@ -44,6 +46,7 @@ from .passive_joints import (
     urdf_joints_checked,
 )
 from .urdf_content import floating_base, ignored_dynamics, mimic_locks
+from .validation import check_inertias, validate_mjcf, validate_urdf
 
 
 @dataclass(frozen=True, eq=False)
@@ -63,6 +66,8 @@ class Robot:
         tcp_frame: Name of the frame whose origin is the tool centre point.
         tcp_frame_id: Its Pinocchio frame index.
         notes: Content of the robot file that is not modelled, or locked (one line each).
+        motor_limits: The file's torque limit of each limited motor-driven joint, with its
+            source (URDF ``<limit effort>``, MJCF actuator ranges).
     """
 
     name: str
@@ -77,6 +82,7 @@ class Robot:
     tcp_frame: str
     tcp_frame_id: int
     notes: tuple[str, ...]
+    motor_limits: tuple[MotorLimit, ...]
     _stiffness: np.ndarray = field(repr=False)
     _damping: np.ndarray = field(repr=False)
     _q_rest: np.ndarray = field(repr=False)
@@ -145,6 +151,52 @@ class Robot:
         """Neutral configuration with the springs at their rest positions."""
         return self._q_rest.copy()
 
+    def configuration(self, values: Sequence[float] | np.ndarray, name: str = "q0") -> np.ndarray:
+        """Pinocchio's configuration q, shape (nq,), from one value per joint.
+
+        Args:
+            values: One position per joint in velocity order [rad or m], shape (nv,); a
+                continuous joint's as its angle (stored as cos, sin). A configuration of
+                shape (nq,) (e.g. a row of a result's ``q``) is taken as it is, its
+                continuous joints' (cos, sin) pairs normalised.
+            name: The setting's name for the error message.
+
+        Raises:
+            SettingsError: Neither shape, or a value that is not finite; the message names
+                the joints in order.
+        """
+        q = np.asarray(values, dtype=float).ravel()
+        model = self.model
+        if not np.all(np.isfinite(q)) or q.size not in (model.nv, model.nq):
+            continuous = [n for n, j in self._joints() if j.nq == 2 and j.nv == 1]
+            also = (
+                f" (continuous joints {', '.join(continuous)} as an angle, or {model.nq} "
+                "values of Pinocchio's configuration with their cos, sin)"
+                if continuous
+                else ""
+            )
+            raise SettingsError(
+                name,
+                np.asarray(values).tolist(),
+                f"needs {model.nv} finite values, one per joint in this order [rad or m]: "
+                f"{', '.join(self.joint_names_by_velocity)}{also}",
+            )
+        if model.nq == model.nv:
+            return q
+        if q.size == model.nq:
+            return pin.normalize(model, q)
+        out = pin.neutral(model)
+        for _, joint in self._joints():
+            part = q[joint.idx_v : joint.idx_v + joint.nv]
+            if joint.nq == 2 and joint.nv == 1:
+                out[joint.idx_q : joint.idx_q + 2] = np.cos(part[0]), np.sin(part[0])
+            else:
+                out[joint.idx_q : joint.idx_q + joint.nq] = part
+        return out
+
+    def _joints(self) -> list[tuple[str, pin.JointModel]]:
+        return [(self.model.names[j], self.model.joints[j]) for j in range(1, self.model.njoints)]
+
     def passive_torque(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
         """Spring-damper joint torque ``-k (q - q_rest) - c v`` [N m], shape (f,).
 
@@ -184,6 +236,17 @@ class Robot:
             + ")"
             for p in self.passive_joints
         )
+
+    def describe_limits(self) -> str:
+        """The file's motor torque limits with their sources (for ``describe``)."""
+        return ", ".join(limit.describe() for limit in self.motor_limits) or "none"
+
+    def limits_summary(self) -> list[dict[str, object]]:
+        """The file's motor torque limits as JSON-ready rows (for ``summary.json``)."""
+        return [
+            {"joint": m.joint, "joint_torque": m.joint_torque, "source": m.source}
+            for m in self.motor_limits
+        ]
 
     def passive_summary(self) -> list[dict[str, object]]:
         """The passive joints as JSON-ready rows (for ``summary.json``)."""
@@ -264,7 +327,7 @@ def load_robot(
             hint="pass --fixed-base (fixed_base=True) to weld its base to the world, or "
             "pick a fixed-base model",
         )
-    notes: list[str] = []
+    notes: list[str] = list(content.checks)
 
     passive_by_name = dict(content.passive)
     given: dict[str, PassiveJoint] = {}
@@ -308,7 +371,7 @@ def load_robot(
                 file=file,
                 hint="remove its spring declaration or its <mimic>",
             )
-    if mimic_positions:
+    if content.mimic_note:
         notes.append(content.mimic_note)
     locks: dict[str, float | None] = {**user_locks, **mimic_positions}
     ignored = content.ignored(set(passive_by_name), set(locks))
@@ -378,6 +441,7 @@ def load_robot(
             )
     else:
         H = _actuation_matrix(actuation_matrix, nv, file)
+    motor_limits = content.motor_limits(model, [_joint_of_v(model, iv) for iv in actuated_v_arr])
 
     frame = tcp_frame or ("tcp" if model.existFrame("tcp") else model.frames[-1].name)
     if not model.existFrame(frame):
@@ -400,6 +464,7 @@ def load_robot(
         tcp_frame=frame,
         tcp_frame_id=frame_index(model, frame),
         notes=tuple(notes),
+        motor_limits=motor_limits,
         _stiffness=stiffness,
         _damping=damping,
         _q_rest=q_rest,
@@ -426,6 +491,7 @@ class _FileContent:
     """What one robot file gives: the model and everything read beside it."""
 
     name: str
+    source: str
     model: pin.Model
     passive: dict[str, PassiveJoint]
     joint_types: dict[str, str]
@@ -434,17 +500,28 @@ class _FileContent:
     floating: str | None
     visuals: Callable[[pin.Model, list[str]], tuple[pin.GeometryModel | None, str]]
     gears: dict[str, float] = field(default_factory=dict)
+    limits: dict[str, MotorLimit] | None = None
+    """MJCF: the actuators' limits by joint; None: the URDF's ``<limit effort>``."""
     mimic_locks: Callable[[dict[str, float]], dict[str, float]] = lambda locked: {}
     mimic_note: str = ""
+    checks: list[str] = field(default_factory=list)
+    """Notes of the validity check (:mod:`.validation`): readings and welded links."""
 
     def gear(self, joint: str) -> float:
         """Joint torque per unit input of the joint's motor (1 when the file gives none)."""
         return self.gears.get(joint, 1.0)
 
+    def motor_limits(self, model: pin.Model, actuated: list[str]) -> tuple[MotorLimit, ...]:
+        """The file's torque limits of the motor-driven joints (of the final model)."""
+        if self.limits is None:
+            return urdf_motor_limits(model, actuated, self.source)
+        return tuple(self.limits[j] for j in actuated if j in self.limits)
+
 
 def _read_urdf(path: Path, text: str, file: str) -> _FileContent:
     """A URDF's model, springs (``<pc:passive>``, Gazebo), mimic locks and notes."""
     root = parse_urdf_xml(text, file)
+    issues = validate_urdf(root, file)
     declared = merge_declarations(
         [read_passive_joints(root, file), read_gazebo_springs(root, file)], file
     )
@@ -454,12 +531,14 @@ def _read_urdf(path: Path, text: str, file: str) -> _FileContent:
         raise URDFError(f"Pinocchio cannot build a model: {exc}", file=file) from None
     content = _FileContent(
         name=root.get("name", path.stem),
+        source=file,
         model=model,
         passive=declared,
         joint_types={n: j.type for n, j in urdf_joints_checked(root, file).items()},
         ignored=lambda passive, locked: ignored_dynamics(root, passive, locked),
         floating=floating_base(root, path),
         visuals=lambda m, dirs: _load_visuals(m, text, dirs),
+        checks=check_inertias(model, issues, file),
     )
     note: list[str] = []
 
@@ -474,20 +553,33 @@ def _read_urdf(path: Path, text: str, file: str) -> _FileContent:
 
 
 def _read_mjcf(path: Path, root, file: str) -> _FileContent:
-    """An MJCF file's model (Pinocchio), springs, motors and notes (:mod:`.mjcf`)."""
+    """An MJCF file's model (Pinocchio, with what its parser leaves out put back: the
+    welded root body's placement, site placements, the actuators' rotor inertia, the
+    gravity), springs, motors and notes (:mod:`.mjcf`)."""
+    issues = validate_mjcf(root, file)
     description = read_mjcf(root, file)
     try:
         model = pin.buildModelFromMJCF(str(path))
     except Exception as exc:  # Pinocchio raises plain RuntimeError/ValueError
         raise URDFError(f"Pinocchio cannot build a model: {exc}", file=file) from None
+    checks = check_inertias(model, issues, file)
     names = {model.names[j]: model.joints[j].shortname() for j in range(1, model.njoints)}
-    for name in [*description.passive, *description.gears]:
-        if name not in names:
-            raise URDFError(
-                f"Pinocchio's model has no joint '{name}'",
-                file=file,
-                hint=f"joints: {', '.join(names)}",
-            )
+    missing = [
+        n for n, kind in description.joint_types.items() if n not in names and kind != "free"
+    ]
+    if missing:
+        raise UnsupportedModelError(
+            f"Pinocchio's MJCF parser builds no joint {', '.join(missing)} (it builds only "
+            "the first body under <worldbody> and its subtree)",
+            file=file,
+            hint="put every moving body under one top-level body",
+        )
+    degree = description.compiler.degree
+    model = restore_root_placement(model, root, degree, file)
+    model = restore_site_placements(model, root, degree, file)
+    for joint, motor in description.motors.items():
+        model.armature[model.joints[model.getJointId(joint)].idx_v] += motor.armature
+    model.gravity.linear = np.array(description.gravity)
 
     def visuals(m: pin.Model, dirs: list[str]) -> tuple[pin.GeometryModel | None, str]:
         captured = io.StringIO()
@@ -500,6 +592,7 @@ def _read_mjcf(path: Path, root, file: str) -> _FileContent:
 
     return _FileContent(
         name=description.name or path.stem,
+        source=file,
         model=model,
         passive=description.passive,
         joint_types={},
@@ -507,6 +600,8 @@ def _read_mjcf(path: Path, root, file: str) -> _FileContent:
         floating=description.floating,
         visuals=visuals,
         gears=description.gears,
+        limits={j: m.limit for j, m in description.motors.items() if m.limit is not None},
+        checks=checks,
     )
 
 
