@@ -16,7 +16,8 @@ encoder-like noise (1e-4 rad, 1e-2 rad/s), observer off:
    do there: a softer spring and a heavier payload are harder to track, whatever the
    model).
 
-    python benchmarks/identification.py --json docs/identification.json
+    python benchmarks/identification.py --json docs/identification.json \
+        --figure docs/figures/identification_ur5.png
 """
 
 from __future__ import annotations
@@ -110,8 +111,9 @@ def _scaled(inertia: pin.Inertia) -> pin.Inertia:
     return pin.Inertia(MASS_FACTOR * inertia.mass, inertia.lever, MASS_FACTOR * inertia.inertia)
 
 
-def run_arm(name: str, arm: dict, workdir: Path) -> dict:
-    """Steps 1-3 of the module docstring for one arm."""
+def run_arm(name: str, arm: dict, workdir: Path, figure: Path | None = None) -> dict:
+    """Steps 1-3 of the module docstring for one arm (``figure``: the excitation's fit
+    plot)."""
     robot = load_robot(arm["model"], load_visuals=False)
     scale = ModelScale(stiffness=STIFFNESS_FACTOR, link_mass=((arm["payload"], MASS_FACTOR),))
     settings = MultiSegmentSettings(disturbance_observer=False)
@@ -138,6 +140,10 @@ def run_arm(name: str, arm: dict, workdir: Path) -> dict:
         for source, f in found.items()
     }
     best = found["excitation"]
+    if figure is not None:
+        from predictive_control.viz.identification_plot import plot_identification_fit
+
+        plot_identification_fit(best.series, figure, f"{name}: excitation on the mismatched plant")
     identified_file = write_identified_urdf(
         robot, workdir / f"{name}_identified.urdf", best.passive_joints(), best.link_inertias()
     )
@@ -182,6 +188,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--json", type=Path, help="write the figures here")
     parser.add_argument("--arm", choices=("3dof", "ur5"), action="append", help="(default both)")
+    parser.add_argument("--figure", type=Path, help="the UR5 excitation's fit plot (PNG)")
     args = parser.parse_args()
     load_kernels()
     doc: dict = {
@@ -197,7 +204,8 @@ def main() -> None:
         for name, arm in arms(workdir).items():
             if args.arm and name not in args.arm:
                 continue
-            row = _without_paths(run_arm(name, arm, workdir), workdir)
+            figure = args.figure if name == "ur5" else None
+            row = _without_paths(run_arm(name, arm, workdir, figure), workdir)
             doc["arms"][name] = row
             t = row["tracking"]
             print(

@@ -109,7 +109,8 @@ def test_mjcf_robot_cannot_be_written_as_urdf(tmp_path):
     ("argv", "code", "needle"),
     [
         (["identify"], RecordError.exit_code, "no record given"),
-        (["identify", "{tmp}/nothing"], RecordError.exit_code, "is not a track result"),
+        (["identify", "{tmp}/nothing"], RecordError.exit_code, "no such record"),
+        (["identify", "{tmp}/log.csv.npz"], RecordError.exit_code, "is not a track result"),
         (["identify", "{tmp}/log.csv"], RecordError.exit_code, "a CSV log names no robot"),
         (["identify", "--excite", "--robot", "planar_3dof"], 5, "needs --robot and --out"),
         (["identify", "{result}", "--smoothing", "-1"], 5, "--smoothing"),
@@ -120,6 +121,7 @@ def test_mjcf_robot_cannot_be_written_as_urdf(tmp_path):
 def test_bad_input_is_one_line_and_the_exit_code(result_dir, tmp_path, capsys, argv, code, needle):
     """Every refusal: one line on stderr naming what is wrong, the class's exit code."""
     (tmp_path / "log.csv").write_text("t [s]\n0\n")
+    (tmp_path / "log.csv.npz").mkdir()  # a directory without result.npz
     args = [a.format(tmp=tmp_path, result=result_dir) for a in argv]
     got = main(args)
     _, err = capsys.readouterr()
@@ -189,3 +191,13 @@ def test_ur5_excite_identify_and_track_on_the_mismatched_mujoco_plant(tmp_path, 
     identified = track(str(tmp_path / "id.urdf"), path, plant_robot=str(model),
                        plant_scale=scale, **common)  # fmt: skip
     assert identified.rms_error() <= 1.1 * nominal.rms_error()
+
+
+def test_fit_plot_goes_beside_the_record_by_default(result_dir, capsys):
+    """Without --plot the fit plot is written into the result directory (--no-plot: not)."""
+    plot = result_dir / "identification_fit.png"
+    assert main(["identify", str(result_dir), "--no-plot"]) == 0
+    assert not plot.exists()
+    assert main(["identify", str(result_dir)]) == 0
+    capsys.readouterr()
+    assert plot.read_bytes()[:4] == b"\x89PNG"

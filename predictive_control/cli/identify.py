@@ -100,7 +100,12 @@ def add_parser(sub) -> None:
     add_plant_options(p)
     o = p.add_argument_group("output")
     o.add_argument("--json", type=Path, help="write the estimates and the fit as JSON")
-    o.add_argument("--plot", type=Path, help="write the fit plot (PNG)")
+    o.add_argument(
+        "--plot", type=Path,
+        help="the fit plot (PNG; default identification_fit.png in the result directory, "
+        "or NAME_fit.png beside a CSV)",
+    )  # fmt: skip
+    o.add_argument("--no-plot", action="store_true", help="write no fit plot")
     o.add_argument(
         "--write-urdf", type=Path, metavar="OUT.urdf",
         help="write the robot file with the identified values (track reads it as it is)",
@@ -119,8 +124,30 @@ def _links(items: list[str]) -> list[str]:
     return [n.strip() for item in items for n in item.split(",") if n.strip()]
 
 
+def default_plot(args: argparse.Namespace) -> Path | None:
+    """Where the fit plot goes: ``--plot``, else beside the record (None: --no-plot)."""
+    if args.no_plot:
+        return None
+    if args.plot is not None:
+        return args.plot
+    record = args.out if args.excite else args.record
+    if record is None:
+        return None
+    if record.suffix.lower() == ".csv":
+        return record.with_name(f"{record.stem}_fit.png")
+    return (record if record.suffix.lower() != ".npz" else record.parent) / (
+        "identification_fit.png"
+    )
+
+
 def preflight(args: argparse.Namespace) -> None:
     """Every check that needs no robot and no record: outputs, settings, the mode."""
+    if not args.excite and args.record is not None and not args.record.exists():
+        raise RecordError(
+            "no such record", file=str(args.record),
+            hint="give a 'track --out' directory, its result.npz or a CSV log",
+        )  # fmt: skip
+    args.plot = default_plot(args)
     for path, option in ((args.json, "--json"), (args.plot, "--plot"),
                          (args.write_urdf, "--write-urdf")):  # fmt: skip
         check_writable_file(path, option)

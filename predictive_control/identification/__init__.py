@@ -10,8 +10,9 @@ The stage comes after ``sim/`` (it reads its results and runs its plants) and be
 ``viz/`` (which plots its fit).
 """
 
-from .estimates import Estimate, FitSeries, IdentificationResult
+from .estimates import Estimate, IdentificationResult
 from .excitation import ExcitationSettings, run_excitation
+from .fit_series import FitSeries
 from .identify import identify
 from .record_csv import read_record_csv, write_record_csv
 from .records import MotionRecord, record_from_result

@@ -5,8 +5,9 @@
 forms a user needs: a table (:meth:`~IdentificationResult.describe`), JSON
 (:meth:`~IdentificationResult.summary`), :class:`PassiveJoint` values for ``track``
 (:meth:`~IdentificationResult.passive_joints`), link inertias, the identified robot, and
-the measured and predicted series of each equation for the fit plot. A rest position is
-derived from (k, k q_rest) with its interval by the delta method.
+the measured and predicted series of each equation for the fit plot
+(:mod:`~predictive_control.identification.fit_series`). A rest position is derived from
+(k, k q_rest) with its interval by the delta method.
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ from ..model.physical_parameters import with_parameters
 from ..model.robot import Robot
 from .differentiation import FilteredMotion, Routes, SmoothingDifferentiator
 from .estimation import CONDITION_WARNING, Z_95, Excitation, Fit
+from .fit_series import FitSeries, fit_quality, fit_series
 from .records import MotionRecord
 from .regressor import INERTIAL_NAMES, Regressor
 
@@ -70,30 +72,6 @@ class Estimate:
     ci95: float
     bias: float
     held: str = ""
-
-
-@dataclass(frozen=True)
-class FitSeries:
-    """Measured against predicted generalised force per equation (time on axis 0).
-
-    Attributes:
-        t: Times [s], shape (n,).
-        names: The equations' joints, (R,).
-        passive: Whether each equation is a passive joint's (spring-damper torque) or a
-            motor's (motor torque), (R,).
-        measured: Passive: the spring-damper torque the motion needed; motor: the applied
-            torque [N m], shape (n, R).
-        predicted: Passive: the identified spring-damper law; motor: the torque the
-            identified model needs for the motion, shape (n, R).
-        nominal: The same predictions with the model's nominal values, shape (n, R).
-    """
-
-    t: np.ndarray
-    names: tuple[str, ...]
-    passive: tuple[bool, ...]
-    measured: np.ndarray
-    predicted: np.ndarray
-    nominal: np.ndarray
 
 
 @dataclass(frozen=True, eq=False)
@@ -325,40 +303,11 @@ class IdentificationResult:
     @cached_property
     def series(self) -> FitSeries:
         """Measured against predicted per equation (for the fit plot)."""
-        reg, motion, rows = self.regressor, self.motion, self.regressor.rows
-        residual = self.y - np.einsum("nrp,p->nr", self.A, self.x)
-        residual_nominal = self.y - self.A @ reg.nominal
-        passive_rows = np.all(self.robot.H[rows] == 0, axis=1)
-        spring = reg.passive_torque(self.x, motion.q, motion.v)[:, rows]
-        spring_nominal = reg.passive_torque(reg.nominal, motion.q, motion.v)[:, rows]
-        motor = (motion.tau @ self.robot.H.T)[:, rows]
-        measured = np.where(passive_rows, spring - residual, motor)
-        predicted = np.where(passive_rows, spring, motor - residual)
-        nominal = np.where(passive_rows, spring_nominal, motor - residual_nominal)
-        names = self.robot.joint_names_by_velocity
-        return FitSeries(
-            t=motion.t, names=tuple(names[r] for r in rows),
-            passive=tuple(bool(p) for p in passive_rows), measured=measured,
-            predicted=predicted, nominal=nominal,
-        )  # fmt: skip
+        return fit_series(self)
 
     def fit_quality(self) -> list[dict[str, float | str]]:
         """Per equation: the residual RMS [N m], the measured series' RMS and R^2."""
-        s = self.series
-        out = []
-        for r, name in enumerate(s.names):
-            res = s.measured[:, r] - s.predicted[:, r]
-            spread = float(np.var(s.measured[:, r]))
-            out.append(
-                {
-                    "joint": name,
-                    "equation": "spring-damper" if s.passive[r] else "motor",
-                    "residual_rms": float(np.sqrt(np.mean(res**2))),
-                    "measured_rms": float(np.sqrt(np.mean(s.measured[:, r] ** 2))),
-                    "r2": float(1.0 - np.mean(res**2) / spread) if spread > 0 else float("nan"),
-                }
-            )
-        return out
+        return fit_quality(self.series)
 
 
 def _clipped(inertia: pin.Inertia) -> pin.Inertia:

@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
-from ..identification.estimates import FitSeries
+from ..identification.fit_series import FitSeries
 from .plots import _save
 
 PANEL_HEIGHT_IN = 2.2
