@@ -32,6 +32,7 @@ from ..model.dynamics import PartitionedDynamics
 from ..model.integration import rk4_predict
 from ..problem.basis import TimeBasis
 from ..problem.costs import SectionCost, Weights
+from ..solvers.plan import Plan
 from ..task.tracking_task import TrackingTask
 from .contract import ControllerBase
 from .observer import DisturbanceObserver
@@ -234,7 +235,8 @@ class RecedingHorizonController(ControllerBase):
         terminal_weight_s: float = 0.0,
     ):
         load_kernels()  # once per process: no solve time holds the loading
-        self.dynamics = dynamics
+        self.dynamics = dynamics.create_data()
+        """The controller's model: the given description with a workspace of its own."""
         self.task = task
         self.settings = settings
         self.dt_apply_s = settings.dt_apply_s
@@ -243,7 +245,7 @@ class RecedingHorizonController(ControllerBase):
         """The section cost (resolved for this robot and task)."""
         self.limits = TorqueLimits.of(dynamics.robot, settings.torque_limits)
         """The actuators' torque limits (applied torques are clipped to them)."""
-        self.plan = None
+        self.plan: Plan | None = None
         """The latest plan (the next section's linearisation points come from it)."""
         self.disturbance = np.zeros(dynamics.nv)
         """Estimate of the generalised force the model misses [N m] (disturbance
