@@ -165,10 +165,10 @@ class ExcitationController(ControllerBase):
         torque_limits: np.ndarray,
     ):
         robot = dynamics.robot
-        self._dynamics = dynamics
+        self._dynamics = dynamics.create_data()  # a workspace of its own (not the plant's)
         self._refs = references
         self._act = robot.actuated_v
-        M = dynamics.mass_matrix(_start(robot, references))
+        M = self._dynamics.mass_matrix(_start(robot, references))
         u, a = robot.passive_v, self._act
         felt = M[np.ix_(a, a)]
         if u.size:  # what the motors feel with the passive joints free (Schur complement)
