@@ -49,7 +49,22 @@ def _controllers():
     # ctc-original diverges at 0.53 s (the paper's finding): 0.1 s still runs it
     cases.append(("ctc-original", lambda p: registry.make_controller("ctc-original", p)))
     cases.append(("zero-torque", lambda p: ZeroTorque(p.dynamics.n_inputs)))
+    cases.append(("excitation-pd", _excitation))
     return cases + _peers()
+
+
+def _excitation(problem):
+    """The identification's excitation PD about the benchmark start."""
+    from predictive_control.identification.excitation import (
+        ExcitationController,
+        ExcitationSettings,
+        MultiSine,
+    )
+
+    settings = ExcitationSettings()
+    act = problem.robot.actuated_v
+    refs = MultiSine(problem.q0[act], np.full(act.size, 0.3), settings)
+    return ExcitationController(problem.dynamics, refs, settings, np.full(act.size, np.inf))
 
 
 CONTROLLERS = _controllers()
