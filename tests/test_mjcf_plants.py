@@ -16,6 +16,7 @@ import pytest
 from predictive_control.errors import ModelError, ModelWarning, UnsupportedModelError
 from predictive_control.model.dynamics import PartitionedDynamics
 from predictive_control.model.robot import load_robot
+from predictive_control.sim.plants import PinocchioPlant
 from predictive_control.sim.simulator import SimulationSettings, ZeroTorque, simulate
 from predictive_control.task.trajectory import HalfCircle
 
@@ -60,6 +61,11 @@ def _start(robot) -> np.ndarray:
 
 
 def _free_motion(robot, plant):
+    if plant == "pinocchio":  # one RK4 step of 1 ms on each engine (Cassie's heel spring,
+        # 1218 rad/s, would take the plants' sub-steps: tests/test_stiff_plants.py)
+        plant = PinocchioPlant(PartitionedDynamics(robot), 1e-3, substeps=1)
+    elif plant == "mujoco":
+        plant = MujocoPlant(PartitionedDynamics(robot), 1e-3, integrator="rk4")
     return simulate(
         PartitionedDynamics(robot),
         ZeroTorque(robot.n_actuators),
@@ -83,7 +89,7 @@ def test_zero_torque_motion_of_both_plants_agrees_with_armature_springs_and_grav
     assert pin_run.status == mj_run.status == "ok"
     assert np.ptp(pin_run.q, axis=0).max() > MIN_MOTION_RAD
     assert np.abs(pin_run.q - mj_run.q).max() < ENGINE_FLOOR_RAD
-    no_rotor = MujocoPlant(PartitionedDynamics(robot), 1e-3)
+    no_rotor = MujocoPlant(PartitionedDynamics(robot), 1e-3, integrator="rk4")
     no_rotor.model.dof_armature[:] = 0.0
     assert np.abs(_free_motion(robot, no_rotor).q - pin_run.q).max() > ARMATURE_EFFECT_RAD
 

@@ -15,7 +15,7 @@ from predictive_control.model.dynamics import PartitionedDynamics
 from predictive_control.model.model_error import ModelScale, scaled_robot
 from predictive_control.model.passive_joints import PassiveJoint
 from predictive_control.model.robot import load_robot
-from predictive_control.sim.plants import PlantSpec
+from predictive_control.sim.plants import PinocchioPlant, PlantSpec
 from predictive_control.sim.simulator import SimulationSettings, ZeroTorque, simulate
 from predictive_control.task.trajectory import HalfCircle
 
@@ -105,7 +105,7 @@ H_GENERAL_3DOF = np.array([[1.0, 0.5], [0.2, 1.0], [0.3, -0.4]])
 def test_driven_motion_agrees_for_continuous_joints_and_coupled_motors(name, options, dq0):
     """Driven by an open-loop torque 2 sin(20 t) for 1 s: a continuous passive joint under
     gravity ((cos, sin) in Pinocchio, an angle in MuJoCo) and a coupled actuation matrix
-    move the same on both engines."""
+    move the same on both engines (one RK4 step of 1 ms on each)."""
     with warnings.catch_warnings():  # the pendulum's motor damping is named, not modelled
         warnings.simplefilter("ignore", ModelWarning)
         robot = load_robot(name, load_visuals=False, **options)
@@ -118,9 +118,13 @@ def test_driven_motion_agrees_for_continuous_joints_and_coupled_motors(name, opt
 
     trajectory = HalfCircle(center=(0, 0, 0), radius=0.1, duration_s=1.0)
     st = SimulationSettings(duration_s=1.0, dt_s=1e-3)
+    # The same single RK4 step on both engines: the pendulum's damper on its light link
+    # nears the sub-step bound (h |lambda| ~ 0.5), where the plants would part ways.
+    plants = (PinocchioPlant(dynamics.create_data(), 1e-3, substeps=1),
+              MujocoPlant(dynamics.create_data(), 1e-3, integrator="rk4"))  # fmt: skip
     runs = [
         simulate(dynamics, Sine(robot.n_actuators), trajectory, q0, settings=st, plant=p)
-        for p in ("pinocchio", "mujoco")
+        for p in plants
     ]
     assert runs[0].status == runs[1].status == "ok"
     assert np.ptp(runs[0].v, axis=0).max() > MIN_MOTION_RAD

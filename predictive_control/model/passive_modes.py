@@ -1,4 +1,4 @@
-"""The passive joints' own modes: how fast a spring-damper chain moves with the motors held.
+"""The passive joints' own modes: how fast a spring-damper chain moves.
 
 With the actuated joints held still, the passive coordinates u obey
 ``M_uu u'' = -K u - C u'`` (the passive block of the mass matrix M of Eq. (1), the spring
@@ -6,6 +6,15 @@ and damper matrices of the passive joints). Its eigenvalues are those of the com
 matrix ``[[0, I], [-M_uu^-1 K, -M_uu^-1 C]]``. A stiff spring or a damper on a light link
 gives a fast mode (an overdamped joint relaxes at about c / m_uu); no cost weight of the
 controller changes it, so a message about a fast mode has to say where it comes from.
+
+A plant integrates the arm with the motors' torque given, not held still: its modes are
+those of the whole linearised Eq. (1), x' = A x with x = (dq, dv),
+
+    A = [[0, I], [d q''/dq, d q''/dv]]
+
+(:func:`fastest_free_mode`: the derivatives of Pinocchio's ABA at the generalised force
+``H tau + tau_passive`` held fixed, plus M^-1 dK and M^-1 dC for the passive torque's own
+derivatives dK = -K, dC = -C), which a fixed-step integrator must resolve.
 """
 
 from __future__ import annotations
@@ -59,9 +68,7 @@ def fastest_passive_mode(robot: Robot, q: np.ndarray) -> PassiveMode:
     passive = robot.passive_v
     if passive.size == 0:
         return PassiveMode(0.0, "", 0.0, 0.0)
-    data = robot.model.createData()
-    M = pin.crba(robot.model, data, np.asarray(q, dtype=float))
-    M = np.triu(M) + np.triu(M, 1).T
+    M = _mass_matrix(robot, q)
     M_uu = M[np.ix_(passive, passive)]
     dK, dC = robot.passive_torque_derivatives()
     K, C = -dK[np.ix_(passive, passive)], -dC[np.ix_(passive, passive)]
@@ -84,4 +91,78 @@ def fastest_passive_mode(robot: Robot, q: np.ndarray) -> PassiveMode:
     )
 
 
-__all__ = ["PassiveMode", "fastest_passive_mode"]
+def held_frequencies(robot: Robot, q: np.ndarray) -> np.ndarray:
+    """Natural frequencies of the undamped passive joints with the motors held,
+    sqrt(eig(M_uu^-1 K)) at configuration ``q`` [rad/s], ascending, shape (p,).
+
+    Args:
+        robot: The robot (its springs' k, its model's inertias).
+        q: Configuration, shape (nq,).
+    """
+    passive = robot.passive_v
+    if passive.size == 0:
+        return np.zeros(0)
+    M = _mass_matrix(robot, q)
+    K = -robot.passive_torque_derivatives()[0][np.ix_(passive, passive)]
+    squared = np.linalg.eigvals(np.linalg.solve(M[np.ix_(passive, passive)], K))
+    return np.sort(np.sqrt(np.maximum(squared.real, 0.0)))
+
+
+@dataclass(frozen=True)
+class FreeMode:
+    """The fastest mode of the linearised Eq. (1) with the torque given (module docstring).
+
+    Attributes:
+        rate: max |lambda| of A [1/s].
+        position_rate: sqrt(max |lambda|) of the position block d q''/dq alone [1/s]:
+            the fastest oscillation the springs (and gravity) drive without the
+            dampers; what an integrator implicit in the velocity only (MuJoCo's implicit
+            Euler) still treats explicitly.
+    """
+
+    rate: float
+    position_rate: float
+
+
+def fastest_free_mode(robot: Robot, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> FreeMode:
+    """The fastest mode of the arm under the motor torque ``tau`` held fixed, linearised
+    at (q, v) (module docstring).
+
+    Args:
+        robot: The robot.
+        q: Configuration, shape (nq,).
+        v: Velocity, shape (f,).
+        tau: Motor torque [N m], shape (m,).
+
+    Returns:
+        Its rate and the position block's rate (0 for an arm without modes).
+    """
+    model = robot.model
+    q, v = np.asarray(q, dtype=float), np.asarray(v, dtype=float)
+    generalised = robot.H @ np.asarray(tau, dtype=float) + robot.passive_torque(q, v)
+    data = model.createData()
+    pin.computeABADerivatives(model, data, q, v, generalised)
+    M_inv = np.linalg.inv(_mass_matrix(robot, q))
+    dK, dC = robot.passive_torque_derivatives()
+    a_q = data.ddq_dq + M_inv @ dK
+    a_v = data.ddq_dv + M_inv @ dC
+    f = model.nv
+    A = np.block([[np.zeros((f, f)), np.eye(f)], [a_q, a_v]])
+    rate = float(np.abs(np.linalg.eigvals(A)).max()) if f else 0.0
+    position = float(np.sqrt(np.abs(np.linalg.eigvals(a_q)).max())) if f else 0.0
+    return FreeMode(rate=rate, position_rate=position)
+
+
+def _mass_matrix(robot: Robot, q: np.ndarray) -> np.ndarray:
+    """M(q) by CRBA, symmetric [kg m^2], shape (f, f)."""
+    M = pin.crba(robot.model, robot.model.createData(), np.asarray(q, dtype=float))
+    return np.triu(M) + np.triu(M, 1).T
+
+
+__all__ = [
+    "FreeMode",
+    "PassiveMode",
+    "fastest_free_mode",
+    "fastest_passive_mode",
+    "held_frequencies",
+]

@@ -191,7 +191,8 @@ def planar_chain_mjcf(spec: PlanarChainSpec) -> str:
 
     Each passive joint takes its ``stiffness``, ``damping`` and ``springref`` from a
     ``<default>`` class (``spring1``, ``spring2``, ... one per distinct (k, c)); the other
-    joints are driven by ``<motor>`` elements. Bodies ``link<i>`` and ``tip`` and the
+    joints are driven by ``<motor>`` elements (a motor after a spring in class ``motor``,
+    without spring or damper). Bodies ``link<i>`` and ``tip`` and the
     ``tcp`` site match the URDF's frames of :func:`planar_chain_urdf`; the inertias, lengths
     and masses are the same, so the two files describe the same dynamics.
     """
@@ -216,12 +217,24 @@ def planar_chain_mjcf(spec: PlanarChainSpec) -> str:
             '      <geom rgba="0.95 0.55 0.1 1"/>',
             "    </default>",
         ]
+    if any(i not in spec.passive and any(j < i for j in spec.passive) for i in range(n)):
+        out += [
+            '    <default class="motor">',
+            '      <joint stiffness="0" damping="0"/>',
+            "    </default>",
+        ]
     out += ["  </default>", "  <worldbody>"]
     indent, offset = "    ", 0.0
     for i in range(n):
         m, J, l = spec.masses[i], spec.inertias[i], spec.lengths[i]
-        cls = f' class="{classes[tuple(spec.passive[i])]}"' if i in spec.passive else ""
-        childclass = f' childclass="{classes[tuple(spec.passive[i])]}"' if cls else ""
+        if i in spec.passive:
+            childclass = f' childclass="{classes[tuple(spec.passive[i])]}"'
+        elif any(j < i for j in spec.passive):
+            # A motor after a spring: a body's joints inherit the nearest enclosing
+            # childclass, which would give the motor the spring.
+            childclass = ' childclass="motor"'
+        else:
+            childclass = ""
         out += [
             f'{indent}<body name="link{i + 1}" pos="{_f(offset)} 0 0"{childclass}>',
             f'{indent}  <joint name="{names[i]}"/>',

@@ -23,6 +23,16 @@ file; the toolkit then only sets what URDF cannot say or what its convention fix
 * the plant robot's gravity; ``mjINT_RK4`` at the plant step; link-mass factors on the
   bodies' mass and inertia (the convention of :mod:`~predictive_control.model.model_error`).
 
+A stiff arm (h |lambda_max| > :data:`~predictive_control.sim.substeps.MAX_SUBSTEP_RATE`,
+the rule of the Pinocchio plant's sub-steps, :mod:`~predictive_control.sim.substeps`)
+gets MuJoCo's ``mjINT_IMPLICITFAST`` instead: implicit Euler in the velocity, which takes
+the dampers (the fast, overdamped modes) implicitly, the springs explicitly, in n
+sub-steps of h / n with (h / n) omega_springs <= the same bound (the position block's
+rate, :attr:`~predictive_control.model.passive_modes.FreeMode.position_rate`). Its error
+is first order in h / n. The choice is made when the plant is built (neutral
+configuration), checked at the run's first step and along the run, and said in the
+result's meta (``plant_integration``).
+
 At construction the plant checks MuJoCo's body positions and passive force against the
 toolkit's at a test state (:data:`KINEMATICS_CHECK_TOL_M`, :data:`PASSIVE_CHECK_TOL`), so a
 file the two read differently (a joint ``ref``, a welded root body) or a parameter MuJoCo
@@ -51,12 +61,14 @@ from collections.abc import Callable, Iterator
 import numpy as np
 import pinocchio as pin
 
+from ..checks import one_of
 from ..errors import ModelError, SettingsError, URDFError
 from ..model.dynamics import PartitionedDynamics
 from ..model.mjcf import is_mjcf
 from ..model.model_error import Factors
 from ..model.passive_joints import parse_xml, read_urdf_text
 from .plant_contract import PlantBase
+from .substeps import MAX_SUBSTEP_RATE, ModeWatch, SubSteps, substeps_for
 
 StageTorque = Callable[[float, np.ndarray, np.ndarray], np.ndarray]
 """``torque(t, q, v)`` at an RK4 stage [N m] (as :data:`.plants.StageTorque`, not imported:
@@ -115,6 +127,9 @@ class MujocoPlant(PlantBase):
             Pinocchio model by :func:`~predictive_control.model.model_error.scaled_robot`).
         stage_torque: Call the torque at every RK4 stage (default) or hold the step
             start's torque over the step.
+        integrator: "auto" (RK4, or implicit Euler in sub-steps on a stiff arm: module
+            docstring) or "rk4" (RK4 at the plant step whatever the arm, e.g. to compare
+            it with the Pinocchio plant's single RK4 step).
 
     Raises:
         URDFError: MuJoCo cannot read or compile the file.
@@ -130,7 +145,9 @@ class MujocoPlant(PlantBase):
         dt_s: float,
         link_mass: Factors = (),
         stage_torque: bool = True,
+        integrator: str = "auto",
     ):
+        one_of("integrator", integrator, ("auto", "rk4"))
         self._mj = mujoco = import_mujoco()
         self.dynamics = dynamics
         self.dt_s = dt_s
@@ -163,6 +180,36 @@ class MujocoPlant(PlantBase):
         self._tau = np.zeros(robot.n_actuators)
         self._check_kinematics()
         self._check_passive()
+        self._watch = ModeWatch(
+            robot, robot.neutral(), np.zeros(robot.nv), np.zeros(robot.n_actuators)
+        )
+        self._implicit, self._count = False, 1
+        self._adapt = integrator == "auto"
+        self._choose_integrator()
+
+    def _choose_integrator(self) -> None:
+        """RK4 at the plant step, or (a stiff arm: module docstring) implicit Euler in
+        sub-steps; once implicit, it stays so, and its sub-steps never fall."""
+        watch, h = self._watch, self.dt_s
+        if not self._adapt or (not self._implicit and h * watch.rate_per_s <= MAX_SUBSTEP_RATE):
+            return
+        self._implicit = True
+        self._count = max(self._count, substeps_for(watch.position_rate_per_s, h))
+        m = self.model
+        m.opt.integrator = self._mj.mjtIntegrator.mjINT_IMPLICITFAST
+        m.opt.timestep = h / self._count
+
+    def integration(self) -> SubSteps:
+        """The integrator, its sub-steps and the fastest mode seen so far."""
+        watch = self._watch
+        return SubSteps(
+            "implicitfast" if self._implicit else "rk4",
+            self._count,
+            self.dt_s,
+            watch.rate_per_s,
+            watch.position_rate_per_s,
+            fixed=not self._adapt,
+        )
 
     # -- building --------------------------------------------------------------------
     def _read(self, source: str):
@@ -361,13 +408,25 @@ class MujocoPlant(PlantBase):
         d.qfrc_applied[:] = 0.0
         with self._callback(True):
             self._mj.mj_forward(self.model, d)
+        if self._watch.due(t):
+            self._watch.check(t, q, v, self._tau)
+            self._choose_integrator()
         return self._to_pin_v(d.qacc), self._tau
 
     def advance(self) -> tuple[np.ndarray, np.ndarray]:
-        """Stages 2-4 and the update: MuJoCo's ``mj_RungeKutta(m, d, 4)``."""
+        """Stages 2-4 and the update: MuJoCo's ``mj_RungeKutta(m, d, 4)``; on a stiff arm
+        ``mj_implicit`` in each sub-step, the torque asked at each sub-step's start."""
         d = self.data
         with self._callback(self.stage_torque):
-            self._mj.mj_RungeKutta(self.model, d, 4)
+            if self._implicit:
+                t_end = d.time + self.dt_s
+                for i in range(self._count):
+                    if i > 0:  # (the first sub-step's forward pass is the step start's)
+                        self._mj.mj_forward(self.model, d)
+                    self._mj.mj_implicit(self.model, d)
+                d.time = t_end
+            else:
+                self._mj.mj_RungeKutta(self.model, d, 4)
         for name, adr in self._wrapped:
             deflection = d.qpos[adr] - self.model.qpos_spring[adr]
             if abs(deflection) > np.pi:

@@ -14,6 +14,7 @@ from typing import Protocol
 import numpy as np
 
 from ..model.dynamics import PartitionedDynamics
+from .substeps import SubSteps
 
 StageTorque = Callable[[float, np.ndarray, np.ndarray], np.ndarray]
 """``torque(t, q, v)``: the actuator torque [N m] at an integrator stage, shape (m,)."""
@@ -61,6 +62,10 @@ class Plant(Protocol):
     ) -> tuple | None:
         """The whole step in one call, or None where :meth:`start_open_loop` is needed."""
 
+    def integration(self) -> SubSteps | None:
+        """What the plant did with its steps: integrator, sub-steps, the fastest mode
+        (:mod:`~predictive_control.sim.substeps`); None where the plant does not say."""
+
 
 class PlantBase:
     """Defaults of a plant without the open-loop fast path: a step's known stage torques
@@ -78,6 +83,10 @@ class PlantBase:
         self, t: float, q: np.ndarray, v: np.ndarray, torque: StageTorque, known: tuple
     ) -> tuple | None:
         """No one-call step."""
+        return None
+
+    def integration(self) -> SubSteps | None:
+        """Nothing said about the integration."""
         return None
 
 

@@ -6,10 +6,13 @@ dynamics. Two engines:
 
 * :class:`PinocchioPlant`: the paper's plant (Sec. 3), classical fourth-order Runge-Kutta
   over Pinocchio's ABA with the passive torque, the torque recomputed at each of the four
-  stages. This is the default and the reference of the benchmark figures.
+  stages. This is the default and the reference of the benchmark figures. Where the arm
+  has a mode too fast for the step (stiff springs, dampers on light links), each step is
+  n RK4 sub-steps, the torque recomputed at each sub-step's stages
+  (:mod:`~predictive_control.sim.substeps`).
 * :class:`~predictive_control.sim.mujoco_plant.MujocoPlant` (optional ``[mujoco]`` extra):
   MuJoCo's own RK4 (``mj_RungeKutta``) over MuJoCo's dynamics compiled from the same robot
-  file, an engine independent of the controller's.
+  file, an engine independent of the controller's; its implicit integrator on a stiff arm.
 
 :class:`PlantSpec` says which engine and which plant robot (the controller's, another file,
 or the controller's with scaled parameters, :mod:`predictive_control.model.model_error`);
@@ -25,12 +28,14 @@ from dataclasses import dataclass, field
 import numpy as np
 import pinocchio as pin
 
+from ..checks import integer
 from ..errors import SettingsError
 from ..model.dynamics import PartitionedDynamics
 from ..model.model_error import ModelScale, load_plant_robot, scaled_robot
 from ..model.robot import Robot
 from . import step_kernels
 from .plant_contract import Plant, PlantBase, StageTorque
+from .substeps import ModeWatch, SubSteps, substeps_for
 
 ENGINES = ("pinocchio", "mujoco")
 """Plant engines."""
@@ -43,19 +48,39 @@ _open_loop_update = step_kernels.open_loop_update
 
 
 class PinocchioPlant(PlantBase):
-    """Fixed-step classical RK4 over Pinocchio's forward dynamics (paper Sec. 3).
+    """Fixed-step classical RK4 over Pinocchio's forward dynamics (paper Sec. 3), in n
+    sub-steps per step where the arm's fastest mode needs them.
+
+    The number of sub-steps n is the least with (h / n) |lambda_max| <=
+    :data:`~predictive_control.sim.substeps.MAX_SUBSTEP_RATE` for the arm's fastest
+    mode, found at the neutral configuration when the plant is built, at the run's first
+    step and every :data:`~predictive_control.sim.substeps.RECHECK_INTERVAL_S` after
+    (never lowered). With n = 1 a step is the one RK4 step of the paper's plant, bit for
+    bit; with n > 1 each sub-step is an RK4 step of h / n whose four stages ask the
+    stage torque at their own times and states (the open-loop fast path is then off: a
+    step's three known torques do not cover its sub-stages).
 
     Args:
         dynamics: The plant robot's dynamics (ABA with the passive torque).
         dt_s: RK4 step h [s].
+        substeps: A fixed n instead of the rule (1: never sub-step).
     """
 
     engine = "pinocchio"
-    supports_open_loop = True
 
-    def __init__(self, dynamics: PartitionedDynamics, dt_s: float):
+    def __init__(self, dynamics: PartitionedDynamics, dt_s: float, substeps: int | None = None):
         self.dynamics = dynamics
         self.dt_s = dt_s
+        robot = dynamics.robot
+        self._fixed = substeps is not None
+        self._watch = ModeWatch(
+            robot, robot.neutral(), np.zeros(robot.nv), np.zeros(robot.n_actuators)
+        )
+        self._count = (
+            integer("substeps", substeps, minimum=1)
+            if self._fixed
+            else substeps_for(self._watch.rate_per_s, dt_s)
+        )
         self._model = dynamics.model
         self._euclidean = self._model.nq == self._model.nv
         self._step: tuple | None = None
@@ -74,6 +99,25 @@ class PinocchioPlant(PlantBase):
         """What :meth:`step_open_loop` reads, in one tuple (the rows: views of the work
         array, the stages' states and their force)."""
 
+    @property
+    def supports_open_loop(self) -> bool:
+        """Whether a step's three known stage torques cover it (one sub-step)."""
+        return self._count == 1
+
+    def integration(self) -> SubSteps:
+        """The integrator, the sub-steps and the fastest mode seen so far."""
+        watch = self._watch
+        return SubSteps("rk4", self._count, self.dt_s, watch.rate_per_s,
+                        watch.position_rate_per_s, fixed=self._fixed)  # fmt: skip
+
+    def _check_mode(self, t: float, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> None:
+        """The fastest mode at a step start when a check is due; more sub-steps if needed."""
+        if self._watch.due(t):
+            self._watch.check(t, q, v, tau)
+            if not self._fixed:
+                needed = substeps_for(self._watch.rate_per_s, self.dt_s)
+                self._count = max(self._count, needed)
+
     def start(
         self, t: float, q: np.ndarray, v: np.ndarray, torque: StageTorque
     ) -> tuple[np.ndarray, np.ndarray]:
@@ -82,6 +126,7 @@ class PinocchioPlant(PlantBase):
         a = self.dynamics.forward_dynamics(q, v, tau)
         self._step = (t, q, v, a, torque)
         self._known = None
+        self._check_mode(t, q, v, tau)
         return a, tau
 
     def start_open_loop(
@@ -96,6 +141,9 @@ class PinocchioPlant(PlantBase):
             return self.start(t, q, v, torque)
         tau = known[0]
         if not math.isfinite(sum(tau.tolist())):
+            return self.start(t, q, v, torque)
+        self._check_mode(t, q, v, tau)
+        if self._count > 1:
             return self.start(t, q, v, torque)
         a = self.dynamics.forward_dynamics(q, v, tau)
         self._step = (t, q, v, a, torque)
@@ -114,10 +162,14 @@ class PinocchioPlant(PlantBase):
             begun as :meth:`start_open_loop` begins it: :meth:`advance` finishes it, calling
             ``torque`` there, after the caller has looked at the step start); None, with
             nothing begun, where the step needs :meth:`start_open_loop` (the first torque
-            not finite, or q not Euclidean).
+            not finite, q not Euclidean, or sub-steps).
         """
         tau = known[0]
         if not self._euclidean:
+            return None
+        if self._watch.due(t):
+            self._check_mode(t, q, v, tau)
+        if self._count > 1:
             return None
         model, data, terms, W, h, half, q2, v2, q3, v3, q4, v4, force = self._open_loop
         # The first stage's force with (q, v) kept in the work array (False: tau is not
@@ -142,11 +194,13 @@ class PinocchioPlant(PlantBase):
         return a1, tau, None, None, False
 
     def advance(self) -> tuple[np.ndarray, np.ndarray]:
-        """Stages k2-k4 and the RK4 update."""
+        """Stages k2-k4 and the RK4 update (of every sub-step)."""
         if not self._euclidean:
             return self._advance_manifold()
         if self._known is not None:
             return self._advance_known()
+        if self._count > 1:
+            return self._advance_substeps()
         t, q, v, a1, torque = self._step
         h, fd, stage, empty = self.dt_s, self.dynamics.forward_dynamics, _stage_state, np.empty
         n, half = q.shape[0], 0.5 * h
@@ -161,6 +215,31 @@ class PinocchioPlant(PlantBase):
         q_new, v_new = empty(n), empty(n)
         _rk4_update(q, v, v2, v3, v4, a1, a2, a3, a4, h, q_new, v_new)
         return q_new, v_new
+
+    def _advance_substeps(self) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`advance` in n RK4 sub-steps of h / n: the first from the step start's
+        k1, each later one from its own start, every stage's torque asked at its time."""
+        t, q, v, a1, torque = self._step
+        count, fd = self._count, self.dynamics.forward_dynamics
+        stage, empty = _stage_state, np.empty
+        h = self.dt_s / count
+        n, half = q.shape[0], 0.5 * h
+        for i in range(count):
+            t_i = t + i * h
+            t_end = t + self.dt_s if i == count - 1 else t + (i + 1) * h
+            if i > 0:
+                a1 = fd(q, v, torque(t_i, q, v))
+            q2, v2, q3, v3, q4, v4 = empty(n), empty(n), empty(n), empty(n), empty(n), empty(n)
+            stage(q, v, v, a1, half, q2, v2)
+            a2 = fd(q2, v2, torque(t_i + half, q2, v2))
+            stage(q, v, v2, a2, half, q3, v3)
+            a3 = fd(q3, v3, torque(t_i + half, q3, v3))
+            stage(q, v, v3, a3, h, q4, v4)
+            a4 = fd(q4, v4, torque(t_end, q4, v4))
+            q_new, v_new = empty(n), empty(n)
+            _rk4_update(q, v, v2, v3, v4, a1, a2, a3, a4, h, q_new, v_new)
+            q, v = q_new, v_new
+        return q, v
 
     def _advance_known(self) -> tuple[np.ndarray, np.ndarray]:
         """:meth:`advance` with the stage torques known (:meth:`start_open_loop`): each
@@ -190,23 +269,29 @@ class PinocchioPlant(PlantBase):
         return q_new, v_new
 
     def _advance_manifold(self) -> tuple[np.ndarray, np.ndarray]:
-        """:meth:`advance` where q is not Euclidean (``pin.integrate`` for q + dq)."""
+        """:meth:`advance` where q is not Euclidean (``pin.integrate`` for q + dq), in
+        the step's sub-steps (one: the paper's step)."""
         t, q, v, a, torque = self._step
-        h = self.dt_s
+        count = self._count
+        h = self.dt_s / count
         fd = self.dynamics.forward_dynamics
 
         def deriv(t_: float, q_: np.ndarray, v_: np.ndarray) -> np.ndarray:
             return fd(q_, v_, torque(t_, q_, v_))
 
-        k1v, k1q = a, v
-        q2, v2 = self._add(q, 0.5 * h * k1q), v + 0.5 * h * k1v
-        k2v = deriv(t + 0.5 * h, q2, v2)
-        q3, v3 = self._add(q, 0.5 * h * v2), v + 0.5 * h * k2v
-        k3v = deriv(t + 0.5 * h, q3, v3)
-        q4, v4 = self._add(q, h * v3), v + h * k3v
-        k4v = deriv(t + h, q4, v4)
-        q = self._add(q, h / 6.0 * (k1q + 2 * v2 + 2 * v3 + v4))
-        v = v + h / 6.0 * (k1v + 2 * k2v + 2 * k3v + k4v)
+        for i in range(count):
+            t_i = t + i * h
+            t_end = t + self.dt_s if i == count - 1 else t + (i + 1) * h
+            k1v = a if i == 0 else deriv(t_i, q, v)
+            k1q = v
+            q2, v2 = self._add(q, 0.5 * h * k1q), v + 0.5 * h * k1v
+            k2v = deriv(t_i + 0.5 * h, q2, v2)
+            q3, v3 = self._add(q, 0.5 * h * v2), v + 0.5 * h * k2v
+            k3v = deriv(t_i + 0.5 * h, q3, v3)
+            q4, v4 = self._add(q, h * v3), v + h * k3v
+            k4v = deriv(t_end, q4, v4)
+            q = self._add(q, h / 6.0 * (k1q + 2 * v2 + 2 * v3 + v4))
+            v = v + h / 6.0 * (k1v + 2 * k2v + 2 * k3v + k4v)
         return q, v
 
     def _add(self, q: np.ndarray, dq: np.ndarray) -> np.ndarray:

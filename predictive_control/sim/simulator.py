@@ -295,6 +295,9 @@ def simulate(
     Tn = T[:n]
     run_meta = {"dt_s": h, "duration_s": settings.duration_s, "axes": axes, "plant": plant_meta}
     run_meta["gravity_m_s2"] = [float(g) for g in model.gravity.linear]
+    integration = sim_plant.integration()
+    if integration is not None:
+        run_meta["plant_integration"] = integration.meta()
     if noise.active:
         run_meta["noise"] = noise.describe()
     result = SimulationResult(
