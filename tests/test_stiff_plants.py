@@ -333,3 +333,25 @@ def test_mujoco_implicit_error_is_first_order(falling_arm):
         steps.append(result.meta["plant_integration"]["substep_s"])
     assert steps[0] / steps[1] == pytest.approx(4 / 3)
     assert errors[0] / errors[1] == pytest.approx(steps[0] / steps[1], rel=EULER_ORDER_RTOL)
+
+
+@pytest.mark.slow
+def test_track_says_what_the_plant_did(capsys, tmp_path):
+    """``track`` on the lightly damped flexible arm (the suite's half circle, the paper's
+    method: 2 s at 6 sub-steps) prints one note line with the plant's sub-steps and the
+    mode that needs them, and keeps them in summary.json's meta."""
+    from predictive_control.cli import main
+
+    light = [f"--passive=A{i}:200:0.02" for i in (2, 3, 4, 6, 7, 8)]
+    out = tmp_path / "run"
+    argv = ["track", "flexible_arm", *light, "--q0=-0.5236,0,0,0,1.0472,0,0,0",
+            "--radius", "0.1", "--path-duration", "2", "--hold", "0", "--method", "vpc-paper",
+            "--quiet", "--no-plots", "--out", str(out)]  # fmt: skip
+    assert main(argv) == 0
+    err = capsys.readouterr().err
+    notes = [line for line in err.splitlines() if "sub-steps" in line]
+    assert len(notes) == 1 and "6 RK4 sub-steps" in notes[0] and "2676 1/s" in notes[0]
+    import json
+
+    said = json.loads((out / "summary.json").read_text())["meta"]["plant_integration"]
+    assert said["substeps"] == 6 and not said["plain"]

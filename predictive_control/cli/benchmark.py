@@ -81,11 +81,12 @@ def add_parser(sub) -> None:
     )
     p.add_argument(
         "--suite",
-        choices=("paper", "arms", "limited"),
+        choices=("paper", "arms", "limited", "flexible"),
         default="paper",
         help="paper: the 3DoF/4DoF benchmark (default); arms: UR5, UR10 and Panda from "
         "example-robot-data with gravity; limited: the 3DoF arm at 33 / 26 N m over "
-        "horizons of 0.4-1.2 s (with --peer crocoddyl: Box-FDDP beside it)",
+        "horizons of 0.4-1.2 s (with --peer crocoddyl: Box-FDDP beside it); flexible: the "
+        "bundled flexible-link arm on a 10 cm half circle, damped as in its file and lightly",
     )
     add_controller_options(p)
     add_plant_options(p)

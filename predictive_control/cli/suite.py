@@ -1,5 +1,6 @@
-"""``benchmark --suite arms|limited``: real arms under gravity, the torque-limited 3DoF arm,
-with the Crocoddyl peer beside ours (``--peer crocoddyl``)."""
+"""``benchmark --suite arms|limited|flexible``: real arms under gravity, the torque-limited
+3DoF arm, the flexible-link arm, with the Crocoddyl peer beside ours (``--peer crocoddyl``;
+not on the flexible arm)."""
 
 from __future__ import annotations
 
@@ -12,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import ModelWarning
+from ..errors import FastModeError, ModelWarning, SettingsNote
 from ..experiments import suites
 from ..experiments.benchmark import machine_description
 from ..experiments.warmup import load_kernels
@@ -40,13 +41,24 @@ def peer_cases(suite: str) -> list[tuple[str, Any, Any]]:
 
 @contextlib.contextmanager
 def model_warnings_as_notes():
-    """Print each ModelWarning of loading a robot once, as one line."""
+    """Print each ModelWarning (of loading a robot) and SettingsNote (e.g. segments raised
+    for a fast mode) once, as one line."""
+    notes = (ModelWarning, SettingsNote)
     with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always", ModelWarning)
+        for category in notes:
+            warnings.simplefilter("always", category)
         yield
     for message in dict.fromkeys(str(w.message) for w in caught
-                                 if issubclass(w.category, ModelWarning)):  # fmt: skip
+                                 if issubclass(w.category, notes)):  # fmt: skip
         print(f"predictive-control: note: {message}", file=sys.stderr)
+
+
+SUITE_CASES = {
+    "arms": suites.arm_cases,
+    "limited": suites.limited_cases,
+    "flexible": suites.flexible_cases,
+}
+"""The cases of each suite."""
 
 
 def row_of(case: str, method: str, result, limits) -> dict[str, Any]:
@@ -60,7 +72,7 @@ def run_suite(args: argparse.Namespace) -> int:
     """Run the suite; exit 0, 130 when interrupted (finished rows kept)."""
     suite = args.suite
     with model_warnings_as_notes():
-        cases = suites.arm_cases() if suite == "arms" else suites.limited_cases()
+        cases = SUITE_CASES[suite]()
     rows: list[dict[str, Any]] = []
     interrupted = False
 
@@ -77,8 +89,16 @@ def run_suite(args: argparse.Namespace) -> int:
                 ) as bar,
                 model_warnings_as_notes(),
             ):
-                result, limits = suites.run_suite_case(case, progress=bar)
+                try:
+                    result, limits = suites.run_suite_case(case, progress=bar)
+                except FastModeError as exc:  # track's refusal, as a row
+                    rows.append(refused_row(case, exc))
+                    save_rows()
+                    continue
             row = row_of(case.case, case.method, result, limits)
+            integration = result.meta.get("plant_integration")
+            if integration is not None and not integration["plain"]:
+                row["plant_integration"] = integration
             settings = result.meta.get("settings") or {}
             row.update({k: settings[k] for k in ("horizon_s", "segments") if k in settings})
             rows.append(row)
@@ -87,8 +107,11 @@ def run_suite(args: argparse.Namespace) -> int:
                 interrupted = True
                 break
         if not interrupted and "crocoddyl" in (args.peer or []):
-            rows.extend(peer_rows(suite, args.quiet))
-            save_rows()
+            if suite == "flexible":
+                print("peer skipped: the flexible suite has no Crocoddyl settings", file=sys.stderr)
+            else:
+                rows.extend(peer_rows(suite, args.quiet))
+                save_rows()
     except KeyboardInterrupt:
         interrupted = True
         save_rows()
@@ -97,6 +120,13 @@ def run_suite(args: argparse.Namespace) -> int:
         print("interrupted: the finished rows are kept", file=sys.stderr)
         return 130
     return 0
+
+
+def refused_row(case: suites.SuiteCase, exc: FastModeError) -> dict[str, Any]:
+    """The row of a case ``track`` refuses for its fast mode: status "refused", the
+    message and the segments it would need."""
+    return {"case": case.case, "method": case.method, "status": "refused",
+            "message": str(exc), "segments_needed": exc.needed}  # fmt: skip
 
 
 def peer_rows(suite: str, quiet: bool) -> list[dict[str, Any]]:
@@ -137,8 +167,8 @@ def format_suite(rows: list[dict[str, Any]], suite: str) -> str:
     lines = [f"suite {suite}", header, "-" * len(header)]
     peer_rms = {r["case"]: r.get("rms_error_m") for r in rows if r["method"] == PEER_NAME}
     for r in rows:
-        if r.get("status") == "skipped":
-            lines.append(f"{r['case']:22} {r['method']:17} skipped: {r.get('message', '')}")
+        if r.get("status") in ("skipped", "refused"):
+            lines.append(f"{r['case']:22} {r['method']:17} {r['status']}: {r.get('message', '')}")
             continue
         ok = r["status"] in ("ok", "poor")
         over = r.get("torque_over_limit")
@@ -158,7 +188,24 @@ def format_suite(rows: list[dict[str, Any]], suite: str) -> str:
         if r["method"] != PEER_NAME and peer and ok and r.get("rms_error_m") is not None:
             line += f"  RMS ours/peer {r['rms_error_m'] / peer:.2f}"
         lines.append(line)
-    if suite == "arms":
+    for r in rows:
+        if "plant_integration" in r:
+            said = r["plant_integration"]
+            segments = f"; {r['segments']} segments" if "segments" in r else ""
+            lines.append(
+                f"{r['case']} {r['method']}: plant {said['integrator']}, {said['substeps']} "
+                f"sub-steps of {1e6 * said['substep_s']:.3g} us (fastest mode "
+                f"{said['fastest_mode_per_s']:.0f} 1/s){segments}"
+            )
+    if suite == "flexible":
+        met = [r["case"] for r in rows if suites.flexible_floors_ok(r)]
+        lines.append(
+            f"floors (issue 22): status ok, RMS <= {1000 * suites.FLEXIBLE_RMS_FLOOR_M:g} mm, "
+            f"mean t_opt < {1000 * suites.FLEXIBLE_T_OPT_MEAN_FLOOR_S:g} ms, max t_opt < "
+            f"{1000 * suites.FLEXIBLE_T_OPT_MAX_FLOOR_S:g} ms, no refusal; met by: "
+            f"{', '.join(met) or 'none'}."
+        )
+    elif suite == "arms":
         lines.append(
             f"floors: status ok, RMS <= {1000 * suites.ARM_RMS_FLOOR_M:g} mm, max <= "
             f"{1000 * suites.ARM_MAX_FLOOR_M:g} mm, <= 2x the peer's RMS, joints <= "

@@ -346,6 +346,9 @@ def run(args: argparse.Namespace) -> int:
             "model_notes": list(problem.robot.notes),
         }
     )
+    integration = result.meta.get("plant_integration")
+    if integration is not None and not integration["plain"]:  # sub-steps or implicit
+        print(f"predictive-control: note: {integration['description']}", file=sys.stderr)
     poor = result.status == "poor"
     tolerance_m = result.meta["max_error_tolerance_m"]
     summary = result.summary()

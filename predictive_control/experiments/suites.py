@@ -15,12 +15,20 @@ as a user would set it up (:func:`arm_suite`):
 |tau_1| <= 33 N m and |tau_2| <= 26 N m (unlimited peaks 36.4 / 28.4 N m), over horizons
 of 0.4, 0.8 and 1.2 s (:func:`limited_suite`).
 
+``benchmark --suite flexible`` runs the bundled flexible-link arm (``robots/flexible_arm.md``:
+two motors, six stiff, damped springs) on a 10 cm half circle in 2 s + 0.5 s hold, with the
+file's damping (c = 0.5 N m s/rad) and with light damping (c = 0.02), the multi-segment
+controller through the same fast-mode check as ``track`` (more segments with a note, or a
+refusal that says why) and the paper's method beside it (:func:`flexible_cases`). Its
+floors (:data:`FLEXIBLE_RMS_FLOOR_M`, ...) are issue 22's.
+
 Every row carries the suite's checks (:func:`suite_checks`): status, RMS and max error,
 the fastest joint, the torques against the limits.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 from functools import lru_cache
@@ -28,15 +36,18 @@ from typing import Any
 
 import numpy as np
 
-from ..control.multisegment import MultiSegmentSettings
+from ..control.multisegment import MultiSegmentController, MultiSegmentSettings
 from ..control.paper import PredictiveSettings
+from ..model.flexible_link import FLEXIBLE_ARM
 from ..model.passive_joints import PassiveJoint
 from ..model.robot import load_robot
 from ..sim.result import SimulationResult
+from ..sim.simulator import SimulationSettings
 from ..task.trajectory import HalfCircle
 from . import registry
 from .benchmark_arms import load_benchmark
 from .scenario import Scenario, TrackingProblem
+from .tracking import segments_for_fast_modes
 
 UR_Q0 = (0.0, -1.2, 1.5, -1.8, -1.57, 0.0)
 PANDA_Q0 = (0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785)
@@ -63,6 +74,20 @@ case accurate. Picked by ``benchmarks/spatial_settings.py`` (``docs/spatial_sett
 the fastest run of a grid over H in {0.2, 0.25, 0.3, 0.4} s (and the defaults) whose RMS
 stays within the suite's floors and within 1.5x the Crocoddyl peer's. ``track`` keeps
 the defaults for every arm."""
+
+FLEXIBLE_Q0 = (-math.pi / 6, 0.0, 0.0, 0.0, math.pi / 3, 0.0, 0.0, 0.0)
+"""The flexible arm's start: motors at -30 and +60 deg, springs relaxed (TCP at
+(0.5196, 0) m)."""
+FLEXIBLE_RADIUS_M = 0.1
+"""The flexible arm's half circle: radius 10 cm, from the TCP, counter-clockwise."""
+FLEXIBLE_LIGHT_DAMPING = 0.02
+"""The light-damping variant's c on every spring [N m s/rad] (the file's: 0.5)."""
+FLEXIBLE_RMS_FLOOR_M = 0.5e-3
+"""Issue 22's floors for the flexible arm: RMS error [m], ..."""
+FLEXIBLE_T_OPT_MEAN_FLOOR_S = 5e-3
+"""... mean solve time [s] ..."""
+FLEXIBLE_T_OPT_MAX_FLOOR_S = 10e-3
+"""... and longest solve time [s] (and status ok, no refusal for fast modes)."""
 
 
 @lru_cache(maxsize=8)
@@ -116,6 +141,25 @@ def arm_suite() -> dict[str, Scenario]:
     }
 
 
+def flexible_suite() -> dict[str, Scenario]:
+    """The flexible-arm cases: the file's damping and the light one (module docstring)."""
+    tcp = _tcp_at("flexible_arm", FLEXIBLE_Q0)
+    path = HalfCircle(
+        center=(tcp[0] - FLEXIBLE_RADIUS_M, tcp[1]), radius=FLEXIBLE_RADIUS_M, duration_s=2.0
+    )
+    light = tuple(
+        PassiveJoint(f"A{i + 1}", k, FLEXIBLE_LIGHT_DAMPING) for i, (k, _) in
+        sorted(FLEXIBLE_ARM.passive.items())
+    )  # fmt: skip
+    base = Scenario("flexible_arm", path, q0=FLEXIBLE_Q0, duration_s=2.5)
+    return {
+        "flexible c=0.5": replace(base, name="flexible c=0.5"),
+        f"flexible c={FLEXIBLE_LIGHT_DAMPING:g}": replace(
+            base, passive=light, name=f"flexible c={FLEXIBLE_LIGHT_DAMPING:g}"
+        ),
+    }
+
+
 @dataclass(frozen=True)
 class SuiteCase:
     """One row to run: a problem, a method and its settings.
@@ -126,6 +170,8 @@ class SuiteCase:
         method: A registered method, or ``crocoddyl-fddp`` (the peer).
         settings: The method's settings.
         duration_s: The run's simulated time [s] (for progress bars).
+        fast_mode_check: Run ``track``'s fast-mode check on the multi-segment controller
+            before the run (more segments with a SettingsNote, or a FastModeError).
     """
 
     case: str
@@ -133,6 +179,7 @@ class SuiteCase:
     method: str
     settings: Any = None
     duration_s: float = 10.0
+    fast_mode_check: bool = False
 
 
 def arm_cases(methods: tuple[str, ...] = ("vpc-multisegment",)) -> list[SuiteCase]:
@@ -169,16 +216,47 @@ def limited_cases() -> list[SuiteCase]:
     return cases
 
 
+def flexible_cases(
+    methods: tuple[str, ...] = ("vpc-multisegment", "vpc-paper"),
+) -> list[SuiteCase]:
+    """The flexible arm with both dampings, each method at its defaults (the multi-segment
+    controller through ``track``'s fast-mode check)."""
+    return [
+        SuiteCase(name, s.build, m, None, s.duration_s, fast_mode_check=True)
+        for name, s in flexible_suite().items()
+        for m in methods
+    ]
+
+
 def run_suite_case(case: SuiteCase, progress=None) -> tuple[SimulationResult, np.ndarray]:
     """Simulate one case (our controllers; the peer's rows come from the peer module).
 
     Returns:
         (result, the motors' torque limits [N m]).
+
+    Raises:
+        FastModeError: A case with ``fast_mode_check`` whose fast mode needs more segments
+            than ``track`` raises them to by itself.
     """
     problem = case.problem()
     controller = registry.make_controller(case.method, problem, case.settings)
+    if case.fast_mode_check and isinstance(controller, MultiSegmentController):
+        dt_s = SimulationSettings().dt_s  # (the plant step problem.simulate takes)
+        controller = segments_for_fast_modes(controller, problem, case.method, dt_s, True)
     result = problem.simulate(controller, progress=progress, meta={"case": case.case})
     return result, controller.limits.upper
+
+
+def flexible_floors_ok(row: dict[str, Any]) -> bool:
+    """Whether a flexible-arm row meets issue 22's floors (status ok, RMS, mean and max
+    solve time)."""
+    mean, worst = row.get("t_opt_mean_s"), row.get("t_opt_max_s")
+    return (
+        row.get("status") == "ok"
+        and (row.get("rms_error_m") or math.inf) <= FLEXIBLE_RMS_FLOOR_M
+        and mean is not None and mean < FLEXIBLE_T_OPT_MEAN_FLOOR_S
+        and worst is not None and worst < FLEXIBLE_T_OPT_MAX_FLOOR_S
+    )  # fmt: skip
 
 
 def suite_checks(result: SimulationResult, limits: np.ndarray | None) -> dict[str, Any]:

@@ -138,7 +138,7 @@ def prepare_track(
                         len(trajectory.axes))  # fmt: skip
     controller = registry.make_controller(method, problem, settings, dt_s)
     if isinstance(controller, MultiSegmentController):
-        controller = _segments_for_fast_modes(controller, problem, method, dt_s, adapt_segments)
+        controller = segments_for_fast_modes(controller, problem, method, dt_s, adapt_segments)
     load_kernels()  # before the run: not counted in its first solve time
     options = dict(plant=plant, plant_robot=plant_robot, plant_scale=scale, noise_q=noise_q,
                    noise_v=noise_v, seed=seed)  # fmt: skip
@@ -196,7 +196,7 @@ def track(
     return prepare_track(robot, trajectory, **options).run(progress)
 
 
-def _segments_for_fast_modes(
+def segments_for_fast_modes(
     controller: MultiSegmentController, problem: TrackingProblem, method: str, dt_s: float,
     adapt: bool,
 ) -> MultiSegmentController:  # fmt: skip

@@ -2,7 +2,7 @@
 
 One place for the RK4 steps that predict a robot's motion from a model (the controllers'
 prediction over a computation delay, the Crocoddyl peer's); the plant's own integrator is
-:class:`~predictive_control.sim.plants.PinocchioPlant`, which calls the controller at each
+:class:`~predictive_control.sim.pinocchio_plant.PinocchioPlant`, which calls the controller at each
 stage.
 """
 

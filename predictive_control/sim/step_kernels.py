@@ -1,7 +1,7 @@
 """The arithmetic of one closed-loop step, compiled: the plant's RK4 update and the
 divergence check.
 
-The plant (:class:`~predictive_control.sim.plants.PinocchioPlant`) integrates Eq. (1) by
+The plant (:class:`~predictive_control.sim.pinocchio_plant.PinocchioPlant`) integrates Eq. (1) by
 the classical fourth-order Runge-Kutta method (paper Sec. 3): from (q, v) and the stage
 slopes (v_i, q''_i),
 

@@ -124,6 +124,8 @@ class SubSteps:
             "position_rate_per_s": self.position_rate_per_s,
             "max_substep_rate": self.bound,
             "fixed": self.fixed,
+            "plain": self.is_plain,
+            "description": self.describe(),
         }
 
 
