@@ -179,10 +179,11 @@ def format_suite(rows: list[dict[str, Any]], suite: str) -> str:
             else "-"
         )
         status = r["status"] if r["status"] != "diverged" else f"div@{r['diverged_at_s']:.2f}"
+        speed = float("nan") if r.get("max_joint_speed") is None else r["max_joint_speed"]
         line = (
             f"{r['case']:22} {r['method']:17} {status:9} "
             f"{mm(r['rms_error_m'] if ok else None):>9} {mm(r['max_error_m'] if ok else None):>9} "
-            f"{r.get('max_joint_speed', float('nan')):8.2f} {over_text:>20} {t_opt:>20}"
+            f"{speed:8.2f} {over_text:>20} {t_opt:>20}"
         )
         peer = peer_rms.get(r["case"])
         if r["method"] != PEER_NAME and peer and ok and r.get("rms_error_m") is not None:

@@ -261,10 +261,10 @@ def flexible_floors_ok(row: dict[str, Any]) -> bool:
 
 def suite_checks(result: SimulationResult, limits: np.ndarray | None) -> dict[str, Any]:
     """The figures the suite's floors are about."""
-    speed = float(np.max(np.abs(result.v))) if result.v.size else float("nan")
+    speed = float(np.max(np.abs(result.v))) if result.v.size else None  # (None: no step)
     out = {
         "max_joint_speed": speed,
-        "speed_ok": bool(speed <= ARM_SPEED_FLOOR),
+        "speed_ok": speed is not None and bool(speed <= ARM_SPEED_FLOOR),
     }
     if limits is not None and np.any(np.isfinite(limits)):
         peak = np.max(np.abs(result.tau), axis=0)
