@@ -31,7 +31,17 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-from predictive_control import HalfCircle, MultiSegmentSettings, PassiveJoint, load_robot, track
+from predictive_control import (
+    HalfCircle,
+    MeasurementNoise,
+    MultiSegmentSettings,
+    PassiveJoint,
+    PlantSpec,
+    RunOptions,
+    Start,
+    load_robot,
+    track,
+)
 from predictive_control.experiments.benchmark import machine_description
 from predictive_control.experiments.benchmark_arms import BENCHMARK_DURATION_S, load_benchmark
 from predictive_control.experiments.warmup import load_kernels
@@ -44,6 +54,8 @@ from predictive_control.model.physical_parameters import link_inertia
 from predictive_control.sim.result import write_json
 
 NOISE = {"noise_q": 1e-4, "noise_v": 1e-2, "seed": 0}
+SENSOR = {"q_std_rad": 1e-4, "v_std_rad_s": 1e-2, "seed": 0}
+"""NOISE as a MeasurementNoise (track's group)."""
 """The sensor noise of every run (issue 15's encoder-like noise)."""
 STIFFNESS_FACTOR, MASS_FACTOR = 0.8, 1.2
 """The plant's model error."""
@@ -117,11 +129,12 @@ def run_arm(name: str, arm: dict, workdir: Path, figure: Path | None = None) -> 
     robot = load_robot(arm["model"], load_visuals=False)
     scale = ModelScale(stiffness=STIFFNESS_FACTOR, link_mass=((arm["payload"], MASS_FACTOR),))
     settings = MultiSegmentSettings(disturbance_observer=False)
-    common = dict(q0=arm["q0"], duration_s=arm["duration_s"], plant="mujoco", settings=settings,
-                  **NOISE)  # fmt: skip
+    common = dict(start=Start(q0=arm["q0"]), run=RunOptions(duration_s=arm["duration_s"]),
+                  settings=settings, noise=MeasurementNoise(**SENSOR))  # fmt: skip
+    mismatched_plant = PlantSpec("mujoco", scale=scale)
     row: dict = {"model": Path(arm["model"]).name, "payload": arm["payload"]}
-    nominal = track(arm["model"], arm["trajectory"], **common)
-    mismatched = track(arm["model"], arm["trajectory"], plant_scale=scale, **common)
+    nominal = track(arm["model"], arm["trajectory"], plant=PlantSpec("mujoco"), **common)
+    mismatched = track(arm["model"], arm["trajectory"], plant=mismatched_plant, **common)
     record = workdir / f"{name}_track"
     mismatched.save(record)
     found = {"tracking run": identify(record, robot, masses=[arm["payload"]])}
@@ -147,14 +160,13 @@ def run_arm(name: str, arm: dict, workdir: Path, figure: Path | None = None) -> 
     identified_file = write_identified_urdf(
         robot, workdir / f"{name}_identified.urdf", best.passive_joints(), best.link_inertias()
     )
-    with_identified = track(identified_file, arm["trajectory"], plant_robot=arm["model"],
-                            plant_scale=scale, **common)  # fmt: skip
+    true_plant = PlantSpec("mujoco", robot_file=arm["model"], scale=scale)
+    with_identified = track(identified_file, arm["trajectory"], plant=true_plant, **common)
     true_file = write_identified_urdf(
         robot, workdir / f"{name}_true.urdf", scaled_robot(robot, scale).passive_joints,
         {arm["payload"]: _scaled(link_inertia(robot, arm["payload"], "payload").inertia)},
     )  # fmt: skip
-    with_true = track(true_file, arm["trajectory"], plant_robot=arm["model"], plant_scale=scale,
-                      **common)  # fmt: skip
+    with_true = track(true_file, arm["trajectory"], plant=true_plant, **common)
     runs = {"nominal": nominal, "mismatched": mismatched, "identified model": with_identified,
             "true model": with_true}  # fmt: skip
     row["tracking"] = {

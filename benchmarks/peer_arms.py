@@ -31,6 +31,7 @@ import numpy as np
 import pinocchio as pin
 
 from predictive_control.experiments.benchmark import machine_description
+from predictive_control.experiments.options import RobotSource
 from predictive_control.experiments.peers import PeerUnavailableError
 from predictive_control.experiments.peers.crocoddyl_tracking import ARM_SETTINGS, run_crocoddyl
 from predictive_control.experiments.scenario import TrackingProblem
@@ -74,7 +75,7 @@ def arm_problem(case: str) -> tuple[TrackingProblem, float]:
             PassiveJoint("wrist_1_joint", stiffness=20, damping=1, rest_position=-1.8),
             PassiveJoint("wrist_2_joint", stiffness=10, damping=0.5, rest_position=-1.57),
         ]
-        problem = TrackingProblem.from_source("ur5", passive=passive)
+        problem = TrackingProblem.from_source(RobotSource("ur5", passive=passive))
         path = HalfCircle(center=(0.467, 0.109, 0.281), radius=0.15, plane="xz", duration_s=3.0)
         return problem.with_trajectory(path, q0=np.array(UR_Q0)), 4.0
     if case == "ur10":
@@ -86,7 +87,9 @@ def arm_problem(case: str) -> tuple[TrackingProblem, float]:
             PassiveJoint(name, stiffness=k, damping=c, rest_position=rest[name])
             for name, (k, c) in PANDA_SPRINGS.items()
         ]
-        problem = TrackingProblem.from_source("panda", passive=passive, locked_joints=PANDA_LOCKED)
+        problem = TrackingProblem.from_source(
+            RobotSource("panda", passive=passive, locked_joints=PANDA_LOCKED)
+        )
         return _from_tcp(problem, np.array(PANDA_Q0), 0.05, 2.0), 2.5
     raise SystemExit(f"unknown case {case!r}: use one of {CASES}")
 

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from predictive_control import HalfCircle, PassiveJoint, track
+from predictive_control import HalfCircle, PassiveJoint, RobotSource, RunOptions, Start, track
 from predictive_control.viz import plots
 
 Q0 = np.array([0.0, -1.2, 1.5, -1.8, -1.57, 0.0])
@@ -36,7 +36,12 @@ def main(argv: list[str] | None = None):
 
     # The flange starts at (0.617, 0.109, 0.281) m; the circle starts there, in the x-z plane.
     path = HalfCircle(center=(0.467, 0.109, 0.281), radius=0.15, plane="xz", duration_s=3.0)
-    result = track("ur5", path, passive=PASSIVE, q0=Q0, duration_s=args.duration)
+    result = track(
+        RobotSource("ur5", passive=PASSIVE),
+        path,
+        start=Start(q0=Q0),
+        run=RunOptions(duration_s=args.duration),
+    )
     result.save(args.out)
     for p in plots.write_standard_plots({"vpc-multisegment": result}, args.out):
         print(f"wrote {p}")

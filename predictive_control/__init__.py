@@ -10,10 +10,15 @@ optionally with model error, :class:`ModelScale`, and measurement noise) ->
 :func:`identify` turns a record of measured motion back into the springs' k, c, q_rest and
 a payload's mass (``predictive_control.identification``).
 
-The shortest way in is :func:`track`.
+The shortest way in is :func:`track`, whose options come in groups: a
+:class:`RobotSource` (or a file or name), :class:`Start`, :class:`RunOptions`,
+:class:`PlantSpec` and :class:`MeasurementNoise`. A controller of one's own meets the
+:class:`Controller` contract (:class:`ControllerBase` gives its optional parts).
 """
 
+from .compiled import load_kernels
 from .control.baselines import ServoConstraintController
+from .control.contract import Controller, ControllerBase
 from .control.multisegment import MultiSegmentController, MultiSegmentSettings
 from .control.paper import PredictiveSettings, VariationalPredictiveController
 from .errors import (
@@ -23,10 +28,12 @@ from .errors import (
     PredictiveControlError,
     RecordError,
     SettingsError,
+    SettingsTypeError,
     SimulationDiverged,
     UnexcitedParameterError,
 )
-from .experiments.tracking import TrackingProblem, track
+from .experiments.options import RobotSource, RunOptions, Start
+from .experiments.tracking import TrackingProblem, prepare_track, track
 from .identification import (
     ExcitationSettings,
     IdentificationResult,
@@ -51,6 +58,8 @@ from .task.trajectory import HalfCircle, StraightLine, WaypointPath
 __version__ = "0.1.0"
 
 __all__ = [
+    "Controller",
+    "ControllerBase",
     "DivergenceBounds",
     "ExcitationSettings",
     "HalfCircle",
@@ -70,11 +79,15 @@ __all__ = [
     "PredictiveSettings",
     "RecordError",
     "Robot",
+    "RobotSource",
+    "RunOptions",
     "ServoConstraintController",
     "SettingsError",
+    "SettingsTypeError",
     "SimulationDiverged",
     "SimulationResult",
     "SimulationSettings",
+    "Start",
     "StraightLine",
     "TimeBasis",
     "TrackingProblem",
@@ -84,7 +97,9 @@ __all__ = [
     "WaypointPath",
     "__version__",
     "identify",
+    "load_kernels",
     "load_robot",
+    "prepare_track",
     "read_record",
     "run_excitation",
     "simulate",

@@ -29,6 +29,7 @@ from predictive_control.control.receding_horizon import MAX_VELOCITY_MODE_RATE
 from predictive_control.errors import ModelWarning, SettingsError, SettingsNote
 from predictive_control.experiments import registry
 from predictive_control.experiments.benchmark_arms import load_benchmark
+from predictive_control.experiments.options import RobotSource
 from predictive_control.experiments.scenario import TrackingProblem
 from predictive_control.experiments.tracking import MAX_ADAPTED_SEGMENTS, prepare_track
 from predictive_control.model.passive_modes import fastest_passive_mode
@@ -167,7 +168,7 @@ def test_an_arm_far_off_the_default_scale_is_refused_not_given_hundreds_of_segme
     velocity weight: refused before the run, with the alternatives."""
     with warnings.catch_warnings(), pytest.raises(SettingsError, match="--w-tau") as info:
         warnings.simplefilter("ignore", ModelWarning)
-        problem = TrackingProblem.from_source("so101", locked_joints={"gripper": 0.0})
+        problem = TrackingProblem.from_source(RobotSource("so101", locked_joints={"gripper": 0.0}))
         q0 = np.zeros(problem.robot.nv)
         start = problem.tcp_position(q0)
         path = HalfCircle(center=tuple(start - [0.02, 0.0, 0.0]), radius=0.02, plane="xz")

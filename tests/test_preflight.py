@@ -132,7 +132,7 @@ def test_result_files_follow_the_umask(tmp_path, umask):
 @pytest.mark.parametrize(
     ("argv", "code", "fragment"),
     [
-        (["--q0", "0.1,0.2"], 5, "needs 3 values"),
+        (["--q0", "0.1,0.2"], 5, "needs 3 finite values, one per joint"),
         (["--q0", "0.1,0.2,nan"], 5, "finite"),
         (["--v0", "1,2"], 5, "needs 3 values"),
         (["--max-error", "-1"], 5, "--max-error"),
@@ -199,7 +199,7 @@ def test_track_api_takes_what_load_robot_takes():
     path = HalfCircle(center=(1.3, 0.4), radius=0.1, duration_s=1.0)
     robot = load_robot("planar_3dof", load_visuals=False)
     with pytest.raises(
-        SettingsError, match="tcp_frame and passive cannot be applied to a loaded robot"
+        SettingsError, match="passive and tcp_frame cannot be applied to a loaded robot"
     ):
         track(robot, path, passive=[PassiveJoint("A2", 5.0, 1.0)], tcp_frame="tcp")
     result = track(

@@ -385,6 +385,7 @@ def test_a_sweep_runs_on_any_scenario_as_track_does(tmp_path):
     independently by ``track()`` (the user's entry point, which builds its own problem),
     and a second call finds both rows in the table."""
     from predictive_control import HalfCircle, MultiSegmentSettings, PassiveJoint, track
+    from predictive_control.experiments.options import RobotSource, RunOptions, Start
     from predictive_control.experiments.scenario import Scenario
 
     passive = (
@@ -393,7 +394,8 @@ def test_a_sweep_runs_on_any_scenario_as_track_does(tmp_path):
     )
     path = HalfCircle(center=(0.467, 0.109, 0.281), radius=0.15, plane="xz", duration_s=3.0)
     q0 = (0.0, -1.2, 1.5, -1.8, -1.57, 0.0)
-    scenario = Scenario("ur5", path, passive=passive, q0=q0, duration_s=SHORT_S, name="ur5 wrist")
+    source, start, run = RobotSource("ur5", passive=passive), Start(q0=q0), RunOptions(SHORT_S)
+    scenario = Scenario(source, path, start=start, run=run, name="ur5 wrist")
     base = SweepBase(method="vpc-multisegment", scenario=scenario)
     table = tmp_path / "sweep.csv"
     report = run_sweep(base, [parse_parameter("w_r=1000,2000")], table, quiet(workers=1))
@@ -402,10 +404,8 @@ def test_a_sweep_runs_on_any_scenario_as_track_does(tmp_path):
     assert [r["arm"] for r in rows] == ["ur5 wrist", "ur5 wrist"]
     assert all(r["key"].startswith("ur5_wrist-vpc-multisegment-w_r=") for r in rows)
     for row in rows:
-        direct = track(
-            "ur5", path, passive=list(passive), q0=list(q0), duration_s=SHORT_S,
-            settings=MultiSegmentSettings(w_r=row["w_r"]),
-        )  # fmt: skip
+        direct = track(source, path, start=start, run=run,
+                       settings=MultiSegmentSettings(w_r=row["w_r"]))  # fmt: skip
         assert row["status"] == direct.status == "ok"
         assert math.isclose(row["duration_s"], SHORT_S)
         assert math.isclose(row["rms_error_m"], direct.rms_error(), rel_tol=1e-9)
@@ -419,10 +419,11 @@ def test_a_scenario_and_its_benchmark_arm_are_different_runs():
     """The key of a scenario run names the scenario (not the unused default arm), so a
     table can hold both without one answering for the other."""
     from predictive_control import HalfCircle
+    from predictive_control.experiments.options import RunOptions
     from predictive_control.experiments.scenario import Scenario
 
     path = HalfCircle(center=(1.0, 0.5), radius=0.1, plane="xy", duration_s=1.0)
-    scenario = Scenario("planar_3dof", path, duration_s=SHORT_S)
+    scenario = Scenario("planar_3dof", path, run=RunOptions(duration_s=SHORT_S))
     a = run_key(SweepBase(duration_s=SHORT_S), {"w_r": 1000.0})
     b = run_key(SweepBase(duration_s=SHORT_S, scenario=scenario), {"w_r": 1000.0})
     assert a.startswith("3dof-") and b.startswith("planar_3dof-") and a != b

@@ -18,12 +18,11 @@ from ..errors import (
     SettingsError,
     SettingsNote,
 )
+from ..experiments.options import RobotSource, RunOptions, Start
 from ..experiments.registry import DEFAULT_METHOD, TRACKING_METHODS, suggest_fix
 from ..experiments.scenario import TrackingProblem
 from ..experiments.tracking import prepare_track
-from ..model.model_error import load_plant_robot
 from ..model.passive_joints import parse_passive_spec
-from ..model.robot import load_robot
 from ..sim.preflight import check_writable_dir, check_writable_file
 from ..task.feasibility import START_TOLERANCE_M
 from ..task.trajectory import PLANES, HalfCircle, StraightLine
@@ -266,18 +265,11 @@ def preflight(args: argparse.Namespace) -> None:
     simulation_settings(args, 1.0)  # the plant step
 
 
-def load_with_warnings(args: argparse.Namespace, passive, locks):
+def load_with_warnings(source: RobotSource):
     """The robot, with each ModelWarning printed once as a one-line warning."""
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", ModelWarning)
-        robot = load_robot(
-            args.robot,
-            tcp_frame=args.tcp,
-            passive=passive,
-            locked_joints=locks,
-            gravity=(0.0, 0.0, 0.0) if args.no_gravity else None,
-            fixed_base=args.fixed_base,
-        )
+        robot = source.load()
     for w in caught:
         if issubclass(w.category, ModelWarning):
             print(f"predictive-control: warning: {w.message}", file=sys.stderr, flush=True)
@@ -286,42 +278,47 @@ def load_with_warnings(args: argparse.Namespace, passive, locks):
     return robot
 
 
+def robot_source(args: argparse.Namespace) -> RobotSource:
+    """The robot and its loading options from the command line."""
+    return RobotSource(
+        args.robot,
+        passive=tuple(parse_passive_spec(s) for s in args.passive),
+        tcp_frame=args.tcp,
+        locked_joints=parse_lock(args.lock),
+        gravity=(0.0, 0.0, 0.0) if args.no_gravity else None,
+        fixed_base=args.fixed_base,
+    )
+
+
 def run(args: argparse.Namespace) -> int:
     """Track the path; exit 0 (ok), 11 (poor), 7 (diverged) or 130 (interrupted, partial
     result kept). Everything that can be checked before the run is checked first."""
     preflight(args)
     settings = controller_settings(args)[args.method]  # bad settings fail before loading
     plant, noise = plant_spec(args), noise_settings(args)
-    passive = [parse_passive_spec(s) for s in args.passive]
-    locks = parse_lock(args.lock)
+    source = robot_source(args)
     q0 = parse_vector(args.q0, "--q0", "rad or m")
     v0 = parse_vector(args.v0, "--v0", "rad/s or m/s")
-    robot = load_with_warnings(args, passive, locks)
-    check_length(q0, robot.nq, "--q0", robot.joint_names)
-    check_length(v0, robot.nv, "--v0", robot.joint_names)
+    robot = load_with_warnings(source)
+    q_start = None if q0 is None else robot.configuration(q0, "--q0")
+    check_length(v0, robot.nv, "--v0", robot.joint_names_by_velocity)
     problem = TrackingProblem.from_source(robot)
-    plant_robot = None
-    if plant.robot_file is not None:
-        plant_robot = load_plant_robot(
-            plant.robot_file,
-            robot,
-            passive=passive,
-            locked_joints=locks,
-            gravity=(0.0, 0.0, 0.0) if args.no_gravity else None,
-            fixed_base=args.fixed_base,
-        )
-    trajectory = build_path(args, problem.tcp_position(q0), problem.is_planar(args.plane))
+    trajectory = build_path(args, problem.tcp_position(q_start), problem.is_planar(args.plane))
     duration = trajectory.duration_s + args.hold
     sim = simulation_settings(args, duration)
+    start = Start(
+        q0=None if q0 is None else tuple(q0),
+        v0=None if v0 is None else tuple(v0),
+        balance_springs=args.balance_springs,
+        tolerance_m=args.start_tolerance,
+    )
+    run_options = RunOptions(duration_s=duration, dt_s=sim.dt_s, max_error_m=args.max_error,
+                             adapt_segments=args.segments is None)  # fmt: skip
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", SettingsNote)
         prepared = prepare_track(
-            robot, trajectory, method=args.method, settings=settings, duration_s=duration,
-            dt_s=sim.dt_s, q0=q0, v0=v0, balance_springs=args.balance_springs,
-            start_tolerance_m=args.start_tolerance, max_error_m=args.max_error,
-            plant=plant.engine, plant_robot=plant_robot, plant_scale=plant.scale,
-            noise_q=noise.q_std_rad, noise_v=noise.v_std_rad_s, seed=noise.seed,
-            adapt_segments=args.segments is None,
+            source, trajectory, method=args.method, settings=settings, start=start,
+            run=run_options, plant=plant, noise=noise, loaded=robot,
         )  # fmt: skip
     for w in caught:
         if issubclass(w.category, SettingsNote):
@@ -341,7 +338,7 @@ def run(args: argparse.Namespace) -> int:
     # What replay needs to rebuild the same model, and where each spring came from:
     result.meta.update(
         {
-            "locked_joints": locks or None,
+            "locked_joints": dict(source.locked_joints) or None,
             "fixed_base": bool(args.fixed_base),
             "model_notes": list(problem.robot.notes),
         }

@@ -144,7 +144,7 @@ def run_scenario(
     problem = scenario.build()
     duration = problem.default_duration_s() if duration_s is None else duration_s
     sim = replace(config.simulation, duration_s=duration)
-    meta = {"scenario": scenario.name or scenario.robot}
+    meta = {"scenario": scenario.label}
     return _simulate(problem, method, config, sim, progress, meta)
 
 

@@ -149,6 +149,26 @@ def check_settings(name: str, settings) -> Any:
     return settings
 
 
+def method_for(name: str | None, settings) -> str:
+    """The method of a call: ``name`` (checked), or the one whose settings type
+    ``settings`` is, or :data:`DEFAULT_METHOD`.
+
+    Raises:
+        SettingsError: Unknown method, or settings of another method's type.
+    """
+    if name is None:
+        if settings is None:
+            return DEFAULT_METHOD
+        for method_name, m in METHODS.items():
+            if m.settings_type is not None and type(settings) is m.settings_type:
+                return method_name
+        known = ", ".join(m.settings_type.__name__ for m in METHODS.values() if m.settings_type)
+        raise SettingsError("settings", type(settings).__name__, f"settings of a method: {known}")
+    method(name)
+    check_settings(name, settings)
+    return name
+
+
 def make_controller(name: str, problem, settings=None, plant_step_s: float = 1e-3):
     """The controller of method ``name`` for a tracking problem (robot, path, start).
 

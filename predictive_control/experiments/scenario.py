@@ -9,13 +9,13 @@ file, path, start), so that a sweep can ship it to worker processes and vary any
 from __future__ import annotations
 
 import os
-from collections.abc import Callable, Iterable, Mapping, Sequence
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
 
-from ..errors import PathError, SettingsError
+from ..errors import PathError, SettingsTypeError
 from ..model.dynamics import PartitionedDynamics
 from ..model.initial_state import (
     equilibrium_configuration_at,
@@ -23,12 +23,12 @@ from ..model.initial_state import (
     relaxed_configuration_at,
     static_sag,
 )
-from ..model.passive_joints import PassiveJoint
-from ..model.robot import Robot, load_robot
+from ..model.robot import Robot
 from ..sim.result import SimulationResult
 from ..sim.simulator import SimulationSettings, simulate
 from ..task.tracking_task import TrackingTask
 from ..task.trajectory import PLANES, Trajectory
+from .options import RobotSource, RunOptions, Start
 from .registry import settings_dict
 
 SINGULAR_START_M = 1e-3
@@ -64,45 +64,16 @@ class TrackingProblem:
     arm: str | None = None
 
     @classmethod
-    def from_source(
-        cls,
-        source: str | os.PathLike[str] | Robot,
-        *,
-        tcp_frame: str | None = None,
-        passive: Iterable[PassiveJoint] = (),
-        locked_joints: Mapping[str, float] | None = None,
-        gravity: Sequence[float] | None = None,
-        fixed_base: bool = False,
-    ) -> TrackingProblem:
-        """Load the robot (see :func:`~predictive_control.model.robot.load_robot`).
-
-        Raises:
-            SettingsError: A loaded :class:`Robot` given together with loading options
-                (they would not be applied: pass them to ``load_robot`` instead).
-        """
+    def from_source(cls, source: str | os.PathLike[str] | RobotSource | Robot) -> TrackingProblem:
+        """The problem of a robot: a file or name (loaded as it is), a
+        :class:`~predictive_control.experiments.options.RobotSource` (with its loading
+        options) or a loaded :class:`Robot`."""
         if isinstance(source, Robot):
-            given = [name for name, value in (
-                ("tcp_frame", tcp_frame), ("passive", tuple(passive)),
-                ("locked_joints", locked_joints), ("gravity", gravity),
-                ("fixed_base", fixed_base),
-            ) if value]  # fmt: skip
-            if given:
-                raise SettingsError(
-                    "robot",
-                    f"a loaded Robot ({source.name})",
-                    f"{' and '.join(given)} cannot be applied to a loaded robot: pass them "
-                    "to load_robot(), or give the robot's file or name instead",
-                )
             robot = source
+        elif isinstance(source, RobotSource):
+            robot = source.load()
         else:
-            robot = load_robot(
-                source,
-                tcp_frame=tcp_frame,
-                passive=passive,
-                locked_joints=locked_joints,
-                gravity=gravity,
-                fixed_base=fixed_base,
-            )
+            robot = RobotSource(os.fspath(source)).load()
         return cls(robot, PartitionedDynamics(robot))
 
     def tcp_position(self, q: np.ndarray | None = None) -> np.ndarray:
@@ -260,49 +231,49 @@ class TrackingProblem:
 
 @dataclass(frozen=True)
 class Scenario:
-    """A tracking problem described by value (picklable; sweeps send it to workers).
+    """A tracking problem described by value (picklable; sweeps send it to workers), in
+    the option groups of ``track`` (:mod:`~predictive_control.experiments.options`).
 
     Attributes:
-        robot: Robot file or name (bundled, example-robot-data).
+        robot: The robot and how it is loaded (a file or name is read as a plain
+            :class:`RobotSource`).
         trajectory: Reference path r_d(t).
-        passive: Passive joints added to (or replacing) the file's.
-        locked_joints: Joints frozen at a value [rad or m], as (name, value) pairs.
-        tcp_frame: TCP frame (default the robot's).
-        gravity: Gravity vector [m/s^2] (default the model's).
-        q0: Initial configuration [rad]; None: the equilibrium start on the path.
-        v0: Initial velocity [rad/s]; None: at rest.
-        balance_springs: Set the passive joints' rest positions so that q0 is in static
-            equilibrium.
-        duration_s: Simulated time [s]; None: the path's duration + 2 s.
+        start: The initial state (default: the equilibrium start on the path).
+        run: Duration and plant step (default: the path's duration + 2 s at 1 ms).
         name: A label for tables.
     """
 
-    robot: str
+    robot: RobotSource
     trajectory: Trajectory
-    passive: tuple[PassiveJoint, ...] = ()
-    locked_joints: tuple[tuple[str, float], ...] = ()
-    tcp_frame: str | None = None
-    gravity: tuple[float, float, float] | None = None
-    q0: tuple[float, ...] | None = None
-    v0: tuple[float, ...] | None = None
-    balance_springs: bool = False
-    duration_s: float | None = None
+    start: Start = field(default_factory=Start)
+    run: RunOptions = field(default_factory=RunOptions)
     name: str = field(default="")
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.robot, RobotSource):
+            object.__setattr__(self, "robot", RobotSource(self.robot))
+        for name, kind in (("start", Start), ("run", RunOptions)):
+            if not isinstance(getattr(self, name), kind):
+                raise SettingsTypeError(name, getattr(self, name), f"a {kind.__name__}")
+
+    @property
+    def label(self) -> str:
+        """The name, else the robot's file or name."""
+        return self.name or self.robot.robot
+
+    @property
+    def duration_s(self) -> float | None:
+        """The simulated time [s] (None: the path's duration + 2 s)."""
+        return self.run.duration_s
 
     def build(self, load_visuals: bool = False) -> TrackingProblem:
         """The tracking problem (robot loaded, start found)."""
-        robot = load_robot(
-            self.robot,
-            tcp_frame=self.tcp_frame,
-            passive=self.passive,
-            locked_joints=dict(self.locked_joints) or None,
-            gravity=self.gravity,
-            load_visuals=load_visuals,
-        )
+        robot = self.robot.load(load_visuals=load_visuals)
         problem = TrackingProblem(robot, PartitionedDynamics(robot), duration_s=self.duration_s)
+        start = self.start
         return problem.with_trajectory(
             self.trajectory,
-            q0=None if self.q0 is None else np.array(self.q0, dtype=float),
-            v0=None if self.v0 is None else np.array(self.v0, dtype=float),
-            balance_springs=self.balance_springs,
+            q0=None if start.q0 is None else np.array(start.q0, dtype=float),
+            v0=None if start.v0 is None else np.array(start.v0, dtype=float),
+            balance_springs=start.balance_springs,
         )

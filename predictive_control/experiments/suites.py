@@ -36,6 +36,7 @@ from ..sim.result import SimulationResult
 from ..task.trajectory import HalfCircle
 from . import registry
 from .benchmark_arms import load_benchmark
+from .options import RobotSource, RunOptions, Start
 from .scenario import Scenario, TrackingProblem
 
 UR_Q0 = (0.0, -1.2, 1.5, -1.8, -1.57, 0.0)
@@ -79,14 +80,16 @@ def arm_suite() -> dict[str, Scenario]:
     panda_tcp = _tcp_at("panda", PANDA_Q0, PANDA_LOCKED)
     return {
         "ur5": Scenario(
-            "ur5",
-            HalfCircle(center=(0.467, 0.109, 0.281), radius=0.15, plane="xz", duration_s=3.0),
-            passive=(
-                PassiveJoint("wrist_1_joint", 20.0, 1.0, -1.8),
-                PassiveJoint("wrist_2_joint", 10.0, 0.5, -1.57),
+            RobotSource(
+                "ur5",
+                passive=(
+                    PassiveJoint("wrist_1_joint", 20.0, 1.0, -1.8),
+                    PassiveJoint("wrist_2_joint", 10.0, 0.5, -1.57),
+                ),
             ),
-            q0=UR_Q0,
-            duration_s=4.0,
+            HalfCircle(center=(0.467, 0.109, 0.281), radius=0.15, plane="xz", duration_s=3.0),
+            start=Start(q0=UR_Q0),
+            run=RunOptions(duration_s=4.0),
             name="ur5",
         ),
         "ur10": Scenario(
@@ -94,23 +97,24 @@ def arm_suite() -> dict[str, Scenario]:
             HalfCircle(
                 center=tuple(ur10_tcp - [0.08, 0.0, 0.0]), radius=0.08, plane="xz", duration_s=2.0
             ),
-            q0=UR_Q0,
-            duration_s=2.5,
+            start=Start(q0=UR_Q0),
+            run=RunOptions(duration_s=2.5),
             name="ur10",
         ),
         "panda": Scenario(
-            "panda",
+            RobotSource(
+                "panda",
+                passive=(
+                    PassiveJoint("panda_joint5", 20.0, 1.0, 0.0),
+                    PassiveJoint("panda_joint7", 10.0, 0.5, 0.0),
+                ),
+                locked_joints=PANDA_LOCKED,
+            ),
             HalfCircle(
                 center=tuple(panda_tcp - [0.05, 0.0, 0.0]), radius=0.05, plane="xz", duration_s=2.0
             ),
-            passive=(
-                PassiveJoint("panda_joint5", 20.0, 1.0, 0.0),
-                PassiveJoint("panda_joint7", 10.0, 0.5, 0.0),
-            ),
-            locked_joints=PANDA_LOCKED,
-            q0=PANDA_Q0,
-            balance_springs=True,
-            duration_s=2.5,
+            start=Start(q0=PANDA_Q0, balance_springs=True),
+            run=RunOptions(duration_s=2.5),
             name="panda",
         ),
     }

@@ -1,7 +1,7 @@
 """The high-level entry point: a robot, a path, a controller, a closed-loop result.
 
 >>> from predictive_control import track, HalfCircle
->>> result = track("planar_3dof", HalfCircle(), duration_s=7.0)   # doctest: +SKIP
+>>> result = track("planar_3dof", HalfCircle(), run=RunOptions(duration_s=7.0))  # doctest: +SKIP
 >>> result.rms_error(), result.status                              # doctest: +SKIP
 
 :func:`track` is what ``predictive-control track`` runs: it loads the robot, attaches the
@@ -9,32 +9,33 @@ path and the start, refuses a path the robot cannot follow before the run
 (:mod:`~predictive_control.task.feasibility`), loads the compiled kernels, simulates the
 closed loop and marks a finished run whose error exceeds the tolerance ``poor``. The
 default controller is the multi-segment one (``method="vpc-multisegment"``); the paper's
-is ``method="vpc-paper"`` (:mod:`~predictive_control.experiments.registry`).
+is ``method="vpc-paper"`` (:mod:`~predictive_control.experiments.registry`), or the method
+of the settings given. The options come in groups (:mod:`.options`).
 """
 
 from __future__ import annotations
 
-import math
 import os
 import warnings
-from collections.abc import Callable, Iterable, Mapping, Sequence
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 
 import numpy as np
 
 from ..control.multisegment import MAX_SEGMENT_GROWTH, MultiSegmentController
 from ..errors import FastModeError, SettingsError, SettingsNote
-from ..model.model_error import ModelScale, as_scale, load_plant_robot
-from ..model.passive_joints import PassiveJoint
+from ..model.model_error import load_plant_robot
 from ..model.passive_modes import fastest_passive_mode
 from ..model.robot import Robot
 from ..sim.memory import check_result_memory
+from ..sim.noise import MeasurementNoise
+from ..sim.plants import PlantSpec
 from ..sim.result import SimulationResult
 from ..sim.simulator import SimulationSettings
-from ..task.feasibility import START_TOLERANCE_M, check_path_feasible, error_tolerance
+from ..task.feasibility import check_path_feasible, error_tolerance
 from ..task.trajectory import Trajectory
 from . import registry
-from .registry import DEFAULT_METHOD
+from .options import Groups, RobotSource, RunOptions, Start, groups_from_keywords
 from .scenario import TrackingProblem
 from .warmup import load_kernels
 
@@ -79,121 +80,137 @@ class PreparedRun:
         return result
 
 
+PREPARE_KEYWORDS = ("method", "settings", "start", "run", "plant", "noise")
+"""The keywords of :func:`prepare_track` (and, with ``progress``, of :func:`track`)."""
+
+
 def prepare_track(
-    robot: str | os.PathLike[str] | Robot,
+    robot: str | os.PathLike[str] | RobotSource | Robot,
     trajectory: Trajectory,
     *,
-    method: str = DEFAULT_METHOD,
+    method: str | None = None,
     settings=None,
-    duration_s: float | None = None,
-    dt_s: float = 1e-3,
-    q0: np.ndarray | Sequence[float] | None = None,
-    v0: np.ndarray | Sequence[float] | None = None,
-    passive: Iterable[PassiveJoint] = (),
-    tcp_frame: str | None = None,
-    locked_joints: Mapping[str, float] | None = None,
-    gravity: Sequence[float] | None = None,
-    fixed_base: bool = False,
-    balance_springs: bool = False,
-    start_tolerance_m: float | None = START_TOLERANCE_M,
-    max_error_m: float | None = None,
-    plant: str = "pinocchio",
-    plant_robot: str | os.PathLike[str] | Robot | None = None,
-    plant_scale: ModelScale | Mapping[str, float] | Iterable[str] | None = None,
-    noise_q: float = 0.0,
-    noise_v: float = 0.0,
-    seed: int = 0,
-    adapt_segments: bool = True,
+    start: Start | None = None,
+    run: RunOptions | None = None,
+    plant: PlantSpec | str | None = None,
+    noise: MeasurementNoise | None = None,
+    loaded: Robot | None = None,
+    **legacy,
 ) -> PreparedRun:
     """Everything of :func:`track` up to the run: load, check, build, load the kernels
     (see :func:`track` for the arguments).
 
+    Args:
+        loaded: The robot already loaded from the RobotSource ``robot`` (a front end that
+            looked at it before, e.g. to place the path), so it is not loaded again.
+
     Raises:
-        ModelError, PathError, SettingsError: With what to fix.
+        ModelError, PathError, SettingsError: With what to fix. TypeError: An unknown
+            keyword (naming the known ones).
     """
-    registry.method(method)  # an unknown method fails before anything loads
-    scale = as_scale(plant_scale)
-    problem = TrackingProblem.from_source(
-        robot, tcp_frame=tcp_frame, passive=passive, locked_joints=locked_joints,
-        gravity=gravity, fixed_base=fixed_base,
-    )  # fmt: skip
-    if plant_robot is not None and not isinstance(plant_robot, Robot):
-        plant_robot = load_plant_robot(os.fspath(plant_robot), problem.robot, passive=passive)
+    groups = groups_from_keywords("prepare_track", legacy, (*PREPARE_KEYWORDS, "loaded"),
+                                  start, run, plant, noise)  # fmt: skip
+    return _prepare(robot, trajectory, method, settings, groups, loaded)
+
+
+def _prepare(
+    robot, trajectory: Trajectory, method: str | None, settings, groups: Groups,
+    loaded: Robot | None = None,
+) -> PreparedRun:  # fmt: skip
+    method = registry.method_for(method, settings)  # unknown or mismatched: fails first
+    start, run = groups.start, groups.run
+    if isinstance(robot, Robot):
+        if groups.loading:
+            raise SettingsError(
+                "robot",
+                f"a loaded Robot ({robot.name})",
+                f"{' and '.join(groups.loading)} cannot be applied to a loaded robot: pass "
+                "them to load_robot(), or give the robot's file or name instead",
+            )
+        source, loaded = None, robot
+    else:
+        source = groups.source(robot)
+        loaded = source.load() if loaded is None else loaded
+    problem = TrackingProblem.from_source(loaded)
+    plant_robot = groups.plant_robot
+    if plant_robot is None and groups.plant.robot_file is not None:
+        options = {} if source is None else dict(
+            passive=source.passive, locked_joints=dict(source.locked_joints) or None,
+            gravity=source.gravity, fixed_base=source.fixed_base,
+        )  # fmt: skip
+        plant_robot = load_plant_robot(groups.plant.robot_file, problem.robot, **options)
     problem = problem.with_trajectory(
         trajectory,
-        q0=None if q0 is None else np.asarray(q0, dtype=float),
-        v0=None if v0 is None else _velocity(v0, problem.robot.nv),
-        balance_springs=balance_springs,
+        q0=None if start.q0 is None else np.asarray(start.q0, dtype=float),
+        v0=None if start.v0 is None else _velocity(start.v0, problem.robot.nv),
+        balance_springs=start.balance_springs,
     )
-    if start_tolerance_m is not None:
-        check_path_feasible(
-            problem.dynamics, trajectory, problem.q0, start_tolerance_m, q0_given=q0 is not None
-        )
-    duration = duration_s if duration_s is not None else problem.default_duration_s()
-    if not (math.isfinite(duration) and duration > 0):
-        raise SettingsError("duration_s", duration, "must be positive")
-    sim = SimulationSettings(duration_s=duration, dt_s=dt_s)
+    if start.tolerance_m is not None:
+        check_path_feasible(problem.dynamics, trajectory, problem.q0, start.tolerance_m,
+                            q0_given=start.q0 is not None)  # fmt: skip
+    duration = run.duration_s if run.duration_s is not None else problem.default_duration_s()
+    sim = SimulationSettings(duration_s=duration, dt_s=run.dt_s)
     model = problem.robot.model
-    check_result_memory(duration, dt_s, model.nq, model.nv, problem.robot.n_actuators,
+    check_result_memory(duration, run.dt_s, model.nq, model.nv, problem.robot.n_actuators,
                         len(trajectory.axes))  # fmt: skip
-    controller = registry.make_controller(method, problem, settings, dt_s)
+    controller = registry.make_controller(method, problem, settings, run.dt_s)
     if isinstance(controller, MultiSegmentController):
-        controller = _segments_for_fast_modes(controller, problem, method, dt_s, adapt_segments)
+        controller = _segments_for_fast_modes(controller, problem, method, run.dt_s,
+                                              run.adapt_segments)  # fmt: skip
     load_kernels()  # before the run: not counted in its first solve time
-    options = dict(plant=plant, plant_robot=plant_robot, plant_scale=scale, noise_q=noise_q,
-                   noise_v=noise_v, seed=seed)  # fmt: skip
-    return PreparedRun(problem, controller, sim, error_tolerance(trajectory, max_error_m),
-                       options, start_tolerance_m is not None)  # fmt: skip
+    noise = groups.noise
+    options = dict(plant=groups.plant.engine, plant_robot=plant_robot,
+                   plant_scale=groups.plant.scale, noise_q=noise.q_std_rad,
+                   noise_v=noise.v_std_rad_s, seed=noise.seed)  # fmt: skip
+    return PreparedRun(problem, controller, sim, error_tolerance(trajectory, run.max_error_m),
+                       options, start.tolerance_m is not None)  # fmt: skip
 
 
 def track(
-    robot: str | os.PathLike[str] | Robot,
+    robot: str | os.PathLike[str] | RobotSource | Robot,
     trajectory: Trajectory,
     *,
+    method: str | None = None,
+    settings=None,
+    start: Start | None = None,
+    run: RunOptions | None = None,
+    plant: PlantSpec | str | None = None,
+    noise: MeasurementNoise | None = None,
     progress: Callable[[float], None] | None = None,
-    **options,
+    **legacy,
 ) -> SimulationResult:
     """Track ``trajectory`` with the TCP of ``robot`` and return the closed-loop result.
 
     Args:
-        robot: Robot file (URDF, MJCF), robot name, or a loaded :class:`Robot` (then the
-            loading options below must not be given).
+        robot: A robot file (URDF, MJCF) or name, a :class:`RobotSource` (the file or
+            name with its loading options: passive joints, TCP frame, locked joints,
+            gravity, fixed base), or a loaded :class:`Robot`.
         trajectory: Reference path r_d(t).
-        progress: Callback with the simulated time.
-        method: "vpc-multisegment" (default) or "vpc-paper".
-        settings: The method's settings (its defaults when None; another method's
-            settings type is an error).
-        duration_s: Simulated time [s]; default the path's duration + 2 s.
-        dt_s: RK4 step [s].
-        q0: Initial configuration; default the TCP on the path's start, at rest in static
-            equilibrium.
-        v0: Initial velocity [rad/s]; default at rest.
-        passive, tcp_frame, locked_joints, gravity, fixed_base: Loading options of
-            :func:`~predictive_control.model.robot.load_robot`.
-        balance_springs: Set the passive joints' rest positions so that q0 is in static
-            equilibrium.
-        start_tolerance_m: Largest distance of the path's start from the TCP at q0 [m]
-            (None: the path is not checked). The path is checked before the run.
-        max_error_m: A finished run whose max |E_r| exceeds this [m] is ``poor``
-            (default 5 % of the path's extent, at least 1 mm).
-        plant: Plant engine, "pinocchio" (RK4) or "mujoco" (``[mujoco]`` extra).
-        plant_robot: Another robot (file or loaded) with the same joints as the plant;
-            a file is loaded with the same passive joints.
-        plant_scale: Model error of the plant: a :class:`ModelScale`, a mapping such as
-            ``{"stiffness": 0.8, "mass:tip": 1.2}`` or items ``["damping=1.5"]``.
-        noise_q: Standard deviation of the measured joint positions [rad].
-        noise_v: Standard deviation of the measured joint velocities [rad/s].
-        seed: Seed of the measurement noise.
-        adapt_segments: Raise the multi-segment controller's number of segments when the
-            arm's fastest mode at the start needs shorter ones (h rho <=
-            :data:`~predictive_control.control.multisegment.MAX_SEGMENT_GROWTH`; a
-            :class:`~predictive_control.errors.SettingsNote` says so); False: a
-            SettingsError naming the segments needed instead.
+        method: "vpc-multisegment" or "vpc-paper" (:mod:`registry
+            <predictive_control.experiments.registry>`); default the method of
+            ``settings``' type, else "vpc-multisegment".
+        settings: The method's settings (``MultiSegmentSettings``, ``PredictiveSettings``;
+            its defaults when None; another method's settings type is an error).
+        start: The initial state (:class:`Start`: q0, v0, balanced springs, the start
+            tolerance); default the TCP on the path's start, at rest in static
+            equilibrium, the path checked before the run.
+        run: Duration, plant step, the error tolerance of an ``ok`` run and the segments'
+            adaptation (:class:`RunOptions`).
+        plant: The plant (:class:`~predictive_control.sim.plants.PlantSpec`: engine
+            "pinocchio" or "mujoco", another robot file, a model error), or an engine name.
+        noise: Measurement noise on the state the controller sees
+            (:class:`~predictive_control.sim.noise.MeasurementNoise`).
+        progress: Callback with the simulated time [s].
+        **legacy: The previous API's flat keywords (``q0=``, ``duration_s=``,
+            ``plant_scale=``, ...): deprecated, read into the groups with a warning.
 
     Raises:
         ModelError, PathError, SettingsError: Before the run, with what to fix.
+        TypeError: An unknown keyword, naming ``track``'s keywords.
     """
-    return prepare_track(robot, trajectory, **options).run(progress)
+    groups = groups_from_keywords("track", legacy, (*PREPARE_KEYWORDS, "progress"), start,
+                                  run, plant, noise)  # fmt: skip
+    return _prepare(robot, trajectory, method, settings, groups).run(progress)
 
 
 def _segments_for_fast_modes(

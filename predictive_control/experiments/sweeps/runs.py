@@ -79,7 +79,7 @@ class SweepBase:
         when it has none)."""
         if self.scenario is None:
             return self.arm
-        return self.scenario.name or self.scenario.robot
+        return self.scenario.label
 
 
 @dataclass(frozen=True)
