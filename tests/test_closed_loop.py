@@ -7,7 +7,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from predictive_control import HalfCircle, MultiSegmentSettings, track
+from predictive_control import HalfCircle, MultiSegmentSettings, RunOptions, Start, track
 from predictive_control.experiments.benchmark import BenchmarkConfig, benchmark_row, run_case
 from predictive_control.model.planar_chain import PlanarChainSpec, planar_chain_urdf
 from predictive_control.sim.simulator import SimulationSettings
@@ -124,7 +124,7 @@ def test_fully_actuated_arm_tracks(tmp_path):
         path,
         HalfCircle(center=(0.6, 0.3), radius=0.2, duration_s=1.0),
         settings=MultiSegmentSettings(segments=8),
-        duration_s=1.5,
+        run=RunOptions(duration_s=1.5),
     )
     assert result.status == "ok"
     assert result.rms_error() < 2e-3
@@ -139,7 +139,8 @@ def test_relinearisation_keeps_an_aggressive_move_bounded():
 
     q0 = [-0.85286, 2.01783, 0.0]  # elbow up, TCP at (1.0, 0.5), spring relaxed
     path = StraightLine(start=(1.0, 0.5), end=(1.5, 0.5), duration_s=1.0)
-    result = track("planar_3dof", path, q0=q0, duration_s=2.0, max_error_m=0.1)
+    result = track("planar_3dof", path, start=Start(q0=q0),
+                   run=RunOptions(duration_s=2.0, max_error_m=0.1))  # fmt: skip
     assert result.status == "ok"  # (not 'poor': max error below 0.1 m)
     assert result.max_error() < 0.1
     assert all(math.isfinite(x) and x < 500 for x in result.max_abs_torque())

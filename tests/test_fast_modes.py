@@ -29,7 +29,7 @@ from predictive_control.control.receding_horizon import MAX_VELOCITY_MODE_RATE
 from predictive_control.errors import ModelWarning, SettingsError, SettingsNote
 from predictive_control.experiments import registry
 from predictive_control.experiments.benchmark_arms import load_benchmark
-from predictive_control.experiments.options import RobotSource
+from predictive_control.experiments.options import RobotSource, RunOptions, Start
 from predictive_control.experiments.scenario import TrackingProblem
 from predictive_control.experiments.tracking import MAX_ADAPTED_SEGMENTS, prepare_track
 from predictive_control.model.passive_modes import fastest_passive_mode
@@ -123,8 +123,9 @@ def test_track_raises_the_segments_and_the_run_tracks(quiet_xarm):
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         prepared = prepare_track(
-            "xarm7", XARM_PATH, q0=np.zeros(7), duration_s=0.3, settings=UNIFORM
-        )
+            "xarm7", XARM_PATH, start=Start(q0=np.zeros(7)), run=RunOptions(duration_s=0.3),
+            settings=UNIFORM,
+        )  # fmt: skip
     notes = [str(w.message) for w in caught if issubclass(w.category, SettingsNote)]
     K = prepared.controller.settings.segments
     assert len(notes) == 1 and f"running with {K} segments instead of 16" in notes[0]
@@ -137,7 +138,8 @@ def test_track_raises_the_segments_and_the_run_tracks(quiet_xarm):
 def test_explicit_segments_that_are_too_few_are_refused(quiet_xarm):
     with warnings.catch_warnings(), pytest.raises(SettingsError, match=r"--segments \d+"):
         warnings.simplefilter("ignore", ModelWarning)
-        prepare_track("xarm7", XARM_PATH, q0=np.zeros(7), settings=UNIFORM, adapt_segments=False)
+        prepare_track("xarm7", XARM_PATH, start=Start(q0=np.zeros(7)), settings=UNIFORM,
+                      run=RunOptions(adapt_segments=False))  # fmt: skip
 
 
 def test_command_line_refuses_too_few_segments_before_the_run(capsys, tmp_path):
@@ -172,7 +174,7 @@ def test_an_arm_far_off_the_default_scale_is_refused_not_given_hundreds_of_segme
         q0 = np.zeros(problem.robot.nv)
         start = problem.tcp_position(q0)
         path = HalfCircle(center=tuple(start - [0.02, 0.0, 0.0]), radius=0.02, plane="xz")
-        prepare_track(problem.robot, path, q0=q0, settings=UNIFORM)
+        prepare_track(problem.robot, path, start=Start(q0=q0), settings=UNIFORM)
     assert info.value.needed > MAX_ADAPTED_SEGMENTS
     assert f"--segments {info.value.needed}" in str(info.value)
 

@@ -12,10 +12,18 @@ import json
 import warnings
 from pathlib import Path
 
-import numpy as np
 import pytest
 
-from predictive_control import MultiSegmentSettings, PassiveJoint, load_robot, track
+from predictive_control import (
+    MeasurementNoise,
+    MultiSegmentSettings,
+    PassiveJoint,
+    PlantSpec,
+    RunOptions,
+    Start,
+    load_robot,
+    track,
+)
 from predictive_control.cli import main
 from predictive_control.errors import RecordError, UnsupportedModelError
 from predictive_control.experiments.benchmark_arms import load_benchmark
@@ -183,13 +191,14 @@ def test_ur5_excite_identify_and_track_on_the_mismatched_mujoco_plant(tmp_path, 
     from predictive_control import HalfCircle
 
     path = HalfCircle(center=(0.467, 0.109, 0.281), radius=0.15, plane="xz", duration_s=3.0)
-    common = dict(q0=np.array([0.0, -1.2, 1.5, -1.8, -1.57, 0.0]), duration_s=4.0,
-                  plant="mujoco", settings=MultiSegmentSettings(disturbance_observer=False),
-                  noise_q=1e-4, noise_v=1e-2)  # fmt: skip
-    nominal = track(str(model), path, **common)
+    common = dict(start=Start(q0=(0.0, -1.2, 1.5, -1.8, -1.57, 0.0)),
+                  run=RunOptions(duration_s=4.0),
+                  settings=MultiSegmentSettings(disturbance_observer=False),
+                  noise=MeasurementNoise(q_std_rad=1e-4, v_std_rad_s=1e-2))  # fmt: skip
+    nominal = track(str(model), path, plant="mujoco", **common)
     scale = ModelScale(stiffness=0.8, link_mass=(("wrist_3_link", 1.2),))
-    identified = track(str(tmp_path / "id.urdf"), path, plant_robot=str(model),
-                       plant_scale=scale, **common)  # fmt: skip
+    true_plant = PlantSpec("mujoco", robot_file=str(model), scale=scale)
+    identified = track(str(tmp_path / "id.urdf"), path, plant=true_plant, **common)
     assert identified.rms_error() <= 1.1 * nominal.rms_error()
 
 

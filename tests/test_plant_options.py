@@ -12,6 +12,7 @@ import pytest
 from predictive_control import HalfCircle, track
 from predictive_control.cli import main
 from predictive_control.experiments.benchmark import BenchmarkConfig
+from predictive_control.experiments.options import RunOptions
 from predictive_control.experiments.robustness import CASES, format_robustness, robustness_rows
 from predictive_control.experiments.sweeps import (
     Execution,
@@ -169,8 +170,10 @@ def test_plant_robot_file_in_the_api(tmp_path):
     heavier = tmp_path / "heavier.urdf"
     heavier.write_text(text.replace('<mass value="10"/>', '<mass value="14"/>'))
     path = HalfCircle(center=(1.3, 0.4), radius=0.1, duration_s=0.3)
-    nominal = track("planar_3dof", path, method="vpc-paper", duration_s=SHORT_S)
-    other = track("planar_3dof", path, method="vpc-paper", duration_s=SHORT_S, plant_robot=heavier)
+    run = RunOptions(duration_s=SHORT_S)
+    nominal = track("planar_3dof", path, method="vpc-paper", run=run)
+    other = track("planar_3dof", path, method="vpc-paper", run=run,
+                  plant=PlantSpec(robot_file=heavier))  # fmt: skip
     assert other.meta["plant"]["robot_file"] == str(heavier)
     assert other.rms_error() != nominal.rms_error()
     assert Path(other.meta["robot_source"]).name == "planar_3dof.urdf"

@@ -193,7 +193,15 @@ def test_erd_robot_loaded_by_path_finds_its_meshes():
 def test_track_api_takes_what_load_robot_takes():
     """track() applies locked_joints, gravity and v0 like the command line does, and a
     loaded Robot given with loading options is an error naming them (never ignored)."""
-    from predictive_control import HalfCircle, PassiveJoint, load_robot, track
+    from predictive_control import (
+        HalfCircle,
+        PassiveJoint,
+        RobotSource,
+        RunOptions,
+        Start,
+        load_robot,
+        track,
+    )  # fmt: skip
     from predictive_control.errors import SettingsError
 
     path = HalfCircle(center=(1.3, 0.4), radius=0.1, duration_s=1.0)
@@ -202,11 +210,10 @@ def test_track_api_takes_what_load_robot_takes():
         SettingsError, match="passive and tcp_frame cannot be applied to a loaded robot"
     ):
         track(robot, path, passive=[PassiveJoint("A2", 5.0, 1.0)], tcp_frame="tcp")
-    result = track(
-        "planar_3dof", path, duration_s=0.2, gravity=(0.0, 0.0, -9.81), v0=[0.0, 0.0, 0.1],
-        locked_joints=None, max_error_m=1.0,
-    )  # fmt: skip
+    short = RunOptions(duration_s=0.2, max_error_m=1.0)
+    result = track(RobotSource("planar_3dof", gravity=(0.0, 0.0, -9.81)), path,
+                   start=Start(v0=[0.0, 0.0, 0.1]), run=short)  # fmt: skip
     assert result.v[0, 2] == 0.1
-    locked = track("planar_4dof", HalfCircle(center=(1.2, 0.4), radius=0.1, duration_s=1.0),
-                   locked_joints={"A4": 0.0}, duration_s=0.2, max_error_m=1.0)  # fmt: skip
+    path4 = HalfCircle(center=(1.2, 0.4), radius=0.1, duration_s=1.0)
+    locked = track(RobotSource("planar_4dof", locked_joints={"A4": 0.0}), path4, run=short)
     assert locked.q.shape[1] == 3 and locked.status == "ok"
