@@ -144,3 +144,52 @@ def test_every_package_directory_ships_in_the_wheel():
     }
     assert on_disk - listed == set(), "add these to [tool.setuptools] packages in pyproject.toml"
     assert "predictive_control.robots" in listed
+
+
+CONTRACT_OBJECTS = {"controller", "ctrl", "plant", "sim_plant", "self.controller", "self.plant"}
+"""Names under which the loop, the experiments and the command line hold a controller or a
+plant: what they use of them is declared in the contracts (control/contract.py,
+sim/plant_contract.py), never looked up by name."""
+
+
+def _name(node: ast.AST) -> str:
+    if isinstance(node, ast.Name):
+        return node.id
+    if isinstance(node, ast.Attribute):
+        return f"{_name(node.value)}.{node.attr}"
+    return ""
+
+
+def test_no_contract_member_is_looked_up_by_name():
+    """No getattr/hasattr on a controller or a plant in sim/, experiments/ or cli/ (but the
+    one check of simulate that names what a controller lacks)."""
+    found = []
+    for folder in ("sim", "experiments", "cli"):
+        for path in (PACKAGE / folder).rglob("*.py"):
+            for node in ast.walk(ast.parse(path.read_text())):
+                if (
+                    isinstance(node, ast.Call)
+                    and isinstance(node.func, ast.Name)
+                    and node.func.id in ("getattr", "hasattr")
+                    and node.args
+                    and _name(node.args[0]) in CONTRACT_OBJECTS
+                ):
+                    found.append(f"{path.relative_to(PACKAGE)}:{node.lineno}")
+    allowed = {"sim/simulator.py"}  # the contract check before the run (CONTROLLER_MEMBERS)
+    assert [f for f in found if f.split(":")[0] not in allowed] == [], found
+
+
+MODULE_LINES_MAX = 500
+"""A module longer than this says why in its docstring (a line with "long because")."""
+
+
+def test_long_modules_say_why():
+    """One noun per module, ~300 lines: a module over 500 lines carries its reason."""
+    long = []
+    for path in PACKAGE.rglob("*.py"):
+        text = path.read_text()
+        if text.count("\n") > MODULE_LINES_MAX:
+            doc = ast.get_docstring(ast.parse(text)) or ""
+            if "long because" not in doc:
+                long.append(f"{path.relative_to(PACKAGE)} ({text.count(chr(10))} lines)")
+    assert not long, long

@@ -12,6 +12,10 @@ settings and the robot: the paper's two terms always; posture and joint-velocity
 regularisation where the task leaves joints undetermined (more motors than task outputs:
 a redundant arm), the static-equilibrium effort reference where gravity or springs load
 the motors.
+
+This module is long because re-planning, the applied plan and its torque at the plant's
+stages (the table, the direct evaluation, the delay's pending plans) are one state
+machine that both predictive controllers share.
 """
 
 from __future__ import annotations

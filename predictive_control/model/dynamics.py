@@ -15,6 +15,10 @@ has r rows, and the pseudo-inverse gives the least-norm torque (redundant actuat
 Mass matrix by CRBA, ``h`` by RNEA, their derivatives by Pinocchio's analytical
 ``computeRNEADerivatives``; the TCP position, Jacobian and the classical acceleration
 drift ``Jdot q'`` by forward kinematics.
+
+This module is long because the compiled kernels of its own methods (Eq. (1)'s right-hand
+side for ABA, the spring-damper law out of the stacked pass, the point blocks) live beside
+them: they are called only here, and numba keys a kernel's cache by its file.
 """
 
 from __future__ import annotations

@@ -22,6 +22,10 @@ One Pinocchio pass gives the model at all K points
 compiled call (:func:`linear_models`) turns it into the coefficients of every cost term.
 The result, :class:`SectionArrays`, is what both section solvers consume; the numpy
 reference reads it through :class:`LinearisedProblem`.
+
+This module is long because the linearisation of a section is one step of the pipeline
+in two halves that must agree: the Pinocchio pass at the K points and the compiled builder
+of the cost rows (with the synthetic section its warm-up runs).
 """
 
 from __future__ import annotations

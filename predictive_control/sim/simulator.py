@@ -39,6 +39,7 @@ from ..task.trajectory import Trajectory
 from . import step_kernels
 from .memory import check_result_memory
 from .noise import MeasurementNoise, NoisySensor
+from .plant_contract import StageTorque
 from .plants import Plant, PlantSpec, build_plant
 from .result import SimulationResult
 
@@ -154,169 +155,227 @@ def simulate(
             f"a Controller (predictive_control.control.contract): it lacks {', '.join(missing)}; "
             "subclass ControllerBase for their defaults",
         )
-    h = settings.dt_s
-    sim_plant, plant_meta = _resolve_plant(plant, dynamics, h, plant_robot, plant_scale)
     noise = MeasurementNoise(noise_q, noise_v, seed)
-    sensor = NoisySensor(noise, dynamics.model) if noise.active else None
-    plant_dynamics = sim_plant.dynamics
-    model, robot = dynamics.model, dynamics.robot
-    n_steps = int(round(settings.duration_s / h))
-    if not isinstance(task, TrackingTask):
-        task = TrackingTask(task)
-    trajectory = task.trajectory
-    axes = list(trajectory.axes)
-    bounds = settings.bounds
-    q = np.array(q0, dtype=float)
-    v = np.zeros(model.nv) if v0 is None else np.array(v0, dtype=float)
-    nq, nv, m = model.nq, model.nv, robot.H.shape[1]
-    check_result_memory(settings.duration_s, h, nq, nv, m, len(axes))
-    T = np.arange(n_steps + 1) * h
-    # The logged q, v, a, tau and TCP side by side, one row per step (one array for the
-    # compiled call that logs a step; split into the series after the run).
-    log = np.full((n_steps + 1, nq + 2 * nv + m + 3), np.nan)
-    columns = step_kernels.log_columns(nq, nv, m)
-    measured = None if sensor is None else np.full((n_steps + 1, nq + nv), np.nan)
-    desired_all = np.ascontiguousarray(
-        np.asarray(trajectory.position(T)).reshape(n_steps + 1, len(axes)), dtype=float
+    loop = _ClosedLoop(
+        dynamics, controller, task, q0, v0, settings, plant, plant_robot, plant_scale, noise
     )
-    output_frame = task.frame(plant_dynamics)
-    axes_index = np.array(axes, dtype=np.int64)
-    limits_ = (
-        float(bounds.max_speed),
-        float(bounds.max_tracking_error_m),
-        float(bounds.max_torque),
-    )
-    hold = dynamics.static_torque(q) if dynamics.static_force_varies else np.zeros(m)
+    return loop.result(*loop.run(progress), meta)
 
-    controller_torque = controller.torque
-    # An open-loop controller (a plan's torque table) may give a step's stage torques
-    # before the stages' states, which a plant that takes them integrates in fewer calls
-    # (the same numbers); not with a noisy sensor (it measures every stage).
-    # (and may take the whole step in one call, its start still looked at first)
-    start_open_loop, step_open_loop = sim_plant.start_open_loop, sim_plant.step_open_loop
-    step_torques = controller.step_torques
-    if sensor is not None or not sim_plant.supports_open_loop:
-        step_torques = None
 
-    def stage_torque(t: float, q_: np.ndarray, v_: np.ndarray) -> np.ndarray:
-        if sensor is not None:
-            q_, v_ = sensor.measure(q_, v_)
-        tau = controller_torque(t, q_, v_)
-        if not math.isfinite(sum(tau.tolist())):  # NaN/inf propagate (cheaper than numpy's)
-            raise _Diverged("the controller returned a non-finite torque")
-        return tau
+class _ClosedLoop:
+    """One closed-loop run: its setup (:meth:`__init__`: plant, sensor, the log), its loop
+    (:meth:`run`) and its result (:meth:`result`)."""
 
-    forward_dynamics = dynamics.forward_dynamics
-    k, t, q_seen, v_seen = 0, 0.0, q, v
+    def __init__(
+        self,
+        dynamics: PartitionedDynamics,
+        controller: Controller,
+        task: TrackingTask | Trajectory,
+        q0: np.ndarray,
+        v0: np.ndarray | None,
+        settings: SimulationSettings,
+        plant: str | Plant,
+        plant_robot: Robot | str | os.PathLike[str] | None,
+        plant_scale: ModelScale | None,
+        noise: MeasurementNoise,
+    ):
+        self.h = h = settings.dt_s
+        self.settings, self.controller, self.dynamics, self.noise = (
+            settings, controller, dynamics, noise
+        )  # fmt: skip
+        self.plant, self.plant_meta = _resolve_plant(plant, dynamics, h, plant_robot, plant_scale)
+        self.sensor = NoisySensor(noise, dynamics.model) if noise.active else None
+        model, robot = dynamics.model, dynamics.robot
+        self.n_steps = n_steps = int(round(settings.duration_s / h))
+        self.task = task if isinstance(task, TrackingTask) else TrackingTask(task)
+        self.axes = axes = list(self.task.trajectory.axes)
+        self.q0 = np.array(q0, dtype=float)
+        self.v0 = np.zeros(model.nv) if v0 is None else np.array(v0, dtype=float)
+        self.nq, nv, m = model.nq, model.nv, robot.H.shape[1]
+        check_result_memory(settings.duration_s, h, self.nq, nv, m, len(axes))
+        self.T = T = np.arange(n_steps + 1) * h
+        # The logged q, v, a, tau and TCP side by side, one row per step (one array for
+        # the compiled call that logs a step; split into the series after the run).
+        self.log = np.full((n_steps + 1, self.nq + 2 * nv + m + 3), np.nan)
+        self.columns = step_kernels.log_columns(self.nq, nv, m)
+        self.measured = (
+            None if self.sensor is None else np.full((n_steps + 1, self.nq + nv), np.nan)
+        )
+        positions = np.asarray(self.task.trajectory.position(T))
+        self.desired = np.ascontiguousarray(positions.reshape(n_steps + 1, len(axes)), float)
+        self.hold = dynamics.static_torque(self.q0) if dynamics.static_force_varies else np.zeros(m)
 
-    def acceleration() -> np.ndarray:
-        # q'' at the state the controller sees now (step k) under the torque applied just
-        # before; before the run the motors held the start at rest (tau_s; zero where no
-        # gravity or spring loads them). Called by ``update`` at once: reads k, t, q_seen.
-        tau_ = hold if k == 0 else controller_torque(t, q_seen, v_seen)
-        return forward_dynamics(q_seen, v_seen, tau_)
+    def _stage_torque(self) -> StageTorque:
+        """The torque the plant asks at its integrator stages: the controller's, at the
+        state the sensor measures there, checked finite."""
+        sensor, controller_torque = self.sensor, self.controller.torque
 
-    frame_model = plant_dynamics.model
-    frame_data = frame_model.createData()  # the TCP logger's own workspace
-    forward_kinematics, frame_placement = pin.forwardKinematics, pin.updateFramePlacement
-    log_step, finite_state = step_kernels.log_step, step_kernels.finite_state
-    advance = sim_plant.advance
+        def stage_torque(t: float, q_: np.ndarray, v_: np.ndarray) -> np.ndarray:
+            if sensor is not None:
+                q_, v_ = sensor.measure(q_, v_)
+            tau = controller_torque(t, q_, v_)
+            if not math.isfinite(sum(tau.tolist())):  # NaN/inf propagate (cheaper than numpy)
+                raise _Diverged("the controller returned a non-finite torque")
+            return tau
 
-    status, reason, diverged_at = "ok", "", None
-    k_done = -1
-    wall0 = time.perf_counter()
-    limits = threadpool_limits(limits=1)  # tiny matrices: threads only add latency
-    # Overflow on the way to divergence is detected by the bounds below, not warned about.
-    errstate = np.errstate(over="ignore", invalid="ignore", divide="ignore")
-    errstate.__enter__()
-    try:
-        if sensor is not None:
-            sensor.next_reading()
-        q_seen, v_seen = (q, v) if sensor is None else sensor.measure(q, v)
-        controller.reset(0.0, q_seen, v_seen)
-        times = T.tolist()  # Python floats: cheaper arithmetic in the stages
-        wall0 = time.perf_counter()  # t_sim: the loop, not loading the controller
-        for k, t in enumerate(times):
-            if sensor is not None and k > 0:
+        return stage_torque
+
+    def _step_beginning(self, stage_torque: StageTorque):
+        """``begin(t, q, v) -> (q'', tau, q+, v+, finite)``: a plant step begun, or (where
+        the controller knows the step's stage torques in advance and the plant takes them:
+        an open-loop plan, no noisy sensor) taken whole (q+, v+ not None; the same
+        numbers either way)."""
+        plant, h = self.plant, self.h
+        start = plant.start
+        if self.sensor is not None or not plant.supports_open_loop:
+
+            def begin(t: float, q: np.ndarray, v: np.ndarray) -> tuple:
+                a, tau = start(t, q, v, stage_torque)
+                return a, tau, None, None, True
+
+            return begin
+        step_torques = self.controller.step_torques
+        start_open_loop, step_open_loop = plant.start_open_loop, plant.step_open_loop
+
+        def begin_open_loop(t: float, q: np.ndarray, v: np.ndarray) -> tuple:
+            known = step_torques(t, h)
+            if known is None:
+                a, tau = start(t, q, v, stage_torque)
+                return a, tau, None, None, True
+            if stepped := step_open_loop(t, q, v, stage_torque, known):
+                return stepped
+            a, tau = start_open_loop(t, q, v, stage_torque, known)
+            return a, tau, None, None, True
+
+        return begin_open_loop
+
+    def run(self, progress: Callable[[float], None] | None) -> tuple[str, str, float | None,
+                                                                      int, float]:  # fmt: skip
+        """The loop: (status, reason, diverged_at_s, index of the last logged step, wall
+        time [s] of the loop)."""
+        controller, sensor, measured, nq = self.controller, self.sensor, self.measured, self.nq
+        n_steps, T, log, desired = self.n_steps, self.T, self.log, self.desired
+        bounds = self.settings.bounds
+        limits_ = (float(bounds.max_speed), float(bounds.max_tracking_error_m),
+                   float(bounds.max_torque))  # fmt: skip
+        axes_index = np.array(self.axes, dtype=np.int64)
+        controller_torque, hold = controller.torque, self.hold
+        forward_dynamics = self.dynamics.forward_dynamics
+        begin = self._step_beginning(self._stage_torque())
+        plant_dynamics = self.plant.dynamics
+        frame_model = plant_dynamics.model
+        frame_data = frame_model.createData()  # the TCP logger's own workspace
+        output_frame = self.task.frame(plant_dynamics)
+        forward_kinematics, frame_placement = pin.forwardKinematics, pin.updateFramePlacement
+        log_step, finite_state = step_kernels.log_step, step_kernels.finite_state
+        advance = self.plant.advance
+        q, v = self.q0, self.v0
+        k, t, q_seen, v_seen = 0, 0.0, q, v
+
+        def acceleration() -> np.ndarray:
+            # q'' at the state the controller sees now (step k) under the torque applied
+            # just before; before the run the motors held the start at rest (tau_s; zero
+            # where no gravity or spring loads them). Called by ``update`` at once.
+            tau_ = hold if k == 0 else controller_torque(t, q_seen, v_seen)
+            return forward_dynamics(q_seen, v_seen, tau_)
+
+        status, reason, diverged_at = "ok", "", None
+        k_done = -1
+        wall0 = time.perf_counter()
+        limits = threadpool_limits(limits=1)  # tiny matrices: threads only add latency
+        # Overflow on the way to divergence is detected by the bounds, not warned about.
+        errstate = np.errstate(over="ignore", invalid="ignore", divide="ignore")
+        errstate.__enter__()
+        try:
+            if sensor is not None:
                 sensor.next_reading()
             q_seen, v_seen = (q, v) if sensor is None else sensor.measure(q, v)
-            if measured is not None:
-                measured[k, :nq], measured[k, nq:] = q_seen, v_seen
-            controller.update(t, q_seen, v_seen, acceleration)
-            known = None if step_torques is None else step_torques(t, h)
-            q_next = None  # (the step's end when the plant took the whole step at once)
-            if known is None:
-                a, tau = sim_plant.start(t, q, v, stage_torque)
-            elif stepped := step_open_loop(t, q, v, stage_torque, known):
-                a, tau, q_next, v_next, finite = stepped
-            else:
-                a, tau = start_open_loop(t, q, v, stage_torque, known)
-            forward_kinematics(frame_model, frame_data, q)  # (the plant's TCP, logged)
-            tcp = frame_placement(frame_model, frame_data, output_frame).translation
-            k_done = k
-            # The step's row of the log, and the bounds, in one compiled call.
-            if not log_step(k, q, v, a, tau, tcp, log, axes_index, desired_all, *limits_):
-                _check(bounds, v, tau, tcp[axes_index] - desired_all[k], q)
-            if k == n_steps:
-                break
-            if progress is not None and k % 100 == 0:
-                progress(t)
-            if q_next is not None:  # (the step already taken)
+            controller.reset(0.0, q_seen, v_seen)
+            times = T.tolist()  # Python floats: cheaper arithmetic in the stages
+            wall0 = time.perf_counter()  # t_sim: the loop, not loading the controller
+            for k, t in enumerate(times):
+                if sensor is not None and k > 0:
+                    sensor.next_reading()
+                q_seen, v_seen = (q, v) if sensor is None else sensor.measure(q, v)
+                if measured is not None:
+                    measured[k, :nq], measured[k, nq:] = q_seen, v_seen
+                controller.update(t, q_seen, v_seen, acceleration)
+                a, tau, q_next, v_next, finite = begin(t, q, v)
+                forward_kinematics(frame_model, frame_data, q)  # (the plant's TCP, logged)
+                tcp = frame_placement(frame_model, frame_data, output_frame).translation
+                k_done = k
+                # The step's row of the log, and the bounds, in one compiled call.
+                if not log_step(k, q, v, a, tau, tcp, log, axes_index, desired, *limits_):
+                    _check(bounds, v, tau, tcp[axes_index] - desired[k], q)
+                if k == n_steps:
+                    break
+                if progress is not None and k % 100 == 0:
+                    progress(t)
+                if q_next is None:  # (else the plant took the whole step at once)
+                    q_next, v_next = advance()
+                    finite = finite_state(q_next, v_next)
                 q, v = q_next, v_next
                 if not finite:
                     raise _Diverged("the state became non-finite")
-                continue
-            q, v = advance()
-            if not finite_state(q, v):
-                raise _Diverged("the state became non-finite")
-    except _Diverged as exc:
-        status, reason, diverged_at = "diverged", exc.reason, float(T[max(k_done, 0)])
-    except PredictiveControlError as exc:
-        reason = getattr(exc, "reason", None) or str(exc)
-        status, diverged_at = "diverged", float(T[max(k_done, 0)])
-    except (np.linalg.LinAlgError, FloatingPointError, OverflowError) as exc:
-        status, reason = "diverged", f"numerical failure in the controller ({exc})"
-        diverged_at = float(T[max(k_done, 0)])
-    except KeyboardInterrupt:
-        status, reason = "interrupted", "interrupted by the user (Ctrl-C)"
-    except SystemError as exc:
-        # Ctrl-C inside a compiled kernel's call into Python surfaces as a SystemError
-        # caused by the KeyboardInterrupt.
-        if not caused_by_interrupt(exc):
-            raise
-        status, reason = "interrupted", "interrupted by the user (Ctrl-C)"
-    finally:
-        errstate.__exit__(None, None, None)
-        limits.restore_original_limits()
-        Q, V, A, TAU, TCP = (np.ascontiguousarray(log[:, c]) for c in columns)
-    wall = time.perf_counter() - wall0
+        except _Diverged as exc:
+            status, reason, diverged_at = "diverged", exc.reason, float(T[max(k_done, 0)])
+        except PredictiveControlError as exc:
+            reason = getattr(exc, "reason", None) or str(exc)
+            status, diverged_at = "diverged", float(T[max(k_done, 0)])
+        except (np.linalg.LinAlgError, FloatingPointError, OverflowError) as exc:
+            status, reason = "diverged", f"numerical failure in the controller ({exc})"
+            diverged_at = float(T[max(k_done, 0)])
+        except KeyboardInterrupt:
+            status, reason = "interrupted", "interrupted by the user (Ctrl-C)"
+        except SystemError as exc:
+            # Ctrl-C inside a compiled kernel's call into Python surfaces as a SystemError
+            # caused by the KeyboardInterrupt.
+            if not caused_by_interrupt(exc):
+                raise
+            status, reason = "interrupted", "interrupted by the user (Ctrl-C)"
+        finally:
+            errstate.__exit__(None, None, None)
+            limits.restore_original_limits()
+        return status, reason, diverged_at, k_done, time.perf_counter() - wall0
 
-    n = k_done + 1
-    Tn = T[:n]
-    run_meta = {"dt_s": h, "duration_s": settings.duration_s, "axes": axes, "plant": plant_meta}
-    run_meta["gravity_m_s2"] = [float(g) for g in model.gravity.linear]
-    if noise.active:
-        run_meta["noise"] = noise.describe()
-    result = SimulationResult(
-        t=Tn,
-        q=Q[:n],
-        v=V[:n],
-        a=A[:n],
-        tau=TAU[:n],
-        tcp=TCP[:n],
-        desired=desired_all[:n],
-        output=TCP[:n][:, axes],
-        section_t=np.asarray(controller.section_times, dtype=float),
-        t_opt=np.asarray(controller.solve_times, dtype=float),
-        t_sim_s=wall,
-        status=status,
-        diverged_at_s=diverged_at,
-        message=reason,
-        meta={**run_meta, **(meta or {})},
-        q_measured=None if measured is None else measured[:n, :nq],
-        v_measured=None if measured is None else measured[:n, nq:],
-    )
-    return result
+    def result(
+        self,
+        status: str,
+        reason: str,
+        diverged_at: float | None,
+        k_done: int,
+        wall: float,
+        meta: dict | None,
+    ) -> SimulationResult:
+        """The logged series up to the last logged step, the solve times and the meta."""
+        Q, V, A, TAU, TCP = (np.ascontiguousarray(self.log[:, c]) for c in self.columns)
+        n, nq, axes = k_done + 1, self.nq, self.axes
+        model = self.dynamics.model
+        run_meta = {"dt_s": self.h, "duration_s": self.settings.duration_s, "axes": axes,
+                    "plant": self.plant_meta}  # fmt: skip
+        run_meta["gravity_m_s2"] = [float(g) for g in model.gravity.linear]
+        if self.noise.active:
+            run_meta["noise"] = self.noise.describe()
+        measured = self.measured
+        return SimulationResult(
+            t=self.T[:n],
+            q=Q[:n],
+            v=V[:n],
+            a=A[:n],
+            tau=TAU[:n],
+            tcp=TCP[:n],
+            desired=self.desired[:n],
+            output=TCP[:n][:, axes],
+            section_t=np.asarray(self.controller.section_times, dtype=float),
+            t_opt=np.asarray(self.controller.solve_times, dtype=float),
+            t_sim_s=wall,
+            status=status,
+            diverged_at_s=diverged_at,
+            message=reason,
+            meta={**run_meta, **(meta or {})},
+            q_measured=None if measured is None else measured[:n, :nq],
+            v_measured=None if measured is None else measured[:n, nq:],
+        )
 
 
 def _resolve_plant(
