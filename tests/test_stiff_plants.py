@@ -355,3 +355,18 @@ def test_track_says_what_the_plant_did(capsys, tmp_path):
 
     said = json.loads((out / "summary.json").read_text())["meta"]["plant_integration"]
     assert said["substeps"] == 6 and not said["plain"]
+
+
+def test_mode_watch_checks_each_run_from_its_start(arm):
+    """The fastest mode is due at a run's first step, then every RECHECK_INTERVAL_S, and
+    again when time starts over (the same plant in a new run)."""
+    from predictive_control.sim.substeps import RECHECK_INTERVAL_S, ModeWatch
+
+    robot, _ = arm
+    zero = np.zeros(8)
+    watch = ModeWatch(robot, zero, zero, np.zeros(2))
+    assert watch.due(0.0)
+    watch.check(0.0, zero, zero, np.zeros(2))
+    assert not watch.due(0.5 * RECHECK_INTERVAL_S) and watch.due(RECHECK_INTERVAL_S)
+    watch.check(1.0, zero, zero, np.zeros(2))
+    assert watch.due(0.0)

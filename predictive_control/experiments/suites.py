@@ -155,11 +155,12 @@ def flexible_suite() -> dict[str, Scenario]:
         PassiveJoint(f"A{i + 1}", k, FLEXIBLE_LIGHT_DAMPING) for i, (k, _) in
         sorted(FLEXIBLE_ARM.passive.items())
     )  # fmt: skip
-    base = Scenario("flexible_arm", path, q0=FLEXIBLE_Q0, duration_s=2.5)
+    start, run = Start(q0=FLEXIBLE_Q0), RunOptions(duration_s=2.5)
+    light_name = f"flexible c={FLEXIBLE_LIGHT_DAMPING:g}"
     return {
-        "flexible c=0.5": replace(base, name="flexible c=0.5"),
-        f"flexible c={FLEXIBLE_LIGHT_DAMPING:g}": replace(
-            base, passive=light, name=f"flexible c={FLEXIBLE_LIGHT_DAMPING:g}"
+        "flexible c=0.5": Scenario("flexible_arm", path, start, run, name="flexible c=0.5"),
+        light_name: Scenario(
+            RobotSource("flexible_arm", passive=light), path, start, run, name=light_name
         ),
     }
 

@@ -118,8 +118,8 @@ class PinocchioPlant(PlantBase):
         """:meth:`start` for a step whose stage torques do not depend on the state (an
         open-loop plan between re-plans): ``known`` = (tau(t), tau(t + h/2), tau(t + h)).
         The step is the same as with ``torque`` at every stage (its numbers bit for bit);
-        ``torque`` is called only where a known torque is not finite (the caller's check)
-        or the configuration is not Euclidean."""
+        ``torque`` is called only where a known torque is not finite (the caller's check),
+        the configuration is not Euclidean or the step takes sub-steps (:meth:`start`)."""
         if not self._euclidean:
             return self.start(t, q, v, torque)
         tau = known[0]

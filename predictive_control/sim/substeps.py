@@ -155,16 +155,18 @@ class ModeWatch:
         """Largest position-block rate seen [1/s] (:attr:`FreeMode.position_rate`)."""
         self._linearise(q, v, tau)
         self._next_s = -math.inf  # (the run's first state is checked at its first step)
+        self._last_s = -math.inf
 
     def due(self, t: float) -> bool:
-        """Whether a check is due at simulated time t [s]."""
-        return t >= self._next_s
+        """Whether a check is due at simulated time t [s] (also when t is before the last
+        check: a new run of the same plant)."""
+        return t >= self._next_s or t < self._last_s
 
     def check(self, t: float, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> None:
         """Linearise at (q, v, tau) and keep the larger rates; the next check is due
         ``recheck_s`` after t (a state that is not finite is not linearised: the
         simulator's divergence check reports it)."""
-        self._next_s = t + self.recheck_s
+        self._next_s, self._last_s = t + self.recheck_s, t
         self._linearise(q, v, tau)
 
     def _linearise(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> None:
