@@ -47,46 +47,12 @@ from ...model.robot import Robot
 from ...task.trajectory import Trajectory
 from .availability import require_crocoddyl
 from .crocoddyl_settings import CrocoddylMPCSettings
+from .warm_start import shift_guess
 
 __all__ = ["CrocoddylMPC", "CrocoddylMPCSettings", "shift_guess"]
 
 STEP_TOL_S = 1e-9
 """Slack when comparing simulation times with re-planning instants [s]."""
-
-
-def shift_guess(
-    model: pin.Model, xs: np.ndarray, us: np.ndarray, shift_nodes: float
-) -> tuple[np.ndarray, np.ndarray]:
-    """The previous plan seen from ``shift_nodes`` nodes later, as a warm start.
-
-    New node k starts at old fractional node p = k + shift. States are interpolated
-    linearly between the old nodes (``pin.interpolate`` for q); the new control is the
-    time average of the old piecewise-constant control over the new node. Beyond the old
-    horizon the last state and control are held (FDDP closes the resulting gaps).
-
-    Args:
-        model: Pinocchio model (configuration interpolation).
-        xs: Old states, shape (N+1, nq+nv).
-        us: Old controls, shape (N, m).
-        shift_nodes: The shift in nodes, e.g. 0.5 for 5 ms with 10 ms nodes.
-
-    Returns:
-        (xs, us) of the same shapes.
-    """
-    N, nq = us.shape[0], model.nq
-    p = np.minimum(np.arange(N + 1) + shift_nodes, float(N))
-    j = np.minimum(np.floor(p).astype(int), N - 1)
-    a = (p - j)[:, None]
-    x0, x1 = xs[j], xs[j + 1]
-    new_xs = (1 - a) * x0 + a * x1
-    if model.nq != model.nv:  # non-Euclidean joints: interpolate q on the manifold
-        for k in range(N + 1):
-            new_xs[k, :nq] = pin.interpolate(model, x0[k, :nq], x1[k, :nq], float(a[k, 0]))
-    u_ext = np.vstack([us, us[-1:]])
-    j = np.floor(p[:N]).astype(int)
-    a = (p[:N] - j)[:, None]
-    new_us = (1 - a) * u_ext[j] + a * u_ext[np.minimum(j + 1, N)]
-    return new_xs, new_us
 
 
 class CrocoddylMPC:
