@@ -188,7 +188,8 @@ class TrackingProblem:
         r = self.robot
         return (
             f"robot {r.name}: f = {r.nv} DoF, m = {r.n_actuators} actuators, "
-            f"passive: {r.describe_passive()}; TCP frame '{r.tcp_frame}'; "
+            f"passive: {r.describe_passive()}; "
+            f"motor limits in the file: {r.describe_limits()}; TCP frame '{r.tcp_frame}'; "
             f"path with l = {self.trajectory.dim if self.trajectory else 0} outputs; "
             f"start: {self.start_note}"
         )
@@ -235,14 +236,15 @@ class TrackingProblem:
         run_meta = {
             "robot": self.robot.name,
             "robot_source": self.robot.source,
-            "method": getattr(controller, "name", type(controller).__name__),
+            "method": controller.name,
             "start": self.start_note,
             "passive_joints": self.robot.passive_summary(),
+            "motor_limits": self.robot.limits_summary(),
             "tcp_frame": self.robot.tcp_frame,
         }
         if self.arm is not None:
             run_meta["arm"] = self.arm
-        st = getattr(controller, "settings", None)
+        st = controller.settings
         if st is not None:
             run_meta.update({"w_r": st.w_r, "w_tau": st.w_tau, "settings": settings_dict(st)})
         if check_reachable:

@@ -40,6 +40,7 @@ from collections.abc import Callable
 import numpy as np
 import pinocchio as pin
 
+from ...control.contract import ControllerBase
 from ...errors import NumericalError, SettingsError
 from ...model.dynamics import PartitionedDynamics
 from ...model.integration import rk4_predict
@@ -55,7 +56,7 @@ STEP_TOL_S = 1e-9
 """Slack when comparing simulation times with re-planning instants [s]."""
 
 
-class CrocoddylMPC:
+class CrocoddylMPC(ControllerBase):
     """Receding-horizon FDDP peer implementing the simulator's ``Controller`` protocol.
 
     Args:
