@@ -31,6 +31,7 @@ RUN_S = 0.1
 
 def _peers():
     """(name, build(problem)) of the peer controllers that import here."""
+    from predictive_control.experiments.peers.acados_availability import acados_available
     from predictive_control.experiments.peers.availability import crocoddyl_available
 
     found = []
@@ -40,6 +41,10 @@ def _peers():
 
         found.append(("crocoddyl", lambda p: CrocoddylMPC(p.dynamics, p.trajectory,
                                                           CrocoddylMPCSettings())))  # fmt: skip
+    if acados_available():
+        from predictive_control.experiments.peers import AcadosMPC, AcadosMPCSettings
+
+        found.append(("acados", lambda p: AcadosMPC(p.robot, p.trajectory, AcadosMPCSettings())))
     return found
 
 

@@ -45,9 +45,10 @@ def add_parser(sub) -> None:
     p.add_argument("--plots", type=Path, help="write error/torque/path plots (PNG) here")
     p.add_argument(
         "--peer",
-        choices=("crocoddyl",),
+        choices=("crocoddyl", "acados"),
         action="append",
-        help="add rows of a peer controller (needs the [peer] extra)",
+        help="add rows of a peer controller: crocoddyl (the [peer] extra) or acados (the "
+        "[acados] extra; its solver is compiled on first use and cached)",
     )
     p.add_argument(
         "--peer-terminal-weight",
@@ -59,8 +60,8 @@ def add_parser(sub) -> None:
     p.add_argument(
         "--front",
         action="store_true",
-        help="with --peer crocoddyl: the accuracy/speed front of both controllers over "
-        "their configurations, in one process (--json, --plots DIR for front.png)",
+        help="with --peer: the accuracy/speed front of ours and the peers over their "
+        "configurations, in one process (--json, --plots DIR for front.png)",
     )
     p.add_argument(
         "--front-repeats", type=int, default=3, help="interleaved repeats of the front (3)"
@@ -85,7 +86,8 @@ def add_parser(sub) -> None:
         default="paper",
         help="paper: the 3DoF/4DoF benchmark (default); arms: UR5, UR10 and Panda from "
         "example-robot-data with gravity; limited: the 3DoF arm at 33 / 26 N m over "
-        "horizons of 0.4-1.2 s (with --peer crocoddyl: Box-FDDP beside it)",
+        "horizons of 0.4-1.2 s (with --peer crocoddyl: Box-FDDP beside it; with --peer "
+        "acados: acados with hard bounds)",
     )
     add_controller_options(p)
     add_plant_options(p)
@@ -177,20 +179,28 @@ def run(args: argparse.Namespace) -> int:
 
 
 def run_front_command(args: argparse.Namespace, config: BenchmarkConfig) -> int:
-    """``benchmark --peer crocoddyl --front``: the front on the first arm (default 3DoF)."""
+    """``benchmark --peer crocoddyl|acados --front``: the front on the first arm (default
+    3DoF) against the peers named."""
     from ..errors import SettingsError
     from ..experiments.front import FrontConfig
     from ..experiments.front_report import run_and_write
+    from .peer import note, require_peer
 
-    if "crocoddyl" not in (args.peer or []):
-        raise SettingsError("--front", True, "needs --peer crocoddyl")
+    peers = tuple(dict.fromkeys(args.peer or []))
+    if not peers:
+        raise SettingsError("--front", True, "needs --peer crocoddyl and/or --peer acados")
+    for peer in peers:
+        require_peer(peer)  # a missing peer is an error here, before the front starts
     front = FrontConfig(
-        arm=config.arms[0], multisegment=config.multisegment, repeats=args.front_repeats
+        arm=config.arms[0],
+        multisegment=config.multisegment,
+        repeats=args.front_repeats,
+        peers=peers,
     )
     load_kernels()
     plot = None if args.plots is None else args.plots / "front.png"
     try:
-        run_and_write(front, args.json, plot, quiet=args.quiet)
+        run_and_write(front, args.json, plot, quiet=args.quiet, notify=note)
     except KeyboardInterrupt:
         print("interrupted: the front was not finished", file=sys.stderr)
         return 130

@@ -1,15 +1,45 @@
-"""Peer rows of ``benchmark --peer crocoddyl``: the same arms, cost, horizon and plant
-(``--plant``, model error and noise included)."""
+"""Peer rows of ``benchmark --peer crocoddyl|acados``: the same arms, cost, horizon and
+plant (``--plant``, model error and noise included)."""
 
 from __future__ import annotations
 
 import sys
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from typing import Any
 
 from ..experiments.benchmark import BenchmarkConfig, benchmark_row, run_peer_case
 from ..sim.result import SimulationResult
 from .progress import progress_bar
+
+PEERS = ("crocoddyl", "acados")
+"""The peers of ``--peer``."""
+PEER_METHODS = {"crocoddyl": "crocoddyl-fddp", "acados": "acados-rti"}
+"""Method name of each peer's rows."""
+
+
+def note(message: str) -> None:
+    """Print a note line (e.g. acados compiling its solver)."""
+    print(f"predictive-control: note: {message}", file=sys.stderr, flush=True)
+
+
+def require_peer(peer: str) -> None:
+    """Raise :class:`PeerUnavailableError` when the peer cannot run here."""
+    if peer == "acados":
+        from ..experiments.peers.acados_availability import require_acados
+
+        require_acados()
+    else:
+        from ..experiments.peers import require_crocoddyl
+
+        require_crocoddyl()
+
+
+def _runner(peer: str) -> Callable[..., SimulationResult]:
+    if peer == "acados":
+        from ..experiments.peers.acados_tracking import run_acados_case
+
+        return lambda arm, config, bar, tw: run_acados_case(arm, config, bar, tw, notify=note)
+    return run_peer_case
 
 
 def peer_rows(
@@ -22,26 +52,29 @@ def peer_rows(
     skipped row when the peer is unavailable).
 
     The peer uses the multi-segment settings' weights, horizon, re-planning interval and
-    terminal weight (the same cost), unless ``terminal_weight_s`` is given.
+    terminal weight (the same cost), unless ``terminal_weight_s`` is given. An acados row
+    also has acados' own solve times (``acados_time_tot_*_s``).
     """
-    from ..experiments.peers import PeerUnavailableError, require_crocoddyl
+    from ..experiments.peers import PeerUnavailableError
 
     name = controller_name(peer)
     for arm in config.arms:
         try:
-            require_crocoddyl()
+            require_peer(peer)
         except PeerUnavailableError as exc:
             print(f"peer {peer} skipped: {exc}", file=sys.stderr)
             yield skipped_row(arm, name, str(exc)), None
             continue
         with progress_bar(f"{arm} {name}", 10.0, disable=quiet) as bar:
-            result = run_peer_case(arm, config, bar, terminal_weight_s)
-        yield benchmark_row(result), result
+            result = _runner(peer)(arm, config, bar, terminal_weight_s)
+        row = benchmark_row(result)
+        row.update(result.meta.get("peer_figures", {}))
+        yield row, result
 
 
 def controller_name(peer: str) -> str:
     """Method name of a peer's rows."""
-    return {"crocoddyl": "crocoddyl-fddp"}.get(peer, peer)
+    return PEER_METHODS.get(peer, peer)
 
 
 def skipped_row(arm: str, method: str, reason: str) -> dict[str, Any]:
@@ -64,11 +97,19 @@ def skipped_row(arm: str, method: str, reason: str) -> dict[str, Any]:
 
 
 def peer_ratios(rows: list[dict[str, Any]], ours: str = "vpc-multisegment") -> list[str]:
-    """Lines 'ours / peer' for every arm that has both rows."""
+    """Lines 'ours / peer' for every arm that has both rows, and acados' own times."""
     lines = []
     for peer_row in rows:
-        if not str(peer_row["method"]).startswith("crocoddyl") or peer_row["status"] != "ok":
+        if peer_row["method"] not in PEER_METHODS.values() or peer_row["status"] != "ok":
             continue
+        if peer_row.get("acados_time_tot_mean_s") is not None:
+            lines.append(
+                f"{peer_row['arm']}: {peer_row['method']}: acados time_tot mean / median / "
+                f"max {1e3 * peer_row['acados_time_tot_mean_s']:.3f} / "
+                f"{1e3 * peer_row['acados_time_tot_median_s']:.3f} / "
+                f"{1e3 * peer_row['acados_time_tot_max_s']:.2f} ms (t_opt: the whole re-plan "
+                "call)"
+            )
         mine = next((r for r in rows if r["arm"] == peer_row["arm"] and r["method"] == ours), None)
         if mine is None or mine["status"] != "ok":
             continue

@@ -1,5 +1,5 @@
 """``benchmark --suite arms|limited``: real arms under gravity, the torque-limited 3DoF arm,
-with the Crocoddyl peer beside ours (``--peer crocoddyl``)."""
+with the Crocoddyl and acados peers beside ours (``--peer crocoddyl``, ``--peer acados``)."""
 
 from __future__ import annotations
 
@@ -19,11 +19,16 @@ from ..experiments.warmup import load_kernels
 from ..sim.result import write_json
 from .progress import progress_bar
 
-PEER_NAME = "crocoddyl-fddp"
+PEER_NAMES = ("crocoddyl-fddp", "acados-rti")
+"""Method names of the peers' rows."""
 
 
-def peer_cases(suite: str) -> list[tuple[str, Any, Any]]:
-    """(case, problem factory, peer settings) of the peer's rows of a suite."""
+def peer_cases(suite: str, peer: str = "crocoddyl") -> list[tuple[str, Any, Any]]:
+    """(case, problem factory, peer settings) of a peer's rows of a suite."""
+    if peer == "acados":
+        from ..experiments.peers.acados_tracking import suite_cases
+
+        return suite_cases(suite)
     from ..experiments.peers.crocoddyl_settings import CrocoddylMPCSettings
     from ..experiments.peers.crocoddyl_tracking import ARM_SETTINGS
 
@@ -86,8 +91,8 @@ def run_suite(args: argparse.Namespace) -> int:
             if result.status == "interrupted":
                 interrupted = True
                 break
-        if not interrupted and "crocoddyl" in (args.peer or []):
-            rows.extend(peer_rows(suite, args.quiet))
+        for peer in dict.fromkeys(args.peer or []) if not interrupted else ():
+            rows.extend(peer_rows(suite, args.quiet, peer))
             save_rows()
     except KeyboardInterrupt:
         interrupted = True
@@ -99,29 +104,54 @@ def run_suite(args: argparse.Namespace) -> int:
     return 0
 
 
-def peer_rows(suite: str, quiet: bool) -> list[dict[str, Any]]:
-    """The peer on the suite's cases (a skipped row when it is unavailable)."""
-    from ..experiments.peers import CrocoddylMPC, PeerUnavailableError
+def peer_rows(suite: str, quiet: bool, peer: str = "crocoddyl") -> list[dict[str, Any]]:
+    """A peer on the suite's cases (a skipped row when it is unavailable). An acados row
+    also has acados' own solve times (``acados_time_tot_*_s``)."""
+    from ..experiments.peers import PeerUnavailableError
+    from .peer import controller_name, note
 
+    name = controller_name(peer)
     out = []
-    for case, build, settings in peer_cases(suite):
+    for case, build, settings in peer_cases(suite, peer):
         with model_warnings_as_notes():
             problem = build()
         try:
-            controller = CrocoddylMPC(problem.robot, problem.trajectory, settings)
+            controller = _peer_controller(peer, problem, settings, note)
         except PeerUnavailableError as exc:
             print(f"peer skipped: {exc}", file=sys.stderr)
-            return [{"case": "-", "method": PEER_NAME, "status": "skipped", "message": str(exc)}]
-        with progress_bar(f"{case} {PEER_NAME}", problem.default_duration_s(),
+            return [{"case": "-", "method": name, "status": "skipped", "message": str(exc)}]
+        with progress_bar(f"{case} {name}", problem.default_duration_s(),
                           disable=quiet) as bar:  # fmt: skip
             result = problem.simulate(controller, progress=bar, meta={"case": case})
-        limits = np.array(settings.torque_limits, dtype=float) if settings.torque_limits else None
-        if limits is None:  # the arm's file limits, for the check
-            from ..control.torque_limits import TorqueLimits
-
-            limits = TorqueLimits.of(problem.robot).upper
-        out.append(row_of(case, PEER_NAME, result, limits))
+        limits = _peer_limits(controller, settings, problem)
+        row = row_of(case, name, result, limits)
+        if peer == "acados":
+            row.update(controller.figures())
+        out.append(row)
     return out
+
+
+def _peer_controller(peer: str, problem, settings, notify):
+    if peer == "acados":
+        from ..experiments.peers import AcadosMPC
+
+        return AcadosMPC(problem.robot, problem.trajectory, settings, notify=notify)
+    from ..experiments.peers import CrocoddylMPC
+
+    return CrocoddylMPC(problem.robot, problem.trajectory, settings)
+
+
+def _peer_limits(controller, settings, problem) -> np.ndarray:
+    """The torque limits a peer's row is checked against [N m]."""
+    if getattr(settings, "torque_limits", None) is not None and not isinstance(
+        settings.torque_limits, dict
+    ):
+        return np.array(settings.torque_limits, dtype=float)  # Crocoddyl: one per motor
+    if controller.limits is not None:
+        return controller.limits.upper
+    from ..control.torque_limits import TorqueLimits  # the arm's file limits, for the check
+
+    return TorqueLimits.of(problem.robot).upper
 
 
 def format_suite(rows: list[dict[str, Any]], suite: str) -> str:
@@ -135,7 +165,9 @@ def format_suite(rows: list[dict[str, Any]], suite: str) -> str:
         f"{'|q.|max':>8} {'max|tau|/limit':>20} {'t_opt mean/max [ms]':>20}"
     )
     lines = [f"suite {suite}", header, "-" * len(header)]
-    peer_rms = {r["case"]: r.get("rms_error_m") for r in rows if r["method"] == PEER_NAME}
+    peer_rms = {
+        (r["case"], r["method"]): r.get("rms_error_m") for r in rows if r["method"] in PEER_NAMES
+    }
     for r in rows:
         if r.get("status") == "skipped":
             lines.append(f"{r['case']:22} {r['method']:17} skipped: {r.get('message', '')}")
@@ -154,9 +186,12 @@ def format_suite(rows: list[dict[str, Any]], suite: str) -> str:
             f"{mm(r['rms_error_m'] if ok else None):>9} {mm(r['max_error_m'] if ok else None):>9} "
             f"{r.get('max_joint_speed', float('nan')):8.2f} {over_text:>20} {t_opt:>20}"
         )
-        peer = peer_rms.get(r["case"])
-        if r["method"] != PEER_NAME and peer and ok and r.get("rms_error_m") is not None:
-            line += f"  RMS ours/peer {r['rms_error_m'] / peer:.2f}"
+        for peer_name in PEER_NAMES:
+            peer = peer_rms.get((r["case"], peer_name))
+            if r["method"] not in PEER_NAMES and peer and ok and r.get("rms_error_m") is not None:
+                line += f"  RMS ours/{peer_name.split('-')[0]} {r['rms_error_m'] / peer:.2f}"
+        if r.get("acados_time_tot_mean_s") is not None:
+            line += f"  (acados time_tot mean {1000 * r['acados_time_tot_mean_s']:.2f} ms)"
         lines.append(line)
     if suite == "arms":
         lines.append(
@@ -166,7 +201,9 @@ def format_suite(rows: list[dict[str, Any]], suite: str) -> str:
         )
     else:
         lines.append(
-            "limits |tau_1| <= 33, |tau_2| <= 26 N m; the peer is Box-FDDP (Euler, 10 ms "
-            "nodes, 1 iteration, re-plan 5 ms); max|tau|/limit <= 1 by construction."
+            "limits |tau_1| <= 33, |tau_2| <= 26 N m (acados also 30 / 24); the Crocoddyl "
+            "peer is Box-FDDP (Euler, 10 ms nodes, 1 iteration, re-plan 5 ms), the acados "
+            "peer SQP-RTI with hard bounds (RK4, 10 ms nodes); max|tau|/limit <= 1 by "
+            "construction."
         )
     return "\n".join(lines)

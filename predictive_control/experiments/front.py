@@ -1,8 +1,10 @@
-"""The accuracy/speed front: our multi-segment controller against the Crocoddyl peer.
+"""The accuracy/speed front: our multi-segment controller against the Crocoddyl and acados
+peers.
 
-One process runs every configuration of both controllers on the same arm, plant and cost
-(issue 16): ours over (H, K), the peer over integrator x node duration x FDDP iterations
-x horizon (and, optionally, over its two spring-damper actuation models). The runs are
+One process runs every configuration of the controllers on the same arm, plant and cost
+(issue 16): ours over (H, K), the Crocoddyl peer over integrator x node duration x FDDP
+iterations x horizon (and, optionally, over its two spring-damper actuation models), the
+acados peer over its node grids (:mod:`.peers.acados_front`). The runs are
 interleaved and repeated (``repeats``): this shared machine's speed drifts by up to 5x, so
 solve times are only compared as ratios measured in the same repeat, and every figure is
 a median over the repeats. Errors and costs are deterministic (checked: the repeats must
@@ -33,6 +35,7 @@ from ..sim.result import SimulationResult
 from ..sim.simulator import SimulationSettings, simulate
 from .benchmark import BenchmarkConfig, run_case
 from .benchmark_arms import load_benchmark
+from .peers.acados_front import ACADOS_NODES
 from .peers.crocoddyl_settings import ACTUATIONS, INTEGRATORS, CrocoddylMPCSettings
 
 OURS_FRONT = ((0.4, 8), (0.4, 16), (0.6, 24), (0.8, 32), (1.2, 48))
@@ -43,6 +46,8 @@ PEER_ITERATIONS = (1, 3)
 PEER_HORIZONS_S = (0.4, 0.8)
 OURS = "vpc-multisegment"
 PEER = "crocoddyl-fddp"
+PEERS = ("crocoddyl", "acados")
+"""The peers a front may run."""
 
 
 @dataclass(frozen=True)
@@ -56,6 +61,8 @@ class FrontConfig:
             grid (all combinations).
         peer_actuations: Spring-damper actuation models of the peer ("native" is the
             compiled one, the fastest; "python" the Python callback).
+        peers: The peers to run ("crocoddyl", "acados").
+        acados_nodes: (H [s], node duration [s]) of the acados configurations.
         repeats: Interleaved repeats of the whole set (medians over them).
         duration_s: Simulated time per run [s] (the benchmark's 10 s).
         multisegment: Our base settings (H and K are replaced; the weights, re-planning
@@ -69,6 +76,8 @@ class FrontConfig:
     peer_iterations: tuple[int, ...] = PEER_ITERATIONS
     peer_horizons_s: tuple[float, ...] = PEER_HORIZONS_S
     peer_actuations: tuple[str, ...] = ("native", "python")
+    peers: tuple[str, ...] = ("crocoddyl",)
+    acados_nodes: tuple[tuple[float, float], ...] = ACADOS_NODES
     repeats: int = 3
     duration_s: float = 10.0
     multisegment: MultiSegmentSettings = field(default_factory=MultiSegmentSettings)
@@ -81,6 +90,7 @@ class FrontConfig:
         for name, allowed in (
             ("peer_integrators", INTEGRATORS),
             ("peer_actuations", ACTUATIONS),
+            ("peers", PEERS),
         ):
             for value in getattr(self, name):
                 if value not in allowed:
@@ -161,7 +171,9 @@ def _run_peer(config: FrontConfig, st: CrocoddylMPCSettings, progress) -> Simula
     )
 
 
-def _cases(config: FrontConfig) -> Iterator[tuple[str, dict[str, Any], Callable]]:
+def _cases(
+    config: FrontConfig, notify: Callable[[str], None] | None = None
+) -> Iterator[tuple[str, dict[str, Any], Callable]]:
     for st in config.our_settings():
         settings = {"horizon_s": st.horizon_s, "segments": st.segments}
         yield (
@@ -169,7 +181,11 @@ def _cases(config: FrontConfig) -> Iterator[tuple[str, dict[str, Any], Callable]
             {"controller": OURS, **settings},
             lambda p, st=st: _run_ours(config, st, p),
         )
-    for st in config.peer_settings():
+    if "acados" in config.peers:
+        from .peers.acados_front import acados_cases
+
+        yield from acados_cases(config, notify)
+    for st in config.peer_settings() if "crocoddyl" in config.peers else ():
         settings = {
             "horizon_s": st.horizon_s,
             "integrator": st.integrator,
@@ -189,19 +205,22 @@ def run_front(
     config: FrontConfig = FrontConfig(),
     on_run: Callable[[str, int, dict[str, Any]], None] | None = None,
     progress_factory: Callable[[str], Callable[[float], None]] | None = None,
+    notify: Callable[[str], None] | None = None,
 ) -> list[dict[str, Any]]:
     """Run every configuration ``repeats`` times, interleaved; one row per configuration.
 
     Row keys: ``label``, ``controller`` and its settings, ``status``, ``rms_error_m``,
     ``max_error_m``, ``achieved_cost`` (J), ``t_opt_mean_s`` / ``t_opt_max_s`` /
     ``t_opt_median_s`` (medians over the repeats of each run's figure) and per repeat
-    ``runs`` (mean / max t_opt, t_sim).
+    ``runs`` (mean / max t_opt, t_sim; an acados run also its ``acados_time_tot_*_s``,
+    whose medians the row has too). ``notify`` is called with note lines (acados
+    compiling a solver).
 
     Raises:
         PeerUnavailableError: Crocoddyl (or the compiled actuation) is unusable here.
         PredictiveControlError: Repeats disagree on the error (a non-deterministic run).
     """
-    cases = list(_cases(config))
+    cases = list(_cases(config, notify))
     rows: dict[str, dict[str, Any]] = {}
     for repeat in range(config.repeats):
         for label, settings, run in cases:
@@ -210,12 +229,14 @@ def run_front(
                 if (progress_factory)
                 else None
             )
-            summary = run(progress).summary()
+            result = run(progress)
+            summary = result.summary()
             run_figures = {
                 "t_opt_mean_s": summary["t_opt_mean_s"],
                 "t_opt_median_s": summary["t_opt_median_s"],
                 "t_opt_max_s": summary["t_opt_max_s"],
                 "t_sim_s": summary["t_sim_s"],
+                **_acados_times(result.meta.get("peer_figures") or {}),
             }
             row = rows.setdefault(
                 label,
@@ -240,23 +261,31 @@ def run_front(
                 on_run(label, repeat, row)
     out = []
     for row in rows.values():
-        for key in ("t_opt_mean_s", "t_opt_median_s", "t_opt_max_s", "t_sim_s"):
-            values = [r[key] for r in row["runs"] if r[key] is not None]
+        for key in row["runs"][0]:
+            values = [r[key] for r in row["runs"] if r.get(key) is not None]
             row[key] = statistics.median(values) if values else None
         out.append(row)
     return out
+
+
+def _acados_times(figures: dict[str, Any]) -> dict[str, float]:
+    """acados' own solve times of a run (``time_tot`` mean / median / max) [s]."""
+    return {k: v for k, v in figures.items() if k.startswith("acados_time_tot")}
 
 
 def _ok(row: dict[str, Any]) -> bool:
     return row["status"] == "ok" and row["rms_error_m"] is not None
 
 
-def front_ratios(rows: list[dict[str, Any]], actuation: str | None = None) -> list[dict[str, Any]]:
+def front_ratios(
+    rows: list[dict[str, Any]], actuation: str | None = None, peer: str | None = None
+) -> list[dict[str, Any]]:
     """For each of our rows: the fastest peer row with RMS <= ours, and ours / peer.
 
     The time ratios are medians over the repeats of the ratio within each repeat (both
     measured in the same pass over the configurations). ``actuation`` restricts the
-    peer rows to one actuation model (None: all).
+    peer rows to one actuation model (None: all); ``peer`` to one peer's method name
+    (e.g. "acados-rti"; None: every peer).
 
     Returns:
         One dict per row of ours: ``ours``, ``peer`` (label or None when no peer
@@ -266,7 +295,10 @@ def front_ratios(rows: list[dict[str, Any]], actuation: str | None = None) -> li
     peers = [
         r
         for r in rows
-        if r["controller"] == PEER and _ok(r) and actuation in (None, r.get("actuation"))
+        if r["controller"] != OURS
+        and peer in (None, r["controller"])
+        and _ok(r)
+        and actuation in (None, r.get("actuation"))
     ]
     out = []
     for mine in (r for r in rows if r["controller"] == OURS and _ok(r)):

@@ -12,7 +12,8 @@ from .front import FrontConfig, callback_share, front_ratios, run_front
 
 
 def format_front(rows: list[dict[str, Any]]) -> str:
-    """One line per configuration: RMS / max [mm], J, t_opt mean / max [ms], status."""
+    """One line per configuration: RMS / max [mm], J, t_opt mean / max [ms], status (and
+    acados' own mean time_tot after an acados row)."""
     header = f"{'configuration':52} {'RMS':>7} {'max':>7} {'J':>7} {'t mean':>8} {'t max':>8}"
     lines = [header, "-" * len(header)]
     for r in rows:
@@ -23,6 +24,12 @@ def format_front(rows: list[dict[str, Any]]) -> str:
             f"{r['label']:52} {r['rms_error_m'] * 1e3:7.3f} {r['max_error_m'] * 1e3:7.2f} "
             f"{r['achieved_cost']:7.0f} {r['t_opt_mean_s'] * 1e3:8.3f} "
             f"{r['t_opt_max_s'] * 1e3:8.2f}"
+            + (
+                f"  (acados time_tot mean {r['acados_time_tot_mean_s'] * 1e3:.3f}, median "
+                f"{r['acados_time_tot_median_s'] * 1e3:.3f})"
+                if r.get("acados_time_tot_mean_s") is not None
+                else ""
+            )
         )
     lines.append(
         "RMS / max |E_r| over the run [mm]; J closed-loop cost; t mean / max: solve time per "
@@ -65,11 +72,13 @@ def run_and_write(
     plot_path: str | os.PathLike[str] | None,
     quiet: bool = False,
     callback: bool = True,
+    notify=None,
 ) -> dict[str, Any]:
-    """Run the front (and the callback share), print the tables, write JSON and PNG.
+    """Run the front (and the Crocoddyl callback share), print the tables, write JSON and
+    PNG.
 
     The JSON is rewritten after every run, so an interrupted front keeps its finished
-    repeats' rows.
+    repeats' rows. ``notify`` gets note lines (acados compiling a solver).
     """
     doc: dict[str, Any] = {
         "machine": machine_description(),
@@ -100,33 +109,43 @@ def run_and_write(
                 flush=True,
             )
 
-    if callback:  # first: a few seconds, and it needs no finished front
+    if callback and "crocoddyl" in config.peers:  # first: seconds; needs no finished front
         doc["callback_share"] = callback_share(config.arm)
         write()
         print(format_shares(doc["callback_share"]), flush=True)
-    rows = run_front(config, on_run=on_run)
+    rows = run_front(config, on_run=on_run, notify=notify)
     doc["rows"] = rows
     doc["complete"] = True
     doc["ratios"] = front_ratios(rows)
+    crocoddyl = "crocoddyl" in config.peers
     doc["ratios_python_actuation"] = (
-        front_ratios(rows, actuation="python") if "python" in config.peer_actuations else None
+        front_ratios(rows, actuation="python")
+        if crocoddyl and "python" in config.peer_actuations
+        else None
     )
+    if len(config.peers) > 1:
+        doc["ratios_by_peer"] = {
+            name: front_ratios(rows, peer=name) for name in ("crocoddyl-fddp", "acados-rti")
+        }
     write()
     print(format_front(rows))
     print("ours / fastest peer configuration with equal or better RMS:")
     print(format_ratios(doc["ratios"]))
+    for name, ratios in doc.get("ratios_by_peer", {}).items():
+        print(f"the same against {name} only:")
+        print(format_ratios(ratios))
     if doc["ratios_python_actuation"]:
         print("the same against the peer with its Python actuation only:")
         print(format_ratios(doc["ratios_python_actuation"]))
     if plot_path is not None:
         from ..viz.front_plot import plot_front
 
-        both = len(config.peer_actuations) > 1
-        title = (
-            f"{config.arm}, same cost and plant, {config.repeats} repeat(s) in one process; "
-            f"peer actuation: {' and '.join(config.peer_actuations)}"
-            + (" (open markers: python)" if both else "")
-        )
+        both = crocoddyl and len(config.peer_actuations) > 1
+        title = f"{config.arm}, same cost and plant, {config.repeats} repeat(s) in one process"
+        if crocoddyl:
+            title += f"; Crocoddyl actuation: {' and '.join(config.peer_actuations)}" + (
+                " (open markers: python)" if both else ""
+            )
         print(f"front plot: {plot_front(rows, plot_path, title)}")
     if json_path is not None:
         print(f"rows written to {json_path}")

@@ -13,9 +13,17 @@ MARKERS = {
     ("crocoddyl-fddp", "rk4", "native"): ("^", "tab:green", "Crocoddyl FDDP, RK4"),
     ("crocoddyl-fddp", "euler", "python"): ("s", "none", "Euler, Python actuation"),
     ("crocoddyl-fddp", "rk4", "python"): ("^", "none", "RK4, Python actuation"),
+    ("acados-rti", "erk", None): ("D", "tab:red", "acados SQP-RTI, RK4"),
+    ("acados-rti", "irk", None): ("D", "none", "acados SQP-RTI, IRK"),
 }
 """(controller, integrator, actuation) -> (marker, face colour, legend label)."""
-EDGE = {"euler": "tab:orange", "rk4": "tab:green", None: "tab:blue"}
+EDGE = {
+    "euler": "tab:orange",
+    "rk4": "tab:green",
+    "erk": "tab:red",
+    "irk": "tab:red",
+    None: "tab:blue",
+}
 
 
 def plot_front(

@@ -34,6 +34,7 @@ from collections.abc import Callable
 
 import numpy as np
 
+from ...control.contract import ControllerBase
 from ...control.receding_horizon import RecedingHorizonSettings, resolve_cost
 from ...control.torque_limits import TorqueLimits
 from ...errors import NumericalError, SettingsError
@@ -51,8 +52,9 @@ QP_FAILURE = 4
 """acados' status of a failed QP (``ACADOS_QP_FAILURE``)."""
 
 
-class AcadosMPC:
-    """Receding-horizon SQP-RTI peer implementing the simulator's ``Controller`` protocol.
+class AcadosMPC(ControllerBase):
+    """Receding-horizon SQP-RTI peer implementing the simulator's ``Controller`` protocol
+    (:mod:`~predictive_control.control.contract`), with its open-loop fast path.
 
     Args:
         robot: The arm (revolute and prismatic joints).
@@ -111,9 +113,7 @@ class AcadosMPC:
         )
         label = f"{robot.name}, {settings.describe()}"
         self.solver, self.compile_s = load_solver(self.description, label, notify)
-        N, dt = settings.n_nodes, settings.node_dt_s
-        self._stage_offsets = np.arange(N) * dt
-        self._bounded = np.isfinite(self.limits.upper)
+        self._stage_offsets = np.arange(settings.n_nodes) * settings.node_dt_s
         self.reset(0.0, robot.neutral(), np.zeros(robot.nv))
 
     # -- Controller protocol ------------------------------------------------------------
@@ -177,13 +177,19 @@ class AcadosMPC:
         """The plan's control of the node containing t, clipped to the limits [N m]."""
         if self._us is None:
             raise RuntimeError("torque() called before the first update()")
+        return self._control(t)
+
+    def step_torques(self, t: float, dt_s: float) -> tuple[np.ndarray, ...] | None:
+        """The torques at t, t + dt_s / 2 and t + dt_s: the plan is open loop between
+        re-plans, so they do not depend on the state (None before the first plan)."""
+        if self._us is None:
+            return None
+        return self._control(t), self._control(t + 0.5 * dt_s), self._control(t + dt_s)
+
+    def _control(self, t: float) -> np.ndarray:
         dt = self.settings.node_dt_s
         k = int(math.floor((t - self._t_plan) / dt + STEP_TOL_S))
-        u = self._us[min(max(k, 0), self.settings.n_nodes - 1)].copy()
-        if self._bounded.any():
-            upper = self.limits.upper
-            u = np.where(self._bounded, np.clip(u, -upper, upper), u)
-        return u
+        return self.limits.clip(self._us[min(max(k, 0), self.settings.n_nodes - 1)].copy())
 
     @property
     def section_times(self) -> list[float]:

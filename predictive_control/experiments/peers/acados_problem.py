@@ -31,8 +31,10 @@ from __future__ import annotations
 
 import hashlib
 import json
+import platform
 from collections.abc import Sequence
 from dataclasses import dataclass
+from pathlib import Path
 
 import casadi as ca
 import numpy as np
@@ -165,6 +167,7 @@ def describe_ocp(
     opts.sim_method_num_stages = 4 if settings.integrator == "erk" else settings.irk_stages
     opts.sim_method_num_steps = 1
     opts.print_level = 0
+    opts.ext_fun_compile_flags = settings.compile_flags
     return OcpDescription(ocp, layout, key, 2 * f, m, np.asarray(limits, dtype=float))
 
 
@@ -196,7 +199,21 @@ def ocp_key(
         "limits": [float(x) if np.isfinite(x) else None for x in limits],
         "acados": [installed_version(), str(acados_root())],
         "compiler": c_compiler(),
+        "flags": settings.compile_flags,
+        "cpu": cpu_name() if "native" in settings.compile_flags else None,
     }
     digest = hashlib.sha256(functions.serialize().encode())
     digest.update(json.dumps(options, sort_keys=True).encode())
     return digest.hexdigest()
+
+
+def cpu_name() -> str:
+    """The CPU's model name (Linux), else the platform's processor string: a solver
+    compiled for the native CPU is not reused on another one."""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()

@@ -1,0 +1,123 @@
+"""The acados peer on a benchmark arm or any tracking problem: a problem in, a result out.
+
+:func:`run_acados` is the peer's counterpart of :func:`~predictive_control.track` (the same
+problem, plant and metrics); :func:`run_acados_case` runs it on a benchmark arm with the
+cost of a benchmark configuration's multi-segment settings (the ``benchmark --peer
+acados`` rows). Both record acados' own solve times in the result's meta
+(``peer_figures``: ``time_tot`` mean / median / max, QP failures, compile time).
+
+Unlike the Crocoddyl peer, the acados peer needs no regularisation of its own on the
+spatial arms: it takes the cost terms our controllers resolve for the arm (posture and
+velocity terms on a redundant arm, the torque above static equilibrium where gravity
+loads the motors), so both minimise the same cost there too.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+
+from ...errors import PathError, SettingsError
+from ...sim.result import SimulationResult
+from ...sim.simulator import SimulationSettings
+from ..benchmark import BenchmarkConfig, plant_options
+from ..benchmark_arms import load_benchmark
+from ..scenario import TrackingProblem
+from ..suites import LIMITED_HORIZONS, arm_suite
+from .acados_mpc import AcadosMPC
+from .acados_settings import AcadosMPCSettings, same_cost_as
+
+ARM_SETTINGS = AcadosMPCSettings(terminal_weight_s=0.01)
+"""The peer's settings on the real arms: the benchmark's weights, H = 0.4 s in 40 RK4
+nodes of 10 ms, one node of terminal weight, one SQP-RTI iteration per 5 ms re-plan, the
+robot file's torque limits as hard bounds (the Crocoddyl peer's arm settings, less its
+regularisation)."""
+
+LIMITED_CASES = (((33.0, 26.0), tuple(h for h, _ in LIMITED_HORIZONS)), ((30.0, 24.0), (0.4, 0.8)))
+"""The torque-limited 3DoF cases of the peer: (|tau_1|, |tau_2|) limits [N m] and horizons
+[s] (the limited suite's 33 / 26 N m at its horizons, and the harder 30 / 24 N m)."""
+
+
+def suite_cases(suite: str) -> list[tuple[str, Callable[[], TrackingProblem], AcadosMPCSettings]]:
+    """(case, problem factory, settings) of the peer's rows of ``benchmark --suite arms``
+    or ``--suite limited`` (10 ms nodes, one node of terminal weight, hard bounds)."""
+    if suite == "arms":
+        return [(name, s.build, ARM_SETTINGS) for name, s in arm_suite().items()]
+    out = []
+    for (limit_1, limit_2), horizons in LIMITED_CASES:
+        for H in horizons:
+            settings = AcadosMPCSettings(
+                horizon_s=H, terminal_weight_s=0.01, torque_limits={"A1": limit_1, "A2": limit_2}
+            )
+            case = f"3dof {limit_1:g}/{limit_2:g} H={H:g}"
+            out.append((case, lambda: load_benchmark("3dof"), settings))
+    return out
+
+
+def run_acados(
+    problem: TrackingProblem,
+    settings: AcadosMPCSettings = ARM_SETTINGS,
+    *,
+    duration_s: float | None = None,
+    dt_s: float = 1e-3,
+    progress: Callable[[float], None] | None = None,
+    notify: Callable[[str], None] | None = None,
+    meta: dict | None = None,
+) -> SimulationResult:
+    """Simulate the acados peer on a tracking problem with our RK4 plant.
+
+    Args:
+        problem: Robot, path and initial state.
+        settings: The peer's settings (default :data:`ARM_SETTINGS`).
+        duration_s: Simulated time [s]; default the problem's own.
+        dt_s: Plant RK4 step [s].
+        progress: Callback with the simulated time.
+        notify: Called with a note line when the solver is compiled.
+        meta: More entries of the result's meta.
+
+    Raises:
+        PathError: The problem has no path.
+        SettingsError: A bad duration or settings.
+        AcadosUnavailableError: acados is missing or unusable here.
+    """
+    if problem.trajectory is None:
+        raise PathError("no path attached", hint="call with_trajectory(...) first")
+    if not isinstance(settings, AcadosMPCSettings):
+        raise SettingsError("settings", type(settings).__name__, "must be AcadosMPCSettings")
+    duration = problem.default_duration_s() if duration_s is None else duration_s
+    if not (isinstance(duration, (int, float)) and math.isfinite(duration) and duration > 0):
+        raise SettingsError("duration_s", duration, "must be a positive number of seconds")
+    controller = AcadosMPC(problem.robot, problem.trajectory, settings, notify=notify)
+    result = problem.simulate(
+        controller,
+        SimulationSettings(duration_s=duration, dt_s=dt_s),
+        progress=progress,
+        meta=meta,
+    )
+    result.meta["peer_figures"] = controller.figures()
+    return result
+
+
+def run_acados_case(
+    arm: str,
+    config: BenchmarkConfig | None = None,
+    progress: Callable[[float], None] | None = None,
+    terminal_weight_s: float | None = None,
+    notify: Callable[[str], None] | None = None,
+    **overrides,
+) -> SimulationResult:
+    """The acados peer on a benchmark arm with the cost of ``config``'s multi-segment
+    settings (weights, horizon, re-planning, terminal weight unless given, regularising
+    terms, torque limits), on the configuration's plant; ``overrides`` change the peer's
+    settings (e.g. ``node_dt_s``)."""
+    config = BenchmarkConfig() if config is None else config
+    if terminal_weight_s is not None:
+        overrides["terminal_weight_s"] = terminal_weight_s
+    settings = same_cost_as(config.multisegment, **overrides)
+    bench = load_benchmark(arm, config.variant)
+    controller = AcadosMPC(bench.robot, bench.trajectory, settings, notify=notify)
+    result = bench.simulate(
+        controller, config.simulation, progress=progress, **plant_options(config)
+    )
+    result.meta["peer_figures"] = controller.figures()
+    return result
