@@ -1,0 +1,314 @@
+"""acados SQP-RTI against our multi-segment controller, measured in one process (issue 22).
+
+* the table (default): the 3DoF benchmark over 10 s with the paper's settings (w_r = 2000
+  1/m, w_tau = 1 1/(N m), RK4 plant 1 ms, re-plan 5 ms, terminal weight 0.01 s), acados
+  40 x 10 ms and 80 x 10 ms RK4 nodes against ours H 0.4 s / K 16 and H 0.8 s / K 32:
+  RMS / max error, closed-loop cost J, acados' own ``time_tot`` and the wall time of the
+  whole re-plan call per re-plan, our t_opt (the whole plan call);
+* ``--limited``: the same at |tau_1| <= 33, |tau_2| <= 26 N m and at 30 / 24 N m, H 0.4 and
+  0.8 s (acados with hard bounds, ours with its active set), with the peak torques;
+* ``--scaling``: planar chains of f = 2..12 links with alternating passive joints
+  (``alternating_chain``), a 5 cm half circle in 1 s from a bent start at rest, 1.5 s
+  closed loop, acados 40 x 10 ms against ours H 0.4 s / K 16, and the 3DoF arm's figures
+  of the same repeat as the base of each ratio.
+
+Every repeat runs every case once, in turn (interleaved); every time figure is the median
+over the repeats of a run's mean (or median), and the ratios ours / acados are medians of
+the ratios within a repeat (this shared machine's speed drifts). Each acados solver is
+built once before the repeats; its first compile time is recorded (point
+``PREDICTIVE_CONTROL_CACHE`` at an empty directory to measure every compile).
+
+    python benchmarks/peer_acados.py --json docs/peer_acados.json --limited --scaling
+    python benchmarks/peer_acados.py --quick          # a short smoke run
+
+Needs the ``[acados]`` extra (and a C compiler and make).
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+import tempfile
+from pathlib import Path
+
+from predictive_control import HalfCircle, MultiSegmentSettings, load_robot
+from predictive_control.errors import PredictiveControlError
+from predictive_control.experiments import registry
+from predictive_control.experiments.benchmark import machine_description
+from predictive_control.experiments.benchmark_arms import load_benchmark
+from predictive_control.experiments.peers import (
+    AcadosMPC,
+    AcadosMPCSettings,
+    PeerUnavailableError,
+)
+from predictive_control.experiments.peers.acados_availability import installed_version
+from predictive_control.experiments.scenario import TrackingProblem
+from predictive_control.experiments.warmup import load_kernels
+from predictive_control.model.dynamics import PartitionedDynamics
+from predictive_control.model.planar_chain import alternating_chain, planar_chain_urdf
+from predictive_control.sim.result import write_json
+from predictive_control.sim.simulator import SimulationSettings
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from speed import cpu_model, reference_workload_s
+
+OURS = "vpc-multisegment"
+TERMINAL_WEIGHT_S = 0.01
+"""The multi-segment default terminal weight, the same for acados (one 10 ms node)."""
+PAIRS = ((0.4, 16, 0.01), (0.8, 32, 0.01))
+"""(H [s], our K, acados node duration [s]) of the table's rows."""
+LIMITS = ((33.0, 26.0), (30.0, 24.0))
+"""The torque-limited cases [N m] (unlimited peaks 36.4 / 28.4 N m)."""
+ISSUE = {
+    "acados 40 x 10 ms": {"rms_mm": 3.645, "solve_ms": 0.101},
+    "acados 80 x 10 ms": {"rms_mm": 0.739, "solve_ms": 0.197},
+    "ours H 0.4 / K 16": {"rms_mm": 3.351, "t_opt_ms": 0.203},
+    "ours H 0.8 / K 32": {"rms_mm": 0.704, "t_opt_ms": 0.313},
+    "limited 33/26 H 0.8": {"acados_rms_mm": 3.593, "ours_rms_mm": 3.758},
+    "limited 30/24 H 0.8": {"acados_rms_mm": 18.58, "ours_rms_mm": 24.29},
+}
+"""The issue's figures, for comparison (another session on this machine)."""
+TIME_KEYS = ("t_opt_mean_s", "t_opt_median_s", "t_opt_max_s", "t_sim_s")
+ACADOS_KEYS = ("acados_time_tot_mean_s", "acados_time_tot_median_s", "acados_time_tot_max_s")
+
+
+class Case:
+    """One configuration: builds its controller once, runs it on a problem per repeat."""
+
+    def __init__(self, label, kind, problem: TrackingProblem, make, duration_s, info):
+        self.label, self.kind, self.problem = label, kind, problem
+        self.duration_s, self.info = duration_s, info
+        self.controller = make(problem)
+        self.runs: list[dict] = []
+        self.first: dict | None = None
+
+    def run(self) -> dict:
+        result = self.problem.simulate(
+            self.controller, SimulationSettings(duration_s=self.duration_s)
+        )
+        row = result.summary()
+        figures = {k: row[k] for k in TIME_KEYS}
+        if isinstance(self.controller, AcadosMPC):
+            figures.update({k: v for k, v in self.controller.figures().items() if k in ACADOS_KEYS})
+        if self.first is None:
+            peaks = row["max_abs_torque_Nm"]
+            self.first = {
+                k: row.get(k)
+                for k in ("status", "rms_error_m", "max_error_m", "achieved_cost", "message")
+            }
+            self.first["max_abs_torque_Nm"] = peaks
+        elif row["rms_error_m"] != self.first["rms_error_m"]:
+            raise PredictiveControlError(f"{self.label}: the repeats disagree on the error")
+        self.runs.append(figures)
+        return row
+
+    def summary(self) -> dict:
+        out = {"label": self.label, "kind": self.kind, **self.info, **self.first}
+        for key in self.runs[0]:
+            values = [r[key] for r in self.runs if r.get(key) is not None]
+            out[key] = statistics.median(values) if values else None
+        if isinstance(self.controller, AcadosMPC):
+            out["acados_compile_s"] = self.controller.compile_s
+        out["runs"] = self.runs
+        return out
+
+
+def _acados(horizon_s, node_dt_s, limits=None):
+    settings = AcadosMPCSettings(
+        horizon_s=horizon_s,
+        node_dt_s=node_dt_s,
+        terminal_weight_s=TERMINAL_WEIGHT_S,
+        torque_limits=None if limits is None else {"A1": limits[0], "A2": limits[1]},
+    )
+
+    def make(problem):
+        note = lambda m: print(f"note: {m}", file=sys.stderr, flush=True)  # noqa: E731
+        return AcadosMPC(problem.robot, problem.trajectory, settings, notify=note)
+
+    return make, settings
+
+
+def _ours(horizon_s, segments, limits=None):
+    settings = MultiSegmentSettings(
+        horizon_s=horizon_s,
+        segments=segments,
+        torque_limits=None if limits is None else {"A1": limits[0], "A2": limits[1]},
+    )
+    return lambda problem: registry.make_controller(OURS, problem, settings), settings
+
+
+def table_cases(duration_s: float, limits_too: bool) -> list[Case]:
+    bench = load_benchmark("3dof")
+    cases = []
+    for limits in (None, *(LIMITS if limits_too else ())):
+        tag = "" if limits is None else f", |tau| <= {limits[0]:g}/{limits[1]:g} N m"
+        for H, K, dt in PAIRS:
+            make, st = _acados(H, dt, limits)
+            info = {"horizon_s": H, "n_nodes": st.n_nodes, "node_dt_s": dt, "limits": limits}
+            cases.append(Case(f"acados {st.n_nodes} x {dt * 1e3:g} ms{tag}", "acados", bench,
+                              make, duration_s, info))  # fmt: skip
+            make, _ = _ours(H, K, limits)
+            info = {"horizon_s": H, "segments": K, "limits": limits}
+            cases.append(Case(f"ours H {H:g} / K {K}{tag}", "ours", bench, make, duration_s,
+                              info))  # fmt: skip
+    return cases
+
+
+def chain_problem(n_links: int, directory: Path) -> TrackingProblem:
+    """A planar chain with alternating passive joints, bent at its motors (0.3 rad each),
+    springs relaxed, at rest; a 5 cm half circle in 1 s from its TCP."""
+    path = directory / f"chain{n_links}.urdf"
+    path.write_text(planar_chain_urdf(alternating_chain(n_links)))
+    robot = load_robot(path)
+    q0 = robot.neutral().copy()
+    q0[robot.actuated_v] += 0.3
+    tcp = PartitionedDynamics(robot).tcp_position(q0)
+    path_ = HalfCircle(center=(tcp[0] - 0.05, tcp[1]), radius=0.05, duration_s=1.0)
+    problem = TrackingProblem(robot, PartitionedDynamics(robot))
+    return problem.with_trajectory(path_, q0=q0)
+
+
+def scaling_cases(max_links: int, duration_s: float) -> list[Case]:
+    cases = []
+    directory = Path(tempfile.mkdtemp())
+    bench = load_benchmark("3dof")
+    problems = [("3dof", bench)] + [
+        (f"chain f={n}", chain_problem(n, directory)) for n in range(2, max_links + 1)
+    ]
+    for name, problem in problems:
+        info = {"robot": name, "f": problem.robot.nv, "m": problem.robot.n_actuators}
+        make, _ = _acados(0.4, 0.01)
+        cases.append(Case(f"{name} acados 40 x 10 ms", "acados", problem, make, duration_s, info))
+        make, _ = _ours(0.4, 16)
+        cases.append(Case(f"{name} ours H 0.4 / K 16", "ours", problem, make, duration_s, info))
+    return cases
+
+
+def run_repeats(cases: list[Case], repeats: int) -> None:
+    for repeat in range(repeats):
+        for case in cases:
+            row = case.run()
+            last = case.runs[-1]
+            acados = last.get("acados_time_tot_mean_s")
+            print(
+                f"[{repeat + 1}/{repeats}] {case.label}: {row['status']}, RMS "
+                f"{1e3 * (row['rms_error_m'] or float('nan')):.3f} mm, t_opt mean "
+                f"{1e3 * (last['t_opt_mean_s'] or float('nan')):.3f} ms"
+                + (f", acados time_tot mean {1e3 * acados:.3f} ms" if acados else ""),
+                file=sys.stderr,
+                flush=True,
+            )
+
+
+def ratios(ours: Case, acados: Case) -> dict:
+    """ours / acados per repeat (medians and ranges) of the mean times."""
+    out = {}
+    for key, theirs in (("t_opt_to_acados_time_tot", "acados_time_tot_mean_s"),
+                        ("t_opt_to_acados_wall", "t_opt_mean_s")):  # fmt: skip
+        per = [a["t_opt_mean_s"] / b[theirs] for a, b in zip(ours.runs, acados.runs)]
+        out[key] = statistics.median(per)
+        out[key + "_range"] = [min(per), max(per)]
+    out["rms_ours_to_acados"] = ours.first["rms_error_m"] / acados.first["rms_error_m"]
+    return out
+
+
+def format_rows(rows: list[dict]) -> str:
+    lines = [f"{'case':44} {'RMS':>7} {'max':>7} {'time_tot':>9} {'wall':>7} {'t_opt':>7}"]
+    for r in rows:
+        if r["status"] != "ok":
+            lines.append(f"{r['label']:44} {r['status']}: {r.get('message')}")
+            continue
+        tot = r.get("acados_time_tot_mean_s")
+        wall = r["t_opt_mean_s"] if r["kind"] == "acados" else None
+        ours = r["t_opt_mean_s"] if r["kind"] == "ours" else None
+        cells = [f"{1e3 * x:7.3f}" if x is not None else "      -" for x in (tot, wall, ours)]
+        lines.append(
+            f"{r['label']:44} {1e3 * r['rms_error_m']:7.3f} {1e3 * r['max_error_m']:7.2f} "
+            f"  {cells[0]} {cells[1]} {cells[2]}"
+        )
+    lines.append(
+        "RMS / max |E_r| [mm]; time_tot: acados' own solve time, wall: acados' whole "
+        "re-plan call, t_opt: our whole plan call, means per re-plan [ms], medians over "
+        "the repeats"
+    )
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--json", type=Path, default=Path("peer_acados.json"))
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--duration", type=float, default=10.0, help="simulated time [s]")
+    parser.add_argument("--limited", action="store_true", help="the torque-limited cases")
+    parser.add_argument("--scaling", action="store_true", help="planar chains f = 2..12")
+    parser.add_argument("--max-links", type=int, default=12)
+    parser.add_argument("--quick", action="store_true", help="short runs (smoke test)")
+    args = parser.parse_args(argv)
+    if args.quick:
+        args.repeats, args.duration, args.max_links = 1, 0.3, 3
+    load_kernels()
+    try:
+        table = table_cases(args.duration, args.limited)
+        scaling = scaling_cases(args.max_links, 0.3 if args.quick else 1.5) if args.scaling else []
+    except PeerUnavailableError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return exc.exit_code
+    doc = {
+        "machine": {
+            **machine_description(),
+            "cpu": cpu_model(),
+            "comma-deps-acados": installed_version(),
+        },
+        "settings": {
+            "duration_s": args.duration,
+            "repeats": args.repeats,
+            "w_r": 2000.0,
+            "w_tau": 1.0,
+            "plant": "RK4 1 ms",
+            "replan_interval_s": 0.005,
+            "terminal_weight_s": TERMINAL_WEIGHT_S,
+            "acados": "SQP_RTI 1 iteration, PARTIAL_CONDENSING_HPIPM, ERK 4 stages, "
+            "NONLINEAR_LS, the plan's control of the node the time falls in (= its first, "
+            "held: re-plans 5 ms apart, nodes >= 5 ms)",
+        },
+        "issue_figures": ISSUE,
+        "reference_workload_before_s": reference_workload_s(),
+    }
+    run_repeats(table + scaling, args.repeats)
+    doc["reference_workload_after_s"] = reference_workload_s()
+    doc["table"] = [c.summary() for c in table]
+    doc["table_ratios"] = {
+        ours.label: {"against": acados.label, **ratios(ours, acados)}
+        for acados, ours in zip(table[::2], table[1::2])
+    }
+    if scaling:
+        doc["scaling"] = [c.summary() for c in scaling]
+        base_acados, base_ours = scaling[0], scaling[1]
+        for acados, ours in zip(scaling[::2], scaling[1::2]):
+            entry = doc["scaling"][scaling.index(ours)]
+            if ours.first["status"] == "ok" and acados.first["status"] == "ok":
+                entry["ratios"] = ratios(ours, acados)
+            entry["ours_to_3dof"] = statistics.median(
+                a["t_opt_mean_s"] / b["t_opt_mean_s"] for a, b in zip(ours.runs, base_ours.runs)
+            )
+            doc["scaling"][scaling.index(acados)]["acados_to_3dof"] = statistics.median(
+                a["acados_time_tot_mean_s"] / b["acados_time_tot_mean_s"]
+                for a, b in zip(acados.runs, base_acados.runs)
+            )
+    write_json(args.json, doc)
+    print(format_rows(doc["table"]))
+    for label, entry in doc["table_ratios"].items():
+        print(
+            f"{label} / {entry['against']}: RMS {entry['rms_ours_to_acados']:.3f}, t_opt / "
+            f"acados time_tot {entry['t_opt_to_acados_time_tot']:.3f}, t_opt / acados wall "
+            f"{entry['t_opt_to_acados_wall']:.3f}"
+        )
+    if scaling:
+        print(format_rows(doc["scaling"]))
+    print(f"wrote {args.json}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
