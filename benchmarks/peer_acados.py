@@ -8,9 +8,11 @@
 * ``--limited``: the same at |tau_1| <= 33, |tau_2| <= 26 N m and at 30 / 24 N m, H 0.4 and
   0.8 s (acados with hard bounds, ours with its active set), with the peak torques;
 * ``--scaling``: planar chains of f = 2..12 links with alternating passive joints
-  (``alternating_chain``), a 5 cm half circle in 1 s from a bent start at rest, 1.5 s
-  closed loop, acados 40 x 10 ms against ours H 0.4 s / K 16, and the 3DoF arm's figures
-  of the same repeat as the base of each ratio.
+  (``alternating_chain``), a 2 cm half circle in 2 s from a start bent 0.3 rad at every
+  motor, at rest, 2.5 s closed loop; acados 40 x 10 ms nodes (RK4, or IRK where the
+  chain is too fast for RK4 nodes: ``node_integrator``) against ours H 0.4 s / K 16, and
+  the 3DoF arm's figures of the same repeat as the base of each ratio. (The f = 2 chain
+  has one motor for two outputs: neither controller can follow the path.)
 
 Every repeat runs every case once, in turn (interleaved); every time figure is the median
 over the repeats of a run's mean (or median), and the ratios ours / acados are medians of
@@ -43,6 +45,10 @@ from predictive_control.experiments.peers import (
     PeerUnavailableError,
 )
 from predictive_control.experiments.peers.acados_availability import installed_version
+from predictive_control.experiments.peers.acados_tracking import (
+    free_dynamics_rate,
+    node_integrator,
+)
 from predictive_control.experiments.scenario import TrackingProblem
 from predictive_control.experiments.warmup import load_kernels
 from predictive_control.model.dynamics import PartitionedDynamics
@@ -114,10 +120,11 @@ class Case:
         return out
 
 
-def _acados(horizon_s, node_dt_s, limits=None):
+def _acados(horizon_s, node_dt_s, limits=None, integrator="erk"):
     settings = AcadosMPCSettings(
         horizon_s=horizon_s,
         node_dt_s=node_dt_s,
+        integrator=integrator,
         terminal_weight_s=TERMINAL_WEIGHT_S,
         torque_limits=None if limits is None else {"A1": limits[0], "A2": limits[1]},
     )
@@ -155,16 +162,22 @@ def table_cases(duration_s: float, limits_too: bool) -> list[Case]:
     return cases
 
 
+CHAIN_RADIUS_M = 0.02
+CHAIN_PATH_S = 2.0
+CHAIN_RUN_S = 2.5
+
+
 def chain_problem(n_links: int, directory: Path) -> TrackingProblem:
     """A planar chain with alternating passive joints, bent at its motors (0.3 rad each),
-    springs relaxed, at rest; a 5 cm half circle in 1 s from its TCP."""
+    springs relaxed, at rest; a 2 cm half circle in 2 s from its TCP."""
     path = directory / f"chain{n_links}.urdf"
     path.write_text(planar_chain_urdf(alternating_chain(n_links)))
     robot = load_robot(path)
     q0 = robot.neutral().copy()
     q0[robot.actuated_v] += 0.3
     tcp = PartitionedDynamics(robot).tcp_position(q0)
-    path_ = HalfCircle(center=(tcp[0] - 0.05, tcp[1]), radius=0.05, duration_s=1.0)
+    centre = (tcp[0] - CHAIN_RADIUS_M, tcp[1])
+    path_ = HalfCircle(center=centre, radius=CHAIN_RADIUS_M, duration_s=CHAIN_PATH_S)
     problem = TrackingProblem(robot, PartitionedDynamics(robot))
     return problem.with_trajectory(path_, q0=q0)
 
@@ -177,9 +190,13 @@ def scaling_cases(max_links: int, duration_s: float) -> list[Case]:
         (f"chain f={n}", chain_problem(n, directory)) for n in range(2, max_links + 1)
     ]
     for name, problem in problems:
-        info = {"robot": name, "f": problem.robot.nv, "m": problem.robot.n_actuators}
-        make, _ = _acados(0.4, 0.01)
-        cases.append(Case(f"{name} acados 40 x 10 ms", "acados", problem, make, duration_s, info))
+        integrator = node_integrator(problem.robot, problem.q0, 0.01)
+        info = {"robot": name, "f": problem.robot.nv, "m": problem.robot.n_actuators,
+                "integrator": integrator,
+                "free_dynamics_rate": free_dynamics_rate(problem.robot, problem.q0)}  # fmt: skip
+        make, _ = _acados(0.4, 0.01, integrator=integrator)
+        label = f"{name} acados {integrator} 40 x 10 ms"
+        cases.append(Case(label, "acados", problem, make, duration_s, info))
         make, _ = _ours(0.4, 16)
         cases.append(Case(f"{name} ours H 0.4 / K 16", "ours", problem, make, duration_s, info))
     return cases
@@ -202,7 +219,10 @@ def run_repeats(cases: list[Case], repeats: int) -> None:
 
 
 def ratios(ours: Case, acados: Case) -> dict:
-    """ours / acados per repeat (medians and ranges) of the mean times."""
+    """ours / acados per repeat (medians and ranges) of the mean times; empty unless both
+    runs are ok."""
+    if ours.first["status"] != "ok" or acados.first["status"] != "ok":
+        return {}
     out = {}
     for key, theirs in (("t_opt_to_acados_time_tot", "acados_time_tot_mean_s"),
                         ("t_opt_to_acados_wall", "t_opt_mean_s")):  # fmt: skip
@@ -211,6 +231,22 @@ def ratios(ours: Case, acados: Case) -> dict:
         out[key + "_range"] = [min(per), max(per)]
     out["rms_ours_to_acados"] = ours.first["rms_error_m"] / acados.first["rms_error_m"]
     return out
+
+
+def scaling_rows(scaling: list[Case]) -> list[dict]:
+    """The scaling cases' rows, each with ours / acados and its ratio to the 3DoF arm's
+    figure of the same repeat (the first pair of cases)."""
+    rows = [c.summary() for c in scaling]
+    base_acados, base_ours = scaling[0], scaling[1]
+    for i in range(0, len(scaling), 2):
+        acados, ours = scaling[i], scaling[i + 1]
+        rows[i + 1]["ratios"] = ratios(ours, acados)
+        for row, case, base, key in ((rows[i], acados, base_acados, "acados_time_tot_mean_s"),
+                                     (rows[i + 1], ours, base_ours, "t_opt_mean_s")):  # fmt: skip
+            per = [a[key] / b[key] for a, b in zip(case.runs, base.runs)
+                   if a.get(key) is not None and b.get(key)]  # fmt: skip
+            row["time_to_3dof"] = statistics.median(per) if per else None
+    return rows
 
 
 def format_rows(rows: list[dict]) -> str:
@@ -250,7 +286,8 @@ def main(argv: list[str] | None = None) -> int:
     load_kernels()
     try:
         table = table_cases(args.duration, args.limited)
-        scaling = scaling_cases(args.max_links, 0.3 if args.quick else 1.5) if args.scaling else []
+        duration = 0.3 if args.quick else CHAIN_RUN_S
+        scaling = scaling_cases(args.max_links, duration) if args.scaling else []
     except PeerUnavailableError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return exc.exit_code
@@ -275,27 +312,17 @@ def main(argv: list[str] | None = None) -> int:
         "issue_figures": ISSUE,
         "reference_workload_before_s": reference_workload_s(),
     }
-    run_repeats(table + scaling, args.repeats)
-    doc["reference_workload_after_s"] = reference_workload_s()
+    run_repeats(table, args.repeats)
     doc["table"] = [c.summary() for c in table]
     doc["table_ratios"] = {
         ours.label: {"against": acados.label, **ratios(ours, acados)}
         for acados, ours in zip(table[::2], table[1::2])
     }
+    write_json(args.json, doc)
     if scaling:
-        doc["scaling"] = [c.summary() for c in scaling]
-        base_acados, base_ours = scaling[0], scaling[1]
-        for acados, ours in zip(scaling[::2], scaling[1::2]):
-            entry = doc["scaling"][scaling.index(ours)]
-            if ours.first["status"] == "ok" and acados.first["status"] == "ok":
-                entry["ratios"] = ratios(ours, acados)
-            entry["ours_to_3dof"] = statistics.median(
-                a["t_opt_mean_s"] / b["t_opt_mean_s"] for a, b in zip(ours.runs, base_ours.runs)
-            )
-            doc["scaling"][scaling.index(acados)]["acados_to_3dof"] = statistics.median(
-                a["acados_time_tot_mean_s"] / b["acados_time_tot_mean_s"]
-                for a, b in zip(acados.runs, base_acados.runs)
-            )
+        run_repeats(scaling, args.repeats)
+        doc["scaling"] = scaling_rows(scaling)
+    doc["reference_workload_after_s"] = reference_workload_s()
     write_json(args.json, doc)
     print(format_rows(doc["table"]))
     for label, entry in doc["table_ratios"].items():

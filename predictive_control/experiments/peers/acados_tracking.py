@@ -17,7 +17,11 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 
+import numpy as np
+import pinocchio as pin
+
 from ...errors import PathError, SettingsError
+from ...model.robot import Robot
 from ...sim.result import SimulationResult
 from ...sim.simulator import SimulationSettings
 from ..benchmark import BenchmarkConfig, plant_options
@@ -33,6 +37,14 @@ nodes of 10 ms, one node of terminal weight, one SQP-RTI iteration per 5 ms re-p
 robot file's torque limits as hard bounds (the Crocoddyl peer's arm settings, less its
 regularisation)."""
 
+RK4_NODE_RATE_MAX = 2.0
+"""RK4 nodes where ``node_dt * rho <= 2``, IRK beyond (:func:`node_integrator`); rho is
+the largest |eigenvalue| of the arm's free dynamics (u held) at the start. RK4 is stable
+up to 2.79 on the negative real axis, and accurate well inside it. Measured on the planar
+chains of the scaling study (10 ms nodes, a 2 cm half circle in 2 s): RK4 tracks f = 3
+and 4 (rho dt = 1.9, 2.7: 0.007 and 0.020 mm RMS, as IRK), loses f = 5 (2.6: 2.35 mm
+against IRK's 0.0095 mm) and diverges from f = 7 (2.6-3.3), where IRK still runs. The
+benchmark arms (0.06 and 0.5) and the suite's arms (0.03-0.4) stay with RK4."""
 LIMITED_CASES = (((33.0, 26.0), tuple(h for h, _ in LIMITED_HORIZONS)), ((30.0, 24.0), (0.4, 0.8)))
 """The torque-limited 3DoF cases of the peer: (|tau_1|, |tau_2|) limits [N m] and horizons
 [s] (the limited suite's 33 / 26 N m at its horizons, and the harder 30 / 24 N m)."""
@@ -52,6 +64,28 @@ def suite_cases(suite: str) -> list[tuple[str, Callable[[], TrackingProblem], Ac
             case = f"3dof {limit_1:g}/{limit_2:g} H={H:g}"
             out.append((case, lambda: load_benchmark("3dof"), settings))
     return out
+
+
+def free_dynamics_rate(robot: Robot, q: np.ndarray) -> float:
+    """The largest |eigenvalue| of the arm's free dynamics ``x' = (q', q''(q, q', u))`` at
+    (q, 0) with the motor torques held [1/s]: Pinocchio's ABA derivatives with the
+    spring-damper Jacobians added, ``d q''/dq = d ABA/dq + M^-1 dK`` (likewise for q')."""
+    data = robot.model.createData()
+    v = np.zeros(robot.nv)
+    pin.computeABADerivatives(robot.model, data, q, v, robot.passive_torque(q, v))
+    Minv = np.triu(data.Minv) + np.triu(data.Minv, 1).T
+    dK, dC = robot.passive_torque_derivatives()
+    f = robot.nv
+    A = np.block(
+        [[np.zeros((f, f)), np.eye(f)], [data.ddq_dq + Minv @ dK, data.ddq_dv + Minv @ dC]]
+    )
+    return float(np.max(np.abs(np.linalg.eigvals(A))))
+
+
+def node_integrator(robot: Robot, q: np.ndarray, node_dt_s: float) -> str:
+    """ "erk" (RK4) where the arm's free dynamics at q are slow enough for RK4 nodes of
+    ``node_dt_s`` (:data:`RK4_NODE_RATE_MAX`), else "irk"."""
+    return "erk" if node_dt_s * free_dynamics_rate(robot, q) <= RK4_NODE_RATE_MAX else "irk"
 
 
 def run_acados(
