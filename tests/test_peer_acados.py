@@ -149,6 +149,21 @@ def importlib_missing(name: str) -> bool:
     return importlib.util.find_spec(name) is None
 
 
+def test_cached_shift_equals_shift_guess():
+    """The acados peer's shift with cached weights gives shift_guess's warm start bit for
+    bit: whole, half and fractional shifts, and shifts beyond the horizon (held)."""
+    from predictive_control.experiments.peers.warm_start import ShiftedGuess
+
+    model = load_robot("planar_3dof").model
+    rng = np.random.default_rng(5)
+    for n_nodes in (1, 2, 40):
+        xs, us = rng.random((n_nodes + 1, 6)), rng.random((n_nodes, 2))
+        shifted = ShiftedGuess(n_nodes)
+        for shift in (0.0, 0.3, 0.5, 1.0, 1.7, n_nodes - 0.5, n_nodes, n_nodes + 3.0):
+            for ours, reference in zip(shifted(xs, us, shift), shift_guess(model, xs, us, shift)):
+                assert np.array_equal(ours, reference), (n_nodes, shift)
+
+
 def test_bad_settings_are_refused():
     """A horizon of no whole number of nodes, an unknown integrator, zero iterations, a
     shell character in the compiler flags and a negative limit fail when built."""

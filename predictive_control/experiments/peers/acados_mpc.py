@@ -9,8 +9,8 @@ Every ``replan_interval_s`` the controller
    ``r_d(t + H)``, the posture rows' to the posture reference (default the start
    configuration);
 2. warm-starts from the previous plan shifted by the time since it was made
-   (:func:`~.warm_start.shift_guess`; half a node for 5 ms re-plans on 10 ms nodes), with
-   the first state the measured one;
+   (:func:`~.warm_start.shift_guess`, its weights cached: :class:`~.warm_start.ShiftedGuess`;
+   half a node for 5 ms re-plans on 10 ms nodes), with the first state the measured one;
 3. runs ``iterations`` Gauss-Newton iterations (SQP-RTI, default 1); the first, cold
    plan (x held, u = 0) ``initial_iterations``.
 
@@ -44,7 +44,7 @@ from ...task.tracking_task import TrackingTask
 from ...task.trajectory import Trajectory
 from .acados_availability import require_acados
 from .acados_settings import AcadosMPCSettings
-from .warm_start import shift_guess
+from .warm_start import ShiftedGuess
 
 STEP_TOL_S = 1e-9
 """Slack when comparing simulation times with re-planning instants [s]."""
@@ -114,6 +114,7 @@ class AcadosMPC(ControllerBase):
         label = f"{robot.name}, {settings.describe()}"
         self.solver, self.compile_s = load_solver(self.description, label, notify)
         self._stage_offsets = np.arange(settings.n_nodes) * settings.node_dt_s
+        self._shift = ShiftedGuess(settings.n_nodes)
         self.reset(0.0, robot.neutral(), np.zeros(robot.nv))
 
     # -- Controller protocol ------------------------------------------------------------
@@ -153,9 +154,7 @@ class AcadosMPC(ControllerBase):
             us = np.zeros((s.n_nodes, self.robot.n_actuators))
             iterations = s.initial_iterations
         else:
-            shift = (t - self._t_plan) / s.node_dt_s
-            xs, us = shift_guess(self.robot.model, self._xs, self._us, shift)
-            us = np.ascontiguousarray(us)
+            xs, us = self._shift(self._xs, self._us, (t - self._t_plan) / s.node_dt_s)
             iterations = s.iterations
         xs[0] = x0
         status, acados_s = self.solver.replan(x0, xs, us, self._yref, self._yref_e, iterations)

@@ -39,3 +39,53 @@ def shift_guess(
     a = (p[:N] - j)[:, None]
     new_us = (1 - a) * u_ext[j] + a * u_ext[np.minimum(j + 1, N)]
     return new_xs, new_us
+
+
+class ShiftedGuess:
+    """:func:`shift_guess` for a Euclidean configuration (nq = nv), with the interpolation
+    indices and weights cached per shift: every re-plan of a run shifts by the same whole
+    number of plant steps, so the weights are computed once. The arithmetic is that of
+    :func:`shift_guess` (the same results, bit for bit).
+
+    Args:
+        n_nodes: Nodes N of the plans.
+    """
+
+    SHIFT_DIGITS = 9
+    """Shifts are rounded to this many decimals (they are plant steps over node durations:
+    a whole number of steps, up to the rounding of the simulation's times)."""
+
+    def __init__(self, n_nodes: int):
+        self.n_nodes = n_nodes
+        self._weights: dict[float, tuple[np.ndarray, ...]] = {}
+
+    def __call__(
+        self, xs: np.ndarray, us: np.ndarray, shift_nodes: float
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The plan (xs (N+1, n), us (N, m)) seen ``shift_nodes`` nodes later."""
+        shift = round(float(shift_nodes), self.SHIFT_DIGITS)
+        weights = self._weights.get(shift)
+        if weights is None:
+            N = self.n_nodes
+            p = np.minimum(np.arange(N + 1) + shift, float(N))
+            j = np.minimum(np.floor(p).astype(int), N - 1)
+            a = (p - j)[:, None]
+            ju = np.floor(p[:N]).astype(int)
+            au = (p[:N] - ju)[:, None]
+            # (the old control held beyond the horizon: index N - 1 for shift_guess's N)
+            held = N - 1
+            weights = (
+                j,
+                j + 1,
+                1 - a,
+                a,
+                np.minimum(ju, held),
+                np.minimum(ju + 1, held),
+                1 - au,
+                au,
+            )
+            self._weights[shift] = weights
+        j0, j1, b, a, ju0, ju1, bu, au = weights
+        new_xs = b * xs[j0] + a * xs[j1]
+        new_us = bu * us[ju0] + au * us[ju1]
+        return new_xs, new_us
