@@ -7,11 +7,18 @@ reference path -> a controller (:class:`MultiSegmentController`, the paper's
 baseline) -> :func:`simulate` (RK4 plant: Pinocchio, or MuJoCo with ``plant="mujoco"``;
 optionally with model error, :class:`ModelScale`, and measurement noise) ->
 :class:`SimulationResult` -> plots and the meshcat replay (``predictive_control.viz``).
+:func:`identify` turns a record of measured motion back into the springs' k, c, q_rest and
+a payload's mass (``predictive_control.identification``).
 
-The shortest way in is :func:`track`.
+The shortest way in is :func:`track`, whose options come in groups: a
+:class:`RobotSource` (or a file or name), :class:`Start`, :class:`RunOptions`,
+:class:`PlantSpec` and :class:`MeasurementNoise`. A controller of one's own meets the
+:class:`Controller` contract (:class:`ControllerBase` gives its optional parts).
 """
 
+from .compiled import load_kernels
 from .control.baselines import ServoConstraintController
+from .control.contract import Controller, ControllerBase
 from .control.multisegment import MultiSegmentController, MultiSegmentSettings
 from .control.paper import PredictiveSettings, VariationalPredictiveController
 from .errors import (
@@ -19,10 +26,23 @@ from .errors import (
     NumericalError,
     PathError,
     PredictiveControlError,
+    RecordError,
     SettingsError,
+    SettingsTypeError,
     SimulationDiverged,
+    UnexcitedParameterError,
 )
-from .experiments.tracking import TrackingProblem, track
+from .experiments.options import RobotSource, RunOptions, Start
+from .experiments.tracking import TrackingProblem, prepare_track, track
+from .identification import (
+    ExcitationSettings,
+    IdentificationResult,
+    MotionRecord,
+    identify,
+    read_record,
+    run_excitation,
+    write_identified_urdf,
+)
 from .model.dynamics import PartitionedDynamics
 from .model.model_error import ModelScale
 from .model.passive_joints import PassiveJoint
@@ -38,11 +58,16 @@ from .task.trajectory import HalfCircle, StraightLine, WaypointPath
 __version__ = "0.1.0"
 
 __all__ = [
+    "Controller",
+    "ControllerBase",
     "DivergenceBounds",
+    "ExcitationSettings",
     "HalfCircle",
+    "IdentificationResult",
     "MeasurementNoise",
     "ModelError",
     "ModelScale",
+    "MotionRecord",
     "MultiSegmentController",
     "MultiSegmentSettings",
     "NumericalError",
@@ -52,20 +77,32 @@ __all__ = [
     "PlantSpec",
     "PredictiveControlError",
     "PredictiveSettings",
+    "RecordError",
     "Robot",
+    "RobotSource",
+    "RunOptions",
     "ServoConstraintController",
     "SettingsError",
+    "SettingsTypeError",
     "SimulationDiverged",
     "SimulationResult",
     "SimulationSettings",
+    "Start",
     "StraightLine",
     "TimeBasis",
     "TrackingProblem",
     "TrackingTask",
+    "UnexcitedParameterError",
     "VariationalPredictiveController",
     "WaypointPath",
     "__version__",
+    "identify",
+    "load_kernels",
     "load_robot",
+    "prepare_track",
+    "read_record",
+    "run_excitation",
     "simulate",
     "track",
+    "write_identified_urdf",
 ]

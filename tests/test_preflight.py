@@ -132,7 +132,7 @@ def test_result_files_follow_the_umask(tmp_path, umask):
 @pytest.mark.parametrize(
     ("argv", "code", "fragment"),
     [
-        (["--q0", "0.1,0.2"], 5, "needs 3 values"),
+        (["--q0", "0.1,0.2"], 5, "needs 3 finite values, one per joint"),
         (["--q0", "0.1,0.2,nan"], 5, "finite"),
         (["--v0", "1,2"], 5, "needs 3 values"),
         (["--max-error", "-1"], 5, "--max-error"),
@@ -193,20 +193,27 @@ def test_erd_robot_loaded_by_path_finds_its_meshes():
 def test_track_api_takes_what_load_robot_takes():
     """track() applies locked_joints, gravity and v0 like the command line does, and a
     loaded Robot given with loading options is an error naming them (never ignored)."""
-    from predictive_control import HalfCircle, PassiveJoint, load_robot, track
+    from predictive_control import (
+        HalfCircle,
+        PassiveJoint,
+        RobotSource,
+        RunOptions,
+        Start,
+        load_robot,
+        track,
+    )  # fmt: skip
     from predictive_control.errors import SettingsError
 
     path = HalfCircle(center=(1.3, 0.4), radius=0.1, duration_s=1.0)
     robot = load_robot("planar_3dof", load_visuals=False)
     with pytest.raises(
-        SettingsError, match="tcp_frame and passive cannot be applied to a loaded robot"
+        SettingsError, match="passive and tcp_frame cannot be applied to a loaded robot"
     ):
         track(robot, path, passive=[PassiveJoint("A2", 5.0, 1.0)], tcp_frame="tcp")
-    result = track(
-        "planar_3dof", path, duration_s=0.2, gravity=(0.0, 0.0, -9.81), v0=[0.0, 0.0, 0.1],
-        locked_joints=None, max_error_m=1.0,
-    )  # fmt: skip
+    short = RunOptions(duration_s=0.2, max_error_m=1.0)
+    result = track(RobotSource("planar_3dof", gravity=(0.0, 0.0, -9.81)), path,
+                   start=Start(v0=[0.0, 0.0, 0.1]), run=short)  # fmt: skip
     assert result.v[0, 2] == 0.1
-    locked = track("planar_4dof", HalfCircle(center=(1.2, 0.4), radius=0.1, duration_s=1.0),
-                   locked_joints={"A4": 0.0}, duration_s=0.2, max_error_m=1.0)  # fmt: skip
+    path4 = HalfCircle(center=(1.2, 0.4), radius=0.1, duration_s=1.0)
+    locked = track(RobotSource("planar_4dof", locked_joints={"A4": 0.0}), path4, run=short)
     assert locked.q.shape[1] == 3 and locked.status == "ok"
