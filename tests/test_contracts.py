@@ -39,7 +39,7 @@ def _peers():
         from predictive_control.experiments.peers.crocoddyl_mpc import CrocoddylMPC
         from predictive_control.experiments.peers.crocoddyl_settings import CrocoddylMPCSettings
 
-        found.append(("crocoddyl", lambda p: CrocoddylMPC(p.dynamics, p.trajectory,
+        found.append(("crocoddyl", lambda p: CrocoddylMPC(p.robot, p.trajectory,
                                                           CrocoddylMPCSettings())))  # fmt: skip
     if acados_available():
         from predictive_control.experiments.peers import AcadosMPC, AcadosMPCSettings
