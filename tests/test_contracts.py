@@ -31,6 +31,7 @@ RUN_S = 0.1
 
 def _peers():
     """(name, build(problem)) of the peer controllers that import here."""
+    from predictive_control.experiments.peers.acados_availability import acados_available
     from predictive_control.experiments.peers.availability import crocoddyl_available
 
     found = []
@@ -38,8 +39,12 @@ def _peers():
         from predictive_control.experiments.peers.crocoddyl_mpc import CrocoddylMPC
         from predictive_control.experiments.peers.crocoddyl_settings import CrocoddylMPCSettings
 
-        found.append(("crocoddyl", lambda p: CrocoddylMPC(p.dynamics, p.trajectory,
+        found.append(("crocoddyl", lambda p: CrocoddylMPC(p.robot, p.trajectory,
                                                           CrocoddylMPCSettings())))  # fmt: skip
+    if acados_available():
+        from predictive_control.experiments.peers import AcadosMPC, AcadosMPCSettings
+
+        found.append(("acados", lambda p: AcadosMPC(p.robot, p.trajectory, AcadosMPCSettings())))
     return found
 
 
