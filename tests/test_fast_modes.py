@@ -26,7 +26,7 @@ from predictive_control import HalfCircle, MultiSegmentSettings
 from predictive_control.cli import main
 from predictive_control.control.multisegment import MAX_SEGMENT_GROWTH
 from predictive_control.control.receding_horizon import MAX_VELOCITY_MODE_RATE
-from predictive_control.errors import ModelWarning, SettingsError, SettingsNote
+from predictive_control.errors import FastModeError, ModelWarning, SettingsError, SettingsNote
 from predictive_control.experiments import registry
 from predictive_control.experiments.benchmark_arms import load_benchmark
 from predictive_control.experiments.options import RobotSource, RunOptions, Start
@@ -165,18 +165,23 @@ def test_command_line_prints_the_raised_segments_as_a_note(capsys, tmp_path):
     assert "SettingsNote" not in err and "warnings.warn" not in err
 
 
-def test_an_arm_far_off_the_default_scale_is_refused_not_given_hundreds_of_segments():
-    """The SO-101 hobby arm (links of 1e-5 kg m^2) would need 445 segments with a uniform
-    velocity weight: refused before the run, with the alternatives."""
-    with warnings.catch_warnings(), pytest.raises(SettingsError, match="--w-tau") as info:
-        warnings.simplefilter("ignore", ModelWarning)
+def test_an_arm_far_off_the_default_scale_gets_the_dichotomy_not_hundreds_of_segments():
+    """The SO-101 hobby arm (links of 1e-5 kg m^2) would need ~150 segments with a uniform
+    velocity weight: track() runs it with the dichotomy section solver instead, with one
+    note naming the segments it would need and the alternatives (the weights)."""
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
         problem = TrackingProblem.from_source(RobotSource("so101", locked_joints={"gripper": 0.0}))
         q0 = np.zeros(problem.robot.nv)
         start = problem.tcp_position(q0)
         path = HalfCircle(center=tuple(start - [0.02, 0.0, 0.0]), radius=0.02, plane="xz")
-        prepare_track(problem.robot, path, start=Start(q0=q0), settings=UNIFORM)
-    assert info.value.needed > MAX_ADAPTED_SEGMENTS
-    assert f"--segments {info.value.needed}" in str(info.value)
+        prepared = prepare_track(problem.robot, path, start=Start(q0=q0), settings=UNIFORM)
+    notes = [str(w.message) for w in caught if issubclass(w.category, SettingsNote)]
+    assert len(notes) == 1 and "dichotomy section solver" in notes[0] and "--w-tau" in notes[0]
+    needed = int(re.search(r"would need (\d+) segments", notes[0]).group(1))
+    assert needed > MAX_ADAPTED_SEGMENTS
+    assert prepared.controller.settings.segment_solver == "dichotomy"
+    assert prepared.controller.settings.segments == UNIFORM.segments
 
 
 FLEXIBLE = PlanarChainSpec(
@@ -211,19 +216,25 @@ def test_passive_mode_is_the_dampers_rate_on_a_single_light_link(tmp_path):
     assert mode.damping_rate == pytest.approx(c / m, rel=1e-12)
 
 
-def test_a_stiff_damped_chain_is_told_its_mode_is_its_own(tmp_path, capsys):
-    """The flexible chain, refused for its fast mode: the message names the passive joint
-    and its damper's rate, says the cost weights do not change it, and names no
-    --segments value the user did not give (it names the count needed)."""
+def test_a_stiff_damped_chain_is_told_its_mode_is_its_own(tmp_path):
+    """The flexible chain's note names the passive joint and its damper's rate, says the
+    cost weights do not change it, and names no --segments value the user did not give;
+    with --segments given, the refusal names the count needed and the dichotomy."""
     path = tmp_path / "flexible.urdf"
     path.write_text(planar_chain_urdf(FLEXIBLE))
-    code = main(["track", str(path), "--shape", "half-circle", "--radius", "0.1",
-                 "--path-duration", "2", "--hold", "0", "--quiet", "--no-plots",
-                 "--out", str(tmp_path / "run")])  # fmt: skip
-    err = capsys.readouterr().err
-    assert code == SettingsError.exit_code, err
-    assert "fast mode of its own: the passive joint" in err and "c / m" in err
-    assert "the cost weights do not change this mode" in err
-    assert "--w-tau" not in err and "segments=16" not in err
-    assert re.search(r"needs \d+ segments", err)
-    assert "Traceback" not in err and not (tmp_path / "run").exists()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ModelWarning)
+        problem = TrackingProblem.from_source(path)
+    start = problem.tcp_position()
+    circle = HalfCircle(center=(start[0] - 0.1, start[1]), radius=0.1, duration_s=2.0)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        prepare_track(path, circle)
+    (note,) = [str(w.message) for w in caught if issubclass(w.category, SettingsNote)]
+    assert "fast mode of its own: the passive joint" in note and "c / m" in note
+    assert "the cost weights do not change this mode" in note
+    assert "--w-tau" not in note and "segments=16" not in note
+    assert re.search(r"would need \d+ segments", note)
+    with pytest.raises(FastModeError, match="--segment-solver dichotomy") as info:
+        prepare_track(path, circle, run=RunOptions(adapt_segments=False))
+    assert f"--segments {info.value.needed}" in str(info.value)

@@ -36,6 +36,12 @@ def add_controller_options(parser: argparse.ArgumentParser) -> None:
     g.add_argument(
         "--segments", type=int, default=None, help="segments K of the multi-segment method (16)"
     )
+    g.add_argument(
+        "--segment-solver",
+        choices=("compiled", "dichotomy"),
+        default=None,
+        help="multi-segment section solver: compiled (default) or dichotomy (any fast mode)",
+    )
     g.add_argument("--basis", default=None, help="function system: poly2 (default), poly3, trig1")
     g.add_argument(
         "--linearisation",
@@ -133,6 +139,7 @@ OPTION_FIELDS = {
     "w_r": "w_r", "w_tau": "w_tau", "dt_apply": "dt_apply_s", "horizon": "horizon_s",
     "torque_evaluation": "torque_evaluation", "particular": "particular",
     "homogeneous": "homogeneous", "segments": "segments", "linearisation": "linearisation",
+    "segment_solver": "segment_solver",
     "terminal_weight": "terminal_weight_s", "torque_rate_weight": "w_torque_rate",
     "posture_weight": "w_posture", "velocity_weight": "w_velocity",
     "limit_weight": "limit_weight", "delay": "delay_s", "observer_gain": "observer_gain",

@@ -49,6 +49,10 @@ weights; rho = 2200 1/s at rest): h rho = 27 (K = 32) tracks a 5 cm half circle 
 the Panda at 2.6, the 3DoF benchmark arm at 0.3 (K = 16, H = 0.4 s)."""
 
 
+SEGMENT_SOLVERS = ("compiled", "dichotomy")
+"""The multi-segment section's solvers (MultiSegmentSettings.segment_solver)."""
+
+
 @dataclass(frozen=True)
 class MultiSegmentSettings(RecedingHorizonSettings):
     """Settings of the multi-segment controller; the shared ones (weights, horizon H,
@@ -79,6 +83,11 @@ class MultiSegmentSettings(RecedingHorizonSettings):
         disturbance_observer: As in the shared settings, but on by default here: on the
             nominal benchmark it changes the figures by < 2 %, under +-20 % stiffness or
             payload error it keeps the error within 1.2x of the nominal run (README).
+        segment_solver: "compiled": the segments' solutions from their start states (the
+            compiled kernels; a segment's fastest mode must grow by at most
+            e^MAX_SEGMENT_GROWTH); "dichotomy": from each segment's stable/unstable
+            dichotomy (:mod:`~predictive_control.solvers.dichotomy`, numpy), whatever
+            its fast modes, for stiff passive chains.
     """
 
     segments: int = 16
@@ -90,6 +99,7 @@ class MultiSegmentSettings(RecedingHorizonSettings):
     limit_weight: float = 20.0
     max_limit_iterations: int = 3
     disturbance_observer: bool = True
+    segment_solver: str = "compiled"
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -102,6 +112,7 @@ class MultiSegmentSettings(RecedingHorizonSettings):
         non_negative("terminal_weight_s", self.terminal_weight_s, "s")
         non_negative("w_torque_rate", self.w_torque_rate, "s/(N m)")
         positive("limit_weight", self.limit_weight)
+        one_of("segment_solver", self.segment_solver, SEGMENT_SOLVERS)
 
     @property
     def segment_s(self) -> float:
@@ -129,7 +140,9 @@ class MultiSegmentController(RecedingHorizonController):
         plant_step_s: float = 1e-3,
     ):
         super().__init__(dynamics, task, settings, plant_step_s, settings.terminal_weight_s)
-        self.solver = SectionSolver(self.dynamics, task, settings, cost=self.cost)
+        self.solver = SectionSolver(
+            self.dynamics, task, settings, settings.segment_solver, cost=self.cost
+        )
         self.limited_solver: SectionSolver | None = None
         """The solver with the torque-limit rows (used while limits are active)."""
         self.active: ActiveSet | None = None
@@ -140,7 +153,12 @@ class MultiSegmentController(RecedingHorizonController):
                 self.dynamics, task, settings, cost=self.cost, torque_model=True
             )
             self.limited_solver = SectionSolver(
-                self.dynamics, task, settings, cost=limited, torque_model=True
+                self.dynamics,
+                task,
+                settings,
+                settings.segment_solver,
+                cost=limited,
+                torque_model=True,
             )
             self.active = ActiveSet(self.limits, settings.segments, settings.limit_weight)
         self.relinearisations = 0
@@ -188,6 +206,8 @@ class MultiSegmentController(RecedingHorizonController):
         :data:`MAX_SEGMENT_GROWTH` for the first section at (q, v) (never fewer than the
         settings'), and :meth:`fastest_mode` [1/s]."""
         rho = self.fastest_mode(q, v)
+        if self.settings.segment_solver == "dichotomy":  # no growth limit
+            return self.settings.segments, rho
         needed = math.ceil(self.settings.horizon_s * rho / MAX_SEGMENT_GROWTH - 1e-9)
         return max(self.settings.segments, needed), rho
 

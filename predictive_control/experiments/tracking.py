@@ -219,8 +219,9 @@ def _segments_for_fast_modes(
 ) -> MultiSegmentController:  # fmt: skip
     """The controller, with more segments when the first section's fastest mode would grow
     beyond e^MAX_SEGMENT_GROWTH over one segment (``adapt``, up to
-    :data:`MAX_ADAPTED_SEGMENTS`; a :class:`SettingsNote` says so), or a SettingsError
-    naming the segments needed (``adapt=False``, or more than that)."""
+    :data:`MAX_ADAPTED_SEGMENTS`), or with the dichotomy section solver beyond that (a
+    :class:`SettingsNote` says which), or a FastModeError naming the segments needed
+    (``adapt=False``)."""
     settings = controller.settings
     needed, rho = controller.segments_needed(problem.q0, problem.v0)
     if needed <= settings.segments:
@@ -258,14 +259,19 @@ def _segments_for_fast_modes(
         )
         return registry.make_controller(method, problem, replace(settings, segments=needed), dt_s)
     if adapt:
-        raise FastModeError(
-            f"{why}; it needs {needed} segments, more than the {MAX_ADAPTED_SEGMENTS} "
-            f"track raises them to by itself (--segments {needed} to run it anyway, or {fixes})",
-            needed,
+        warnings.warn(
+            f"{why}; it would need {needed} segments, more than the {MAX_ADAPTED_SEGMENTS} "
+            f"track raises them to by itself: running with the dichotomy section solver "
+            f"instead (--segment-solver dichotomy: no growth limit, ~10x the solve time of "
+            f"the compiled one; or: {fixes})",
+            SettingsNote,
+            stacklevel=3,
         )
+        settings = replace(settings, segment_solver="dichotomy")
+        return registry.make_controller(method, problem, settings, dt_s)
     raise FastModeError(
         f"segments={settings.segments} are too few: {why}; use {needed} segments or more "
-        f"(--segments {needed}), or {fixes}",
+        f"(--segments {needed}), --segment-solver dichotomy, or {fixes}",
         needed,
     )
 

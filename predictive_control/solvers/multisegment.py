@@ -34,6 +34,7 @@ from ..problem.linearisation import SectionLinearisation, as_problem
 from ..problem.torque_rate import RateLayout, state_rows
 from ..task.tracking_task import TrackingTask
 from . import compiled as kernels
+from .dichotomy import DichotomyPlan, solve_dichotomy
 from .multisegment_plan import MultiSegmentPlan, TorqueModel
 from .reference import ReferenceSolve, first_order_system
 
@@ -52,7 +53,7 @@ class SegmentSolveSettings(Protocol):
     basis: object
 
 
-SOLVERS = ("compiled", "banded", "dense")
+SOLVERS = ("compiled", "banded", "dense", "dichotomy")
 
 COMPILED_MAX_SIZE = 48
 """Largest augmented state size nz + n solved by the compiled kernels; above it the numpy
@@ -165,6 +166,9 @@ class SectionSolver:
         section = self.linearisation
         arrays, lin = section.arrays(t, q, points, **terms)
         v = np.asarray(v, dtype=float)
+        if self.solver == "dichotomy":
+            problem = as_problem(arrays, lin, section, t)
+            return self._dichotomy_plan(problem, lin, q, v, tau_start)
         if self.solver != "compiled":
             problem = as_problem(arrays, lin, section, t)
             return self._reference_plan(problem, lin, q, v, tau_start)
@@ -253,12 +257,33 @@ class SectionSolver:
             layout=ref.system.layout,
         )  # fmt: skip
 
-    def _plan(self, lin, id_const, **parts) -> MultiSegmentPlan:
+    def _dichotomy_plan(self, problem, lin, q, v, tau_start) -> DichotomyPlan:
+        """The section by the segments' dichotomies (:mod:`.dichotomy`)."""
+        settings = self.settings
+        bases, c, solved = solve_dichotomy(problem, self.dynamics, settings, v, tau_start)
+        h = settings.segment_s
+        plan = self._plan(
+            lin, problem.id_const, kind=DichotomyPlan, bases=bases, coefficients_c=c,
+            augmented=solved.system.augmented(), flow=None, q_start=q,
+            coefficients=(problem.alpha_E, problem.beta_E, problem.gamma_E, problem.P_E),
+            balance=bases[0].solution.scale, reference=solved, states_at={},
+            consistency_gap=float("nan"), layout=solved.system.layout,
+        )  # fmt: skip
+        mid = plan.states_in_segments(0.5 * h)
+        plan.states_at[0.5 * h] = mid
+        if settings.dt_apply_s <= 0.5 * h:  # the next section's points: dt_a past the middle
+            plan.states_at[0.5 * h + settings.dt_apply_s] = plan.states_in_segments(
+                0.5 * h + settings.dt_apply_s
+            )
+        plan.consistency_gap = float(np.max(np.abs(mid[:, plan.layout.y0] - problem.points_y)))
+        return plan
+
+    def _plan(self, lin, id_const, kind=MultiSegmentPlan, **parts) -> MultiSegmentPlan:
         """The one place a plan is made."""
         model = None
         if self.torque_model:  # (the points' M is symmetric: PointModels)
             model = TorqueModel(self._torque_map, lin.M, lin.Dv, lin.Dq, id_const)
-        return MultiSegmentPlan(
+        return kind(
             segment_s=self.settings.segment_s, basis=self.basis,
             torque_rows=self.rows["effort"], torque_model=model, **parts,
         )  # fmt: skip

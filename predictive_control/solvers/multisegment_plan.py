@@ -263,6 +263,10 @@ class MultiSegmentPlan:
         """
         J = self.junction
         res_sys = np.linalg.norm(J.A @ self.solution - J.b) / max(np.linalg.norm(J.b), 1e-300)
+        return {"system": float(res_sys), **self._equation_residuals()}
+
+    def _equation_residuals(self) -> dict[str, float]:
+        """The residuals of :meth:`residuals` but the junction system's."""
         h, nz, K = self.segment_s, self.nz, self.n_segments
         basis, system = self.basis, self.system
         ode = 0.0
@@ -301,7 +305,6 @@ class MultiSegmentPlan:
                 for key in keys:
                     end = max(end, np.linalg.norm(vals[key]) / (scale + 1e-12))
         return {
-            "system": float(res_sys),
             "ode": float(ode),
             "corners": float(corners),
             "end": float(end),
