@@ -131,6 +131,7 @@ def test_applied_torque_never_exceeds_the_arms_limits_on_a_path_that_needs_more(
     assert joint_torque.max() >= 30.0 * (1 - LIMIT_TOL)  # the limit is reached: it acts
 
 
+@pytest.mark.slow
 def test_applied_torque_never_exceeds_the_cassie_legs_limits(tmp_path):
     """Cassie's leg on a 3 cm half circle in 1 s: every applied joint torque stays within
     the file's 195.2 / 195.2 / 45 N m; with --torque-limit left-foot=0.1 (N m at the joint,
