@@ -34,10 +34,47 @@ import scipy.linalg as sla
 from ..errors import SingularSystemError
 from ..model.dynamics import PartitionedDynamics
 from ..problem.linearisation import LinearisedProblem
-from .homogeneous_solution import HomogeneousSolution
+from .homogeneous_solution import _split_threshold
 from .junction_system import _band_indices
 from .multisegment_plan import MultiSegmentPlan
 from .reference import first_order_system
+
+
+class _Dichotomy:
+    """The ordered real Schur split of one segment's balanced augmented matrix: the same
+    construction as :class:`~predictive_control.solvers.homogeneous_solution.HomogeneousSolution`
+    (modes with Re(lambda) above about DICHOTOMY_GROWTH / h anchored at the segment's end),
+    with one Schur form reordered (LAPACK trsen) instead of an eigenvalue pass and a
+    sorted Schur form."""
+
+    def __init__(self, B: np.ndarray, h: float):
+        _, (scale, _) = sla.matrix_balance(B, permute=False, separate=True)
+        self.scale = scale
+        self.A = A = B / scale[:, None] * scale[None, :]
+        self.length = h
+        self.V1 = self.S1 = self.V2 = self.S2 = None
+        T, Q = sla.schur(A, output="real")
+        real = np.diag(T)  # (LAPACK's standard 2x2 blocks have equal diagonal entries)
+        sigma = _split_threshold(real, h)
+        select = real <= sigma
+        if select.all():
+            return
+        T, Q, _, _, sdim, _, _, info = sla.lapack.dtrsen(select.astype(np.int32), T, Q, job="N")
+        if info != 0:  # reordering failed (close eigenvalues): the sorted Schur form
+            T, Q, sdim = sla.schur(A - sigma * np.eye(A.shape[0]), output="real", sort="lhp")
+            T = T + sigma * np.eye(A.shape[0])
+        S11, S12, S22 = T[:sdim, :sdim], T[:sdim, sdim:], T[sdim:, sdim:]
+        Y, factor, info = sla.lapack.dtrsyl(S11, S22, -S12, isgn=-1)
+        Y = sla.solve_sylvester(S11, -S22, -S12) if info < 0 else Y / factor
+        self.V1, self.V2 = Q[:, :sdim], Q[:, :sdim] @ Y + Q[:, sdim:]
+        self.S1, self.S2 = S11, S22
+
+    def matrix(self, s: float) -> np.ndarray:
+        """Z(s) = D [V1 e^{s S1}, V2 e^{(s - h) S2}] (or D e^{s A} without growing modes)."""
+        if self.V1 is None:
+            return self.scale[:, None] * sla.expm(s * self.A)
+        blocks = [self.V1 @ sla.expm(s * self.S1), self.V2 @ sla.expm((s - self.length) * self.S2)]
+        return self.scale[:, None] * np.hstack(blocks)
 
 
 class SegmentBasis:
@@ -51,7 +88,7 @@ class SegmentBasis:
     """
 
     def __init__(self, augmented: np.ndarray, h: float):
-        self.solution = sol = HomogeneousSolution(augmented, h, "dichotomy")
+        self.solution = sol = _Dichotomy(augmented, h)
         self.h = h
         self._cache: dict[float, np.ndarray] = {}
         if sol.V1 is None:  # no growing mode: Z(sigma) = e^{sigma B}
