@@ -26,6 +26,7 @@ from predictive_control import errors
 from predictive_control.cli import EXIT_INTERRUPTED, main
 from predictive_control.cli import benchmark as benchmark_cmd
 from predictive_control.cli import track as track_cmd
+from predictive_control.experiments.scenario import TrackingProblem
 from predictive_control.sim import result as result_module
 from predictive_control.sim.result import SimulationResult
 
@@ -257,7 +258,7 @@ def test_interrupt_while_loading(capsys, tmp_path, monkeypatch):
     def interrupted(*args, **kwargs):
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(track_cmd.TrackingProblem, "from_source", interrupted)
+    monkeypatch.setattr(TrackingProblem, "from_source", interrupted)
     code, _, err = run_main(capsys, "track", "planar_3dof", *SHORT_RUN, "--out", tmp_path / "o")
     assert code == EXIT_INTERRUPTED
     assert "interrupted" in err and "Traceback" not in err

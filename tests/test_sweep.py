@@ -429,3 +429,77 @@ def test_a_scenario_and_its_benchmark_arm_are_different_runs():
     assert a.startswith("3dof-") and b.startswith("planar_3dof-") and a != b
     with pytest.raises(SettingsError, match="scenario"):
         SweepBase(scenario="ur5")
+
+
+UR5_CLI = [
+    "ur5", "--passive", "wrist_1_joint:20:1:-1.8", "--passive", "wrist_2_joint:10:0.5:-1.57",
+    "--q0", "0,-1.2,1.5,-1.8,-1.57,0", "--shape", "half-circle", "--center", "0.467,0.109,0.281",
+    "--radius", "0.15", "--plane", "xz", "--path-duration", "3", "--hold", "1",
+]  # fmt: skip
+"""The README's UR5 task on the command line (as ``track`` takes it)."""
+TIMING_COLUMNS = ("t_opt_mean_s", "t_opt_median_s", "t_opt_max_s", "t_sim_s", "finished_at")
+"""Row columns that measure wall time, not the run: they differ between equal runs."""
+
+
+def test_cli_sweep_on_a_robot_equals_the_python_scenario_sweep(tmp_path, capsys):
+    """``sweep ur5 --passive ... --q0 ...`` over two parameters gives the rows of the Python
+    ``run_sweep`` on the equivalent Scenario (same keys, every non-timing cell equal:
+    deterministic runs in one process), and each resumes the other's table."""
+    from predictive_control import HalfCircle, PassiveJoint
+    from predictive_control.experiments.options import RobotSource, RunOptions, Start
+    from predictive_control.experiments.scenario import Scenario
+
+    params = ["w_r=1000,2000", "horizon_s=0.3,0.4"]
+    cli_table, py_table = tmp_path / "cli.csv", tmp_path / "py.csv"
+    argv = [
+        "sweep", *UR5_CLI, "--duration", str(SHORT_S), "--param", params[0],
+        "--param", params[1], "--workers", "0", "--quiet",
+    ]  # fmt: skip
+    assert cli_main([*argv, "--table", str(cli_table)]) == 0
+    assert "4 run(s) simulated, 0 found" in capsys.readouterr().out
+    passive = (
+        PassiveJoint("wrist_1_joint", 20.0, 1.0, -1.8),
+        PassiveJoint("wrist_2_joint", 10.0, 0.5, -1.57),
+    )
+    path = HalfCircle(center=(0.467, 0.109, 0.281), radius=0.15, plane="xz", duration_s=3.0)
+    scenario = Scenario(
+        RobotSource("ur5", passive=passive), path,
+        start=Start(q0=(0.0, -1.2, 1.5, -1.8, -1.57, 0.0)), run=RunOptions(duration_s=4.0),
+    )  # fmt: skip
+    base = SweepBase(method="vpc-multisegment", scenario=scenario, duration_s=SHORT_S)
+    report = run_sweep(base, [parse_parameter(p) for p in params], py_table, quiet(workers=0))
+    assert (report.ran, report.skipped) == (4, 0)
+    cli_rows, py_rows = ResultTable(cli_table).rows(), ResultTable(py_table).rows()
+    assert [r["key"] for r in cli_rows] == [r["key"] for r in py_rows]
+    assert len({r["rms_error_m"] for r in py_rows}) > 1  # the swept settings act
+    for a, b in zip(cli_rows, py_rows):
+        assert a["status"] == "ok"
+        assert {k: v for k, v in a.items() if k not in TIMING_COLUMNS} == {
+            k: v for k, v in b.items() if k not in TIMING_COLUMNS
+        }
+    for table in (cli_table, py_table):
+        assert cli_main([*argv, "--table", str(table)]) == 0
+        assert "0 run(s) simulated, 4 found" in capsys.readouterr().out
+
+
+def test_cli_sweep_refuses_robot_options_without_a_robot(tmp_path, capsys):
+    """``sweep --passive ...`` on a benchmark arm exits 5 naming the option, not ignoring it."""
+    argv = ["sweep", "--passive", "A3:10:1", "--param", "w_r=1000", "--table",
+            str(tmp_path / "x.csv")]  # fmt: skip
+    assert cli_main(argv) == 5
+    err = capsys.readouterr().err
+    assert "--passive" in err and "ROBOT" in err
+    assert not (tmp_path / "x.csv").exists()
+
+
+def test_a_scenario_plant_step_other_than_the_sweeps_is_refused():
+    """A Scenario whose RunOptions.dt_s differs from the sweep's plant step is an error
+    naming both, not a step silently replaced."""
+    from predictive_control import HalfCircle
+    from predictive_control.experiments.options import RunOptions
+    from predictive_control.experiments.scenario import Scenario
+
+    path = HalfCircle(center=(1.0, 0.5), radius=0.1, plane="xy", duration_s=1.0)
+    scenario = Scenario("planar_3dof", path, run=RunOptions(dt_s=5e-4))
+    with pytest.raises(SettingsError, match=r"simulation\.dt_s"):
+        SweepBase(scenario=scenario)

@@ -32,7 +32,8 @@ from ..sim.preflight import check_writable_dir, check_writable_file
 from ..sim.result import write_json
 from .options import add_plant_options, noise_settings, parse_torque_limits, plant_spec
 from .progress import progress_bar
-from .track import check_length, check_output_dir, parse_lock, parse_vector, save_result
+from .scenario_options import check_length, parse_lock, parse_vector
+from .track import check_output_dir, save_result
 
 
 def add_parser(sub) -> None:

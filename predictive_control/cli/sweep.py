@@ -3,6 +3,13 @@
 Grid: ``--param w_r=600:3700:100 [--param horizon_s=0.3,0.4]`` simulates every point;
 edge: ``--boundary w_r --stable 700 --unstable 600 --resolution 10`` bisects. Rows go to
 ``--table`` as runs finish; running the same command again resumes where it stopped.
+
+The runs are on a benchmark arm (``--arm``, the default) or on any robot with the robot,
+path, passive-joint and start options of ``track`` (``sweep ur5 --passive ... --q0 ...``):
+that command line is read into the same
+:class:`~predictive_control.experiments.scenario.Scenario` a Python sweep holds
+(``SweepBase(scenario=...)``), so both give the same runs under the same keys and either
+resumes the other's table.
 """
 
 from __future__ import annotations
@@ -14,6 +21,8 @@ from typing import Any
 
 from ..errors import SettingsError
 from ..experiments.benchmark_arms import ARMS
+from ..experiments.options import RunOptions
+from ..experiments.scenario import Scenario, TrackingProblem
 from ..experiments.sweeps import (
     DEFAULT_MAX_ERROR_M,
     PARAMETERS,
@@ -27,6 +36,7 @@ from ..experiments.sweeps import (
     write_sweep_plots,
 )
 from ..experiments.warmup import load_kernels
+from ..task.feasibility import check_path_feasible
 from .options import (
     add_controller_options,
     add_plant_options,
@@ -34,6 +44,16 @@ from .options import (
     noise_settings,
     plant_spec,
     simulation_settings,
+)
+from .scenario_options import (
+    add_path_options,
+    add_robot_options,
+    check_path_options,
+    given_robot_options,
+    load_with_warnings,
+    path_and_start,
+    robot_source,
+    start_vectors,
 )
 
 FIXED_OPTIONS = {
@@ -49,13 +69,24 @@ FIXED_OPTIONS = {
 def add_parser(sub) -> None:
     p = sub.add_parser(
         "sweep",
-        help="sweep controller settings on a benchmark arm; find stability edges",
+        help="sweep controller settings on a benchmark arm or any robot; find stability edges",
         description="Simulate a grid of controller settings (paper Sec. 3.5, Table 6) or "
-        "bisect for a stability edge. Rows are appended to a CSV table as runs finish; "
-        "run the same command again to resume an interrupted sweep.",
+        "bisect for a stability edge, on a benchmark arm (--arm) or on any ROBOT with the "
+        "path, passive-joint, start and plant options of track. Rows are appended to a CSV "
+        "table as runs finish; run the same command again to resume an interrupted sweep.",
     )
-    p.add_argument("--arm", choices=ARMS, default="3dof", help="benchmark arm (3dof)")
-    p.add_argument("--method", choices=SWEEP_METHODS, default="vpc-paper", help="controller")
+    add_robot_options(p, required=False)
+    add_path_options(p)
+    p.add_argument(
+        "--arm", choices=ARMS, default=None, help="benchmark arm when no ROBOT is given (3dof)"
+    )
+    p.add_argument(
+        "--method",
+        choices=SWEEP_METHODS,
+        default=None,
+        help="controller (default: vpc-paper on a benchmark arm, as in the paper's Table 6; "
+        "vpc-multisegment on a ROBOT, as track)",
+    )
     p.add_argument(
         "--param",
         action="append",
@@ -73,7 +104,11 @@ def add_parser(sub) -> None:
         "--workers", type=int, default=1, help="local worker processes (1; 0 = in this process)"
     )
     where.add_argument("--scheduler", help="address of a Dask scheduler, e.g. tcp://host:8786")
-    p.add_argument("--duration", type=float, help="simulated time [s] (the benchmark's 10 s)")
+    p.add_argument(
+        "--duration",
+        type=float,
+        help="simulated time [s] (the benchmark's 10 s; on a ROBOT --path-duration + --hold)",
+    )
     p.add_argument(
         "--max-error",
         type=float,
@@ -101,16 +136,23 @@ def run(args: argparse.Namespace) -> int:
     _check_modes(args, swept)
     chosen = controller_settings(args)
     paper, multi = chosen["vpc-paper"], chosen["vpc-multisegment"]
+    plant, noise = plant_spec(args), noise_settings(args)
+    # On a robot the scenario has its own duration; the default plant settings then keep
+    # the keys of a Python sweep on the same Scenario (SweepBase's defaults).
+    simulation = simulation_settings(args, 10.0 if args.robot else args.duration or 10.0)
+    scenario = scenario_from_args(args, simulation.dt_s)
+    default_method = "vpc-paper" if scenario is None else "vpc-multisegment"
     base = SweepBase(
-        arm=args.arm,
-        method=args.method,
+        arm=args.arm or "3dof",
+        method=args.method or default_method,
         paper=paper,
         multisegment=multi,
-        simulation=simulation_settings(args, args.duration or 10.0),
+        simulation=simulation,
         duration_s=args.duration,
         variant=args.variant,
-        plant=plant_spec(args),
-        noise=noise_settings(args),
+        plant=plant,
+        noise=noise,
+        scenario=scenario,
     )
     _check_plant(base, swept)
     criterion = StabilityCriterion(args.max_error if args.max_error > 0 else None)
@@ -155,6 +197,46 @@ def run(args: argparse.Namespace) -> int:
         written = write_sweep_plots(report.rows, names, args.plots, args.save_runs)
         print(f"plots: {', '.join(str(p) for p in written) or 'none (fewer than 2 values)'}")
     return 0
+
+
+def scenario_from_args(args: argparse.Namespace, dt_s: float) -> Scenario | None:
+    """The scenario of a ROBOT with its options (as ``track`` reads them), or None for a
+    benchmark arm. The robot is loaded here and the path checked before any run.
+
+    Raises:
+        SettingsError: Robot options without a ROBOT, or a ROBOT with ``--arm`` or
+            ``--variant``.
+        ModelError, PathError: As ``track`` refuses the robot or the path.
+    """
+    if args.robot is None:
+        given = given_robot_options(args)
+        if given:
+            raise SettingsError(
+                "sweep",
+                " ".join(given),
+                "these options describe a robot's run: give the ROBOT (sweep ur5 ...), or "
+                "drop them to sweep a benchmark --arm",
+            )
+        return None
+    for option, value, default in (("--arm", args.arm, None), ("--variant", args.variant, "ccw")):
+        if value != default:
+            raise SettingsError(
+                option, value, "applies to the benchmark arms: drop it or the ROBOT"
+            )
+    check_path_options(args)
+    source = robot_source(args)
+    q0, v0 = start_vectors(args)
+    robot = load_with_warnings(source)
+    trajectory, start = path_and_start(args, robot, q0, v0)
+    run = RunOptions(duration_s=trajectory.duration_s + args.hold, dt_s=dt_s)
+    scenario = Scenario(source, trajectory, start=start, run=run)
+    problem = TrackingProblem.from_source(robot).with_trajectory(
+        trajectory, q0=q0, v0=v0, balance_springs=start.balance_springs
+    )
+    check_path_feasible(problem.dynamics, trajectory, problem.q0, start.tolerance_m,
+                        q0_given=q0 is not None)  # fmt: skip
+    print(problem.describe(), flush=True)
+    return scenario
 
 
 def _check_modes(args: argparse.Namespace, swept: list[str]) -> None:

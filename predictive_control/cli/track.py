@@ -10,32 +10,29 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import (
-    ModelWarning,
-    OutputError,
-    OutputExistsError,
-    PathError,
-    SettingsError,
-    SettingsNote,
-)
-from ..experiments.options import RobotSource, RunOptions, Start
+from ..errors import OutputError, OutputExistsError, SettingsError, SettingsNote
+from ..experiments.options import RunOptions
 from ..experiments.registry import DEFAULT_METHOD, TRACKING_METHODS, suggest_fix
-from ..experiments.scenario import TrackingProblem
 from ..experiments.tracking import prepare_track
-from ..model.passive_joints import parse_passive_spec
 from ..sim.preflight import check_writable_dir, check_writable_file
-from ..task.feasibility import START_TOLERANCE_M
-from ..task.trajectory import PLANES, HalfCircle, StraightLine
 from .options import (
     add_controller_options,
     add_plant_options,
     controller_settings,
     noise_settings,
-    parse_joint_values,
     plant_spec,
     simulation_settings,
 )
 from .progress import progress_bar
+from .scenario_options import (
+    add_path_options,
+    add_robot_options,
+    check_path_options,
+    load_with_warnings,
+    path_and_start,
+    robot_source,
+    start_vectors,
+)
 
 
 def add_parser(sub) -> None:
@@ -45,57 +42,8 @@ def add_parser(sub) -> None:
         description="Simulate the closed loop of a predictive controller tracking a TCP "
         "path; write result.npz, summary.json and plots.",
     )
-    p.add_argument("robot", help="URDF path, bundled robot name or example-robot-data name")
-    p.add_argument("--tcp", help="TCP frame (default: 'tcp' if present, else the last frame)")
-    p.add_argument(
-        "--passive",
-        action="append",
-        default=[],
-        metavar="JOINT:K:C[:Q_REST]",
-        help="make a joint passive: stiffness K [N m/rad] (prismatic: [N/m]), damping C "
-        "[N m s/rad] ([N s/m]), rest position Q_REST [rad] ([m])",
-    )
-    p.add_argument(
-        "--lock",
-        action="append",
-        default=[],
-        metavar="JOINT=VALUE",
-        help="freeze a joint at VALUE [rad or m] (Pinocchio reduced model)",
-    )
-    p.add_argument("--no-gravity", action="store_true", help="switch gravity off")
-    p.add_argument(
-        "--fixed-base",
-        action="store_true",
-        help="weld the base of a floating-base robot (legged, humanoid) to the world",
-    )
-    g = p.add_argument_group("path")
-    g.add_argument("--path-csv", type=Path, help="CSV of waypoints with columns t,x,y[,z]")
-    g.add_argument(
-        "--shape",
-        choices=("half-circle", "line"),
-        default="half-circle",
-        help="built-in path when no CSV is given",
-    )
-    g.add_argument("--center", help="half circle centre x,y[,z] [m] (default: from the TCP)")
-    g.add_argument("--radius", type=float, default=None, help="half circle radius [m]")
-    g.add_argument("--start", help="line start x,y[,z] [m] (default: the TCP position)")
-    g.add_argument("--end", help="line end x,y[,z] [m]")
-    g.add_argument("--plane", choices=sorted(PLANES), default="xy", help="plane of 2D paths")
-    g.add_argument("--path-duration", type=float, default=5.0, help="travel time T [s]")
-    g.add_argument("--hold", type=float, default=2.0, help="time the end point is held [s]")
-    g.add_argument("--q0", help="initial joint positions, comma separated [rad or m]")
-    g.add_argument("--v0", help="initial joint velocities, comma separated [rad/s or m/s]")
-    g.add_argument(
-        "--balance-springs",
-        action="store_true",
-        help="set the passive joints' rest positions so that --q0 is in static equilibrium",
-    )
-    g.add_argument(
-        "--start-tolerance",
-        type=float,
-        default=START_TOLERANCE_M,
-        help="largest distance between the path start and the TCP at q0 [m] (0.01)",
-    )
+    add_robot_options(p)
+    g = add_path_options(p)
     g.add_argument(
         "--max-error",
         type=float,
@@ -119,64 +67,6 @@ def add_parser(sub) -> None:
     o.add_argument("--viz", action="store_true", help="replay in the browser (meshcat) after")
     o.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(run=run)
-
-
-def parse_point(text: str | None, option: str) -> list[float] | None:
-    """``"0.2,0.4"`` -> [0.2, 0.4]; errors name the option."""
-    if text is None:
-        return None
-    try:
-        values = [float(x) for x in text.split(",")]
-    except ValueError:
-        raise PathError(
-            f"{option} {text!r} is not a list of numbers", hint="write x,y or x,y,z"
-        ) from None
-    if len(values) not in (2, 3) or not all(math.isfinite(v) for v in values):
-        raise PathError(f"{option} {text!r} needs 2 or 3 finite coordinates")
-    return values
-
-
-def parse_lock(items: list[str]) -> dict[str, float]:
-    """``["A1=0.5"]`` -> {"A1": 0.5}."""
-    return parse_joint_values(
-        items, "--lock", "write JOINT=VALUE with a finite VALUE in rad or m", math.isfinite
-    )
-
-
-def build_path(args: argparse.Namespace, tcp_start: np.ndarray, planar: bool):
-    """The reference path from the options (CSV or built-in shape).
-
-    Without explicit points the shape starts at the TCP's initial position; for a robot
-    that moves in the chosen plane only (``planar``) the path has 2 coordinates, else 3.
-    """
-    if args.path_csv is not None:
-        from ..task.path_files import read_path_csv
-
-        return read_path_csv(args.path_csv, plane=args.plane)
-    if not (args.path_duration > 0 and math.isfinite(args.path_duration)):
-        raise SettingsError("--path-duration", args.path_duration, "must be positive")
-    i, j = PLANES[args.plane]
-
-    def default_point(p: np.ndarray) -> list[float]:
-        return [float(p[i]), float(p[j])] if planar else [float(x) for x in p]
-
-    if args.shape == "half-circle":
-        radius = 0.1 if args.radius is None else args.radius
-        center = parse_point(args.center, "--center")
-        if center is None:
-            shifted = tcp_start.copy()
-            shifted[i] -= radius
-            center = default_point(shifted)
-        return HalfCircle(
-            center=center, radius=radius, duration_s=args.path_duration, plane=args.plane
-        )
-    start = parse_point(args.start, "--start")
-    end = parse_point(args.end, "--end")
-    if end is None:
-        raise PathError("--shape line needs --end", hint="e.g. --end 0.4,0.2,0.5")
-    if start is None:
-        start = default_point(tcp_start)
-    return StraightLine(start=start, end=end, duration_s=args.path_duration, plane=args.plane)
 
 
 def describe_plant(plant, noise) -> str:
@@ -224,70 +114,15 @@ def save_result(result, out: Path) -> None:
         ) from None
 
 
-def parse_vector(text: str | None, option: str, unit: str) -> np.ndarray | None:
-    """``"0.1,-0.2"`` -> array; a value that is not a finite number is a SettingsError."""
-    if text is None:
-        return None
-    try:
-        values = np.array([float(x) for x in text.split(",")])
-    except ValueError:
-        raise SettingsError(option, text, f"comma-separated numbers in {unit}") from None
-    if not np.all(np.isfinite(values)):
-        raise SettingsError(option, text, f"every value must be a finite number in {unit}")
-    return values
-
-
-def check_length(values: np.ndarray | None, size: int, option: str, names: list[str]) -> None:
-    """Refuse a --q0/--v0 whose length is not the robot's."""
-    if values is not None and values.shape != (size,):
-        raise SettingsError(
-            option,
-            ",".join(f"{v:g}" for v in values),
-            f"needs {size} values (one per coordinate: {', '.join(names)}), got {values.size}",
-        )
-
-
 def preflight(args: argparse.Namespace) -> None:
     """Every check that needs no robot: outputs writable, settings in range."""
     check_output_dir(args.out, args.overwrite)
     check_writable_dir(args.out, "--out")
     check_writable_file(args.html, "--html")
-    if not (args.hold >= 0 and math.isfinite(args.hold)):
-        raise SettingsError("--hold", args.hold, "must be >= 0")
-    if not (args.path_duration > 0 and math.isfinite(args.path_duration)):
-        raise SettingsError("--path-duration", args.path_duration, "must be positive")
-    if args.radius is not None and not (args.radius > 0 and math.isfinite(args.radius)):
-        raise SettingsError("--radius", args.radius, "must be a positive number in m")
-    if not (args.start_tolerance > 0 and math.isfinite(args.start_tolerance)):
-        raise SettingsError("--start-tolerance", args.start_tolerance, "must be positive (m)")
+    check_path_options(args)
     if args.max_error is not None and not (args.max_error > 0 and math.isfinite(args.max_error)):
         raise SettingsError("--max-error", args.max_error, "must be a positive number in m")
     simulation_settings(args, 1.0)  # the plant step
-
-
-def load_with_warnings(source: RobotSource):
-    """The robot, with each ModelWarning printed once as a one-line warning."""
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always", ModelWarning)
-        robot = source.load()
-    for w in caught:
-        if issubclass(w.category, ModelWarning):
-            print(f"predictive-control: warning: {w.message}", file=sys.stderr, flush=True)
-        else:
-            warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
-    return robot
-
-
-def robot_source(args: argparse.Namespace) -> RobotSource:
-    """The robot and its loading options from the command line."""
-    return RobotSource(
-        args.robot,
-        passive=tuple(parse_passive_spec(s) for s in args.passive),
-        tcp_frame=args.tcp,
-        locked_joints=parse_lock(args.lock),
-        gravity=(0.0, 0.0, 0.0) if args.no_gravity else None,
-        fixed_base=args.fixed_base,
-    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -297,21 +132,11 @@ def run(args: argparse.Namespace) -> int:
     settings = controller_settings(args)[args.method]  # bad settings fail before loading
     plant, noise = plant_spec(args), noise_settings(args)
     source = robot_source(args)
-    q0 = parse_vector(args.q0, "--q0", "rad or m")
-    v0 = parse_vector(args.v0, "--v0", "rad/s or m/s")
+    q0, v0 = start_vectors(args)
     robot = load_with_warnings(source)
-    q_start = None if q0 is None else robot.configuration(q0, "--q0")
-    check_length(v0, robot.nv, "--v0", robot.joint_names_by_velocity)
-    problem = TrackingProblem.from_source(robot)
-    trajectory = build_path(args, problem.tcp_position(q_start), problem.is_planar(args.plane))
+    trajectory, start = path_and_start(args, robot, q0, v0)
     duration = trajectory.duration_s + args.hold
     sim = simulation_settings(args, duration)
-    start = Start(
-        q0=None if q0 is None else tuple(q0),
-        v0=None if v0 is None else tuple(v0),
-        balance_springs=args.balance_springs,
-        tolerance_m=args.start_tolerance,
-    )
     run_options = RunOptions(duration_s=duration, dt_s=sim.dt_s, max_error_m=args.max_error,
                              adapt_segments=args.segments is None)  # fmt: skip
     with warnings.catch_warnings(record=True) as caught:

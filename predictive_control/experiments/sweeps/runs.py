@@ -11,7 +11,7 @@ import hashlib
 import json
 import math
 from collections.abc import Iterable
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field, fields, is_dataclass, replace
 from typing import Any
 
 from ...control.multisegment import MultiSegmentSettings
@@ -65,6 +65,15 @@ class SweepBase:
         if self.scenario is not None and not isinstance(self.scenario, Scenario):
             raise SettingsError(
                 "scenario", type(self.scenario).__name__, "a predictive_control Scenario"
+            )
+        if self.scenario is not None and self.scenario.run.dt_s != self.simulation.dt_s:
+            # run_scenario integrates with simulation.dt_s: a scenario's own step must not
+            # be dropped without a word.
+            raise SettingsError(
+                "scenario.run.dt_s",
+                self.scenario.run.dt_s,
+                f"the sweep's plant step is simulation.dt_s = {self.simulation.dt_s:g} s: "
+                "give both the same step",
             )
         if self.method not in SWEEP_METHODS:
             raise SettingsError("method", self.method, f"use one of {SWEEP_METHODS}")
@@ -167,10 +176,28 @@ def run_key(base: SweepBase, point: Point) -> str:
     if config.noise.active:
         described["noise"] = repr(config.noise)
     if base.scenario is not None:
-        described["scenario"] = repr(base.scenario)
+        described["scenario"] = canonical(base.scenario)
     digest = hashlib.sha1(json.dumps(described, sort_keys=True).encode()).hexdigest()[:10]
     values = "_".join(f"{k}={format_value(point[k])}" for k in sorted(point) if k != "method")
     return "-".join(p for p in (_safe(base.label), method, values, digest) if p)
+
+
+def canonical(value: Any) -> str:
+    """``repr`` of a value with only the dataclass fields that take part in ``==``.
+
+    A field kept out of the comparison is provenance, not physics (a passive joint's
+    ``source``: read from a file or from ``--passive``): equal scenarios then get equal
+    keys whether they were written in Python or on the command line.
+    """
+    if is_dataclass(value) and not isinstance(value, type):
+        inner = ", ".join(
+            f"{f.name}={canonical(getattr(value, f.name))}" for f in fields(value) if f.compare
+        )
+        return f"{type(value).__name__}({inner})"
+    if isinstance(value, tuple | list):
+        items = ", ".join(canonical(v) for v in value)
+        return f"({items},)" if isinstance(value, tuple) and len(value) == 1 else f"({items})"
+    return repr(value)
 
 
 def _safe(label: str) -> str:
