@@ -10,6 +10,7 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+import numbers
 from collections.abc import Iterable
 from dataclasses import dataclass, field, fields, is_dataclass, replace
 from typing import Any
@@ -186,9 +187,12 @@ def canonical(value: Any) -> str:
     """``repr`` of a value with only the dataclass fields that take part in ``==``.
 
     A field kept out of the comparison is provenance, not physics (a passive joint's
-    ``source``: read from a file or from ``--passive``): equal scenarios then get equal
-    keys whether they were written in Python or on the command line.
+    ``source``: read from a file or from ``--passive``), and a number is written as the
+    float it equals (``20``, ``20.0`` and ``np.float64(20.0)`` alike): equal scenarios then
+    get equal keys whether they were written in Python or on the command line.
     """
+    if isinstance(value, numbers.Real) and not isinstance(value, bool):
+        return repr(float(value))
     if is_dataclass(value) and not isinstance(value, type):
         inner = ", ".join(
             f"{f.name}={canonical(getattr(value, f.name))}" for f in fields(value) if f.compare
