@@ -503,3 +503,27 @@ def test_a_scenario_plant_step_other_than_the_sweeps_is_refused():
     scenario = Scenario("planar_3dof", path, run=RunOptions(dt_s=5e-4))
     with pytest.raises(SettingsError, match=r"simulation\.dt_s"):
         SweepBase(scenario=scenario)
+
+
+def test_equal_scenarios_written_differently_get_one_key():
+    """Two scenarios equal under ``==`` (integer vs float stiffness, numpy vs Python
+    floats, a passive joint's provenance) get the same run key; a different stiffness a
+    different one."""
+    import numpy as np
+
+    from predictive_control import HalfCircle, PassiveJoint
+    from predictive_control.experiments.options import RobotSource, Start
+    from predictive_control.experiments.scenario import Scenario
+
+    path = HalfCircle(center=(0.467, 0.109, 0.281), radius=0.15, plane="xz", duration_s=3.0)
+
+    def scenario(stiffness, source=""):
+        joint = PassiveJoint("wrist_1_joint", stiffness, 1, -1.8, source=source)
+        return Scenario(RobotSource("ur5", passive=(joint,)), path, start=Start(q0=[0] * 6))
+
+    a, b = scenario(20), scenario(np.float64(20.0), source="--passive wrist_1_joint:20:1:-1.8")
+    assert a == b
+    key = run_key(SweepBase(method="vpc-multisegment", scenario=a), {"w_r": 1000.0})
+    assert key == run_key(SweepBase(method="vpc-multisegment", scenario=b), {"w_r": 1000.0})
+    other = SweepBase(method="vpc-multisegment", scenario=scenario(21))
+    assert run_key(other, {"w_r": 1000.0}) != key
