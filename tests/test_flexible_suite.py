@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 
 from predictive_control.cli import main
-from predictive_control.errors import FastModeError, ModelWarning, SettingsNote
-from predictive_control.experiments import suites
-from predictive_control.experiments.tracking import MAX_ADAPTED_SEGMENTS
+from predictive_control.errors import ModelWarning, SettingsNote
+from predictive_control.experiments import registry, suites
+from predictive_control.experiments.tracking import segments_for_fast_modes
 
 START_TOL_M = 1e-12
 """The path starts at the TCP of the start configuration (forward kinematics, rounding)."""
@@ -38,23 +38,25 @@ def test_cases_start_on_the_path_with_their_damping():
         assert damping == ({0.5} if name.endswith("0.5") else {suites.FLEXIBLE_LIGHT_DAMPING})
 
 
-def test_file_damping_is_refused_for_its_fast_mode_today():
-    """Today's section solver: the file's damping (a 15,700 1/s plan mode at the start)
-    needs more segments than track raises them to, so the case is refused before its run,
-    naming the joint and the segments needed (issue 22, item 1 is to lift this: then this
-    test changes)."""
+def test_file_damping_takes_the_dichotomy_solver():
+    """The file's damping (a 15,700 1/s plan mode at the start, 315 compiled segments) is
+    more than track raises the segments to: the suite's multi-segment case goes through
+    track's fast-mode check, which switches it to the dichotomy section solver with one
+    note (no refusal)."""
     case = suites.flexible_cases()[0]
     assert case.fast_mode_check and case.method == "vpc-multisegment"
-    with pytest.raises(FastModeError, match="A8") as info:
-        suites.run_suite_case(case)
-    assert info.value.needed > MAX_ADAPTED_SEGMENTS
+    problem = case.problem()
+    controller = registry.make_controller(case.method, problem, case.settings)
+    with pytest.warns(SettingsNote, match="dichotomy section solver"):
+        controller = segments_for_fast_modes(controller, problem, case.method, 1e-3, True)
+    assert controller.settings.segment_solver == "dichotomy"
 
 
 @pytest.mark.slow
 def test_suite_rows_from_the_command_line(tmp_path):
-    """The suite exits 0 with a row per case and method: the refused one with its message
-    and the segments needed, the light one ok within the RMS floor, with the plant's 6 RK4
-    sub-steps and the raised segments in the row; the notes are lines, not warnings."""
+    """The suite exits 0 with a row per case and method: the light case ok within the RMS
+    floor, with the plant's 6 RK4 sub-steps and the raised segments in its row, the
+    file's damping with 35; the notes are lines, not warnings."""
     out = tmp_path / "flexible.json"
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
@@ -62,10 +64,9 @@ def test_suite_rows_from_the_command_line(tmp_path):
     assert code == 0
     rows = {(r["case"], r["method"]): r for r in json.loads(out.read_text())["rows"]}
     assert len(rows) == 4
-    refused = rows["flexible c=0.5", "vpc-multisegment"]
+    stiff = rows["flexible c=0.5", "vpc-multisegment"]
     light = rows["flexible c=0.02", "vpc-multisegment"]
-    assert refused["status"] == "refused" and refused["segments_needed"] > MAX_ADAPTED_SEGMENTS
-    assert "fast mode" in refused["message"]
+    assert stiff["plant_integration"]["substeps"] == 35
     assert light["status"] == "ok"
     assert light["rms_error_m"] <= suites.FLEXIBLE_RMS_FLOOR_M
     assert light["plant_integration"]["substeps"] == 6

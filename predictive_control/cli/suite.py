@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import FastModeError, ModelWarning, SettingsNote
+from ..errors import ModelWarning, SettingsNote
 from ..experiments import suites
 from ..experiments.benchmark import machine_description
 from ..experiments.warmup import load_kernels
@@ -94,12 +94,7 @@ def run_suite(args: argparse.Namespace) -> int:
                 ) as bar,
                 model_warnings_as_notes(),
             ):
-                try:
-                    result, limits = suites.run_suite_case(case, progress=bar)
-                except FastModeError as exc:  # track's refusal, as a row
-                    rows.append(refused_row(case, exc))
-                    save_rows()
-                    continue
+                result, limits = suites.run_suite_case(case, progress=bar)
             row = row_of(case.case, case.method, result, limits)
             integration = result.meta.get("plant_integration")
             if integration is not None and not integration["plain"]:
@@ -126,13 +121,6 @@ def run_suite(args: argparse.Namespace) -> int:
         print("interrupted: the finished rows are kept", file=sys.stderr)
         return 130
     return 0
-
-
-def refused_row(case: suites.SuiteCase, exc: FastModeError) -> dict[str, Any]:
-    """The row of a case ``track`` refuses for its fast mode: status "refused", the
-    message and the segments it would need."""
-    return {"case": case.case, "method": case.method, "status": "refused",
-            "message": str(exc), "segments_needed": exc.needed}  # fmt: skip
 
 
 def peer_rows(suite: str, quiet: bool, peer: str = "crocoddyl") -> list[dict[str, Any]]:
@@ -200,7 +188,7 @@ def format_suite(rows: list[dict[str, Any]], suite: str) -> str:
         (r["case"], r["method"]): r.get("rms_error_m") for r in rows if r["method"] in PEER_NAMES
     }
     for r in rows:
-        if r.get("status") in ("skipped", "refused"):
+        if r.get("status") == "skipped":
             lines.append(f"{r['case']:22} {r['method']:17} {r['status']}: {r.get('message', '')}")
             continue
         ok = r["status"] in ("ok", "poor")
@@ -239,7 +227,7 @@ def format_suite(rows: list[dict[str, Any]], suite: str) -> str:
         lines.append(
             f"floors (issue 22): status ok, RMS <= {1000 * suites.FLEXIBLE_RMS_FLOOR_M:g} mm, "
             f"mean t_opt < {1000 * suites.FLEXIBLE_T_OPT_MEAN_FLOOR_S:g} ms, max t_opt < "
-            f"{1000 * suites.FLEXIBLE_T_OPT_MAX_FLOOR_S:g} ms, no refusal; met by: "
+            f"{1000 * suites.FLEXIBLE_T_OPT_MAX_FLOOR_S:g} ms; met by: "
             f"{', '.join(met) or 'none'}."
         )
     elif suite == "arms":

@@ -18,9 +18,9 @@ of 0.4, 0.8 and 1.2 s (:func:`limited_suite`).
 ``benchmark --suite flexible`` runs the bundled flexible-link arm (``robots/flexible_arm.md``:
 two motors, six stiff, damped springs) on a 10 cm half circle in 2 s + 0.5 s hold, with the
 file's damping (c = 0.5 N m s/rad) and with light damping (c = 0.02), the multi-segment
-controller through the same fast-mode check as ``track`` (more segments with a note, or a
-refusal that says why) and the paper's method beside it (:func:`flexible_cases`). Its
-floors (:data:`FLEXIBLE_RMS_FLOOR_M`, ...) are issue 22's.
+controller through the same fast-mode check as ``track`` (more segments, or the dichotomy
+section solver beyond them, with a note) and the paper's method beside it
+(:func:`flexible_cases`). Its floors (:data:`FLEXIBLE_RMS_FLOOR_M`, ...) are issue 22's.
 
 Every row carries the suite's checks (:func:`suite_checks`): status, RMS and max error,
 the fastest joint, the torques against the limits.
@@ -88,7 +88,7 @@ FLEXIBLE_RMS_FLOOR_M = 0.5e-3
 FLEXIBLE_T_OPT_MEAN_FLOOR_S = 5e-3
 """... mean solve time [s] ..."""
 FLEXIBLE_T_OPT_MAX_FLOOR_S = 10e-3
-"""... and longest solve time [s] (and status ok, no refusal for fast modes)."""
+"""... and longest solve time [s] (and status ok)."""
 
 
 @lru_cache(maxsize=8)
@@ -176,7 +176,7 @@ class SuiteCase:
         settings: The method's settings.
         duration_s: The run's simulated time [s] (for progress bars).
         fast_mode_check: Run ``track``'s fast-mode check on the multi-segment controller
-            before the run (more segments with a SettingsNote, or a FastModeError).
+            before the run (more segments, or the dichotomy solver, with a SettingsNote).
     """
 
     case: str
@@ -238,10 +238,6 @@ def run_suite_case(case: SuiteCase, progress=None) -> tuple[SimulationResult, np
 
     Returns:
         (result, the motors' torque limits [N m]).
-
-    Raises:
-        FastModeError: A case with ``fast_mode_check`` whose fast mode needs more segments
-            than ``track`` raises them to by itself.
     """
     problem = case.problem()
     controller = registry.make_controller(case.method, problem, case.settings)
