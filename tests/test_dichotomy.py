@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from test_fast_modes import FLEXIBLE
 from test_segment_kernels import moving_points
-from tolerances import flow_bound, sum_bound
+from tolerances import flow_bound, solve_bound, sum_bound
 
 from predictive_control import HalfCircle, MultiSegmentSettings, RunOptions, TrackingTask
 from predictive_control.errors import FastModeError, ModelWarning, SettingsNote
@@ -35,8 +35,9 @@ truncation eps^2 |z'''| / 6 over |z'|, as in test_section_solution.py's RESIDUAL
 @pytest.mark.parametrize(("K", "H"), [(4, 0.4), (16, 0.4), (32, 0.8)])
 def test_the_dichotomy_plan_is_the_compiled_plan(arm, K, H):
     """Where the compiled solve runs, the two plans' y, y', y'' agree over the horizon to
-    the compiled flows' rounding (flow_bound) plus the dichotomy's own (its Schur vectors
-    and the slow modes' growth: sum_bound(N, growth))."""
+    the rounding of two backward-stable solves of one problem: its condition (of the
+    equilibrated junction system) times the size times eps, plus the compiled flows'
+    rounding (flow_bound)."""
     bench = load_benchmark(arm)
     st = MultiSegmentSettings(segments=K, horizon_s=H)
     t, q, v, points = moving_points(bench, K, H)
@@ -46,8 +47,10 @@ def test_the_dichotomy_plan_is_the_compiled_plan(arm, K, H):
     assert isinstance(dichotomy, DichotomyPlan)
     s = np.linspace(0.0, H, 37)
     za, zb = compiled.states(s), dichotomy.states(s)
-    N = dichotomy.c.shape[1]
-    bound = flow_bound(compiled) + sum_bound(N, dichotomy.growth)
+    A, _ = dichotomy.reference.junction
+    A = A / np.abs(A).max(axis=1, keepdims=True)
+    A = A / np.abs(A).max(axis=0, keepdims=True)
+    bound = flow_bound(compiled) + solve_bound(np.linalg.cond(A), dichotomy.c.shape[1])
     for part in ("y0", "y1", "y2"):
         sl = getattr(compiled.layout, part)
         rel = np.abs(za[:, sl] - zb[:, sl]).max() / np.abs(za[:, sl]).max()

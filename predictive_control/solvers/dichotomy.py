@@ -361,8 +361,8 @@ class DichotomyPlan(MultiSegmentPlan):
         holds the flows' growth e^{h rho}: no residual scale there)."""
         A, b = self.reference.junction
         c = self.c.ravel()
-        scale = np.abs(A) @ np.abs(c) + np.abs(b)
-        system = float(np.max(np.abs(A @ c - b) / np.maximum(scale, 1e-300)))
+        scale = np.abs(A).sum(axis=1).max() * np.abs(c).max() + np.abs(b).max()
+        system = float(np.abs(A @ c - b).max() / max(scale, 1e-300))
         return {"system": system, **self._equation_residuals()}
 
     @property

@@ -255,15 +255,18 @@ class MultiSegmentPlan:
         """Relative residuals of this plan in the reference system's equations.
 
         Returns:
-            ``system``: |A Z - b| / |b| of the junction system; ``ode``: max relative
+            ``system``: the junction system's normwise backward error
+            |A Z - b| / (|A| |Z| + |b|) (max norms); ``ode``: max relative
             residual of z' = A_k z + P_k phi at interior points (central differences);
             ``corners``: max jump of the continuity quantities at junctions relative to
             their size; ``end``: the final conditions at s = H relative to their terms'
             size; ``constraint``: the per-segment end conditions relative to their terms.
         """
         J = self.junction
-        res_sys = np.linalg.norm(J.A @ self.solution - J.b) / max(np.linalg.norm(J.b), 1e-300)
-        return {"system": float(res_sys), **self._equation_residuals()}
+        Z = self.solution
+        scale = np.abs(J.A).sum(axis=1).max() * np.abs(Z).max() + np.abs(J.b).max()
+        res_sys = float(np.abs(J.A @ Z - J.b).max() / max(scale, 1e-300))
+        return {"system": res_sys, **self._equation_residuals()}
 
     def _equation_residuals(self) -> dict[str, float]:
         """The residuals of :meth:`residuals` but the junction system's."""
