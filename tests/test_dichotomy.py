@@ -139,3 +139,26 @@ def test_the_flexible_chain_tracks_with_the_dichotomy(flexible):
     result = prepared.run()
     assert result.status == "ok", result.message
     assert result.max_error() < 0.05e-3  # measured 0.0016 mm
+
+
+def test_the_stage_chain_equals_the_direct_evaluation(flexible):
+    """SegmentBasis.chain (products that only contract) gives Z(j step) of a segment whose
+    growing modes reach e^150, equal to the direct exponentials (relative, per column
+    scale) to rounding; a forward product from e^{-h S2} would not (3000x per step)."""
+    from predictive_control.solvers.dichotomy import SegmentBasis
+
+    path, circle = flexible
+    problem = TrackingProblem.from_source(path).with_trajectory(circle)
+    controller = registry.make_controller(
+        "vpc-multisegment", problem, MultiSegmentSettings(segment_solver="dichotomy")
+    )
+    controller.reset(0.0, problem.q0, problem.v0)
+    controller.update(0.0, problem.q0, problem.v0, lambda: np.zeros(problem.robot.nv))
+    basis: SegmentBasis = controller.plan.bases[0]
+    step, count = 5e-4, 11
+    chain = basis.chain(step, count)
+    for j in (0, 5, 10):
+        direct = basis.solution.matrix(j * step)
+        scale = np.abs(direct).max(axis=0) + np.abs(basis.matrix(basis.h)).max(axis=0)
+        err = (np.abs(chain[j] - direct) / scale).max()
+        assert err < sum_bound(count * chain.shape[1], basis.growth), (j, err)

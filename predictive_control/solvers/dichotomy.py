@@ -115,9 +115,11 @@ class SegmentBasis:
         return Z
 
     def chain(self, step: float, count: int) -> np.ndarray:
-        """Z(j step) for j = 0 .. count - 1 (j step <= h), shape (count, N, N): one
-        exponential of each block and a product per step (the anchors keep every factor
-        bounded: e^{step S1} and e^{step S2} grow by at most e^{step |lambda|})."""
+        """Z(j step) for j = 0 .. count - 1 (j step <= h), shape (count, N, N), by products
+        that only ever contract: e^{j step S1} forward from the start (S1's modes are the
+        slow and decaying ones) and e^{(j step - h) S2} backward from the last one needed
+        (S2's grow: e^{-step S2} contracts). A forward product of e^{step S2} from
+        e^{-h S2} would amplify the rounding of that tiny start by e^{step rho} per step."""
         sol = self.solution
         out = np.empty((count, *self._cache[0.0].shape))
         if self._blocks is None:
@@ -128,11 +130,15 @@ class SegmentBasis:
                 Zb = Zb @ E
             return out
         V1, S1, V2, S2 = self._blocks
-        F1, F2 = sla.expm(step * S1), sla.expm(step * S2)
-        e1, e2 = np.eye(S1.shape[0]), sla.expm(-self.h * S2)
+        F1, G2 = sla.expm(step * S1), sla.expm(-step * S2)
+        e2 = [np.empty(0)] * count
+        e2[count - 1] = sla.expm(((count - 1) * step - self.h) * S2)
+        for j in range(count - 2, -1, -1):
+            e2[j] = e2[j + 1] @ G2
+        e1 = np.eye(S1.shape[0])
         for j in range(count):
-            out[j] = sol.scale[:, None] * np.hstack([V1 @ e1, V2 @ e2])
-            e1, e2 = e1 @ F1, e2 @ F2
+            out[j] = sol.scale[:, None] * np.hstack([V1 @ e1, V2 @ e2[j]])
+            e1 = e1 @ F1
         return out
 
     @property
