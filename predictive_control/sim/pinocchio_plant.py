@@ -96,7 +96,7 @@ class PinocchioPlant(PlantBase):
     def _check_mode(self, t: float, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> None:
         """The fastest mode at a step start when a check is due; more sub-steps if needed."""
         if self._watch.due(t):
-            self._watch.check(t, q, v, tau)
+            self._watch.check(t, q, v, tau, self.dt_s / self._count)
             if not self._fixed:
                 needed = substeps_for(self._watch.rate_per_s, self.dt_s)
                 self._count = max(self._count, needed)

@@ -45,7 +45,13 @@ RK4_REAL_STABILITY = 2.785
 messages: a plant step beyond it diverges on that mode)."""
 
 RECHECK_INTERVAL_S = 0.05
-"""Simulated time between two checks of the fastest mode along a run [s]."""
+"""Simulated time between two checks of the fastest mode along a run [s], where the mode
+is near the sub-step's bound."""
+RECHECK_FACTOR_MAX = 20.0
+"""Where the mode is far below the bound (its margin bound / (h |lambda|) > 1), checks come
+that many times less often, up to this factor (1 s): the mode's rate must grow by the
+margin before it matters, which the inertia a spring sees does not do within a second
+(the check costs as much as a few of the benchmark arms' plant steps)."""
 
 
 def substeps_for(rate_per_s: float, dt_s: float, bound: float = MAX_SUBSTEP_RATE) -> int:
@@ -162,12 +168,22 @@ class ModeWatch:
         check: a new run of the same plant)."""
         return t >= self._next_s or t < self._last_s
 
-    def check(self, t: float, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> None:
+    def check(
+        self, t: float, q: np.ndarray, v: np.ndarray, tau: np.ndarray, substep_s: float = 0.0
+    ) -> None:
         """Linearise at (q, v, tau) and keep the larger rates; the next check is due
-        ``recheck_s`` after t (a state that is not finite is not linearised: the
-        simulator's divergence check reports it)."""
-        self._next_s, self._last_s = t + self.recheck_s, t
+        ``recheck_s`` after t, times the mode's margin below :data:`MAX_SUBSTEP_RATE` on a
+        sub-step of ``substep_s`` [s] (up to :data:`RECHECK_FACTOR_MAX`; 0: no margin).
+        A state that is not finite is not linearised: the simulator's divergence check
+        reports it."""
         self._linearise(q, v, tau)
+        factor = 1.0
+        if substep_s > 0 and self.rate_per_s > 0:
+            margin = MAX_SUBSTEP_RATE / (substep_s * self.rate_per_s)
+            factor = min(RECHECK_FACTOR_MAX, max(1.0, margin))
+        elif substep_s > 0:
+            factor = RECHECK_FACTOR_MAX
+        self._next_s, self._last_s = t + self.recheck_s * factor, t
 
     def _linearise(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> None:
         if not (np.all(np.isfinite(q)) and np.all(np.isfinite(v)) and np.all(np.isfinite(tau))):
