@@ -109,6 +109,11 @@ class ModelWarning(UserWarning):
     """
 
 
+class TaskWarning(UserWarning):
+    """A task that can run but not as asked: more outputs than motors, or outputs the
+    motors cannot move at the start (named, with the reason)."""
+
+
 class SettingsNote(UserWarning):
     """A setting the toolkit changed before a run so that the run can work, with the
     reason (e.g. more segments for an arm with fast modes,
@@ -173,6 +178,16 @@ class FastModeError(SettingsError):
     def __init__(self, message: str, needed: int):
         self.needed = needed
         self.name, self.value = "segments", needed
+        PredictiveControlError.__init__(self, message)
+
+
+class StartError(SettingsError):
+    """The run cannot work from its start, found before it: a joint outside its limits
+    (joint, value, range), a motor whose limit is below the torque that holds the arm
+    there (joint, need, limit), or a task the motors cannot move at all."""
+
+    def __init__(self, name: str, message: str):
+        self.name, self.value = name, None
         PredictiveControlError.__init__(self, message)
 
 

@@ -17,11 +17,13 @@ from ..errors import (
     PathError,
     SettingsError,
     SettingsNote,
+    TaskWarning,
 )
 from ..experiments.options import RobotSource, RunOptions, Start
 from ..experiments.registry import DEFAULT_METHOD, TRACKING_METHODS, suggest_fix
 from ..experiments.scenario import TrackingProblem
 from ..experiments.tracking import prepare_track
+from ..model.joint_limits import parse_joint_limit
 from ..model.passive_joints import parse_passive_spec
 from ..sim.preflight import check_writable_dir, check_writable_file
 from ..task.feasibility import START_TOLERANCE_M
@@ -46,7 +48,25 @@ def add_parser(sub) -> None:
         "path; write result.npz, summary.json and plots.",
     )
     p.add_argument("robot", help="URDF path, bundled robot name or example-robot-data name")
-    p.add_argument("--tcp", help="TCP frame (default: 'tcp' if present, else the last frame)")
+    p.add_argument(
+        "--tcp",
+        metavar="FRAME[:X,Y,Z]",
+        help="TCP frame (default: 'tcp' if present, else the last frame), optionally with a "
+        "tool offset X,Y,Z [m] in that frame's axes (a point fixed on its link)",
+    )
+    p.add_argument(
+        "--joint-limit",
+        action="append",
+        default=[],
+        metavar="JOINT=LO:HI[:VMAX]",
+        help="replace a joint's position range [rad or m] (and speed limit [rad/s]) from the "
+        "robot file",
+    )
+    p.add_argument(
+        "--ignore-joint-limits",
+        action="store_true",
+        help="do not keep the robot file's joint position and velocity limits",
+    )
     p.add_argument(
         "--passive",
         action="append",
@@ -200,7 +220,9 @@ RESULT_FILES = ("summary.json", "result.npz")
 EXIT_DIVERGED = 7
 EXIT_POOR = 11
 """Exit code of a finished run whose error exceeds --max-error (10 is the unavailable peer)."""
-"""A run that ended but whose max tracking error exceeds the tolerance (``--max-error``)."""
+EXIT_LIMIT = 13
+"""Exit code of a finished run whose motion left a joint's position or velocity range
+(12 is identify's bad record)."""
 EXIT_INTERRUPTED = 130
 
 
@@ -280,19 +302,41 @@ def load_with_warnings(source: RobotSource):
 
 def robot_source(args: argparse.Namespace) -> RobotSource:
     """The robot and its loading options from the command line."""
+    frame, offset = parse_tcp(args.tcp)
     return RobotSource(
         args.robot,
         passive=tuple(parse_passive_spec(s) for s in args.passive),
-        tcp_frame=args.tcp,
+        tcp_frame=frame,
         locked_joints=parse_lock(args.lock),
         gravity=(0.0, 0.0, 0.0) if args.no_gravity else None,
         fixed_base=args.fixed_base,
+        joint_limits=not args.ignore_joint_limits,
+        joint_limit_overrides=tuple(parse_joint_limit(s) for s in args.joint_limit),
+        tcp_offset=offset,
     )
 
 
+def parse_tcp(text: str | None) -> tuple[str | None, tuple[float, float, float] | None]:
+    """``FRAME`` or ``FRAME:X,Y,Z`` (``--tcp``) as (frame, offset [m] or None).
+
+    Raises:
+        SettingsError: The offset is not three numbers.
+    """
+    if text is None or ":" not in text:
+        return text, None
+    frame, _, xyz = text.rpartition(":")
+    try:
+        offset = tuple(float(x) for x in xyz.split(","))
+    except ValueError:
+        offset = ()
+    if len(offset) != 3 or not frame:
+        raise SettingsError("--tcp", text, "use FRAME or FRAME:X,Y,Z with the offset in metres")
+    return frame, offset  # type: ignore[return-value]
+
+
 def run(args: argparse.Namespace) -> int:
-    """Track the path; exit 0 (ok), 11 (poor), 7 (diverged) or 130 (interrupted, partial
-    result kept). Everything that can be checked before the run is checked first."""
+    """Track the path; exit 0 (ok), 11 (poor), 13 (limit), 7 (diverged) or 130
+    (interrupted, partial result kept). Everything that can be checked before the run is checked first."""
     preflight(args)
     settings = controller_settings(args)[args.method]  # bad settings fail before loading
     plant, noise = plant_spec(args), noise_settings(args)
@@ -316,6 +360,7 @@ def run(args: argparse.Namespace) -> int:
                              adapt_segments=args.segments is None)  # fmt: skip
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", SettingsNote)
+        warnings.simplefilter("always", TaskWarning)
         prepared = prepare_track(
             source, trajectory, method=args.method, settings=settings, start=start,
             run=run_options, plant=plant, noise=noise, loaded=robot,
@@ -323,6 +368,8 @@ def run(args: argparse.Namespace) -> int:
     for w in caught:
         if issubclass(w.category, SettingsNote):
             print(f"predictive-control: note: {w.message}", file=sys.stderr, flush=True)
+        elif issubclass(w.category, TaskWarning):
+            print(f"predictive-control: warning: {w.message}", file=sys.stderr, flush=True)
         else:
             warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
     problem, controller = prepared.problem, prepared.controller
@@ -331,6 +378,9 @@ def run(args: argparse.Namespace) -> int:
     limits = controller.limits
     if limits is not None and limits.any:
         print(f"torque limits: {limits.describe()}", flush=True)
+    joint_limits = problem.robot.joint_limits
+    if joint_limits is not None and joint_limits.any:
+        print(f"joint limits: {joint_limits.describe()}", flush=True)
     if not plant.is_default or noise.active:
         print(describe_plant(plant, noise), flush=True)
     with progress_bar(f"track {robot.name}", duration, disable=args.quiet) as bar:
@@ -391,6 +441,9 @@ def run(args: argparse.Namespace) -> int:
         t_end = f" at t = {result.t[-1]:.3f} s" if result.t.size else ""
         print(f"predictive-control: interrupted{t_end}{kept}", file=sys.stderr)
         return EXIT_INTERRUPTED
+    if result.status == "limit":
+        print(f"predictive-control: limit: {result.message}", file=sys.stderr)
+        return EXIT_LIMIT
     if poor:
         print(f"predictive-control: poor: {result.message}", file=sys.stderr)
         return EXIT_POOR

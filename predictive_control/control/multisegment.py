@@ -33,6 +33,7 @@ from ..solvers.multisegment import SectionSolver
 from ..solvers.multisegment_plan import MultiSegmentPlan
 from ..task.tracking_task import TrackingTask
 from .receding_horizon import RecedingHorizonController, RecedingHorizonSettings
+from .joint_limits import JointActiveSet, plan_samples, row_weights
 from .torque_limits import ActiveSet
 
 LINEARISATION_POINTS = ("previous_plan", "end_average", "measured")
@@ -75,7 +76,8 @@ class MultiSegmentSettings(RecedingHorizonSettings):
         limit_weight: Penalty weight w_lim [1/(N m)] of an active torque limit
             (:mod:`~predictive_control.control.torque_limits`).
         max_limit_iterations: At most this many re-plans per section to update the
-            active set of the torque limits.
+            active sets of the torque and joint limits
+            (:mod:`~predictive_control.control.joint_limits`).
         disturbance_observer: As in the shared settings, but on by default here: on the
             nominal benchmark it changes the figures by < 2 %, under +-20 % stiffness or
             payload error it keeps the error within 1.2x of the nominal run (README).
@@ -131,18 +133,35 @@ class MultiSegmentController(RecedingHorizonController):
         super().__init__(dynamics, task, settings, plant_step_s, settings.terminal_weight_s)
         self.solver = SectionSolver(self.dynamics, task, settings, cost=self.cost)
         self.limited_solver: SectionSolver | None = None
-        """The solver with the torque-limit rows (used while limits are active)."""
+        """The solver with the limit rows (used while a limit is active)."""
         self.active: ActiveSet | None = None
         """The active set of the torque limits (None without limits)."""
-        if self.limits.any and settings.w_torque_rate == 0:
-            limited = replace(self.cost, limit_weight=float(settings.limit_weight))
-            self.solver = SectionSolver(
-                self.dynamics, task, settings, cost=self.cost, torque_model=True
+        self.joint_active: JointActiveSet | None = None
+        """The active set of the joint limits (None without limits, or with a torque-rate
+        penalty, whose plans only the run's status checks against them)."""
+        rate = settings.w_torque_rate > 0
+        torque = self.limits.any and not rate
+        joint_limits = dynamics.robot.joint_limits
+        joints = joint_limits is not None and joint_limits.any and not rate
+        if torque or joints:
+            limited = replace(
+                self.cost,
+                limit_weight=float(settings.limit_weight) if torque else 0.0,
+                joint_limit_rows=joints,
             )
+            if torque:
+                self.solver = SectionSolver(
+                    self.dynamics, task, settings, cost=self.cost, torque_model=True
+                )
+                self.active = ActiveSet(self.limits, settings.segments, settings.limit_weight)
             self.limited_solver = SectionSolver(
-                self.dynamics, task, settings, cost=limited, torque_model=True
+                self.dynamics, task, settings, cost=limited, torque_model=torque
             )
-            self.active = ActiveSet(self.limits, settings.segments, settings.limit_weight)
+            if joints:
+                mass = self.dynamics.mass_matrix(dynamics.robot.neutral())
+                inertia = 1.0 / np.diag(np.linalg.inv(mass))
+                weights = row_weights(inertia, settings.w_tau, settings.segment_s)
+                self.joint_active = JointActiveSet(joint_limits, settings.segments, weights)
         self.relinearisations = 0
         """How many extra linearisations were needed (see consistency_tol_rad)."""
         self.limit_replans = 0
@@ -157,6 +176,8 @@ class MultiSegmentController(RecedingHorizonController):
         self._last_gap = 0.0
         if self.active is not None:
             self.active.sign[:] = 0.0
+        if self.joint_active is not None:
+            self.joint_active.clear()
 
     def linearisation_points(
         self, q: np.ndarray, v: np.ndarray, a: np.ndarray
@@ -200,13 +221,15 @@ class MultiSegmentController(RecedingHorizonController):
         terms = self.section_terms(q)
 
         def solve(points):
-            active = self.active
-            if active is None or active.empty:
+            active, joints = self.active, self.joint_active
+            torque_on = active is not None and not active.empty
+            joints_on = joints is not None and not joints.empty
+            if not (torque_on or joints_on):
                 return self.solver.solve(t, q, v, points, tau0, **terms)
-            limit_w, target = active.rows()
-            return self.limited_solver.solve(
-                t, q, v, points, tau0, limit_w=limit_w, limit_target=target, **terms
-            )
+            limits = joints.terms(q) if joints_on else {}
+            if torque_on:
+                limits["limit_w"], limits["limit_target"] = active.rows()
+            return self.limited_solver.solve(t, q, v, points, tau0, **limits, **terms)
 
         plan = solve(points)
         gap = plan.consistency_gap
@@ -226,10 +249,10 @@ class MultiSegmentController(RecedingHorizonController):
             if not new_gap < gap:
                 break
             plan, gap, points = candidate, new_gap, new_points
-        if self.active is not None:
-            # Torque limits: re-plan while the active set changes (module torque_limits).
+        if self.active is not None or self.joint_active is not None:
+            # Limits: re-plan while an active set changes (modules torque_limits, joint_limits).
             for _ in range(st.max_limit_iterations):
-                if not self.active.update(plan.torque_samples()):
+                if not self._limits_changed(plan):
                     break
                 self.limit_replans += 1
                 try:
@@ -239,6 +262,18 @@ class MultiSegmentController(RecedingHorizonController):
             gap = plan.consistency_gap
         self.plan = plan
         self._last_gap = gap
+
+    def _limits_changed(self, plan: MultiSegmentPlan) -> bool:
+        """Update the active sets from a plan; True when either changed."""
+        changed = False
+        if self.active is not None:
+            changed = self.active.update(plan.torque_samples())
+        joints = self.joint_active
+        if joints is not None:
+            positions, velocities = plan_samples(plan, joints.limits)
+            if not joints.empty or joints.beyond(positions, velocities):
+                changed |= joints.update(positions, velocities)
+        return changed
 
     def _planned_torque(self, s: float, plan: MultiSegmentPlan | None = None) -> np.ndarray:
         """tau of a plan (default the latest) at section time s (torque-rate variant: a

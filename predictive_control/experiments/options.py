@@ -28,6 +28,7 @@ from dataclasses import dataclass, field
 
 from ..checks import boolean, non_negative, positive
 from ..errors import SettingsError, SettingsTypeError
+from ..model.joint_limits import JointLimitOverride
 from ..model.model_error import as_scale
 from ..model.passive_joints import PassiveJoint
 from ..model.robot import Robot, load_robot
@@ -61,6 +62,16 @@ class RobotSource:
             mapping is accepted).
         gravity: Gravity vector [m/s^2] (default the model's).
         fixed_base: Weld a floating base to the world.
+        joint_limits: Keep the file's joint position and velocity limits (on by default:
+            the plans stay inside them, a start outside them is refused, a run that
+            leaves them ends ``limit``); False: none (``--ignore-joint-limits``). A field
+            of the robot's source, not of the controller's settings, because the limits
+            are the robot's, and three stages read them: the plan, the checks before the
+            run and the run's status (for every method, the peers' included).
+        joint_limit_overrides: Limits replacing the file's for some joints
+            (``--joint-limit JOINT=LO:HI[:VMAX]``).
+        tcp_offset: A tool point [m] on the TCP frame's link, in that frame's axes
+            (``--tcp FRAME:x,y,z``); None: the frame's origin.
     """
 
     robot: str
@@ -69,6 +80,9 @@ class RobotSource:
     locked_joints: tuple[tuple[str, float], ...] = ()
     gravity: tuple[float, float, float] | None = None
     fixed_base: bool = False
+    joint_limits: bool = True
+    joint_limit_overrides: tuple[JointLimitOverride, ...] = ()
+    tcp_offset: tuple[float, float, float] | None = None
 
     def __post_init__(self) -> None:
         if isinstance(self.robot, os.PathLike):
@@ -87,6 +101,17 @@ class RobotSource:
             raise SettingsError("gravity", list(gravity), "a 3-vector [m/s^2]")
         object.__setattr__(self, "gravity", gravity)
         boolean("fixed_base", self.fixed_base)
+        boolean("joint_limits", self.joint_limits)
+        overrides = tuple(self.joint_limit_overrides or ())
+        if not all(isinstance(o, JointLimitOverride) for o in overrides):
+            raise SettingsTypeError(
+                "joint_limit_overrides", self.joint_limit_overrides, "JointLimitOverride values"
+            )
+        object.__setattr__(self, "joint_limit_overrides", overrides)
+        offset = _vector("tcp_offset", self.tcp_offset, "m")
+        if offset is not None and len(offset) != 3:
+            raise SettingsError("tcp_offset", list(offset), "a 3-vector x, y, z [m]")
+        object.__setattr__(self, "tcp_offset", offset)
 
     def load(self, load_visuals: bool = True) -> Robot:
         """The loaded robot."""
@@ -98,6 +123,9 @@ class RobotSource:
             gravity=self.gravity,
             fixed_base=self.fixed_base,
             load_visuals=load_visuals,
+            joint_limits=self.joint_limits,
+            joint_limit_overrides=self.joint_limit_overrides,
+            tcp_offset=self.tcp_offset,
         )
 
     @property

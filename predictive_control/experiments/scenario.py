@@ -223,10 +223,12 @@ class TrackingProblem:
             run_meta["path_reachable"] = ok
             run_meta["unreachable_from_s"] = t_bad
         run_meta.update(meta or {})
-        return simulate(
+        result = simulate(
             self.dynamics, controller, task, self.q0, self.v0, settings=settings,
             progress=progress, meta=run_meta, **plant_options,
         )  # fmt: skip
+        result.apply_joint_limits(self.robot.joint_limits)
+        return result
 
 
 @dataclass(frozen=True)

@@ -35,6 +35,7 @@ from ..sim.simulator import SimulationSettings
 from ..task.feasibility import check_path_feasible, error_tolerance
 from ..task.trajectory import Trajectory
 from . import registry
+from .run_checks import check_holding_torque, check_start_limits, check_task_outputs
 from .options import Groups, RobotSource, RunOptions, Start, groups_from_keywords
 from .scenario import TrackingProblem
 from .warmup import load_kernels
@@ -71,7 +72,8 @@ class PreparedRun:
     feasibility_checked: bool
 
     def run(self, progress: Callable[[float], None] | None = None) -> SimulationResult:
-        """Simulate the closed loop; an ``ok`` run beyond the tolerance becomes ``poor``."""
+        """Simulate the closed loop; an ``ok`` run beyond the tolerance becomes ``poor``,
+        a run that left a joint limit ``limit`` (:mod:`~predictive_control.model.joint_limits`)."""
         meta = {"path_reachable": True} if self.feasibility_checked else None
         result = self.problem.simulate(
             self.controller, self.settings, progress=progress, meta=meta, **self.plant_options
@@ -145,6 +147,8 @@ def _prepare(
         v0=None if start.v0 is None else _velocity(start.v0, problem.robot.nv),
         balance_springs=start.balance_springs,
     )
+    check_start_limits(problem.dynamics, problem.q0, problem.v0, start.q0 is not None)
+    check_task_outputs(problem.dynamics, problem.task, problem.q0)
     if start.tolerance_m is not None:
         check_path_feasible(problem.dynamics, trajectory, problem.q0, start.tolerance_m,
                             q0_given=start.q0 is not None)  # fmt: skip
@@ -157,6 +161,7 @@ def _prepare(
     if isinstance(controller, MultiSegmentController):
         controller = _segments_for_fast_modes(controller, problem, method, run.dt_s,
                                               run.adapt_segments)  # fmt: skip
+    check_holding_torque(problem.dynamics, problem.q0, controller.limits)
     load_kernels()  # before the run: not counted in its first solve time
     noise = groups.noise
     options = dict(plant=groups.plant.engine, plant_robot=plant_robot,

@@ -73,6 +73,9 @@ class MJCFDescription:
     gravity: tuple[float, float, float] = DEFAULT_GRAVITY
     joint_types: dict[str, str] = field(default_factory=dict)
     compiler: Compiler = field(default_factory=Compiler)
+    ranges: dict[str, tuple[float, float]] = field(default_factory=dict)
+    """The limited hinges' and slides' ``range`` [rad or m] by joint (MuJoCo's rule:
+    ``limited``, ``autolimits``; degrees converted)."""
 
     @property
     def gears(self) -> dict[str, float]:
@@ -125,12 +128,18 @@ def read_mjcf(root: Element, file: str = "<string>") -> MJCFDescription:
     passive: dict[str, PassiveJoint] = {}
     noted: dict[str, list[str]] = {}
     damped_motors = []
+    ranges: dict[str, tuple[float, float]] = {}
     for name, (_body, attrs) in found.items():
         kind = attrs["type"]
         if kind == "free":
             continue
         stiffness, damping = _spring(attrs, name, file)
         _check_attributes(attrs, name, compiler, file, noted)
+        limited, bounds = is_limited(attrs, "limited", "range", compiler, f"joint '{name}'", file)
+        if limited and kind in SPRING_JOINT_TYPES:
+            if kind == "hinge" and compiler.degree:
+                bounds = [math.radians(b) for b in bounds]
+            ranges[name] = (float(bounds[0]), float(bounds[1]))
         if name in motors:
             if stiffness != 0:
                 raise UnsupportedModelError(
@@ -181,6 +190,7 @@ def read_mjcf(root: Element, file: str = "<string>") -> MJCFDescription:
         gravity=gravity,
         joint_types={name: attrs["type"] for name, (_b, attrs) in found.items()},
         compiler=compiler,
+        ranges=ranges,
     )
 
 
@@ -224,7 +234,9 @@ def _check_attributes(attrs, joint: str, compiler: Compiler, file: str, noted) -
     limited, _ = is_limited(attrs, "limited", "range", compiler, where, file)
     if limited:
         noted.setdefault(
-            "joint limits (limited / range: the plants do not stop the joints there)", []
+            "joint limits (limited / range: kept by the controller's plans and checked in "
+            "the run's status; the plants do not stop the joints there)",
+            [],
         ).append(joint)
     for name, treatment in JOINT.items():
         if name in ("limited", "range") or not differs(attrs.get(name), treatment.default):

@@ -8,6 +8,7 @@ passive spring-damper torque (:meth:`Robot.passive_torque`, the one place it is 
 
 from __future__ import annotations
 
+import math
 import os
 import warnings
 from collections.abc import Iterable, Mapping, Sequence
@@ -27,6 +28,7 @@ from ..errors import (
 from . import sources as robot_sources
 from .actuation import build_actuation, joint_of_coordinate
 from .joint_locks import FLOATING_JOINTS, check_lock_value, lock_joints
+from .joint_limits import JointLimitOverride, JointLimits
 from .motor_limits import MotorLimit
 from .passive_joints import MOVABLE_JOINT_TYPES, PassiveJoint, parse_xml, read_urdf_text
 from .robot_file import RobotFile, read_robot_file, show_passive
@@ -52,6 +54,11 @@ class Robot:
         notes: Content of the robot file that is not modelled, or locked (one line each).
         motor_limits: The file's torque limit of each limited motor-driven joint, with its
             source (URDF ``<limit effort>``, MJCF actuator ranges).
+        joint_limits: The joints' position and velocity limits
+            (:class:`~predictive_control.model.joint_limits.JointLimits`: the file's,
+            overridden or switched off at load), or None (a robot built by hand: none).
+        tcp_offset: The TCP's offset [m] in the axes of the frame it was given on (a tool
+            point fixed on that frame's link; the TCP frame was added at load), or None.
     """
 
     name: str
@@ -70,6 +77,8 @@ class Robot:
     _stiffness: np.ndarray = field(repr=False)
     _damping: np.ndarray = field(repr=False)
     _q_rest: np.ndarray = field(repr=False)
+    joint_limits: JointLimits | None = None
+    tcp_offset: tuple[float, float, float] | None = None
 
     def __post_init__(self) -> None:
         for array in (self.passive_v, self.actuated_v, self.H, self._stiffness, self._damping):
@@ -249,6 +258,9 @@ def load_robot(
     gravity: Sequence[float] | None = None,
     load_visuals: bool = True,
     fixed_base: bool = False,
+    joint_limits: bool = True,
+    joint_limit_overrides: Sequence[JointLimitOverride] = (),
+    tcp_offset: Sequence[float] | None = None,
 ) -> Robot:
     """Load a robot with passive spring-damper joints from a URDF or MJCF file.
 
@@ -277,6 +289,12 @@ def load_robot(
         load_visuals: Load the visual geometry (meshes) for the viewer.
         fixed_base: Weld the base of a floating-base robot to the world (a free joint in
             the file is locked at the identity); without it such a robot is refused.
+        joint_limits: Read the file's joint position and velocity limits
+            (:mod:`.joint_limits`); False: the robot has none.
+        joint_limit_overrides: Limits that replace the file's for some joints (applied
+            also when ``joint_limits`` is False).
+        tcp_offset: A tool point [m] fixed on the TCP frame's link, in that frame's axes:
+            a frame ``<tcp_frame>_offset`` is added to the model there and is the TCP.
 
     Returns:
         The immutable :class:`Robot`.
@@ -328,6 +346,15 @@ def load_robot(
     frame = tcp_frame or ("tcp" if model.existFrame("tcp") else model.frames[-1].name)
     if not model.existFrame(frame):
         raise FrameNotFoundError(frame, [f.name for f in model.frames], file=file)
+    offset = None
+    if tcp_offset is not None:
+        offset = _offset_vector(tcp_offset)
+        frame = add_offset_frame(model, frame, offset)
+    limits = JointLimits.from_model(model, passive_v, file, content.ranges)
+    if not joint_limits:
+        limits = limits.without()
+    if joint_limit_overrides:
+        limits = limits.overridden(tuple(joint_limit_overrides))
 
     if notes:
         warnings.warn(
@@ -350,7 +377,31 @@ def load_robot(
         _stiffness=stiffness,
         _damping=damping,
         _q_rest=q_rest,
+        joint_limits=limits,
+        tcp_offset=offset,
     )
+
+
+def _offset_vector(tcp_offset: Sequence[float]) -> tuple[float, float, float]:
+    try:
+        xyz = tuple(float(x) for x in tcp_offset)
+    except (TypeError, ValueError):
+        raise SettingsError("tcp_offset", tcp_offset, "three numbers x, y, z [m]") from None
+    if len(xyz) != 3 or not all(math.isfinite(x) for x in xyz):
+        raise SettingsError("tcp_offset", list(xyz), "three finite numbers x, y, z [m]")
+    return xyz  # type: ignore[return-value]
+
+
+def add_offset_frame(model: pin.Model, frame: str, offset: Sequence[float]) -> str:
+    """Add the frame ``<frame>_offset`` at ``offset`` [m] in ``frame``'s axes, on the same
+    link (parent joint) and with its orientation; returns its name."""
+    parent_id = model.getFrameId(frame)
+    parent = model.frames[parent_id]
+    name = f"{frame}_offset"
+    placement = parent.placement * pin.SE3(np.eye(3), np.asarray(offset, dtype=float))
+    model.addFrame(pin.Frame(name, parent.parentJoint, parent_id, placement,
+                             pin.FrameType.OP_FRAME))  # fmt: skip
+    return name
 
 
 def _passive_joints(

@@ -60,6 +60,9 @@ class RobotFile:
     gears: dict[str, float] = field(default_factory=dict)
     limits: dict[str, MotorLimit] | None = None
     """MJCF: the actuators' limits by joint; None: the URDF's ``<limit effort>``."""
+    ranges: dict[str, tuple[float, float]] | None = None
+    """MJCF: the limited joints' ranges [rad or m]; None: the URDF's ``<limit>`` (in the
+    model)."""
     mimic_locks: Callable[[dict[str, float]], dict[str, float]] = lambda locked: {}
     mimic_note: str = ""
     checks: list[str] = field(default_factory=list)
@@ -159,6 +162,7 @@ def read_mjcf_file(path: Path, root, file: str) -> RobotFile:
         visuals=visuals,
         gears=description.gears,
         limits={j: m.limit for j, m in description.motors.items() if m.limit is not None},
+        ranges=description.ranges,
         checks=checks,
     )
 

@@ -20,7 +20,12 @@ term needs no change in either solver. The terms, in the order of their rows:
 * **velocity** (f rows): ``w_v,i q'_i``;
 * **torque limits** (m rows, penalty of an active set): ``w_lim (tau_j - tau_target,j)`` on
   the segments and joints whose planned torque would leave its box, with the target the
-  box's edge (:mod:`~predictive_control.control.torque_limits`).
+  box's edge (:mod:`~predictive_control.control.torque_limits`);
+* **joint limits** (2 f rows, penalty of an active set): ``w_p,kj (q_j - q_target,kj)``
+  and ``w_v,kj (q'_j - v_target,kj)`` on the segments k and coordinates j whose planned
+  position or velocity would leave its range, with the targets the range's edges less a
+  margin (:mod:`~predictive_control.control.joint_limits`). On a passive coordinate the
+  rows act through the coupling of Eq. (3): the motors move the joint as far as they can.
 
 The constraint g of Eq. (3) is affine in the same way: ``T_u (M q'' + h)`` (Eq. (27)).
 """
@@ -79,6 +84,8 @@ class SectionCost:
         posture_reference: q_ref [rad], shape (nq,), or None (then the posture rows are
             given their offset by the controller, see :meth:`posture_offset`).
         limit_weight: Penalty weight of an active torque limit [1/(N m)] (0: no limit rows).
+        joint_limit_rows: Whether the joint-limit rows are present (their weights come
+            per section and segment from the active set).
     """
 
     weights: Weights
@@ -86,6 +93,7 @@ class SectionCost:
     velocity_weights: np.ndarray
     posture_reference: np.ndarray | None = None
     limit_weight: float = 0.0
+    joint_limit_rows: bool = False
 
     def __post_init__(self) -> None:
         for array in (self.posture_weights, self.velocity_weights):
@@ -124,7 +132,7 @@ class SectionCost:
 
     def row_layout(self, l: int, m: int, f: int) -> dict[str, slice]:
         """Slices of E of each term, in row order (tracking, effort, posture, velocity,
-        limits); absent terms have no rows."""
+        limits, joint_position, joint_velocity); absent terms have no rows."""
         layout, start = {}, 0
         for name, size, present in (
             ("tracking", l, True),
@@ -132,6 +140,8 @@ class SectionCost:
             ("posture", f, self.has_posture),
             ("velocity", f, self.has_velocity),
             ("limits", m, self.has_limits),
+            ("joint_position", f, self.joint_limit_rows),
+            ("joint_velocity", f, self.joint_limit_rows),
         ):
             if present:
                 layout[name] = slice(start, start + size)
@@ -197,6 +207,19 @@ def velocity_rows(weights, b_out):
     """``w_v,i y'_i``."""
     for i in range(weights.shape[0]):
         b_out[i, i] = weights[i]
+
+
+@jit
+def joint_limit_rows(position_w, position_offset, velocity_w, velocity_target, c_pos, k_pos,
+                     b_vel, k_vel):  # fmt: skip
+    """``w_p,i (y_i + offset_i)`` with offset = q_s,i - q_target,i (the position rows, y
+    the deviation from the section start q_s) and ``w_v,i (y'_i - v_target,i)`` (the
+    velocity rows), of one segment; weight 0: an inactive row (all zero)."""
+    for i in range(position_w.shape[0]):
+        c_pos[i, i] = position_w[i]
+        k_pos[i] = position_w[i] * position_offset[i]
+        b_vel[i, i] = velocity_w[i]
+        k_vel[i] = -velocity_w[i] * velocity_target[i]
 
 
 __all__ = ["SectionCost", "Weights"]

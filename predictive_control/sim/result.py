@@ -12,11 +12,13 @@ import json
 import math
 import os
 import tempfile
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from ..model.joint_limits import JointLimits
 
 PAPER_WINDOW_S = 7.0
 """The window [0, T + 2 s] in which the paper's predictive-method figures are reproduced."""
@@ -39,7 +41,9 @@ class SimulationResult:
         t_opt: Solve time of each section, shape (S,) [s].
         t_sim_s: Wall time of the whole simulation [s].
         status: "ok", "poor" (the run ended but its max error exceeds the tolerance set by
-            :meth:`apply_error_tolerance`), "diverged" or "interrupted".
+            :meth:`apply_error_tolerance`), "limit" (the run ended but its motion left a
+            joint's position or velocity range: :meth:`apply_joint_limits`), "diverged"
+            or "interrupted".
         diverged_at_s: Time of divergence [s] or None.
         message: Human-readable note on the status.
         meta: Settings, robot and method names that produced the run.
@@ -166,6 +170,21 @@ class SimulationResult:
                 f"{1000 * tolerance_m:.1f} mm"
             )
         return self.status == "poor"
+
+    def apply_joint_limits(self, limits: JointLimits | None) -> bool:
+        """Mark a finished run (``ok`` or ``poor``) ``limit`` when its plant motion left a
+        joint's position or velocity range; the message names each joint, when and by
+        how much, and ``meta["joint_limit_violations"]`` lists them. Returns True when
+        the run is (now) ``limit``."""
+        if limits is None or not limits.any or self.status not in ("ok", "poor"):
+            return self.status == "limit"
+        found = limits.violations(self.t, self.q, self.v)
+        self.meta["joint_limit_violations"] = [asdict(v) for v in found]
+        if found:
+            was = f"; {self.message}" if self.status == "poor" else ""
+            self.status = "limit"
+            self.message = "left a joint limit: " + "; ".join(v.describe() for v in found) + was
+        return self.status == "limit"
 
     # -- files --------------------------------------------------------------------------
     def save(self, directory: str | os.PathLike[str]) -> Path:

@@ -1,0 +1,138 @@
+"""What cannot work, found before a run starts: the start against the joint limits and
+the motors' torque limits, the task against the motors.
+
+* **Joint limits**: a start configuration or velocity outside the robot's limits
+  (:class:`~predictive_control.model.joint_limits.JointLimits`) is refused, naming the
+  joint, its value and its range. When the start was computed from the path (the TCP on
+  its first point), the path cannot be followed within the limits at all: an
+  :class:`~predictive_control.errors.InfeasiblePathError`.
+* **Holding torque**: where gravity or the springs load a motor beyond its torque limit
+  at the start, the arm falls from the first instant: refused with the joint, the torque
+  needed and the limit.
+* **The task against the motors**: more task outputs than motors, or outputs the motors
+  cannot move at the start (the rank of the output Jacobian's actuated columns: a TCP on
+  a passive joint's axis moves only through the springs), is a
+  :class:`~predictive_control.errors.TaskWarning` naming the outputs; a task none of
+  whose outputs the motors move is refused.
+"""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+
+from ..errors import InfeasiblePathError, StartError, TaskWarning
+from ..model.dynamics import PartitionedDynamics
+from ..task.tracking_task import TrackingTask
+
+AXIS_NAMES = "xyz"
+RANK_TOL = 1e-6
+"""A singular value of the actuated output Jacobian counts as zero below this fraction of
+the largest column norm of the whole Jacobian (roundoff of a Pinocchio Jacobian ~1e-15,
+with a wide margin for near-singular starts that are still a warning)."""
+HOLDING_TOL = 1e-9
+"""Relative excess of the holding torque over a limit that counts (its rounding)."""
+
+
+def check_start_limits(
+    dynamics: PartitionedDynamics, q0: np.ndarray, v0: np.ndarray, q0_given: bool
+) -> None:
+    """Refuse a start outside the robot's joint limits.
+
+    Raises:
+        StartError: q0 or v0 was given and is outside (joint, value, range).
+        InfeasiblePathError: q0 was computed from the path and is outside.
+    """
+    limits = dynamics.robot.joint_limits
+    if limits is None or not limits.any:
+        return
+    outside = limits.outside(q0, v0)
+    if not outside:
+        return
+    lines = "; ".join(outside)
+    fix = "--joint-limit JOINT=LO:HI to change a range, --ignore-joint-limits to run anyway"
+    if q0_given:
+        raise StartError("q0", f"the start is outside the joint limits: {lines} ({fix})")
+    raise InfeasiblePathError(
+        f"the path's start needs a joint outside its limits: {lines}",
+        hint=f"move the path, give --q0 inside the limits, or {fix}",
+    )
+
+
+def check_holding_torque(dynamics: PartitionedDynamics, q0: np.ndarray, limits) -> None:
+    """Refuse a start where the static torque that holds the arm exceeds a motor's limit.
+
+    Args:
+        dynamics: The robot's dynamics.
+        q0: Start configuration (nq,).
+        limits: The controller's :class:`~predictive_control.control.torque_limits.TorqueLimits`
+            (or None).
+
+    Raises:
+        StartError: Naming each such motor, the torque needed and its limit.
+    """
+    if limits is None or not limits.any or not dynamics.static_force_varies:
+        return
+    need = dynamics.static_torque(q0)
+    over = np.abs(need) > limits.upper * (1 + HOLDING_TOL)
+    if not over.any():
+        return
+    gears = np.array(limits.gears) if limits.gears else np.ones(need.size)
+    items = [
+        f"{limits.joints[i] or f'motor {i}'} needs {abs(need[i]) * gears[i]:.3g} N m, limit "
+        f"{limits.joint_torque[i]:.3g} N m"
+        for i in np.flatnonzero(over)
+    ]
+    raise StartError(
+        "torque_limits",
+        "the motors cannot hold the arm at its start against gravity and the springs: "
+        f"{'; '.join(items)} (raise the limit with --torque-limit JOINT=N, or start where "
+        "the load is smaller)",
+    )
+
+
+def check_task_outputs(dynamics: PartitionedDynamics, task: TrackingTask, q0: np.ndarray) -> None:
+    """Warn about task outputs the motors cannot follow independently; refuse a task the
+    motors cannot move at all (module docstring).
+
+    Raises:
+        StartError: No output moves with the motors at the start.
+    """
+    robot = dynamics.robot
+    axes = [AXIS_NAMES[a] for a in task.axes]
+    m, l = robot.n_actuators, task.dim
+    J = dynamics.tcp_jacobian(q0)[task.axes]
+    Ja = J @ robot.H  # outputs per motor input (the motors' columns)
+    scale = max(float(np.max(np.linalg.norm(J, axis=0))), 1e-300)
+    sv = np.linalg.svd(Ja, compute_uv=False) if Ja.size else np.zeros(0)
+    rank = int(np.sum(sv > RANK_TOL * scale))
+    frame = robot.tcp_frame
+    if rank == 0:
+        raise StartError(
+            "tcp",
+            f"the motors cannot move the output frame '{frame}' on {', '.join(axes)} at the "
+            "start (its Jacobian's actuated columns are zero: it sits on a passive joint's "
+            "axis or the motors' links do not carry it); choose another --tcp or --plane",
+        )
+    if m < l:
+        warnings.warn(
+            f"the task has {l} outputs ({', '.join(axes)}) and {robot.name} {m} motor(s): "
+            f"only {m} combination(s) of {', '.join(axes)} can be followed independently; "
+            "the others follow through the springs, or not at all",
+            TaskWarning,
+            stacklevel=3,
+        )
+    elif rank < l:
+        stuck = [a for a, row in zip(axes, Ja) if np.linalg.norm(row) <= RANK_TOL * scale]
+        which = f" ({', '.join(stuck)} not at all)" if stuck else ""
+        warnings.warn(
+            f"at the start the motors move the output frame '{frame}' in {rank} of its "
+            f"{l} directions{which}: its actuated Jacobian has rank {rank} (a singular "
+            "start, or a frame on a passive joint's axis)",
+            TaskWarning,
+            stacklevel=3,
+        )
+
+
+__all__ = ["check_holding_torque", "check_start_limits", "check_task_outputs"]
