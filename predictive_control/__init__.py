@@ -33,6 +33,7 @@ from .errors import (
     UnexcitedParameterError,
 )
 from .experiments.options import RobotSource, RunOptions, Start
+from .experiments.own_loop import LoopTiming, OwnLoopController
 from .experiments.tracking import TrackingProblem, prepare_track, track
 from .identification import (
     ExcitationSettings,
@@ -44,6 +45,7 @@ from .identification import (
     write_identified_urdf,
 )
 from .model.dynamics import PartitionedDynamics
+from .model.joint_limits import JointLimitOverride, JointLimits
 from .model.model_error import ModelScale
 from .model.passive_joints import PassiveJoint
 from .model.robot import Robot, load_robot
@@ -52,6 +54,7 @@ from .sim.noise import MeasurementNoise
 from .sim.plants import PlantSpec
 from .sim.result import SimulationResult
 from .sim.simulator import DivergenceBounds, SimulationSettings, simulate
+from .task.moving_target import MovingTarget
 from .task.tracking_task import TrackingTask
 from .task.trajectory import HalfCircle, StraightLine, WaypointPath
 
@@ -64,13 +67,18 @@ __all__ = [
     "ExcitationSettings",
     "HalfCircle",
     "IdentificationResult",
+    "JointLimitOverride",
+    "JointLimits",
+    "LoopTiming",
     "MeasurementNoise",
     "ModelError",
     "ModelScale",
     "MotionRecord",
+    "MovingTarget",
     "MultiSegmentController",
     "MultiSegmentSettings",
     "NumericalError",
+    "OwnLoopController",
     "PartitionedDynamics",
     "PassiveJoint",
     "PathError",

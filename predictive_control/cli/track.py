@@ -336,7 +336,8 @@ def parse_tcp(text: str | None) -> tuple[str | None, tuple[float, float, float] 
 
 def run(args: argparse.Namespace) -> int:
     """Track the path; exit 0 (ok), 11 (poor), 13 (limit), 7 (diverged) or 130
-    (interrupted, partial result kept). Everything that can be checked before the run is checked first."""
+    (interrupted, partial result kept). Everything that can be checked before the run is
+    checked first."""
     preflight(args)
     settings = controller_settings(args)[args.method]  # bad settings fail before loading
     plant, noise = plant_spec(args), noise_settings(args)

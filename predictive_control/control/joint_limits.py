@@ -5,7 +5,7 @@ the file's, overridden or off). Like the torque box (:mod:`.torque_limits`), the
 multi-segment plan sees them through an active set (:class:`JointActiveSet`): where a
 plan's position of coordinate j leaves ``[lower + margin, upper - margin]`` on segment k,
 the next plan of the section adds the row ``w_p (q_j - q_target)`` with the target on that
-edge to segment k (:func:`~predictive_control.problem.costs.joint_limit_rows`); likewise
+edge to segment k (:func:`~predictive_control.problem.costs.add_joint_limit_rows`); likewise
 ``w_v (q'_j - v_target)`` where its velocity leaves ``+-(v_max - margin_v)``. A row is
 dropped again where the penalised motion comes back inside. A plan that stays inside
 never sees a row: it is the unconstrained plan, bit for bit.
@@ -126,10 +126,12 @@ class JointActiveSet:
         active_p = self.sign_p != 0
         active_v = self.sign_v != 0
         return {
-            "joint_w": self.position_weight[None, :] * active_p,
-            "joint_offset": np.where(active_p, x0[None, :] - self.target_p, 0.0),
-            "joint_vw": self.velocity_weight[None, :] * active_v,
-            "joint_vtarget": np.where(active_v, self.target_v, 0.0),
+            "joint_limits": (
+                self.position_weight[None, :] * active_p,
+                np.where(active_p, x0[None, :] - self.target_p, 0.0),
+                self.velocity_weight[None, :] * active_v,
+                np.where(active_v, self.target_v, 0.0),
+            )
         }
 
     def update(self, positions: np.ndarray, velocities: np.ndarray) -> bool:
@@ -211,4 +213,4 @@ def plan_samples(plan, limits: JointLimits) -> tuple[np.ndarray, np.ndarray]:
     return positions, Z[:, :, lay.y1]
 
 
-__all__ = ["JointActiveSet", "MARGIN_FRACTION", "plan_samples", "row_weights"]
+__all__ = ["MARGIN_FRACTION", "JointActiveSet", "plan_samples", "row_weights"]

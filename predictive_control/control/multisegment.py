@@ -32,8 +32,8 @@ from ..model.dynamics import PartitionedDynamics
 from ..solvers.multisegment import SectionSolver
 from ..solvers.multisegment_plan import MultiSegmentPlan
 from ..task.tracking_task import TrackingTask
-from .receding_horizon import RecedingHorizonController, RecedingHorizonSettings
 from .joint_limits import JointActiveSet, plan_samples, row_weights
+from .receding_horizon import RecedingHorizonController, RecedingHorizonSettings
 from .torque_limits import ActiveSet
 
 LINEARISATION_POINTS = ("previous_plan", "end_average", "measured")

@@ -287,6 +287,16 @@ class RecedingHorizonController(ControllerBase):
         """Solve time t_opt of each section [s] (with a delay: prediction included)."""
         return self._solve_t
 
+    @property
+    def observing(self) -> bool:
+        """Whether the disturbance observer runs."""
+        return self._observing
+
+    @property
+    def applied(self) -> AppliedPlan | None:
+        """The plan :meth:`torque` evaluates now (None before the first)."""
+        return self._applied
+
     def reset(self, t0: float, q: np.ndarray, v: np.ndarray) -> None:
         """Forget the sections of a previous run; the posture term's reference is the
         start configuration unless the settings give one."""
@@ -321,19 +331,44 @@ class RecedingHorizonController(ControllerBase):
         """Re-plan when the application interval of the current section has elapsed.
 
         Without a delay the new plan applies from t. With ``delay_s`` it applies from
-        t + delay, and is computed from the state predicted over the delay (the model
-        under the plans applied meanwhile); until then the previous plan goes on.
+        t + delay, and is computed from the state predicted over it (the model under the
+        plans applied meanwhile); until then the previous plan goes on. The three parts
+        (:meth:`observe`, :meth:`due`, :meth:`replan`) are public for a loop that plans
+        in another thread (:mod:`~predictive_control.experiments.own_loop`).
         """
-        if self._observing:  # the state seen at this plant step and the torque applied here
-            # (the observer keeps neither q nor v: no copies)
-            used = self._applied.disturbance if self._applied is not None else self.disturbance
-            self.observer.sample(t, q, v, self.torque(t, q, v), used)
-        if t < self._t_last + self.dt_apply_s - 1e-9:
+        if self._observing:
+            self.observe(t, q, v)
+        if not self.due(t):
             return
-        a = acceleration()
+        self.replan(t, q, v, acceleration())
+
+    def observe(
+        self, t: float, q: np.ndarray, v: np.ndarray, tau: np.ndarray | None = None,
+        used: np.ndarray | None = None,
+    ) -> None:  # fmt: skip
+        """Give the disturbance observer the state seen at this plant step and the torque
+        applied here (default this controller's, with its applied plan's estimate)."""
+        if used is None:  # (the observer keeps neither q nor v: no copies)
+            used = self._applied.disturbance if self._applied is not None else self.disturbance
+        self.observer.sample(t, q, v, self.torque(t, q, v) if tau is None else tau, used)
+
+    def due(self, t: float) -> bool:
+        """Whether a new section is due at time t [s] (every Delta t_a)."""
+        return not t < self._t_last + self.dt_apply_s - 1e-9
+
+    def replan(
+        self, t: float, q: np.ndarray, v: np.ndarray, a: np.ndarray, estimate: bool = True
+    ) -> AppliedPlan:
+        """Plan the section measured at time t (state q, v; q'' a under the torque applied
+        just before) and apply it (or queue it, with a delay); returns it.
+
+        Args:
+            estimate: Update the disturbance estimate from the observer first (False:
+                the caller did, e.g. in the thread that feeds the observer).
+        """
         wall = time.perf_counter()
         q, v = np.array(q), np.array(v)
-        if self._observing and self._applied is not None:
+        if estimate and self._observing and self._applied is not None:
             self.disturbance = self.observer.update(t, q).copy()
         delay = self.settings.delay_s
         t_plan, q_plan, v_plan, a_plan = (t, q, v, np.array(a)) if delay == 0 else (
@@ -348,6 +383,13 @@ class RecedingHorizonController(ControllerBase):
             self._applied = applied
         else:
             self._pending.append(applied)
+        return applied
+
+    def apply(self, applied: AppliedPlan) -> None:
+        """Make a plan made elsewhere (another controller of the same robot, task and
+        settings: a planning thread's) the one :meth:`torque` evaluates from now on."""
+        self._pending.clear()
+        self._applied = applied
 
     def _plan(self, t: float, q: np.ndarray, v: np.ndarray, a: np.ndarray) -> None:
         raise NotImplementedError

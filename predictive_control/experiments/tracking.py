@@ -35,8 +35,8 @@ from ..sim.simulator import SimulationSettings
 from ..task.feasibility import check_path_feasible, error_tolerance
 from ..task.trajectory import Trajectory
 from . import registry
-from .run_checks import check_holding_torque, check_start_limits, check_task_outputs
 from .options import Groups, RobotSource, RunOptions, Start, groups_from_keywords
+from .run_checks import check_holding_torque, check_start_limits, check_task_outputs
 from .scenario import TrackingProblem
 from .warmup import load_kernels
 

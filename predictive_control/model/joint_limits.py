@@ -215,7 +215,7 @@ class JointLimits:
         """The limited coordinates' positions of configurations Q (..., nq), shape (..., f)
         (NaN for coordinates of joints with more than one)."""
         Q = np.asarray(Q, dtype=float)
-        out = np.full(Q.shape[:-1] + (self.lower.size,), math.nan)
+        out = np.full((*Q.shape[:-1], self.lower.size), math.nan)
         rows = self.q_index >= 0
         out[..., rows] = Q[..., self.q_index[rows]]
         return out

@@ -27,8 +27,8 @@ from ..errors import (
 )
 from . import sources as robot_sources
 from .actuation import build_actuation, joint_of_coordinate
-from .joint_locks import FLOATING_JOINTS, check_lock_value, lock_joints
 from .joint_limits import JointLimitOverride, JointLimits
+from .joint_locks import FLOATING_JOINTS, check_lock_value, lock_joints
 from .motor_limits import MotorLimit
 from .passive_joints import MOVABLE_JOINT_TYPES, PassiveJoint, parse_xml, read_urdf_text
 from .robot_file import RobotFile, read_robot_file, show_passive

@@ -210,16 +210,26 @@ def velocity_rows(weights, b_out):
 
 
 @jit
-def joint_limit_rows(position_w, position_offset, velocity_w, velocity_target, c_pos, k_pos,
-                     b_vel, k_vel):  # fmt: skip
-    """``w_p,i (y_i + offset_i)`` with offset = q_s,i - q_target,i (the position rows, y
-    the deviation from the section start q_s) and ``w_v,i (y'_i - v_target,i)`` (the
-    velocity rows), of one segment; weight 0: an inactive row (all zero)."""
-    for i in range(position_w.shape[0]):
-        c_pos[i, i] = position_w[i]
-        k_pos[i] = position_w[i] * position_offset[i]
-        b_vel[i, i] = velocity_w[i]
-        k_vel[i] = -velocity_w[i] * velocity_target[i]
+def add_joint_limit_rows(b_E, c_E, P_E, E_const, i_pos, i_vel, ones, position_w,
+                         position_offset, velocity_w, velocity_target):  # fmt: skip
+    """The joint-limit rows of every segment, written into a section's coefficients
+    (K, nE, ...): ``w_p,ki (y_i + offset_ki)`` with offset = q_s,i - q_target,ki (rows
+    from ``i_pos``; y is the deviation from the section start q_s) and
+    ``w_v,ki (y'_i - v_target,ki)`` (rows from ``i_vel``), their constants fitted on the
+    basis through ``ones`` (the coefficients of the constant 1, (n,)); weight 0: an
+    inactive (zero) row."""
+    K, f = position_w.shape
+    n = ones.shape[0]
+    for k in range(K):
+        for i in range(f):
+            rp, rv = i_pos + i, i_vel + i
+            c_E[k, rp, i] = position_w[k, i]
+            E_const[k, rp] = position_w[k, i] * position_offset[k, i]
+            b_E[k, rv, i] = velocity_w[k, i]
+            E_const[k, rv] = -velocity_w[k, i] * velocity_target[k, i]
+            for c in range(n):
+                P_E[k, rp, c] = E_const[k, rp] * ones[c]
+                P_E[k, rv, c] = E_const[k, rv] * ones[c]
 
 
 __all__ = ["SectionCost", "Weights"]

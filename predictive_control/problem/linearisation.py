@@ -44,8 +44,8 @@ from .basis import BasisOnInterval
 from .costs import (
     SectionCost,
     Weights,
+    add_joint_limit_rows,
     affine_inverse_dynamics,
-    joint_limit_rows,
     posture_rows,
     project_rows,
     tracking_rows,
@@ -94,12 +94,9 @@ class CostData(NamedTuple):
         limit_w, limit_target: Weight and target torque of the limit rows per segment
             and motor, (K, m) each (weight 0: inactive).
         terminal_scale: sqrt(terminal weight [s]) of the terminal tracking rows.
-        rows: Row offsets in E of (effort, posture, velocity, limits, joint_position,
-            joint_velocity), -1 when absent, and nE last, (7,).
-        joint_w, joint_offset: Weight and offset q_s - q_target of the joint-position
-            rows per segment and coordinate, (K, f) each (weight 0: inactive).
-        joint_vw, joint_vtarget: Weight and target velocity of the joint-velocity rows,
-            (K, f) each.
+        rows: Row offsets in E of (effort, posture, velocity, limits), -1 when absent,
+            and nE last (the joint-limit rows included, which :meth:`SectionLinearisation.arrays`
+            fills after the compiled builder), (5,).
     """
 
     axes: np.ndarray
@@ -117,10 +114,6 @@ class CostData(NamedTuple):
     limit_target: np.ndarray
     terminal_scale: float
     rows: np.ndarray
-    joint_w: np.ndarray
-    joint_offset: np.ndarray
-    joint_vw: np.ndarray
-    joint_vtarget: np.ndarray
 
 
 class SectionArrays(NamedTuple):
@@ -174,9 +167,8 @@ def _linear_models(lin, cost):
     K, f = lin.ID.shape
     axes = cost.axes
     l, m, p, n = axes.shape[0], cost.Tm.shape[0], cost.Tu.shape[0], cost.ones.shape[0]
-    i_eff, i_pos, i_vel, i_lim, i_jp, i_jv, nE = (
-        cost.rows[0], cost.rows[1], cost.rows[2], cost.rows[3], cost.rows[4], cost.rows[5],
-        cost.rows[6],
+    i_eff, i_pos, i_vel, i_lim, nE = (
+        cost.rows[0], cost.rows[1], cost.rows[2], cost.rows[3], cost.rows[4]
     )  # fmt: skip
     static = lin.G.shape[0] > 0
     aE = np.zeros((K, nE, f))
@@ -236,11 +228,6 @@ def _linear_models(lin, cost):
                     bE[k, i_lim + i, j] *= w
                     cE[k, i_lim + i, j] *= w
                 E_const[k, i_lim + i] = w * (E_const[k, i_lim + i] - cost.limit_target[k, i])
-        if i_jp >= 0:
-            rp, rv = slice(i_jp, i_jp + f), slice(i_jv, i_jv + f)
-            joint_limit_rows(cost.joint_w[k], cost.joint_offset[k], cost.joint_vw[k],
-                             cost.joint_vtarget[k], cE[k, rp], E_const[k, rp], bE[k, rv],
-                             E_const[k, rv])  # fmt: skip
         project_rows(cost.Tu, 1.0, Ms, lin.Dv[k], lin.Dq[k], id_const[k], ag[k], bg[k],
                      cg[k], g_const[k])  # fmt: skip
         for i in range(nE):
@@ -408,14 +395,12 @@ class SectionLinearisation:
         nE = max(r.stop for r in self.rows.values())
         self._row_offsets = np.array(
             [self.rows[name].start if name in self.rows else -1
-             for name in ("effort", "posture", "velocity", "limits", "joint_position",
-                          "joint_velocity")] + [nE],
+             for name in ("effort", "posture", "velocity", "limits")] + [nE],
             dtype=np.int64,
         )  # fmt: skip
         self.static_effort = bool(cost.weights.static_effort and dynamics.static_force_varies)
         self._zero_f = np.zeros(f)
         self._zero_km = np.zeros((K, m))
-        self._zero_kf = np.zeros((K, f))
         # Writable C-contiguous copies: the compiled builder sees the argument types of
         # :func:`warm_up` (numba compiles one version per layout and flag).
         self._posture_w = np.array(cost.posture_weights, dtype=float)
@@ -445,10 +430,7 @@ class SectionLinearisation:
         limit_w: np.ndarray | None = None,
         limit_target: np.ndarray | None = None,
         disturbance: np.ndarray | None = None,
-        joint_w: np.ndarray | None = None,
-        joint_offset: np.ndarray | None = None,
-        joint_vw: np.ndarray | None = None,
-        joint_vtarget: np.ndarray | None = None,
+        joint_limits: tuple[np.ndarray, ...] | None = None,
     ) -> tuple[SectionArrays, PointModels]:
         """The coefficients of a section starting at t0 [s] with y measured from q_ref.
 
@@ -458,8 +440,9 @@ class SectionLinearisation:
             points: Linearisation points (Q, V, A) or a list of (q, q', q'').
             posture_offset: q_ref (-) q_posture for the posture rows, shape (f,).
             limit_w, limit_target: Active torque-limit rows, shapes (K, m).
-            joint_w, joint_offset, joint_vw, joint_vtarget: Active joint-limit rows
-                (:class:`CostData`), shapes (K, f).
+            joint_limits: The active joint-limit rows' (w_p, q_s - q_target, w_v,
+                v_target), shapes (K, f) each
+                (:func:`~predictive_control.problem.costs.add_joint_limit_rows`).
             disturbance: A generalised force d the model misses [N m], shape (f,):
                 the plant obeys M q'' + h = H tau + d, so the linearised inverse dynamics
                 becomes M q'' + h - d (Eq. (1) with d).
@@ -467,9 +450,16 @@ class SectionLinearisation:
         lin = self.point_models(q_ref, points)
         if disturbance is not None:
             lin = lin._replace(ID=lin.ID - disturbance[None, :])
-        cost = self.cost_data(t0, posture_offset, limit_w, limit_target, joint_w,
-                              joint_offset, joint_vw, joint_vtarget)  # fmt: skip
-        return linear_models(lin, cost), lin
+        cost = self.cost_data(t0, posture_offset, limit_w, limit_target)
+        arrays = linear_models(lin, cost)
+        if "joint_position" in self.rows and joint_limits is not None:
+            # (A term of its own after the builder: the compiled builder, and with it every
+            # plan without these rows, is unchanged bit for bit.)
+            add_joint_limit_rows(arrays.beta_E, arrays.gamma_E, arrays.P_E, arrays.E_const,
+                                 self.rows["joint_position"].start,
+                                 self.rows["joint_velocity"].start, self._ones,
+                                 *joint_limits)  # fmt: skip
+        return arrays, lin
 
     def cost_data(
         self,
@@ -477,10 +467,6 @@ class SectionLinearisation:
         posture_offset: np.ndarray | None = None,
         limit_w: np.ndarray | None = None,
         limit_target: np.ndarray | None = None,
-        joint_w: np.ndarray | None = None,
-        joint_offset: np.ndarray | None = None,
-        joint_vw: np.ndarray | None = None,
-        joint_vtarget: np.ndarray | None = None,
     ) -> CostData:
         """The cost terms' coefficients of a section starting at t0 [s] (arguments as
         :meth:`arrays`)."""
@@ -494,8 +480,6 @@ class SectionLinearisation:
             self._velocity_w, self._zero_km if limit_w is None else limit_w,
             self._zero_km if limit_target is None else limit_target,
             self._terminal_scale, self._row_offsets,
-            *(self._zero_kf if x is None else x
-              for x in (joint_w, joint_offset, joint_vw, joint_vtarget)),
         )  # fmt: skip
 
     def problem(self, t0: float, q_ref: np.ndarray, points, **terms) -> LinearisedProblem:
@@ -582,11 +566,10 @@ def synthetic_section(K: int) -> tuple[PointModels, CostData]:
 
     lin = PointModels(r(K, f, f), r(K, f, f), np.tile(np.eye(f), (K, 1, 1)), r(K, f), r(K, 3),
                       r(K, 3, f), r(K, f), r(K, f), r(K, f), r(K, f), r(K, f, f))  # fmt: skip
-    i_jp = l + 2 * m + 2 * f
-    rows = np.array([l, l + m, l + m + f, l + m + 2 * f, i_jp, i_jp + f, i_jp + 2 * f])
+    rows = np.array([l, l + m, l + m + f, l + m + 2 * f, l + 2 * m + 2 * f])
     cost = CostData(np.arange(l, dtype=np.int64), r(m, f), r(p, f), 1.0, 1.0, r(K, n_fit, l),
                     r(n_fit, n), r(n), r(f), r(f), r(f), np.zeros((K, m)), np.zeros((K, m)),
-                    0.1, rows, r(K, f), r(K, f), r(K, f), r(K, f))  # fmt: skip
+                    0.1, rows)  # fmt: skip
     return lin, cost
 
 
