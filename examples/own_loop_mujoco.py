@@ -26,12 +26,19 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--duration", type=float, default=10.0, help="simulated time [s]")
     parser.add_argument("--background", action="store_true", help="plan in a thread")
     parser.add_argument("--no-viz", action="store_true", help="no MuJoCo viewer (headless)")
+    parser.add_argument(
+        "--integrator",
+        choices=("RK4", "Euler", "implicitfast"),
+        default="RK4",
+        help="MuJoCo's integrator of mj_step (default RK4)",
+    )
     args = parser.parse_args(argv)
     import mujoco
 
     # 1. MuJoCo's model of the arm, stepped at 1 kHz.
     model = mujoco.MjModel.from_xml_path(str(ROBOT))
     model.opt.timestep = 1e-3
+    model.opt.integrator = getattr(mujoco.mjtIntegrator, f"mjINT_{args.integrator.upper()}")
     data = mujoco.MjData(model)
 
     # 2. The controller: the same file, the benchmark's path and start.

@@ -114,6 +114,11 @@ class TaskWarning(UserWarning):
     motors cannot move at the start (named, with the reason)."""
 
 
+class DeadlineWarning(RuntimeWarning):
+    """A plan of the background planner was not finished when the next was due: the
+    previous plan goes on (said once per run; ``OwnLoopController.timing`` counts them)."""
+
+
 class SettingsNote(UserWarning):
     """A setting the toolkit changed before a run so that the run can work, with the
     reason (e.g. more segments for an arm with fast modes,

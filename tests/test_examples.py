@@ -46,3 +46,28 @@ def test_peer_example_reports_when_crocoddyl_is_missing(capsys):
     code = load("peer_crocoddyl").main(["--arm", "3dof", "--duration", "0.1"])
     assert code != 0
     assert "[peer]" in capsys.readouterr().err
+
+
+def test_own_loop_mujoco_example_tracks_like_the_mujoco_plant():
+    """examples/own_loop_mujoco.py (mj_step at 1 kHz, the torque held over each step,
+    MuJoCo's RK4) tracks the 3DoF benchmark within 1.05x of track's MuJoCo plant over the
+    same window (the issue's floor), and its loop times are reported."""
+    from predictive_control import RunOptions, Start, track
+    from predictive_control.experiments.benchmark_arms import load_benchmark
+
+    example = load("own_loop_mujoco")
+    got = example.main(["--duration", "1.0", "--no-viz"])
+    bench = load_benchmark("3dof")
+    reference = track(str(example.ROBOT), bench.task.trajectory, plant="mujoco",
+                      start=Start(q0=tuple(bench.q0)), run=RunOptions(duration_s=1.0))  # fmt: skip
+    assert got["rms_error_m"] <= 1.05 * reference.rms_error()
+    assert got["timing"].step.count == 1000
+
+
+def test_moving_target_example_predicts_the_target():
+    """examples/moving_target.py: predicting the streamed target at constant velocity
+    tracks it better than holding its last position."""
+    example = load("moving_target")
+    cv = example.main(["--duration", "0.6", "--no-viz"])
+    hold = example.main(["--duration", "0.6", "--no-viz", "--prediction", "hold"])
+    assert cv["rms_error_m"] < hold["rms_error_m"]

@@ -42,7 +42,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..control.receding_horizon import RecedingHorizonController
-from ..errors import SettingsError
+from ..errors import DeadlineWarning, SettingsError
 from ..model.robot import Robot
 from ..task.trajectory import Trajectory
 from . import registry
@@ -83,21 +83,26 @@ class LoopTiming:
 
     Attributes:
         step: Wall time of each ``step`` call (with a synchronous re-plan in it).
+        evaluate: Wall time of the ``step`` calls that did not plan (between re-plans; in
+            the background mode every call but a run's first).
         plan: Wall time of each plan (in the background thread in that mode).
         missed_deadlines: Plans not finished when the next was due (background mode).
     """
 
     step: Timing = field(default_factory=Timing)
+    evaluate: Timing = field(default_factory=Timing)
     plan: Timing = field(default_factory=Timing)
     missed_deadlines: int = 0
 
     def describe(self) -> str:
         """One line of the figures in microseconds and milliseconds."""
-        s, p = self.step, self.plan
+        s, e, p = self.step, self.evaluate, self.plan
         return (
             f"step last {1e6 * s.last:.1f} us / mean {1e6 * s.mean:.1f} us / max "
-            f"{1e6 * s.max:.1f} us over {s.count}; plan last {1e3 * p.last:.2f} ms / mean "
-            f"{1e3 * p.mean:.2f} ms / max {1e3 * p.max:.2f} ms over {p.count}; "
+            f"{1e6 * s.max:.1f} us over {s.count} (between re-plans: mean "
+            f"{1e6 * e.mean:.1f} us / max {1e6 * e.max:.1f} us); plan last "
+            f"{1e3 * p.last:.2f} ms / mean {1e3 * p.mean:.2f} ms / max {1e3 * p.max:.2f} ms "
+            f"over {p.count}; "
             f"{self.missed_deadlines} missed deadline(s)"
         )
 
@@ -114,6 +119,11 @@ class OwnLoopController:
         loop_step_s: The caller's tick [s]: a plan's torque is tabulated at multiples of
             half of it (the stages of an RK4 step of that length).
         background: Plan in a background thread (module docstring).
+        held: The loop holds the torque of :meth:`step` over its tick (a robot's driver,
+            ``mj_step``): :meth:`step` returns the plan's mean torque over
+            [t, t + loop_step_s] (Simpson's rule on the plan's stage torques), which gives
+            the joints the impulse the plan meant. False: the plan's torque at t (a loop
+            that asks :meth:`torque` at its integrator's inner stages).
         start: The expected start (q0 and v0 to check before the run; None: checked at
             :meth:`reset`).
     """
@@ -127,6 +137,7 @@ class OwnLoopController:
         settings=None,
         loop_step_s: float = 1e-3,
         background: bool = False,
+        held: bool = True,
         start: Start | None = None,
     ):
         load_kernels()  # up front; it logs a note when it must compile (once per machine)
@@ -157,6 +168,7 @@ class OwnLoopController:
         self.dynamics = problem.dynamics.create_data()
         """The loop's own workspace (the q'' of a tick's measured state)."""
         self.background = bool(background)
+        self.held = bool(held)
         self._evaluator = (
             registry.make_controller(method, problem, settings, loop_step_s) if background
             else self.controller
@@ -176,6 +188,7 @@ class OwnLoopController:
         self._switch = sys.getswitchinterval()
         self._error: BaseException | None = None
         self._t_due = -math.inf
+        self._stages_per_plan = int(round(2.0 * self.settings.dt_apply_s / loop_step_s)) + 1
 
     # -- the loop's calls -------------------------------------------------------------------
     def reset(self, t: float, q: np.ndarray, v: np.ndarray) -> None:
@@ -200,8 +213,18 @@ class OwnLoopController:
         (in the background mode: asks the thread for a plan and applies the newest one
         finished). Hold it until the next tick, or ask :meth:`torque` at inner stages."""
         wall = time.perf_counter()
+        planned = self.timing.plan.count if not self.background else None
+        first = self._first
         tau = self._step_background(t, q, v) if self.background else self._step(t, q, v)
-        self.timing.step.add(time.perf_counter() - wall)
+        if self.held:  # the mean over the tick: (tau(t) + 4 tau(t + h/2) + tau(t + h)) / 6
+            h, torque = self.loop_step_s, self._evaluator.torque
+            tau = (tau + 4.0 * torque(t + 0.5 * h, q, v) + torque(t + h, q, v)) / 6.0
+        took = time.perf_counter() - wall
+        self.timing.step.add(took)
+        if (planned is not None and self.timing.plan.count == planned) or (
+            planned is None and not first
+        ):
+            self.timing.evaluate.add(took)
         return tau
 
     def torque(self, t: float, q: np.ndarray, v: np.ndarray) -> np.ndarray:
@@ -266,7 +289,7 @@ class OwnLoopController:
                     warnings.warn(
                         f"a plan took longer than dt_apply_s = {1e3 * self.settings.dt_apply_s:g}"
                         " ms: the previous plan goes on (timing.missed_deadlines counts them)",
-                        RuntimeWarning,
+                        DeadlineWarning,
                         stacklevel=3,
                     )
             else:
@@ -312,6 +335,9 @@ class OwnLoopController:
             t, q, v, a = self._request
             try:
                 applied = planner.replan(t, q, v, a, estimate=False)
+                # The plan's torque table over two intervals, here rather than in the
+                # loop's first step on it (the table belongs to the new plan, not yet shared).
+                planner.stage_torques(applied, 2 * self._stages_per_plan)
             except BaseException as exc:  # handed to the loop's next step
                 self._error = exc
                 self._busy = False
