@@ -39,6 +39,9 @@ from the plan between re-plans (module docstring)."""
 SHIFT_TOL = 0.1
 """A target is moved inward when the penalised plan leaves its edge by more than this
 fraction of the margin."""
+SHIFT_GAIN = 1.0
+"""The fraction of a penalised plan's excess by which its target moves inward per plan
+(0.5 was tried on the series-elastic case: the position left its range by 32 mrad)."""
 LEAVE_FRACTION = 0.25
 """An active row is dropped when the penalised plan's extreme on its segment lies this
 fraction of the margin inside its target."""
@@ -181,12 +184,12 @@ def _update(sign, target, high, low, hi, lo, margin, rows, shift=True) -> bool:
         # Active rows whose plan still leaves the edge: move the target inward by the excess.
         over_hi = (sign > 0) & (high - hi[None, :] > tol)
         over_lo = (sign < 0) & (lo[None, :] - low > tol)
-        target[over_hi] -= (high - hi[None, :])[over_hi]
-        target[over_lo] += (lo[None, :] - low)[over_lo]
+        target[over_hi] -= SHIFT_GAIN * (high - hi[None, :])[over_hi]
+        target[over_lo] += SHIFT_GAIN * (lo[None, :] - low)[over_lo]
         # (never past the middle of the range: a weak row asks for the edge, not beyond)
-        middle = np.broadcast_to(np.where(np.isfinite(hi + lo), 0.5 * (hi + lo), 0.0), target.shape)
-        target[over_hi] = np.maximum(target[over_hi], middle[over_hi])
-        target[over_lo] = np.minimum(target[over_lo], middle[over_lo])
+        middle = np.where(np.isfinite(hi + lo), 0.5 * (hi + lo), 0.0)[None, :]
+        target[:] = np.where(sign > 0, np.maximum(target, middle), target)
+        target[:] = np.where(sign < 0, np.minimum(target, middle), target)
         leave = ((sign > 0) & (high < target - LEAVE_FRACTION * margin[None, :])) | (
             (sign < 0) & (low > target + LEAVE_FRACTION * margin[None, :])
         )
