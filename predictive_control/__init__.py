@@ -30,6 +30,7 @@ from .errors import (
     SettingsError,
     SettingsTypeError,
     SimulationDiverged,
+    StartError,
     UnexcitedParameterError,
 )
 from .experiments.options import RobotSource, RunOptions, Start
@@ -96,6 +97,7 @@ __all__ = [
     "SimulationResult",
     "SimulationSettings",
     "Start",
+    "StartError",
     "StraightLine",
     "TimeBasis",
     "TrackingProblem",
