@@ -280,3 +280,33 @@ def test_series_elastic_motor_stays_in_its_range():
     assert (result.status == "limit") == bool(found)
     for violation in found:
         assert violation.joint in result.message
+
+
+def test_cli_run_that_leaves_a_limit_exits_13(tmp_path, capsys):
+    """track with a speed limit the motion must exceed ends 'limit' with exit code 13, the
+    summary line naming the joint; the tool offset and the limit come from the command
+    line."""
+    from predictive_control.cli import main
+
+    out = tmp_path / "run"
+    code = main(
+        [
+            "track", "planar_3dof", "--tcp", "tcp:0.0,0.0,0.0", "--joint-limit",
+            "A1=-3:3:0.001", "--radius", "0.05", "--path-duration", "0.3", "--hold", "0",
+            "--out", str(out), "--no-plots", "--quiet",
+        ]
+    )  # fmt: skip
+    captured = capsys.readouterr()
+    assert code == 13, captured.err
+    assert "left the A1 velocity limit" in captured.out
+    assert "A1 velocity" in captured.err
+    assert SimulationResult.load(out).status == "limit"
+
+
+def test_cli_bad_tcp_offset_is_one_line(capsys):
+    """--tcp FRAME:x,y (two numbers) is refused before loading, naming the option."""
+    from predictive_control.cli import main
+
+    code = main(["track", "planar_3dof", "--tcp", "tcp:0.1,0.2", "--quiet"])
+    assert code == 5
+    assert "--tcp" in capsys.readouterr().err

@@ -8,7 +8,6 @@ passive spring-damper torque (:meth:`Robot.passive_torque`, the one place it is 
 
 from __future__ import annotations
 
-import math
 import os
 import warnings
 from collections.abc import Iterable, Mapping, Sequence
@@ -18,7 +17,6 @@ import numpy as np
 import pinocchio as pin
 
 from ..errors import (
-    FrameNotFoundError,
     ModelWarning,
     PassiveJointError,
     SettingsError,
@@ -27,6 +25,7 @@ from ..errors import (
 )
 from . import sources as robot_sources
 from .actuation import build_actuation, joint_of_coordinate
+from .frames import frame_index, tcp_frame_at
 from .joint_limits import JointLimitOverride, JointLimits
 from .joint_locks import FLOATING_JOINTS, check_lock_value, lock_joints
 from .motor_limits import MotorLimit
@@ -343,13 +342,7 @@ def load_robot(
         model, [joint_of_coordinate(model, iv) for iv in actuated_v]
     )
 
-    frame = tcp_frame or ("tcp" if model.existFrame("tcp") else model.frames[-1].name)
-    if not model.existFrame(frame):
-        raise FrameNotFoundError(frame, [f.name for f in model.frames], file=file)
-    offset = None
-    if tcp_offset is not None:
-        offset = _offset_vector(tcp_offset)
-        frame = add_offset_frame(model, frame, offset)
+    frame, offset = tcp_frame_at(model, tcp_frame, tcp_offset, file)
     limits = JointLimits.from_model(model, passive_v, file, content.ranges)
     if not joint_limits:
         limits = limits.without()
@@ -380,28 +373,6 @@ def load_robot(
         joint_limits=limits,
         tcp_offset=offset,
     )
-
-
-def _offset_vector(tcp_offset: Sequence[float]) -> tuple[float, float, float]:
-    try:
-        xyz = tuple(float(x) for x in tcp_offset)
-    except (TypeError, ValueError):
-        raise SettingsError("tcp_offset", tcp_offset, "three numbers x, y, z [m]") from None
-    if len(xyz) != 3 or not all(math.isfinite(x) for x in xyz):
-        raise SettingsError("tcp_offset", list(xyz), "three finite numbers x, y, z [m]")
-    return xyz  # type: ignore[return-value]
-
-
-def add_offset_frame(model: pin.Model, frame: str, offset: Sequence[float]) -> str:
-    """Add the frame ``<frame>_offset`` at ``offset`` [m] in ``frame``'s axes, on the same
-    link (parent joint) and with its orientation; returns its name."""
-    parent_id = model.getFrameId(frame)
-    parent = model.frames[parent_id]
-    name = f"{frame}_offset"
-    placement = parent.placement * pin.SE3(np.eye(3), np.asarray(offset, dtype=float))
-    model.addFrame(pin.Frame(name, parent.parentJoint, parent_id, placement,
-                             pin.FrameType.OP_FRAME))  # fmt: skip
-    return name
 
 
 def _passive_joints(
@@ -524,18 +495,4 @@ def _gravity_vector(gravity: Sequence[float] | None) -> np.ndarray | None:
     return g
 
 
-__all__ = ["Robot", "load_robot"]
-
-
-def frame_index(model: pin.Model, name: str) -> int:
-    """Index of the frame called ``name``.
-
-    A URDF may give a joint and a link the same name (Pinocchio then has two frames of it,
-    and ``getFrameId`` refuses to choose); the link's frame is taken, which for a fixed
-    joint is at the same place.
-    """
-    matches = [i for i, frame in enumerate(model.frames) if frame.name == name]
-    if len(matches) == 1:
-        return matches[0]
-    bodies = [i for i in matches if model.frames[i].type == pin.FrameType.BODY]
-    return (bodies or matches)[0]
+__all__ = ["Robot", "frame_index", "load_robot"]
