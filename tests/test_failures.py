@@ -264,8 +264,8 @@ def test_paper_low_tracking_weight_loses_the_path():
     controller version, below the divergence bounds); never NaN."""
     result = _paper_run({"w_r": 600.0})
     assert np.all(np.isfinite(result.tau)) and np.all(np.isfinite(result.q))
-    if result.status != "diverged":
-        assert result.status == "ok"
+    if result.status != "diverged":  # (the lost arm may leave a joint limit on the way)
+        assert result.status in ("ok", "limit")
         assert result.rms_error(7.0) > UNSTABLE_RMS_M
 
 

@@ -155,8 +155,10 @@ def test_command_line_refuses_too_few_segments_before_the_run(capsys, tmp_path):
 def test_command_line_prints_the_raised_segments_as_a_note(capsys, tmp_path):
     """Without --segments the run goes ahead with more segments and one note line (not a
     Python warning with a source line). The half circle in 1 s, no hold (~3 s here)."""
+    # (The xArm7's wrist passes its 3.14 rad/s limit on this path: the joint limits are
+    # off here, the segments' note is the subject; docs/own_loop.md has the limits' run.)
     code = main(["track", "xarm7", "--velocity-weight", "0.3", "--path-duration", "1",
-                 "--hold", "0", "--quiet", "--no-plots",
+                 "--hold", "0", "--quiet", "--no-plots", "--ignore-joint-limits",
                  "--out", str(tmp_path / "run")])  # fmt: skip
     err = capsys.readouterr().err
     assert code == 0

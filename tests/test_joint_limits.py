@@ -183,12 +183,13 @@ def test_holding_torque_above_a_limit_is_refused():
 
 
 def test_more_outputs_than_motors_is_warned():
-    """A 3D path for a 2-motor arm warns that only 2 combinations can be followed."""
-    robot = quiet_load(SERIES_ELASTIC, load_visuals=False)
-    tcp = PartitionedDynamics(robot).tcp_position(robot.neutral())
-    path = HalfCircle(center=tuple(tcp - [0.05, 0, 0]), radius=0.05, plane="xz")
-    with pytest.warns(TaskWarning, match=r"3 outputs \(x, y, z\).*only 2 combination"):
-        track(robot, path, run=RunOptions(duration_s=0.02))
+    """A 2D path for an arm with one motor (the 3DoF arm with A2 locked: A1 and the spring
+    A3) warns that only one combination of x, y can be followed independently."""
+    source = RobotSource("planar_3dof", locked_joints=(("A2", 1.5),))
+    path = HalfCircle(center=(0.3, 1.0), radius=0.05)
+    with pytest.warns(TaskWarning, match=r"2 independent outputs \(x, y\).*only 1 combination"):
+        track(source, path, start=Start(q0=(0.2, 0.0), tolerance_m=None),
+              run=RunOptions(duration_s=0.02))  # fmt: skip
 
 
 def test_output_the_motors_cannot_move_is_refused():

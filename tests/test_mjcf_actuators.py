@@ -136,7 +136,10 @@ def test_applied_torque_never_exceeds_the_cassie_legs_limits(tmp_path):
     """Cassie's leg on a 3 cm half circle in 1 s: every applied joint torque stays within
     the file's 195.2 / 195.2 / 45 N m; with --torque-limit left-foot=0.1 (N m at the joint,
     below the 0.16 N m the path asks of the foot) the foot's is reached and never exceeded."""
-    options = ["--plane", "xz", "--radius", "0.03", "--path-duration", "1.0", "--hold", "0.1"]
+    # (The path is placed from the leg's neutral pose, which the file's knee, tarsus and foot
+    # ranges exclude: the joint limits are off here, the torque limits are the subject.)
+    options = ["--plane", "xz", "--radius", "0.03", "--path-duration", "1.0", "--hold", "0.1",
+               "--ignore-joint-limits"]  # fmt: skip
     gears = np.array([16.0, 16.0, 50.0])
     result = _track(CASSIE, tmp_path / "leg", *options)
     assert result.status == "ok"

@@ -28,6 +28,8 @@ range with most of this margin left (``docs/own_loop.json``).
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from ..model.joint_limits import JointLimits
@@ -36,9 +38,23 @@ MARGIN_FRACTION = 0.02
 """The plan's margin inside a range, as a fraction of its width (positions) or of v_max
 (velocities): covers the penalty's residual excess and the applied motion's departure
 from the plan between re-plans (module docstring)."""
+MARGIN_MAX = 0.01
+"""Largest position margin [rad or m]: the plan's departure from the applied motion does
+not grow with the width of a range (a +-pi joint keeps 10 mrad, not 0.13 rad)."""
+VELOCITY_MARGIN_MAX = 0.05
+"""Largest velocity margin [rad/s or m/s]."""
 SHIFT_TOL = 0.1
 """A target is moved inward when the penalised plan leaves its edge by more than this
 fraction of the margin."""
+WINDOW_FRACTION = 0.5
+"""Position rows enter only on the first half of the horizon's segments, the end of a plan
+being its least determined part. Measured on the series-elastic case (docs/own_loop.md):
+with rows on every segment its motor 1 reached 0.54 rad/s against 0.2, with the first
+half 0.19."""
+VELOCITY_WINDOW = 0.5
+"""Velocity rows enter only on the first half of the segments (a quarter was tried: the
+series-elastic motor then left its speed limit by 0.9 rad/s)."""
+
 SHIFT_GAIN = 1.0
 """The fraction of a penalised plan's excess by which its target moves inward per plan
 (0.5 was tried on the series-elastic case: the position left its range by 32 mrad)."""
@@ -82,31 +98,49 @@ class JointActiveSet:
         limits: The robot's joint limits.
         segments: K.
         weights: (w_p, w_v) per coordinate (:func:`row_weights`), shapes (f,).
+        velocity_rows: Plan with the velocity rows too (False: the velocity limits are
+            only checked).
     """
 
-    def __init__(self, limits: JointLimits, segments: int, weights: tuple[np.ndarray, ...]):
+    def __init__(
+        self,
+        limits: JointLimits,
+        segments: int,
+        weights: tuple[np.ndarray, ...],
+        velocity_rows: bool = True,
+    ):
         self.limits = limits
         f = limits.lower.size
         rows = limits.q_index >= 0
         width = np.where(rows, limits.upper - limits.lower, np.inf)
-        margin = np.where(np.isfinite(width), MARGIN_FRACTION * width, 0.0)
+        margin = np.where(np.isfinite(width), np.minimum(MARGIN_FRACTION * width, MARGIN_MAX), 0.0)
         self.position_margin = margin
         """The plan's margin inside each position range [rad or m], shape (f,)."""
         self.velocity_margin = np.where(
-            np.isfinite(limits.velocity), MARGIN_FRACTION * limits.velocity, 0.0
+            np.isfinite(limits.velocity),
+            np.minimum(MARGIN_FRACTION * limits.velocity, VELOCITY_MARGIN_MAX),
+            0.0,
         )
         """The plan's margin inside each velocity limit [rad/s or m/s], shape (f,)."""
         self._hi = np.where(rows, limits.upper - margin, np.inf)
         self._lo = np.where(rows, limits.lower + margin, -np.inf)
         self._vmax = limits.velocity - self.velocity_margin
         self._position_rows = rows & limits.has_position
-        self._velocity_rows = limits.has_velocity.copy()
+        self._velocity_rows = limits.has_velocity & bool(velocity_rows)
+        self.window = np.arange(segments) < math.ceil(WINDOW_FRACTION * segments)
+        """The segments where a position row may enter (the first part of the horizon)."""
+        self.velocity_window = np.arange(segments) < math.ceil(VELOCITY_WINDOW * segments)
+        """The segments where a velocity row may enter."""
         self.sign_p = np.zeros((segments, f))
         """+1 (upper edge active), -1 (lower) or 0 per segment and coordinate."""
         self.target_p = np.zeros((segments, f))
         self.sign_v = np.zeros((segments, f))
         self.target_v = np.zeros((segments, f))
+
         self.position_weight, self.velocity_weight = weights
+        self.bound: set[tuple[str, str]] = set()
+        """(joint, "position" or "velocity") of every row that entered since the start of
+        the run: the limits that bound the plans."""
 
     @property
     def any(self) -> bool:
@@ -120,6 +154,7 @@ class JointActiveSet:
     def clear(self) -> None:
         for array in (self.sign_p, self.target_p, self.sign_v, self.target_v):
             array[:] = 0.0
+        self.bound.clear()
 
     def terms(self, q_start: np.ndarray) -> dict[str, np.ndarray]:
         """The joint-limit rows' data of a section starting at q_start (nq,)
@@ -150,15 +185,20 @@ class JointActiveSet:
         changed = False
         high, low = np.max(positions, axis=1), np.min(positions, axis=1)
         changed |= _update(self.sign_p, self.target_p, high, low, self._hi, self._lo,
-                           self.position_margin, self._position_rows)  # fmt: skip
+                           self.position_margin, self._position_rows, self.window)  # fmt: skip
         vhigh, vlow = np.max(velocities, axis=1), np.min(velocities, axis=1)
         changed |= _update(self.sign_v, self.target_v, vhigh, vlow, self._vmax, -self._vmax,
-                           self.velocity_margin, self._velocity_rows, shift=False)  # fmt: skip
+                           self.velocity_margin, self._velocity_rows, self.velocity_window,
+                           shift=False)  # fmt: skip
+        for kind, sign in (("position", self.sign_p), ("velocity", self.sign_v)):
+            for j in np.flatnonzero(np.any(sign != 0, axis=0)):
+                self.bound.add((self.limits.names[j], kind))
         return changed
 
     def beyond(self, positions: np.ndarray, velocities: np.ndarray) -> bool:
         """Whether a plan's samples (as :meth:`update`) leave an edge anywhere (the quick
-        test of a plan with no row active)."""
+        test of a plan with no row active), on the segments where rows may enter."""
+        positions, velocities = positions[self.window], velocities[self.velocity_window]
         with np.errstate(invalid="ignore"):
             p = self._position_rows
             if p.any():
@@ -170,14 +210,14 @@ class JointActiveSet:
             return bool(v.any() and np.any(np.abs(velocities[:, :, v]) > self._vmax[v]))
 
 
-def _update(sign, target, high, low, hi, lo, margin, rows, shift=True) -> bool:
+def _update(sign, target, high, low, hi, lo, margin, rows, window, shift=True) -> bool:
     """One active-set step for one kind of row (positions or velocities), in place;
     ``shift``: move the targets of active rows that still leave their edge."""
     new = sign.copy()
     tol = SHIFT_TOL * margin[None, :] if shift else np.inf
     with np.errstate(invalid="ignore"):
-        enter_hi = rows & (sign == 0) & (high > hi[None, :])
-        enter_lo = rows & (sign == 0) & (low < lo[None, :]) & ~enter_hi
+        enter_hi = window[:, None] & rows & (sign == 0) & (high > hi[None, :])
+        enter_lo = window[:, None] & rows & (sign == 0) & (low < lo[None, :]) & ~enter_hi
         new[enter_hi], new[enter_lo] = 1.0, -1.0
         target[enter_hi] = np.broadcast_to(hi, target.shape)[enter_hi]
         target[enter_lo] = np.broadcast_to(lo, target.shape)[enter_lo]

@@ -26,7 +26,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 import pinocchio as pin
 
-from ..checks import integer, non_negative, one_of, positive
+from ..checks import boolean, integer, non_negative, one_of, positive
 from ..errors import NumericalError, SettingsError
 from ..model.dynamics import PartitionedDynamics
 from ..solvers.multisegment import SectionSolver
@@ -82,6 +82,11 @@ class MultiSegmentSettings(RecedingHorizonSettings):
         max_limit_iterations: At most this many re-plans per section to update the
             active sets of the torque and joint limits
             (:mod:`~predictive_control.control.joint_limits`).
+        joint_velocity_rows: Plan with the joint velocity limits too (their penalty rows).
+            False: the velocity limits are checked (before the run and in its status) but
+            not planned with; the xArm7 of example-robot-data, whose wrist moves at 7 rad/s
+            against its 3.14 on a fast half circle, diverges with them and runs (status
+            ``limit``) without (docs/own_loop.md).
         disturbance_observer: As in the shared settings, but on by default here: on the
             nominal benchmark it changes the figures by < 2 %, under +-20 % stiffness or
             payload error it keeps the error within 1.2x of the nominal run (README).
@@ -100,6 +105,7 @@ class MultiSegmentSettings(RecedingHorizonSettings):
     w_torque_rate: float = 0.0
     limit_weight: float = 20.0
     max_limit_iterations: int = 3
+    joint_velocity_rows: bool = True
     disturbance_observer: bool = True
     segment_solver: str = "compiled"
 
@@ -113,6 +119,7 @@ class MultiSegmentSettings(RecedingHorizonSettings):
         one_of("linearisation", self.linearisation, LINEARISATION_POINTS)
         non_negative("terminal_weight_s", self.terminal_weight_s, "s")
         non_negative("w_torque_rate", self.w_torque_rate, "s/(N m)")
+        boolean("joint_velocity_rows", self.joint_velocity_rows)
         positive("limit_weight", self.limit_weight)
         one_of("segment_solver", self.segment_solver, SEGMENT_SOLVERS)
 
@@ -179,7 +186,8 @@ class MultiSegmentController(RecedingHorizonController):
                 mass = self.dynamics.mass_matrix(dynamics.robot.neutral())
                 inertia = 1.0 / np.diag(np.linalg.inv(mass))
                 weights = row_weights(inertia, settings.w_tau, settings.segment_s)
-                self.joint_active = JointActiveSet(joint_limits, settings.segments, weights)
+                self.joint_active = JointActiveSet(joint_limits, settings.segments, weights,
+                                                   settings.joint_velocity_rows)  # fmt: skip
         self.relinearisations = 0
         """How many extra linearisations were needed (see consistency_tol_rad)."""
         self.limit_replans = 0

@@ -196,6 +196,9 @@ class OwnLoopController:
         outside the joint limits is refused (:class:`~predictive_control.errors.StartError`)."""
         q, v = np.asarray(q, dtype=float), np.asarray(v, dtype=float)
         check_start_limits(self.dynamics, q, v, q0_given=True)
+        while self._busy and self._error is None:  # a previous run's plan still running
+            time.sleep(0)
+        self._ready, self._error = None, None
         self.controller.reset(t, q, v)
         if self.background:
             self._evaluator.reset(t, q, v)
@@ -272,6 +275,10 @@ class OwnLoopController:
     def _step_background(self, t, q, v) -> np.ndarray:
         if self._error is not None:
             raise self._error
+        if self._thread is None:
+            raise SettingsError(
+                "background", True, "call reset(t, q, v) before step() (after close(), again)"
+            )
         planner, evaluator = self.controller, self._evaluator
         ready = self._ready
         if ready is not None:  # the newest plan finished: apply it
@@ -319,9 +326,10 @@ class OwnLoopController:
             self._ready = None
 
     def _start_thread(self) -> None:
-        if self._thread is None:
+        if self._thread is None or not self._thread.is_alive():  # (a failed plan ends it)
             self._stop = False
-            sys.setswitchinterval(SWITCH_INTERVAL_S)
+            if self._thread is None:
+                sys.setswitchinterval(SWITCH_INTERVAL_S)
             self._thread = threading.Thread(target=self._planner, name="pc-planner", daemon=True)
             self._thread.start()
 

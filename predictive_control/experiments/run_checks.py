@@ -101,35 +101,41 @@ def check_task_outputs(dynamics: PartitionedDynamics, task: TrackingTask, q0: np
     """
     robot = dynamics.robot
     axes = [AXIS_NAMES[a] for a in task.axes]
-    m, l = robot.n_actuators, task.dim
+    m = robot.n_actuators
     J = dynamics.tcp_jacobian(q0)[task.axes]
-    Ja = J @ robot.H  # outputs per motor input (the motors' columns)
+    Ja = J @ robot.H  # the outputs' rates per motor input
     scale = max(float(np.max(np.linalg.norm(J, axis=0))), 1e-300)
-    sv = np.linalg.svd(Ja, compute_uv=False) if Ja.size else np.zeros(0)
-    rank = int(np.sum(sv > RANK_TOL * scale))
+
+    def rank(A: np.ndarray) -> int:
+        return int(np.sum(np.linalg.svd(A, compute_uv=False) > RANK_TOL * scale)) if A.size else 0
+
+    movable, by_motors = rank(J), rank(Ja)
+    # (Outputs no joint moves, such as z of a planar arm whose path keeps z, are the
+    # feasibility check's; a start where the whole Jacobian is singular, the
+    # description's warning.)
     frame = robot.tcp_frame
-    if rank == 0:
+    if by_motors == 0:
         raise StartError(
             "tcp",
             f"the motors cannot move the output frame '{frame}' on {', '.join(axes)} at the "
             "start (its Jacobian's actuated columns are zero: it sits on a passive joint's "
             "axis or the motors' links do not carry it); choose another --tcp or --plane",
         )
-    if m < l:
+    if m < movable:
         warnings.warn(
-            f"the task has {l} outputs ({', '.join(axes)}) and {robot.name} {m} motor(s): "
-            f"only {m} combination(s) of {', '.join(axes)} can be followed independently; "
-            "the others follow through the springs, or not at all",
+            f"the task has {movable} independent outputs ({', '.join(axes)}) and {robot.name} "
+            f"{m} motor(s): only {m} combination(s) of {', '.join(axes)} can be followed "
+            "independently; the others follow through the springs, or not at all",
             TaskWarning,
             stacklevel=3,
         )
-    elif rank < l:
+    elif by_motors < movable:
         stuck = [a for a, row in zip(axes, Ja) if np.linalg.norm(row) <= RANK_TOL * scale]
         which = f" ({', '.join(stuck)} not at all)" if stuck else ""
         warnings.warn(
-            f"at the start the motors move the output frame '{frame}' in {rank} of its "
-            f"{l} directions{which}: its actuated Jacobian has rank {rank} (a singular "
-            "start, or a frame on a passive joint's axis)",
+            f"at the start the motors move the output frame '{frame}' in {by_motors} of the "
+            f"{movable} directions its joints move it{which}: the rest only through the "
+            "springs (a frame on a passive joint's axis)",
             TaskWarning,
             stacklevel=3,
         )

@@ -79,6 +79,16 @@ class PreparedRun:
             self.controller, self.settings, progress=progress, meta=meta, **self.plant_options
         )
         result.apply_error_tolerance(self.tolerance_m)
+        joints = (
+            self.controller.joint_active
+            if isinstance(self.controller, MultiSegmentController)
+            else None
+        )
+        if joints is not None and joints.bound:
+            bound = sorted(f"{joint} {kind}" for joint, kind in joints.bound)
+            result.meta["joint_limits_bound"] = bound
+            if result.status == "poor":
+                result.message += f"; the plans were held by the joint limits ({', '.join(bound)})"
         return result
 
 
