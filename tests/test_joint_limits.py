@@ -269,14 +269,15 @@ def test_limits_far_away_change_no_bit():
 
 @pytest.mark.slow
 def test_series_elastic_motor_stays_in_its_range():
-    """The issue's series-elastic arm: motor1's position stays inside +-0.1 rad over the
-    run (without the limits it reaches 0.28 rad), and the status is 'limit' exactly when
-    the measured motion left a range, naming the joint."""
+    """The issue's series-elastic arm: motor1's position stays inside +-0.1 rad and its
+    speed inside 0.2 rad/s over the run (without the limits 0.28 rad and 0.23 rad/s), and
+    the status is 'limit' exactly when the measured motion left a range, naming it."""
     robot = quiet_load(SERIES_ELASTIC, load_visuals=False)
     tcp = PartitionedDynamics(robot).tcp_position(robot.neutral())
     path = HalfCircle(center=(tcp[0] - 0.1, tcp[2]), radius=0.1, plane="xz")
     result = track(robot, path, run=RunOptions(duration_s=4.0))
     assert np.max(np.abs(result.q[:, 0])) < 0.1
+    assert np.max(np.abs(result.v[:, 0])) < 0.2
     found = robot.joint_limits.violations(result.t, result.q, result.v)
     assert (result.status == "limit") == bool(found)
     for violation in found:

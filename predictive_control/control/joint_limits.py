@@ -20,10 +20,9 @@ hold it inside where they can; where they cannot, the run's status says so.
 **The margins.** The applied motion is the plant's answer to the plan's torque; between
 two re-plans it differs from the planned motion by the linearisation error of the plan
 and, on a real robot, by the model error. The margin is what keeps it inside:
-``margin = MARGIN_FRACTION x (upper - lower)`` for positions (2 % of the range: 4 mrad on a
-+-0.1 rad joint, 0.13 rad on a +-pi one) and ``MARGIN_FRACTION x v_max`` for velocities.
-On the series-elastic case of ``docs/own_loop.md`` the measured motion stays inside the
-range with most of this margin left (``docs/own_loop.json``).
+``margin = min(MARGIN_FRACTION x (upper - lower), MARGIN_MAX)`` for positions (2 % of the
+range, at most 10 mrad: 4 mrad on a +-0.1 rad joint) and likewise for velocities. On the
+series-elastic case of ``docs/own_loop.md`` the measured motion used 3.5 of its 4 mrad.
 """
 
 from __future__ import annotations
