@@ -1,5 +1,6 @@
-"""``benchmark --suite arms|limited``: real arms under gravity, the torque-limited 3DoF arm,
-with the Crocoddyl and acados peers beside ours (``--peer crocoddyl``, ``--peer acados``)."""
+"""``benchmark --suite arms|limited|flexible``: real arms under gravity, the torque-limited
+3DoF arm, the flexible-link arm, with the Crocoddyl and acados peers beside ours
+(``--peer crocoddyl``, ``--peer acados``; not yet on the flexible arm)."""
 
 from __future__ import annotations
 
@@ -12,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import ModelWarning
+from ..errors import ModelWarning, SettingsNote
 from ..experiments import suites
 from ..experiments.benchmark import machine_description
 from ..experiments.warmup import load_kernels
@@ -45,13 +46,24 @@ def peer_cases(suite: str, peer: str = "crocoddyl") -> list[tuple[str, Any, Any]
 
 @contextlib.contextmanager
 def model_warnings_as_notes():
-    """Print each ModelWarning of loading a robot once, as one line."""
+    """Print each ModelWarning (of loading a robot) and SettingsNote (e.g. segments raised
+    for a fast mode) once, as one line."""
+    notes = (ModelWarning, SettingsNote)
     with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always", ModelWarning)
+        for category in notes:
+            warnings.simplefilter("always", category)
         yield
     for message in dict.fromkeys(str(w.message) for w in caught
-                                 if issubclass(w.category, ModelWarning)):  # fmt: skip
+                                 if issubclass(w.category, notes)):  # fmt: skip
         print(f"predictive-control: note: {message}", file=sys.stderr)
+
+
+SUITE_CASES = {
+    "arms": suites.arm_cases,
+    "limited": suites.limited_cases,
+    "flexible": suites.flexible_cases,
+}
+"""The cases of each suite."""
 
 
 def row_of(case: str, method: str, result, limits) -> dict[str, Any]:
@@ -65,7 +77,7 @@ def run_suite(args: argparse.Namespace) -> int:
     """Run the suite; exit 0, 130 when interrupted (finished rows kept)."""
     suite = args.suite
     with model_warnings_as_notes():
-        cases = suites.arm_cases() if suite == "arms" else suites.limited_cases()
+        cases = SUITE_CASES[suite]()
     rows: list[dict[str, Any]] = []
     interrupted = False
 
@@ -84,6 +96,9 @@ def run_suite(args: argparse.Namespace) -> int:
             ):
                 result, limits = suites.run_suite_case(case, progress=bar)
             row = row_of(case.case, case.method, result, limits)
+            integration = result.meta.get("plant_integration")
+            if integration is not None and not integration["plain"]:
+                row["plant_integration"] = integration
             settings = result.meta.get("settings") or {}
             row.update({k: settings[k] for k in ("horizon_s", "segments") if k in settings})
             rows.append(row)
@@ -92,6 +107,10 @@ def run_suite(args: argparse.Namespace) -> int:
                 interrupted = True
                 break
         for peer in dict.fromkeys(args.peer or []) if not interrupted else ():
+            if suite == "flexible":
+                print(f"peer skipped: the flexible suite has no {peer} settings yet",
+                      file=sys.stderr)  # fmt: skip
+                continue
             rows.extend(peer_rows(suite, args.quiet, peer))
             save_rows()
     except KeyboardInterrupt:
@@ -170,7 +189,7 @@ def format_suite(rows: list[dict[str, Any]], suite: str) -> str:
     }
     for r in rows:
         if r.get("status") == "skipped":
-            lines.append(f"{r['case']:22} {r['method']:17} skipped: {r.get('message', '')}")
+            lines.append(f"{r['case']:22} {r['method']:17} {r['status']}: {r.get('message', '')}")
             continue
         ok = r["status"] in ("ok", "poor")
         over = r.get("torque_over_limit")
@@ -181,10 +200,11 @@ def format_suite(rows: list[dict[str, Any]], suite: str) -> str:
             else "-"
         )
         status = r["status"] if r["status"] != "diverged" else f"div@{r['diverged_at_s']:.2f}"
+        speed = float("nan") if r.get("max_joint_speed") is None else r["max_joint_speed"]
         line = (
             f"{r['case']:22} {r['method']:17} {status:9} "
             f"{mm(r['rms_error_m'] if ok else None):>9} {mm(r['max_error_m'] if ok else None):>9} "
-            f"{r.get('max_joint_speed', float('nan')):8.2f} {over_text:>20} {t_opt:>20}"
+            f"{speed:8.2f} {over_text:>20} {t_opt:>20}"
         )
         for peer_name in PEER_NAMES:
             peer = peer_rms.get((r["case"], peer_name))
@@ -193,7 +213,24 @@ def format_suite(rows: list[dict[str, Any]], suite: str) -> str:
         if r.get("acados_time_tot_mean_s") is not None:
             line += f"  (acados time_tot mean {1000 * r['acados_time_tot_mean_s']:.2f} ms)"
         lines.append(line)
-    if suite == "arms":
+    for r in rows:
+        if "plant_integration" in r:
+            said = r["plant_integration"]
+            segments = f"; {r['segments']} segments" if "segments" in r else ""
+            lines.append(
+                f"{r['case']} {r['method']}: plant {said['integrator']}, {said['substeps']} "
+                f"sub-steps of {1e6 * said['substep_s']:.3g} us (fastest mode "
+                f"{said['fastest_mode_per_s']:.0f} 1/s){segments}"
+            )
+    if suite == "flexible":
+        met = [f"{r['case']} {r['method']}" for r in rows if suites.flexible_floors_ok(r)]
+        lines.append(
+            f"floors (issue 22): status ok, RMS <= {1000 * suites.FLEXIBLE_RMS_FLOOR_M:g} mm, "
+            f"mean t_opt < {1000 * suites.FLEXIBLE_T_OPT_MEAN_FLOOR_S:g} ms, max t_opt < "
+            f"{1000 * suites.FLEXIBLE_T_OPT_MAX_FLOOR_S:g} ms; met by: "
+            f"{', '.join(met) or 'none'}."
+        )
+    elif suite == "arms":
         lines.append(
             f"floors: status ok, RMS <= {1000 * suites.ARM_RMS_FLOOR_M:g} mm, max <= "
             f"{1000 * suites.ARM_MAX_FLOOR_M:g} mm, <= 2x the peer's RMS, joints <= "

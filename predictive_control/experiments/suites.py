@@ -15,12 +15,20 @@ as a user would set it up (:func:`arm_suite`):
 |tau_1| <= 33 N m and |tau_2| <= 26 N m (unlimited peaks 36.4 / 28.4 N m), over horizons
 of 0.4, 0.8 and 1.2 s (:func:`limited_suite`).
 
+``benchmark --suite flexible`` runs the bundled flexible-link arm (``robots/flexible_arm.md``:
+two motors, six stiff, damped springs) on a 10 cm half circle in 2 s + 0.5 s hold, with the
+file's damping (c = 0.5 N m s/rad) and with light damping (c = 0.02), the multi-segment
+controller through the same fast-mode check as ``track`` (more segments, or the dichotomy
+section solver beyond them, with a note) and the paper's method beside it
+(:func:`flexible_cases`). Its floors (:data:`FLEXIBLE_RMS_FLOOR_M`, ...) are issue 22's.
+
 Every row carries the suite's checks (:func:`suite_checks`): status, RMS and max error,
 the fastest joint, the torques against the limits.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 from functools import lru_cache
@@ -28,16 +36,19 @@ from typing import Any
 
 import numpy as np
 
-from ..control.multisegment import MultiSegmentSettings
+from ..control.multisegment import MultiSegmentController, MultiSegmentSettings
 from ..control.paper import PredictiveSettings
+from ..model.flexible_link import FLEXIBLE_ARM
 from ..model.passive_joints import PassiveJoint
 from ..model.robot import load_robot
 from ..sim.result import SimulationResult
+from ..sim.simulator import SimulationSettings
 from ..task.trajectory import HalfCircle
 from . import registry
 from .benchmark_arms import load_benchmark
 from .options import RobotSource, RunOptions, Start
 from .scenario import Scenario, TrackingProblem
+from .tracking import segments_for_fast_modes
 
 UR_Q0 = (0.0, -1.2, 1.5, -1.8, -1.57, 0.0)
 PANDA_Q0 = (0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785)
@@ -64,6 +75,20 @@ case accurate. Picked by ``benchmarks/spatial_settings.py`` (``docs/spatial_sett
 the fastest run of a grid over H in {0.2, 0.25, 0.3, 0.4} s (and the defaults) whose RMS
 stays within the suite's floors and within 1.5x the Crocoddyl peer's. ``track`` keeps
 the defaults for every arm."""
+
+FLEXIBLE_Q0 = (-math.pi / 6, 0.0, 0.0, 0.0, math.pi / 3, 0.0, 0.0, 0.0)
+"""The flexible arm's start: motors at -30 and +60 deg, springs relaxed (TCP at
+(0.5196, 0) m)."""
+FLEXIBLE_RADIUS_M = 0.1
+"""The flexible arm's half circle: radius 10 cm, from the TCP, counter-clockwise."""
+FLEXIBLE_LIGHT_DAMPING = 0.02
+"""The light-damping variant's c on every spring [N m s/rad] (the file's: 0.5)."""
+FLEXIBLE_RMS_FLOOR_M = 0.5e-3
+"""Issue 22's floors for the flexible arm: RMS error [m], ..."""
+FLEXIBLE_T_OPT_MEAN_FLOOR_S = 5e-3
+"""... mean solve time [s] ..."""
+FLEXIBLE_T_OPT_MAX_FLOOR_S = 10e-3
+"""... and longest solve time [s] (and status ok)."""
 
 
 @lru_cache(maxsize=8)
@@ -120,6 +145,26 @@ def arm_suite() -> dict[str, Scenario]:
     }
 
 
+def flexible_suite() -> dict[str, Scenario]:
+    """The flexible-arm cases: the file's damping and the light one (module docstring)."""
+    tcp = _tcp_at("flexible_arm", FLEXIBLE_Q0)
+    path = HalfCircle(
+        center=(tcp[0] - FLEXIBLE_RADIUS_M, tcp[1]), radius=FLEXIBLE_RADIUS_M, duration_s=2.0
+    )
+    light = tuple(
+        PassiveJoint(f"A{i + 1}", k, FLEXIBLE_LIGHT_DAMPING) for i, (k, _) in
+        sorted(FLEXIBLE_ARM.passive.items())
+    )  # fmt: skip
+    start, run = Start(q0=FLEXIBLE_Q0), RunOptions(duration_s=2.5)
+    light_name = f"flexible c={FLEXIBLE_LIGHT_DAMPING:g}"
+    return {
+        "flexible c=0.5": Scenario("flexible_arm", path, start, run, name="flexible c=0.5"),
+        light_name: Scenario(
+            RobotSource("flexible_arm", passive=light), path, start, run, name=light_name
+        ),
+    }
+
+
 @dataclass(frozen=True)
 class SuiteCase:
     """One row to run: a problem, a method and its settings.
@@ -130,6 +175,8 @@ class SuiteCase:
         method: A registered method, or ``crocoddyl-fddp`` (the peer).
         settings: The method's settings.
         duration_s: The run's simulated time [s] (for progress bars).
+        fast_mode_check: Run ``track``'s fast-mode check on the multi-segment controller
+            before the run (more segments, or the dichotomy solver, with a SettingsNote).
     """
 
     case: str
@@ -137,6 +184,7 @@ class SuiteCase:
     method: str
     settings: Any = None
     duration_s: float = 10.0
+    fast_mode_check: bool = False
 
 
 def arm_cases(methods: tuple[str, ...] = ("vpc-multisegment",)) -> list[SuiteCase]:
@@ -173,6 +221,18 @@ def limited_cases() -> list[SuiteCase]:
     return cases
 
 
+def flexible_cases(
+    methods: tuple[str, ...] = ("vpc-multisegment", "vpc-paper"),
+) -> list[SuiteCase]:
+    """The flexible arm with both dampings, each method at its defaults (the multi-segment
+    controller through ``track``'s fast-mode check)."""
+    return [
+        SuiteCase(name, s.build, m, None, s.duration_s, fast_mode_check=True)
+        for name, s in flexible_suite().items()
+        for m in methods
+    ]
+
+
 def run_suite_case(case: SuiteCase, progress=None) -> tuple[SimulationResult, np.ndarray]:
     """Simulate one case (our controllers; the peer's rows come from the peer module).
 
@@ -181,16 +241,31 @@ def run_suite_case(case: SuiteCase, progress=None) -> tuple[SimulationResult, np
     """
     problem = case.problem()
     controller = registry.make_controller(case.method, problem, case.settings)
+    if case.fast_mode_check and isinstance(controller, MultiSegmentController):
+        dt_s = SimulationSettings().dt_s  # (the plant step problem.simulate takes)
+        controller = segments_for_fast_modes(controller, problem, case.method, dt_s, True)
     result = problem.simulate(controller, progress=progress, meta={"case": case.case})
     return result, controller.limits.upper
 
 
+def flexible_floors_ok(row: dict[str, Any]) -> bool:
+    """Whether a flexible-arm row meets issue 22's floors (status ok, RMS, mean and max
+    solve time)."""
+    mean, worst = row.get("t_opt_mean_s"), row.get("t_opt_max_s")
+    return (
+        row.get("status") == "ok"
+        and (row.get("rms_error_m") or math.inf) <= FLEXIBLE_RMS_FLOOR_M
+        and mean is not None and mean < FLEXIBLE_T_OPT_MEAN_FLOOR_S
+        and worst is not None and worst < FLEXIBLE_T_OPT_MAX_FLOOR_S
+    )  # fmt: skip
+
+
 def suite_checks(result: SimulationResult, limits: np.ndarray | None) -> dict[str, Any]:
     """The figures the suite's floors are about."""
-    speed = float(np.max(np.abs(result.v))) if result.v.size else float("nan")
+    speed = float(np.max(np.abs(result.v))) if result.v.size else None  # (None: no step)
     out = {
         "max_joint_speed": speed,
-        "speed_ok": bool(speed <= ARM_SPEED_FLOOR),
+        "speed_ok": speed is not None and bool(speed <= ARM_SPEED_FLOOR),
     }
     if limits is not None and np.any(np.isfinite(limits)):
         peak = np.max(np.abs(result.tau), axis=0)

@@ -169,8 +169,8 @@ def _prepare(
                         len(trajectory.axes))  # fmt: skip
     controller = registry.make_controller(method, problem, settings, run.dt_s)
     if isinstance(controller, MultiSegmentController):
-        controller = _segments_for_fast_modes(controller, problem, method, run.dt_s,
-                                              run.adapt_segments)  # fmt: skip
+        controller = segments_for_fast_modes(controller, problem, method, run.dt_s,
+                                             run.adapt_segments)  # fmt: skip
     check_holding_torque(problem.dynamics, problem.q0, controller.limits)
     load_kernels()  # before the run: not counted in its first solve time
     noise = groups.noise
@@ -228,7 +228,7 @@ def track(
     return _prepare(robot, trajectory, method, settings, groups).run(progress)
 
 
-def _segments_for_fast_modes(
+def segments_for_fast_modes(
     controller: MultiSegmentController, problem: TrackingProblem, method: str, dt_s: float,
     adapt: bool,
 ) -> MultiSegmentController:  # fmt: skip

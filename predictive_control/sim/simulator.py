@@ -354,6 +354,9 @@ class _ClosedLoop:
         run_meta = {"dt_s": self.h, "duration_s": self.settings.duration_s, "axes": axes,
                     "plant": self.plant_meta}  # fmt: skip
         run_meta["gravity_m_s2"] = [float(g) for g in model.gravity.linear]
+        integration = self.plant.integration()
+        if integration is not None:
+            run_meta["plant_integration"] = integration.meta()
         if self.noise.active:
             run_meta["noise"] = self.noise.describe()
         measured = self.measured

@@ -1,0 +1,74 @@
+"""`benchmark --suite flexible`: the bundled flexible-link arm on a 10 cm half circle, with
+its file's damping and with light damping, through ``track``'s fast-mode check."""
+
+from __future__ import annotations
+
+import json
+import warnings
+
+import numpy as np
+import pytest
+
+from predictive_control.cli import main
+from predictive_control.errors import ModelWarning, SettingsNote
+from predictive_control.experiments import registry, suites
+from predictive_control.experiments.tracking import segments_for_fast_modes
+
+START_TOL_M = 1e-12
+"""The path starts at the TCP of the start configuration (forward kinematics, rounding)."""
+
+
+def test_cases_start_on_the_path_with_their_damping():
+    """Both cases start at rest with the TCP on the half circle's start (radius 10 cm, 2 s);
+    the light case has c = 0.02 N m s/rad on all six springs, the other the file's 0.5."""
+    cases = suites.flexible_suite()
+    assert list(cases) == ["flexible c=0.5", "flexible c=0.02"]
+    for name, scenario in cases.items():
+        problem = scenario.build()
+        np.testing.assert_allclose(
+            problem.tcp_position(problem.q0)[:2],
+            scenario.trajectory.position(np.zeros(1))[0],
+            rtol=0,
+            atol=START_TOL_M,
+        )
+        assert scenario.trajectory.radius == suites.FLEXIBLE_RADIUS_M == 0.1
+        assert scenario.trajectory.duration_s == 2.0 and scenario.duration_s == 2.5
+        damping = {j.damping for j in problem.robot.passive_joints}
+        assert len(problem.robot.passive_joints) == 6
+        assert damping == ({0.5} if name.endswith("0.5") else {suites.FLEXIBLE_LIGHT_DAMPING})
+
+
+def test_file_damping_takes_the_dichotomy_solver():
+    """The file's damping (a 15,700 1/s plan mode at the start, 315 compiled segments) is
+    more than track raises the segments to: the suite's multi-segment case goes through
+    track's fast-mode check, which switches it to the dichotomy section solver with one
+    note (no refusal)."""
+    case = suites.flexible_cases()[0]
+    assert case.fast_mode_check and case.method == "vpc-multisegment"
+    problem = case.problem()
+    controller = registry.make_controller(case.method, problem, case.settings)
+    with pytest.warns(SettingsNote, match="dichotomy section solver"):
+        controller = segments_for_fast_modes(controller, problem, case.method, 1e-3, True)
+    assert controller.settings.segment_solver == "dichotomy"
+
+
+@pytest.mark.slow
+def test_suite_rows_from_the_command_line(tmp_path):
+    """The suite exits 0 with a row per case and method: the light case ok within the RMS
+    floor, with the plant's 6 RK4 sub-steps and the raised segments in its row, the
+    file's damping with 35; the notes are lines, not warnings."""
+    out = tmp_path / "flexible.json"
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        code = main(["benchmark", "--suite", "flexible", "--quiet", "--json", str(out)])
+    assert code == 0
+    rows = {(r["case"], r["method"]): r for r in json.loads(out.read_text())["rows"]}
+    assert len(rows) == 4
+    stiff = rows["flexible c=0.5", "vpc-multisegment"]
+    light = rows["flexible c=0.02", "vpc-multisegment"]
+    assert stiff["plant_integration"]["substeps"] == 35
+    assert light["status"] == "ok"
+    assert light["rms_error_m"] <= suites.FLEXIBLE_RMS_FLOOR_M
+    assert light["plant_integration"]["substeps"] == 6
+    assert light["segments"] > 16  # raised from the default for its fast mode
+    assert not [w for w in caught if issubclass(w.category, (ModelWarning, SettingsNote))]
