@@ -20,6 +20,7 @@ import numpy as np
 from ..errors import ModelWarning, PathError, SettingsError
 from ..experiments.options import RobotSource, Start
 from ..experiments.scenario import TrackingProblem
+from ..model.joint_limits import parse_joint_limit
 from ..model.passive_joints import parse_passive_spec
 from ..model.robot import Robot
 from ..task.feasibility import START_TOLERANCE_M
@@ -39,7 +40,25 @@ def add_robot_options(p: argparse.ArgumentParser, required: bool = True) -> None
         nargs=None if required else "?",
         help="URDF or MJCF path, bundled robot name or example-robot-data name",
     )
-    p.add_argument("--tcp", help="TCP frame (default: 'tcp' if present, else the last frame)")
+    p.add_argument(
+        "--tcp",
+        metavar="FRAME[:X,Y,Z]",
+        help="TCP frame (default: 'tcp' if present, else the last frame), optionally with a "
+        "tool offset X,Y,Z [m] in that frame's axes (a point fixed on its link)",
+    )
+    p.add_argument(
+        "--joint-limit",
+        action="append",
+        default=[],
+        metavar="JOINT=LO:HI[:VMAX]",
+        help="replace a joint's position range [rad or m] (and speed limit [rad/s]) from the "
+        "robot file",
+    )
+    p.add_argument(
+        "--ignore-joint-limits",
+        action="store_true",
+        help="do not keep the robot file's joint position and velocity limits",
+    )
     p.add_argument(
         "--passive",
         action="append",
@@ -98,6 +117,7 @@ def add_path_options(p: argparse.ArgumentParser) -> argparse._ArgumentGroup:
 
 ROBOT_ONLY_OPTIONS = {
     "tcp": "--tcp", "passive": "--passive", "lock": "--lock", "no_gravity": "--no-gravity",
+    "joint_limit": "--joint-limit", "ignore_joint_limits": "--ignore-joint-limits",
     "fixed_base": "--fixed-base", "path_csv": "--path-csv", "center": "--center",
     "radius": "--radius", "start": "--start", "end": "--end", "q0": "--q0", "v0": "--v0",
     "balance_springs": "--balance-springs",
@@ -206,14 +226,36 @@ def build_path(args: argparse.Namespace, tcp_start: np.ndarray, planar: bool) ->
 
 def robot_source(args: argparse.Namespace) -> RobotSource:
     """The robot and its loading options from the command line."""
+    frame, offset = parse_tcp(args.tcp)
     return RobotSource(
         args.robot,
         passive=tuple(parse_passive_spec(s) for s in args.passive),
-        tcp_frame=args.tcp,
+        tcp_frame=frame,
         locked_joints=parse_lock(args.lock),
         gravity=(0.0, 0.0, 0.0) if args.no_gravity else None,
         fixed_base=args.fixed_base,
+        joint_limits=not args.ignore_joint_limits,
+        joint_limit_overrides=tuple(parse_joint_limit(s) for s in args.joint_limit),
+        tcp_offset=offset,
     )
+
+
+def parse_tcp(text: str | None) -> tuple[str | None, tuple[float, float, float] | None]:
+    """``FRAME`` or ``FRAME:X,Y,Z`` (``--tcp``) as (frame, offset [m] or None).
+
+    Raises:
+        SettingsError: The offset is not three numbers.
+    """
+    if text is None or ":" not in text:
+        return text, None
+    frame, _, xyz = text.rpartition(":")
+    try:
+        offset = tuple(float(x) for x in xyz.split(","))
+    except ValueError:
+        offset = ()
+    if len(offset) != 3 or not frame:
+        raise SettingsError("--tcp", text, "use FRAME or FRAME:X,Y,Z with the offset in metres")
+    return frame, offset  # type: ignore[return-value]
 
 
 def load_with_warnings(source: RobotSource) -> Robot:

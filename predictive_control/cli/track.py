@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import OutputError, OutputExistsError, SettingsError, SettingsNote
+from ..errors import OutputError, OutputExistsError, SettingsError, SettingsNote, TaskWarning
 from ..experiments.options import RunOptions
 from ..experiments.registry import DEFAULT_METHOD, TRACKING_METHODS, suggest_fix
 from ..experiments.tracking import prepare_track
@@ -90,7 +90,9 @@ RESULT_FILES = ("summary.json", "result.npz")
 EXIT_DIVERGED = 7
 EXIT_POOR = 11
 """Exit code of a finished run whose error exceeds --max-error (10 is the unavailable peer)."""
-"""A run that ended but whose max tracking error exceeds the tolerance (``--max-error``)."""
+EXIT_LIMIT = 13
+"""Exit code of a finished run whose motion left a joint's position or velocity range
+(12 is identify's bad record)."""
 EXIT_INTERRUPTED = 130
 
 
@@ -126,8 +128,9 @@ def preflight(args: argparse.Namespace) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Track the path; exit 0 (ok), 11 (poor), 7 (diverged) or 130 (interrupted, partial
-    result kept). Everything that can be checked before the run is checked first."""
+    """Track the path; exit 0 (ok), 11 (poor), 13 (limit), 7 (diverged) or 130
+    (interrupted, partial result kept). Everything that can be checked before the run is
+    checked first."""
     preflight(args)
     settings = controller_settings(args)[args.method]  # bad settings fail before loading
     plant, noise = plant_spec(args), noise_settings(args)
@@ -141,6 +144,7 @@ def run(args: argparse.Namespace) -> int:
                              adapt_segments=args.segments is None)  # fmt: skip
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", SettingsNote)
+        warnings.simplefilter("always", TaskWarning)
         prepared = prepare_track(
             source, trajectory, method=args.method, settings=settings, start=start,
             run=run_options, plant=plant, noise=noise, loaded=robot,
@@ -148,6 +152,8 @@ def run(args: argparse.Namespace) -> int:
     for w in caught:
         if issubclass(w.category, SettingsNote):
             print(f"predictive-control: note: {w.message}", file=sys.stderr, flush=True)
+        elif issubclass(w.category, TaskWarning):
+            print(f"predictive-control: warning: {w.message}", file=sys.stderr, flush=True)
         else:
             warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
     problem, controller = prepared.problem, prepared.controller
@@ -156,6 +162,9 @@ def run(args: argparse.Namespace) -> int:
     limits = controller.limits
     if limits is not None and limits.any:
         print(f"torque limits: {limits.describe()}", flush=True)
+    joint_limits = problem.robot.joint_limits
+    if joint_limits is not None and joint_limits.any:
+        print(f"joint limits: {joint_limits.describe()}", flush=True)
     if not plant.is_default or noise.active:
         print(describe_plant(plant, noise), flush=True)
     with progress_bar(f"track {robot.name}", duration, disable=args.quiet) as bar:
@@ -200,6 +209,10 @@ def run(args: argparse.Namespace) -> int:
     )
     if poor:
         line += f" > tolerance {1000 * tolerance_m:.3f} mm (--max-error)"
+    if result.status == "limit":
+        left = result.meta.get("joint_limit_violations", [])
+        names = ", ".join(f"{v['joint']} {v['kind']}" for v in left)
+        line += f"; left the {names} limit"
     if args.out is not None:
         line += f"; results in {args.out}"
     print(line, flush=True)
@@ -219,6 +232,9 @@ def run(args: argparse.Namespace) -> int:
         t_end = f" at t = {result.t[-1]:.3f} s" if result.t.size else ""
         print(f"predictive-control: interrupted{t_end}{kept}", file=sys.stderr)
         return EXIT_INTERRUPTED
+    if result.status == "limit":
+        print(f"predictive-control: limit: {result.message}", file=sys.stderr)
+        return EXIT_LIMIT
     if poor:
         print(f"predictive-control: poor: {result.message}", file=sys.stderr)
         return EXIT_POOR

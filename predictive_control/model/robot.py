@@ -17,7 +17,6 @@ import numpy as np
 import pinocchio as pin
 
 from ..errors import (
-    FrameNotFoundError,
     ModelWarning,
     PassiveJointError,
     SettingsError,
@@ -26,6 +25,8 @@ from ..errors import (
 )
 from . import sources as robot_sources
 from .actuation import build_actuation, joint_of_coordinate
+from .frames import frame_index, tcp_frame_at
+from .joint_limits import JointLimitOverride, JointLimits
 from .joint_locks import FLOATING_JOINTS, check_lock_value, lock_joints
 from .motor_limits import MotorLimit
 from .passive_joints import MOVABLE_JOINT_TYPES, PassiveJoint, parse_xml, read_urdf_text
@@ -52,6 +53,11 @@ class Robot:
         notes: Content of the robot file that is not modelled, or locked (one line each).
         motor_limits: The file's torque limit of each limited motor-driven joint, with its
             source (URDF ``<limit effort>``, MJCF actuator ranges).
+        joint_limits: The joints' position and velocity limits
+            (:class:`~predictive_control.model.joint_limits.JointLimits`: the file's,
+            overridden or switched off at load), or None (a robot built by hand: none).
+        tcp_offset: The TCP's offset [m] in the axes of the frame it was given on (a tool
+            point fixed on that frame's link; the TCP frame was added at load), or None.
     """
 
     name: str
@@ -70,6 +76,8 @@ class Robot:
     _stiffness: np.ndarray = field(repr=False)
     _damping: np.ndarray = field(repr=False)
     _q_rest: np.ndarray = field(repr=False)
+    joint_limits: JointLimits | None = None
+    tcp_offset: tuple[float, float, float] | None = None
 
     def __post_init__(self) -> None:
         for array in (self.passive_v, self.actuated_v, self.H, self._stiffness, self._damping):
@@ -249,6 +257,9 @@ def load_robot(
     gravity: Sequence[float] | None = None,
     load_visuals: bool = True,
     fixed_base: bool = False,
+    joint_limits: bool = True,
+    joint_limit_overrides: Sequence[JointLimitOverride] = (),
+    tcp_offset: Sequence[float] | None = None,
 ) -> Robot:
     """Load a robot with passive spring-damper joints from a URDF or MJCF file.
 
@@ -277,6 +288,12 @@ def load_robot(
         load_visuals: Load the visual geometry (meshes) for the viewer.
         fixed_base: Weld the base of a floating-base robot to the world (a free joint in
             the file is locked at the identity); without it such a robot is refused.
+        joint_limits: Read the file's joint position and velocity limits
+            (:mod:`.joint_limits`); False: the robot has none.
+        joint_limit_overrides: Limits that replace the file's for some joints (applied
+            also when ``joint_limits`` is False).
+        tcp_offset: A tool point [m] fixed on the TCP frame's link, in that frame's axes:
+            a frame ``<tcp_frame>_offset`` is added to the model there and is the TCP.
 
     Returns:
         The immutable :class:`Robot`.
@@ -325,9 +342,12 @@ def load_robot(
         model, [joint_of_coordinate(model, iv) for iv in actuated_v]
     )
 
-    frame = tcp_frame or ("tcp" if model.existFrame("tcp") else model.frames[-1].name)
-    if not model.existFrame(frame):
-        raise FrameNotFoundError(frame, [f.name for f in model.frames], file=file)
+    frame, offset = tcp_frame_at(model, tcp_frame, tcp_offset, file)
+    limits = JointLimits.from_model(model, passive_v, file, content.ranges)
+    if not joint_limits:
+        limits = limits.without()
+    if joint_limit_overrides:
+        limits = limits.overridden(tuple(joint_limit_overrides))
 
     if notes:
         warnings.warn(
@@ -350,6 +370,8 @@ def load_robot(
         _stiffness=stiffness,
         _damping=damping,
         _q_rest=q_rest,
+        joint_limits=limits,
+        tcp_offset=offset,
     )
 
 
@@ -473,18 +495,4 @@ def _gravity_vector(gravity: Sequence[float] | None) -> np.ndarray | None:
     return g
 
 
-__all__ = ["Robot", "load_robot"]
-
-
-def frame_index(model: pin.Model, name: str) -> int:
-    """Index of the frame called ``name``.
-
-    A URDF may give a joint and a link the same name (Pinocchio then has two frames of it,
-    and ``getFrameId`` refuses to choose); the link's frame is taken, which for a fixed
-    joint is at the same place.
-    """
-    matches = [i for i, frame in enumerate(model.frames) if frame.name == name]
-    if len(matches) == 1:
-        return matches[0]
-    bodies = [i for i in matches if model.frames[i].type == pin.FrameType.BODY]
-    return (bodies or matches)[0]
+__all__ = ["Robot", "frame_index", "load_robot"]

@@ -44,6 +44,7 @@ from .basis import BasisOnInterval
 from .costs import (
     SectionCost,
     Weights,
+    add_joint_limit_rows,
     affine_inverse_dynamics,
     posture_rows,
     project_rows,
@@ -94,7 +95,8 @@ class CostData(NamedTuple):
             and motor, (K, m) each (weight 0: inactive).
         terminal_scale: sqrt(terminal weight [s]) of the terminal tracking rows.
         rows: Row offsets in E of (effort, posture, velocity, limits), -1 when absent,
-            and nE last, (5,).
+            and nE last (the joint-limit rows included, which :meth:`SectionLinearisation.arrays`
+            fills after the compiled builder), (5,).
     """
 
     axes: np.ndarray
@@ -428,6 +430,7 @@ class SectionLinearisation:
         limit_w: np.ndarray | None = None,
         limit_target: np.ndarray | None = None,
         disturbance: np.ndarray | None = None,
+        joint_limits: tuple[np.ndarray, ...] | None = None,
     ) -> tuple[SectionArrays, PointModels]:
         """The coefficients of a section starting at t0 [s] with y measured from q_ref.
 
@@ -437,6 +440,9 @@ class SectionLinearisation:
             points: Linearisation points (Q, V, A) or a list of (q, q', q'').
             posture_offset: q_ref (-) q_posture for the posture rows, shape (f,).
             limit_w, limit_target: Active torque-limit rows, shapes (K, m).
+            joint_limits: The active joint-limit rows' (w_p, q_s - q_target, w_v,
+                v_target), shapes (K, f) each
+                (:func:`~predictive_control.problem.costs.add_joint_limit_rows`).
             disturbance: A generalised force d the model misses [N m], shape (f,):
                 the plant obeys M q'' + h = H tau + d, so the linearised inverse dynamics
                 becomes M q'' + h - d (Eq. (1) with d).
@@ -445,7 +451,15 @@ class SectionLinearisation:
         if disturbance is not None:
             lin = lin._replace(ID=lin.ID - disturbance[None, :])
         cost = self.cost_data(t0, posture_offset, limit_w, limit_target)
-        return linear_models(lin, cost), lin
+        arrays = linear_models(lin, cost)
+        if "joint_position" in self.rows and joint_limits is not None:
+            # (A term of its own after the builder: the compiled builder, and with it every
+            # plan without these rows, is unchanged bit for bit.)
+            add_joint_limit_rows(arrays.beta_E, arrays.gamma_E, arrays.P_E, arrays.E_const,
+                                 self.rows["joint_position"].start,
+                                 self.rows["joint_velocity"].start, self._ones,
+                                 *joint_limits)  # fmt: skip
+        return arrays, lin
 
     def cost_data(
         self,
