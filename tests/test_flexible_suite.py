@@ -52,11 +52,24 @@ def test_file_damping_takes_the_dichotomy_solver():
     assert controller.settings.segment_solver == "dichotomy"
 
 
+SUITE_TEST_S = 0.3
+"""The command-line suite test runs each case's first 0.3 s (the whole suite takes ~1 min:
+`benchmark --suite flexible` writes docs/suite_flexible.json)."""
+
+
 @pytest.mark.slow
-def test_suite_rows_from_the_command_line(tmp_path):
+def test_suite_rows_from_the_command_line(tmp_path, monkeypatch):
     """The suite exits 0 with a row per case and method: the light case ok within the RMS
     floor, with the plant's 6 RK4 sub-steps and the raised segments in its row, the
-    file's damping with 35; the notes are lines, not warnings."""
+    file's damping with 35; the notes are lines, not warnings (each case's first 0.3 s)."""
+    from dataclasses import replace
+
+    from predictive_control.experiments.options import RunOptions
+
+    whole = suites.flexible_suite
+    monkeypatch.setattr(suites, "flexible_suite", lambda: {
+        name: replace(s, run=RunOptions(duration_s=SUITE_TEST_S)) for name, s in whole().items()
+    })  # fmt: skip
     out = tmp_path / "flexible.json"
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
