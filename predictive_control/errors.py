@@ -126,6 +126,15 @@ class SettingsNote(UserWarning):
     prints it as a note line."""
 
 
+def _located(message: str, file: str | None, row: int | None, column: str | None) -> str:
+    """``file, row 3, column 'x': message`` (the parts that are given)."""
+    parts = [p for p in (file, f"row {row}" if row is not None else None) if p]
+    if column is not None:
+        parts.append(f"column '{column}'")
+    where = ", ".join(parts)
+    return f"{where}: {message}" if where else message
+
+
 class PathError(PredictiveControlError, ValueError):
     """A reference path (CSV file or shape parameters) is invalid (a ``ValueError``)."""
 
@@ -140,14 +149,8 @@ class PathError(PredictiveControlError, ValueError):
         column: str | None = None,
         hint: str | None = None,
     ):
-        self.file = file
-        self.row = row
-        self.column = column
-        parts = [p for p in (file, f"row {row}" if row is not None else None) if p]
-        if column is not None:
-            parts.append(f"column '{column}'")
-        where = ", ".join(parts)
-        super().__init__(f"{where}: {message}" if where else message, hint)
+        self.file, self.row, self.column = file, row, column
+        super().__init__(_located(message, file, row, column), hint)
 
 
 class InfeasiblePathError(PathError):
@@ -289,14 +292,8 @@ class RecordError(PredictiveControlError):
         column: str | None = None,
         hint: str | None = None,
     ):
-        self.file = file
-        self.row = row
-        self.column = column
-        parts = [p for p in (file, f"row {row}" if row is not None else None) if p]
-        if column is not None:
-            parts.append(f"column '{column}'")
-        where = ", ".join(parts)
-        super().__init__(f"{where}: {message}" if where else message, hint)
+        self.file, self.row, self.column = file, row, column
+        super().__init__(_located(message, file, row, column), hint)
 
 
 class UnexcitedParameterError(RecordError):

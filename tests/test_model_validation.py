@@ -370,3 +370,12 @@ def test_mutated_robot_files_are_refused_exactly_when_invalid(tmp_path):
         counts["loaded"] += 1
     assert min(counts.values()) > 100, counts  # both outcomes exercised
     (tmp_path / "counts.json").write_text(json.dumps(counts))
+
+
+def test_an_inertia_near_the_largest_double_is_judged_without_overflow(tmp_path):
+    """ixx = 9e307 kg m^2 (a value a fuzzer found): the triangle inequality is checked on
+    the inertia scaled to unit size, so the file is refused with a ModelError naming the
+    link, not by an overflow warning (warnings are errors in this suite)."""
+    text = _replace_nth(URDF, 'ixx="0.0045"', 'ixx="8.98846567431158e+307"')
+    with pytest.raises(ModelError, match="link1.*triangle inequality"):
+        _load(_write(tmp_path, text))

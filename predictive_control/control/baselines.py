@@ -62,14 +62,6 @@ class ServoConstraintController(ControllerBase):
     def update(self, t: float, q: np.ndarray, v: np.ndarray, acceleration) -> None:
         pass
 
-    @property
-    def section_times(self) -> list[float]:
-        return []
-
-    @property
-    def solve_times(self) -> list[float]:
-        return []
-
     def torque(self, t: float, q: np.ndarray, v: np.ndarray) -> np.ndarray:
         """tau from the index-reduced servo-constraint DAE [N m]."""
         dyn, f = self.dynamics, self.dynamics.nv

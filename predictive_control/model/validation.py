@@ -172,19 +172,29 @@ def inertia_inconsistency(mass: float, matrix: np.ndarray, where: str) -> str | 
     physical body, or None: a massless link with an inertia, an inertia that is not
     symmetric or not positive semidefinite, or principal moments that miss the triangle
     inequality (each within :data:`INERTIA_ABS_TOL` + :data:`INERTIA_REL_TOL` x trace)."""
-    slack = INERTIA_ABS_TOL + INERTIA_REL_TOL * float(np.sum(np.abs(np.diag(matrix))))
-    if mass == 0 and np.max(np.abs(matrix)) > slack:
+    matrix = np.asarray(matrix, dtype=float)
+    size = float(np.max(np.abs(matrix)))
+    if not math.isfinite(size):
+        return f"the inertia in {where} is not finite"
+    if mass == 0 and size > INERTIA_ABS_TOL:
         return f"mass 0 kg with a nonzero inertia in {where}"
-    if np.max(np.abs(matrix - matrix.T)) > slack:
+    if size == 0.0:
+        return None
+    # The checks on the inertia scaled to unit size: the same inequalities, no overflow
+    # for entries near the largest double (a fuzzed 9e307 kg m^2).
+    unit = matrix / size
+    slack = INERTIA_ABS_TOL / size + INERTIA_REL_TOL * float(np.sum(np.abs(np.diag(unit))))
+    if np.max(np.abs(unit - unit.T)) > slack:
         return f"the inertia in {where} is not symmetric"
-    moments = np.linalg.eigvalsh(0.5 * (matrix + matrix.T))
-    shown = ", ".join(f"{m:.4g}" for m in moments)
+    moments = np.linalg.eigvalsh(0.5 * (unit + unit.T))
+    shown = ", ".join(f"{size * m:.4g}" for m in moments)
     if moments[0] < -slack:
         return f"the inertia in {where} is not positive semidefinite (principal moments {shown})"
     if moments[0] + moments[1] < moments[2] - slack:
+        first, second, third = (f"{size * m:.4g}" for m in moments)
         return (
             f"the inertia in {where} violates the triangle inequality (principal moments "
-            f"{shown}: {moments[0]:.4g} + {moments[1]:.4g} < {moments[2]:.4g})"
+            f"{shown}: {first} + {second} < {third})"
         )
     return None
 

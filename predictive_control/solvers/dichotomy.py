@@ -31,11 +31,10 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg as sla
 
-from ..errors import SingularSystemError
 from ..model.dynamics import PartitionedDynamics
 from ..problem.linearisation import LinearisedProblem
 from .homogeneous_solution import _split_threshold
-from .junction_system import _band_indices
+from .junction_system import solve_equilibrated_banded
 from .multisegment_plan import MultiSegmentPlan
 from .reference import first_order_system
 
@@ -254,33 +253,9 @@ def solve_dichotomy(
         raise AssertionError(f"assembled {row} rows for {total} unknowns")  # a bug
     # segment k's rows (after the start rows of segment 0) touch c_k and c_{k+1} only
     n_start = W_0.shape[0]
-    c = _solve_banded(A, b, N + n_start - 1, 2 * N - 1, problem.t_start)
+    kl, ku = min(N + n_start - 1, total - 1), min(2 * N - 1, total - 1)
+    c = solve_equilibrated_banded(A, b, kl, ku, problem.t_start, "the dichotomy junction system")
     return bases, c.reshape(K, N), DichotomySystem(system, terminal, (A, b))
-
-
-def _solve_banded(A: np.ndarray, b: np.ndarray, kl: int, ku: int, time_s: float) -> np.ndarray:
-    """A x = b by equilibrated banded LU (rows, then columns to unit max-norm); A has
-    lower bandwidth kl and upper ku by construction (segment k's rows touch c_k and
-    c_{k+1} only)."""
-    n = A.shape[0]
-    kl, ku = min(kl, n - 1), min(ku, n - 1)
-    r = 1.0 / np.maximum(np.abs(A).max(axis=1), 1e-300)
-    rows, cols, valid = _band_indices(n, kl, ku)
-    ab = np.where(valid, A[rows, cols], 0.0) * r[rows]
-    c = 1.0 / np.maximum(np.abs(ab).max(axis=0), 1e-300)
-    ab *= c[None, :]
-    try:
-        x = sla.solve_banded((kl, ku), ab, b * r, check_finite=False)
-    except np.linalg.LinAlgError:
-        raise SingularSystemError(
-            "the dichotomy junction system is singular", time_s=time_s,
-            hint="check that M_u has full row rank and that w_tau > 0",
-        ) from None  # fmt: skip
-    if not np.all(np.isfinite(x)):
-        raise SingularSystemError(
-            "the dichotomy junction system gave a non-finite solution", time_s=time_s
-        )
-    return c * x
 
 
 class DichotomyPlan(MultiSegmentPlan):

@@ -49,31 +49,42 @@ class JunctionSystem:
 
     def solve_banded(self, time_s: float | None = None) -> np.ndarray:
         """Z by equilibrated banded LU (gbsv)."""
-        A, b = self.A, self.b
-        n, kl, ku = A.shape[0], self.lower, self.upper
-        rows, cols, valid = _band_indices(n, kl, ku)
-        ab = np.where(valid, A[rows, cols], 0.0)
-        r = 1.0 / np.maximum(np.abs(A).max(axis=1), 1e-300)
-        ab *= r[rows]
-        c = 1.0 / np.maximum(np.abs(ab).max(axis=0), 1e-300)
-        ab *= c[None, :]
-        try:
-            x = sla.solve_banded((kl, ku), ab, b * r, check_finite=False)
-        except np.linalg.LinAlgError:
-            raise SingularSystemError(
-                "the multi-segment junction system is singular",
-                time_s=time_s,
-                hint="use fewer segments or a longer application interval",
-            ) from None
-        if not np.all(np.isfinite(x)):
-            raise SingularSystemError(
-                "the multi-segment junction system gave a non-finite solution", time_s=time_s
-            )
-        return c * x
+        return solve_equilibrated_banded(self.A, self.b, self.lower, self.upper, time_s,
+                                         "the multi-segment junction system")  # fmt: skip
 
     def solve_dense(self) -> np.ndarray:
         """Reference: the same system by dense LU (for tests)."""
         return np.linalg.solve(self.A, self.b)
+
+
+def solve_equilibrated_banded(
+    A: np.ndarray, b: np.ndarray, kl: int, ku: int, time_s: float | None, what: str
+) -> np.ndarray:
+    """A x = b for A of lower bandwidth kl and upper ku (dense storage), by LAPACK's banded
+    LU after equilibrating rows, then columns, to unit max-norm.
+
+    Raises:
+        SingularSystemError: Singular, or a solution that is not finite (``what`` names
+            the system in the message).
+    """
+    n = A.shape[0]
+    rows, cols, valid = _band_indices(n, kl, ku)
+    ab = np.where(valid, A[rows, cols], 0.0)
+    r = 1.0 / np.maximum(np.abs(A).max(axis=1), 1e-300)
+    ab *= r[rows]
+    c = 1.0 / np.maximum(np.abs(ab).max(axis=0), 1e-300)
+    ab *= c[None, :]
+    try:
+        x = sla.solve_banded((kl, ku), ab, b * r, check_finite=False)
+    except np.linalg.LinAlgError:
+        raise SingularSystemError(
+            f"{what} is singular",
+            time_s=time_s,
+            hint="use fewer segments or a longer application interval",
+        ) from None
+    if not np.all(np.isfinite(x)):
+        raise SingularSystemError(f"{what} gave a non-finite solution", time_s=time_s)
+    return c * x
 
 
 @lru_cache(maxsize=32)
