@@ -11,10 +11,16 @@ import warnings
 
 import numpy as np
 import pytest
+from hypothesis import settings as hypothesis_settings
 
 from predictive_control import PartitionedDynamics, PassiveJoint, TrackingTask, load_robot
 from predictive_control.experiments.benchmark_arms import load_benchmark
 from predictive_control.experiments.warmup import load_kernels
+
+hypothesis_settings.register_profile("deterministic", derandomize=True)
+hypothesis_settings.load_profile("deterministic")
+"""Property tests draw the same examples on every run and machine (a CI run must not find
+a new failing example by chance); their budgets are set per test."""
 
 
 def pytest_collection_modifyitems(config, items):

@@ -9,6 +9,7 @@ from __future__ import annotations
 import itertools
 import math
 import re
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -18,6 +19,7 @@ from hypothesis import strategies as st
 
 from predictive_control.errors import (
     ActuationError,
+    ModelWarning,
     PassiveJointError,
     PathError,
     PredictiveControlError,
@@ -267,7 +269,9 @@ def test_mutated_urdf_loads_or_raises_toolkit_error(fuzz_dir, text):
     file = fuzz_dir / "c.urdf"
     file.write_text(text, encoding="utf-8")
     try:
-        robot = load_robot(file)
+        with warnings.catch_warnings():  # what is not modelled is named in a ModelWarning
+            warnings.simplefilter("ignore", ModelWarning)
+            robot = load_robot(file)
     except PredictiveControlError:
         return
     assert robot.n_actuators >= 1

@@ -377,5 +377,5 @@ def test_an_inertia_near_the_largest_double_is_judged_without_overflow(tmp_path)
     the inertia scaled to unit size, so the file is refused with a ModelError naming the
     link, not by an overflow warning (warnings are errors in this suite)."""
     text = _replace_nth(URDF, 'ixx="0.0045"', 'ixx="8.98846567431158e+307"')
-    with pytest.raises(ModelError, match="link1.*triangle inequality"):
+    with pytest.raises(ModelError, match=r"link1.*triangle inequality"):
         _load(_write(tmp_path, text))
