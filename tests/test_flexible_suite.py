@@ -85,3 +85,74 @@ def test_suite_rows_from_the_command_line(tmp_path, monkeypatch):
     assert light["plant_integration"]["substeps"] == 6
     assert light["segments"] > 16  # raised from the default for its fast mode
     assert not [w for w in caught if issubclass(w.category, (ModelWarning, SettingsNote))]
+
+
+def _acados_unavailable() -> str | None:
+    from predictive_control.experiments.peers import PeerUnavailableError
+    from predictive_control.experiments.peers.acados_availability import require_acados
+
+    try:
+        require_acados()
+    except PeerUnavailableError as exc:
+        return str(exc)
+    return None
+
+
+ACADOS_UNAVAILABLE = _acados_unavailable()
+
+
+def test_acados_peer_cases_have_our_cost_and_irk_nodes():
+    """The acados peer's flexible rows are the suite's two cases with our multi-segment
+    defaults' cost (w_r, w_tau, terminal weight, re-plan interval) on the chosen node grid,
+    IRK nodes on both (the free dynamics' rate times the node far beyond RK4's 2), and no
+    torque bounds (the bundled arm's motors are unlimited)."""
+    from predictive_control import MultiSegmentSettings
+    from predictive_control.cli.suite import peer_cases
+    from predictive_control.experiments.peers.acados_tracking import (
+        FLEXIBLE_NODES,
+        RK4_NODE_RATE_MAX,
+        free_dynamics_rate,
+    )
+
+    ours = MultiSegmentSettings()
+    cases = peer_cases("flexible", "acados")
+    assert [name for name, _, _ in cases] == list(suites.flexible_suite())
+    for _, build, settings in cases:
+        problem = build()
+        assert (settings.horizon_s, settings.node_dt_s) == FLEXIBLE_NODES
+        assert (settings.w_r, settings.w_tau, settings.terminal_weight_s,
+                settings.replan_interval_s) == (ours.w_r, ours.w_tau, ours.terminal_weight_s,
+                                                ours.dt_apply_s)  # fmt: skip
+        rate = free_dynamics_rate(problem.robot, problem.q0)
+        assert settings.node_dt_s * rate > RK4_NODE_RATE_MAX and settings.integrator == "irk"
+        assert not settings.torque_limits
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(ACADOS_UNAVAILABLE is not None, reason=str(ACADOS_UNAVAILABLE))
+def test_acados_joins_the_suite_on_the_same_plant(tmp_path, monkeypatch):
+    """``--suite flexible --peer acados``: beside our four rows an acados row per case,
+    each ok with its RMS within the suite's floor, on the same sub-stepped plant as our
+    rows (35 and 6 RK4 sub-steps), with acados' own time_tot (at most the wall time of
+    its whole re-plan call) and no failed QP (each case's first 0.3 s)."""
+    from dataclasses import replace
+
+    from predictive_control.experiments.options import RunOptions
+
+    whole = suites.flexible_suite
+    monkeypatch.setattr(suites, "flexible_suite", lambda: {
+        name: replace(s, run=RunOptions(duration_s=SUITE_TEST_S)) for name, s in whole().items()
+    })  # fmt: skip
+    out = tmp_path / "flexible.json"
+    argv = ["benchmark", "--suite", "flexible", "--peer", "acados", "--quiet", "--json", str(out)]
+    assert main(argv) == 0
+    rows = {(r["case"], r["method"]): r for r in json.loads(out.read_text())["rows"]}
+    assert len(rows) == 6
+    for case in suites.flexible_suite():
+        peer, ours = rows[case, "acados-rti"], rows[case, "vpc-multisegment"]
+        assert peer["status"] == "ok", peer.get("message")
+        assert peer["rms_error_m"] <= suites.FLEXIBLE_RMS_FLOOR_M
+        for key in ("integrator", "substeps"):
+            assert peer["plant_integration"][key] == ours["plant_integration"][key]
+        assert 0 < peer["acados_time_tot_mean_s"] <= peer["t_opt_mean_s"]
+        assert peer["acados_qp_failures"] == 0

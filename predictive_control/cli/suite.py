@@ -1,6 +1,7 @@
 """``benchmark --suite arms|limited|flexible``: real arms under gravity, the torque-limited
 3DoF arm, the flexible-link arm, with the Crocoddyl and acados peers beside ours
-(``--peer crocoddyl``, ``--peer acados``; not yet on the flexible arm)."""
+(``--peer crocoddyl``, ``--peer acados``; on the flexible arm only acados, whose rows run
+on the suite's plant with IRK nodes: ``acados_tracking.FLEXIBLE_NODES``)."""
 
 from __future__ import annotations
 
@@ -107,7 +108,7 @@ def run_suite(args: argparse.Namespace) -> int:
                 interrupted = True
                 break
         for peer in dict.fromkeys(args.peer or []) if not interrupted else ():
-            if suite == "flexible":
+            if suite == "flexible" and peer != "acados":
                 print(f"peer skipped: the flexible suite has no {peer} settings yet",
                       file=sys.stderr)  # fmt: skip
                 continue
@@ -144,8 +145,12 @@ def peer_rows(suite: str, quiet: bool, peer: str = "crocoddyl") -> list[dict[str
             result = problem.simulate(controller, progress=bar, meta={"case": case})
         limits = _peer_limits(controller, settings, problem)
         row = row_of(case, name, result, limits)
+        integration = result.meta.get("plant_integration")
+        if integration is not None and not integration["plain"]:
+            row["plant_integration"] = integration
         if peer == "acados":
             row.update(controller.figures())
+            row.update(horizon_s=settings.horizon_s, acados_nodes=settings.describe())
         out.append(row)
     return out
 
@@ -230,6 +235,16 @@ def format_suite(rows: list[dict[str, Any]], suite: str) -> str:
             f"{1000 * suites.FLEXIBLE_T_OPT_MAX_FLOOR_S:g} ms; met by: "
             f"{', '.join(met) or 'none'}."
         )
+        nodes = {
+            r["acados_nodes"] for r in rows if r["method"] == "acados-rti" and "acados_nodes" in r
+        }
+        if nodes:
+            lines.append(
+                f"the acados peer: SQP-RTI, {', '.join(sorted(nodes))}, our cost "
+                "and terminal weight, no torque bounds (the arm's motors are unlimited), "
+                "on the same plant; its t_opt is the whole re-plan call, the max includes "
+                "its cold first plan (50 iterations)."
+            )
     elif suite == "arms":
         lines.append(
             f"floors: status ok, RMS <= {1000 * suites.ARM_RMS_FLOOR_M:g} mm, max <= "

@@ -20,10 +20,12 @@ from collections.abc import Callable
 import numpy as np
 import pinocchio as pin
 
+from ...control.multisegment import MultiSegmentSettings
 from ...errors import PathError, SettingsError
 from ...model.robot import Robot
 from ...sim.result import SimulationResult
 from ...sim.simulator import SimulationSettings
+from .. import suites
 from ..benchmark import BenchmarkConfig, plant_options
 from ..benchmark_arms import load_benchmark
 from ..scenario import TrackingProblem
@@ -49,12 +51,40 @@ LIMITED_CASES = (((33.0, 26.0), tuple(h for h, _ in LIMITED_HORIZONS)), ((30.0, 
 """The torque-limited 3DoF cases of the peer: (|tau_1|, |tau_2|) limits [N m] and horizons
 [s] (the limited suite's 33 / 26 N m at its horizons, and the harder 30 / 24 N m)."""
 
+FLEXIBLE_NODES = (0.2, 0.01)
+"""(H [s], node duration [s]) of the peer on the flexible suite: 20 IRK nodes of 10 ms.
+Picked by ``benchmarks/acados_flexible_settings.py`` (``docs/acados_flexible_settings.json``,
+3 interleaved repeats): of H in {0.2, 0.4} s x nodes of {5, 10} ms, the grid point whose
+runs are ok within the suite's RMS floor (0.5 mm) on both cases with the smallest mean
+re-plan call on the slower case. Every point tracks (0.0005 mm with 5 ms nodes, 0.002 mm
+with 10 ms, the same at both horizons); 20 x 10 ms re-plans in 0.82 ms (time_tot 0.77),
+40 x 5 and 40 x 10 ms in 1.6 ms, 80 x 5 ms in 3.1 ms."""
+
+
+def flexible_settings(
+    problem: TrackingProblem, horizon_s: float, node_dt_s: float
+) -> AcadosMPCSettings:
+    """The peer's settings on a flexible-arm case: our multi-segment defaults' cost (the
+    weights, terminal weight 0.01 s, re-plan 5 ms, the file's torque limits, none on the
+    bundled arm) over ``horizon_s`` in nodes of ``node_dt_s``, RK4 or IRK nodes as
+    :func:`node_integrator` decides at the start (IRK on both cases)."""
+    integrator = node_integrator(problem.robot, problem.q0, node_dt_s)
+    return same_cost_as(
+        MultiSegmentSettings(), horizon_s=horizon_s, node_dt_s=node_dt_s, integrator=integrator
+    )
+
 
 def suite_cases(suite: str) -> list[tuple[str, Callable[[], TrackingProblem], AcadosMPCSettings]]:
-    """(case, problem factory, settings) of the peer's rows of ``benchmark --suite arms``
-    or ``--suite limited`` (10 ms nodes, one node of terminal weight, hard bounds)."""
+    """(case, problem factory, settings) of the peer's rows of ``benchmark --suite arms``,
+    ``--suite limited`` (10 ms nodes, one node of terminal weight, hard bounds) or
+    ``--suite flexible`` (:data:`FLEXIBLE_NODES`, :func:`flexible_settings`)."""
     if suite == "arms":
         return [(name, s.build, ARM_SETTINGS) for name, s in arm_suite().items()]
+    if suite == "flexible":
+        return [
+            (name, s.build, flexible_settings(s.build(), *FLEXIBLE_NODES))
+            for name, s in suites.flexible_suite().items()
+        ]
     out = []
     for (limit_1, limit_2), horizons in LIMITED_CASES:
         for H in horizons:
