@@ -128,6 +128,33 @@ def test_acados_peer_cases_have_our_cost_and_irk_nodes():
         assert not settings.torque_limits
 
 
+def test_acados_nodes_are_the_measured_pick():
+    """The peer's flexible node grid is the one ``benchmarks/acados_flexible_settings.py``
+    picked and recorded (``docs/acados_flexible_settings.json``), and the recorded rows
+    give it by the rule: of the grid points ok within the RMS floor on both cases, the
+    smallest mean re-plan call on the slower case (a change to either must be made to both
+    and the grid re-run)."""
+    from pathlib import Path
+
+    from predictive_control.experiments.peers.acados_tracking import FLEXIBLE_NODES
+
+    path = Path(__file__).parents[1] / "docs" / "acados_flexible_settings.json"
+    doc = json.loads(path.read_text())
+    assert tuple(doc["pick"]) == FLEXIBLE_NODES
+    points: dict[tuple[float, float], list[dict]] = {}
+    for row in doc["rows"]:
+        points.setdefault((row["horizon_s"], row["node_dt_s"]), []).append(row)
+    assert len(points) == 4 and all(len(rows) == 2 for rows in points.values())
+    admissible = {
+        point: max(r["call_mean_s"] for r in rows)
+        for point, rows in points.items()
+        if all(
+            r["status"] == "ok" and r["rms_error_m"] <= suites.FLEXIBLE_RMS_FLOOR_M for r in rows
+        )
+    }
+    assert min(admissible, key=admissible.get) == FLEXIBLE_NODES
+
+
 @pytest.mark.slow
 @pytest.mark.skipif(ACADOS_UNAVAILABLE is not None, reason=str(ACADOS_UNAVAILABLE))
 def test_acados_joins_the_suite_on_the_same_plant(tmp_path, monkeypatch):
