@@ -22,6 +22,7 @@ from predictive_control import (
     load_robot,
     track,
 )
+from predictive_control.control.joint_limits import JointActiveSet, plan_samples
 from predictive_control.errors import InfeasiblePathError, SettingsError, StartError, TaskWarning
 from predictive_control.experiments import registry
 from predictive_control.experiments.benchmark_arms import load_benchmark
@@ -312,3 +313,46 @@ def test_cli_bad_tcp_offset_is_one_line(capsys):
     code = main(["track", "planar_3dof", "--tcp", "tcp:0.1,0.2", "--quiet"])
     assert code == 5
     assert "--tcp" in capsys.readouterr().err
+
+
+class _SampledPlan:
+    """The parts of a multi-segment plan the joint limits' samples read, from arrays."""
+
+    def __init__(self, rng, K, f, q_start, scale):
+        from predictive_control.problem.euler_lagrange import StateLayout
+
+        self.layout = StateLayout(f, 1)
+        self.nz, self.segment_s, self.q_start = self.layout.size, 0.05, q_start
+        N = self.nz + 3
+        self.starts, self._ends = (rng.normal(scale=scale, size=(K, N)) for _ in range(2))
+        self._middles = {x: rng.normal(scale=scale, size=(K, N)) for x in (0.25, 0.5, 0.75)}
+
+    def states_in_segments(self, sigma):
+        return self._middles[round(sigma / self.segment_s, 2)][:, : self.nz]
+
+    def ends(self):
+        return self._ends
+
+
+def test_compiled_quick_test_agrees_with_the_numpy_one():
+    """The compiled test of a plan against the edges (JointActiveSet.plan_leaves) gives the
+    numpy test's verdict (beyond on plan_samples) on 400 random plans whose samples lie
+    around the edges, with position and velocity rows, a joint of no position (q_index
+    -1) and the windows of a 5-segment horizon: an exact comparison, no tolerance."""
+    robot = quiet_load(SERIES_ELASTIC, load_visuals=False)
+    limits = robot.joint_limits
+    f = limits.lower.size
+    rng = np.random.default_rng(7)
+    lim = replace(limits, q_index=np.where(np.arange(f) == f - 1, -1, limits.q_index),
+                  velocity=np.where(np.isfinite(limits.velocity), limits.velocity, 1.5),
+                  lower=np.full(f, -1.2), upper=np.full(f, 1.3))  # fmt: skip
+    weights = (np.ones(f), np.ones(f))
+    active = JointActiveSet(lim, 5, weights)
+    verdicts = []
+    for _ in range(400):
+        q_start = rng.normal(scale=0.2, size=robot.nq)
+        plan = _SampledPlan(rng, 5, f, q_start, scale=rng.uniform(0.05, 0.6))
+        numpy_verdict = active.beyond(*plan_samples(plan, lim))
+        assert active.plan_leaves(plan) == numpy_verdict
+        verdicts.append(numpy_verdict)
+    assert 0 < sum(verdicts) < len(verdicts)  # both verdicts were tested

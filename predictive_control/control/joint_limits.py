@@ -32,6 +32,7 @@ import math
 import numpy as np
 
 from ..model.joint_limits import JointLimits
+from ..solvers.compiled import samples_leave_edges
 
 MARGIN_FRACTION = 0.02
 """The plan's margin inside a range, as a fraction of its width (positions) or of v_max
@@ -126,6 +127,7 @@ class JointActiveSet:
         self._vmax = limits.velocity - self.velocity_margin
         self._position_rows = rows & limits.has_position
         self._velocity_rows = limits.has_velocity & bool(velocity_rows)
+        self._q_index = np.array(limits.q_index, dtype=np.int64)  # (writable: the kernel's)
         self.window = np.arange(segments) < math.ceil(WINDOW_FRACTION * segments)
         """The segments where a position row may enter (the first part of the horizon)."""
         self.velocity_window = np.arange(segments) < math.ceil(VELOCITY_WINDOW * segments)
@@ -208,6 +210,17 @@ class JointActiveSet:
             v = self._velocity_rows
             return bool(v.any() and np.any(np.abs(velocities[:, :, v]) > self._vmax[v]))
 
+    def plan_leaves(self, plan) -> bool:
+        """:meth:`beyond` on a plan's :func:`sample_states`, in one compiled call (the
+        quick test after every plan while no row is active)."""
+        lay = plan.layout
+        samples = tuple(np.ascontiguousarray(W, dtype=float) for W in sample_states(plan))
+        return samples_leave_edges(
+            samples, np.array(plan.q_start, dtype=float), self._q_index, lay.y0.start,
+            lay.y1.start, self._hi, self._lo, self._vmax, self._position_rows,
+            self._velocity_rows, self.window, self.velocity_window,
+        )  # fmt: skip
+
 
 def _update(sign, target, high, low, hi, lo, margin, rows, window, shift=True) -> bool:
     """One active-set step for one kind of row (positions or velocities), in place;
@@ -239,15 +252,20 @@ def _update(sign, target, high, low, hi, lo, margin, rows, window, shift=True) -
     return changed
 
 
+def sample_states(plan) -> tuple[np.ndarray, ...]:
+    """A multi-segment plan's states at the start, quarter points and end of every
+    segment: five arrays (K, >= nz)."""
+    h = plan.segment_s
+    middles = (plan.states_in_segments(x * h) for x in (0.25, 0.5, 0.75))
+    return (plan.starts, *middles, plan.ends())
+
+
 def plan_samples(plan, limits: JointLimits) -> tuple[np.ndarray, np.ndarray]:
     """A multi-segment plan's coordinates and velocities at the start, quarter points and
     end of every segment, shapes (K, 5, f) each (positions NaN where a coordinate has
     none)."""
-    lay, h = plan.layout, plan.segment_s
-    W = [plan.starts[:, : plan.nz]]
-    W += [plan.states_in_segments(x * h) for x in (0.25, 0.5, 0.75)]
-    W.append(plan.ends()[:, : plan.nz])
-    Z = np.stack(W, axis=1)
+    lay = plan.layout
+    Z = np.stack([W[:, : plan.nz] for W in sample_states(plan)], axis=1)
     rows = limits.q_index >= 0
     q0 = np.zeros(limits.lower.size)
     q0[rows] = plan.q_start[limits.q_index[rows]]
@@ -255,4 +273,4 @@ def plan_samples(plan, limits: JointLimits) -> tuple[np.ndarray, np.ndarray]:
     return positions, Z[:, :, lay.y1]
 
 
-__all__ = ["MARGIN_FRACTION", "JointActiveSet", "plan_samples", "row_weights"]
+__all__ = ["MARGIN_FRACTION", "JointActiveSet", "plan_samples", "row_weights", "sample_states"]

@@ -171,9 +171,15 @@ class MultiSegmentController(RecedingHorizonController):
             )
             if torque:
                 self.solver = SectionSolver(
-                    self.dynamics, task, settings, cost=self.cost, torque_model=True
-                )
+                    self.dynamics, task, settings, settings.segment_solver, cost=self.cost,
+                    torque_model=True, limit_samples=joints,
+                )  # fmt: skip
                 self.active = ActiveSet(self.limits, settings.segments, settings.limit_weight)
+            else:
+                self.solver = SectionSolver(
+                    self.dynamics, task, settings, settings.segment_solver, cost=self.cost,
+                    limit_samples=True,
+                )  # fmt: skip
             self.limited_solver = SectionSolver(
                 self.dynamics,
                 task,
@@ -181,6 +187,7 @@ class MultiSegmentController(RecedingHorizonController):
                 settings.segment_solver,
                 cost=limited,
                 torque_model=torque,
+                limit_samples=joints,
             )
             if joints:
                 mass = self.dynamics.mass_matrix(dynamics.robot.neutral())
@@ -297,10 +304,8 @@ class MultiSegmentController(RecedingHorizonController):
         if self.active is not None:
             changed = self.active.update(plan.torque_samples())
         joints = self.joint_active
-        if joints is not None:
-            positions, velocities = plan_samples(plan, joints.limits)
-            if not joints.empty or joints.beyond(positions, velocities):
-                changed |= joints.update(positions, velocities)
+        if joints is not None and (not joints.empty or joints.plan_leaves(plan)):
+            changed |= joints.update(*plan_samples(plan, joints.limits))
         return changed
 
     def _planned_torque(self, s: float, plan: MultiSegmentPlan | None = None) -> np.ndarray:

@@ -38,6 +38,10 @@ from .junction_system import solve_equilibrated_banded
 from .multisegment_plan import MultiSegmentPlan
 from .reference import first_order_system
 
+QUARTERS = 4
+"""Z(sigma) is cached at sigma = j h / QUARTERS, j = 0 .. QUARTERS: the segment's start,
+middle and end, and the joint limits' quarter-point samples."""
+
 
 class _Dichotomy:
     """The ordered real Schur split of one segment's balanced augmented matrix: the same
@@ -77,9 +81,9 @@ class _Dichotomy:
 
 
 class SegmentBasis:
-    """Z(sigma) of one segment (module docstring), its values at the segment's start,
-    middle and end computed from two exponentials, and chains of them at the plant's stage
-    times from one more.
+    """Z(sigma) of one segment (module docstring), its values at the segment's quarter
+    points (:data:`QUARTERS`) computed from two exponentials, and chains of them at the
+    plant's stage times from one more.
 
     Args:
         augmented: B = [[A, P], [0, D]], shape (N, N).
@@ -91,19 +95,28 @@ class SegmentBasis:
         self.h = h
         self._cache: dict[float, np.ndarray] = {}
         if sol.V1 is None:  # no growing mode: Z(sigma) = e^{sigma B}
-            half = sla.expm(0.5 * h * sol.A)
+            quarter = sla.expm(0.25 * h * sol.A)
             self._blocks = None
-            self._cache[0.0] = np.diag(sol.scale)
-            self._cache[0.5 * h] = sol.scale[:, None] * half
-            self._cache[h] = sol.scale[:, None] * (half @ half)
+            power = np.eye(quarter.shape[0])
+            for j in range(QUARTERS + 1):
+                self._cache[h if j == QUARTERS else j * 0.25 * h] = sol.scale[:, None] * power
+                power = power @ quarter
             return
-        # e^{sigma S1} at 0, h/2, h and e^{(sigma - h) S2} at the same: two exponentials.
-        E1 = sla.expm(0.5 * h * sol.S1)
-        E2 = sla.expm(-0.5 * h * sol.S2)
+        # e^{sigma S1} and e^{(sigma - h) S2} at the quarter points sigma = j h / 4 (the
+        # start, middle and end, and the joint limits' samples): two exponentials, their
+        # powers (each one contracts: S1's modes are the slow ones, -S2's decay).
+        F1 = sla.expm(0.25 * h * sol.S1)
+        G2 = sla.expm(-0.25 * h * sol.S2)
         self._blocks = (sol.V1, sol.S1, sol.V2, sol.S2)
-        eye1, eye2 = np.eye(E1.shape[0]), np.eye(E2.shape[0])
-        for sigma, e1, e2 in ((0.0, eye1, E2 @ E2), (0.5 * h, E1, E2), (h, E1 @ E1, eye2)):
-            self._cache[sigma] = sol.scale[:, None] * np.hstack([sol.V1 @ e1, sol.V2 @ e2])
+        e1 = [np.eye(F1.shape[0])]
+        e2 = [np.eye(G2.shape[0])]
+        for _ in range(QUARTERS):
+            e1.append(e1[-1] @ F1)
+            e2.append(e2[-1] @ G2)
+        for j in range(QUARTERS + 1):
+            sigma = h if j == QUARTERS else j * 0.25 * h
+            blocks = [sol.V1 @ e1[j], sol.V2 @ e2[QUARTERS - j]]
+            self._cache[sigma] = sol.scale[:, None] * np.hstack(blocks)
 
     def matrix(self, sigma: float) -> np.ndarray:
         """Z(sigma), shape (N, N) (sigma clipped into [0, h])."""

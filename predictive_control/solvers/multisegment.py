@@ -89,6 +89,10 @@ class SectionSolver:
             past it), from which the next section's linearisation points and the plan's
             consistency gap come; without them (the paper's method, linearised at the
             measured state) the gap is NaN.
+        limit_samples: With ``mid_states``, the states at the segments' quarter points
+            too (the joint limits' samples,
+            :func:`~predictive_control.control.joint_limits.plan_samples`), from the same
+            series as the middle's instead of one more call per plan.
     """
 
     def __init__(
@@ -100,6 +104,7 @@ class SectionSolver:
         cost: SectionCost | None = None,
         torque_model: bool = False,
         mid_states: bool = True,
+        limit_samples: bool = False,
     ):
         if solver not in SOLVERS:
             raise SettingsError("solver", solver, f"use one of {SOLVERS}")
@@ -125,6 +130,8 @@ class SectionSolver:
                 "terms)",
             )
         sigmas = (0.5 * h, 0.5 * h + settings.dt_apply_s) if mid_states else ()
+        if mid_states and limit_samples:  # (in the same vector series as the middle's)
+            sigmas += (0.25 * h, 0.75 * h)
         self._sigmas = [s for s in sigmas if s <= h]
         self._thetas = np.array(self._sigmas) / h
         self.layout = RateLayout(f, m) if rate else StateLayout(f, dynamics.n_constraints)

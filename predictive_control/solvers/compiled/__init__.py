@@ -22,6 +22,7 @@ from .expm import (
     states_within_batched,
 )
 from .junction import junction_blocks, junction_rows
+from .limit_samples import samples_leave_edges
 from .section import (
     CompiledPlan,
     SegmentData,
@@ -51,6 +52,7 @@ __all__ = [
     "plan_torque_rate_section",
     "propagate",
     "propagate_chain",
+    "samples_leave_edges",
     "segment_flow",
     "segment_flow_batched",
     "segment_flow_shifted",
@@ -97,6 +99,9 @@ def warm_up() -> None:
     torque_samples(r(1, f), r(K, f, f), r(K, f, f), r(K, f, f), r(K, f), plan.starts,
                    plan.starts, plan.flow, 2, 1, 0)  # fmt: skip
     balance(np.eye(3))
+    from .limit_samples import warm_up as limit_samples_warm_up
+
+    limit_samples_warm_up()
 
 
 register_warm_up(__name__, warm_up, cached=compiled_here)
