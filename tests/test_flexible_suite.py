@@ -59,7 +59,8 @@ SUITE_TEST_S = 0.3
 
 @pytest.mark.slow
 def test_suite_rows_from_the_command_line(tmp_path, monkeypatch):
-    """The suite exits 0 with a row per case and method: the light case ok within the RMS
+    """The suite exits 0 with a row per case and method (and the real-time rows, ok within
+    the RMS floor): the light case ok within the RMS
     floor, with the plant's 6 RK4 sub-steps and the raised segments in its row, the
     file's damping with 35; the notes are lines, not warnings (each case's first 0.3 s)."""
     from dataclasses import replace
@@ -76,7 +77,13 @@ def test_suite_rows_from_the_command_line(tmp_path, monkeypatch):
         code = main(["benchmark", "--suite", "flexible", "--quiet", "--json", str(out)])
     assert code == 0
     rows = {(r["case"], r["method"]): r for r in json.loads(out.read_text())["rows"]}
-    assert len(rows) == 4
+    assert len(rows) == 6
+    st = suites.FLEXIBLE_REAL_TIME_SETTINGS
+    for case in suites.flexible_suite():  # the real-time rows: ok within the RMS floor
+        real_time = rows[f"{case} H={st.horizon_s:g} K={st.segments}", "vpc-multisegment"]
+        assert real_time["status"] == "ok", real_time["message"]
+        assert real_time["rms_error_m"] <= suites.FLEXIBLE_RMS_FLOOR_M
+        assert real_time["segments"] == st.segments and real_time["horizon_s"] == st.horizon_s
     stiff = rows["flexible c=0.5", "vpc-multisegment"]
     light = rows["flexible c=0.02", "vpc-multisegment"]
     assert stiff["plant_integration"]["substeps"] == 35
@@ -155,10 +162,39 @@ def test_acados_nodes_are_the_measured_pick():
     assert min(admissible, key=admissible.get) == FLEXIBLE_NODES
 
 
+def test_real_time_settings_are_the_measured_pick():
+    """The flexible suite's real-time settings are the ones ``benchmarks/flexible_settings.py``
+    picked and recorded (``docs/flexible_settings.json``), and the recorded rows give them
+    by the rule: of the grid points ok within the RMS and max-time floors on both cases,
+    the smallest mean t_opt on the slower case."""
+    from pathlib import Path
+
+    path = Path(__file__).parents[1] / "docs" / "flexible_settings.json"
+    doc = json.loads(path.read_text())
+    st = suites.FLEXIBLE_REAL_TIME_SETTINGS
+    assert tuple(doc["pick"]) == (st.horizon_s, st.segments)
+    assert st.segment_solver == "dichotomy"
+    points: dict[tuple[float, int], list[dict]] = {}
+    for row in doc["rows"]:
+        points.setdefault((row["horizon_s"], row["segments"]), []).append(row)
+    assert len(points) == 4 and all(len(rows) == 2 for rows in points.values())
+    admissible = {
+        point: max(r["t_opt_mean_s"] for r in rows)
+        for point, rows in points.items()
+        if all(
+            r["status"] == "ok"
+            and r["rms_error_m"] <= suites.FLEXIBLE_RMS_FLOOR_M
+            and r["t_opt_max_s"] < suites.FLEXIBLE_T_OPT_MAX_FLOOR_S
+            for r in rows
+        )
+    }
+    assert min(admissible, key=admissible.get) == tuple(doc["pick"])
+
+
 @pytest.mark.slow
 @pytest.mark.skipif(ACADOS_UNAVAILABLE is not None, reason=str(ACADOS_UNAVAILABLE))
 def test_acados_joins_the_suite_on_the_same_plant(tmp_path, monkeypatch):
-    """``--suite flexible --peer acados``: beside our four rows an acados row per case,
+    """``--suite flexible --peer acados``: beside our six rows an acados row per case,
     each ok with its RMS within the suite's floor, on the same sub-stepped plant as our
     rows (35 and 6 RK4 sub-steps), with acados' own time_tot (at most the wall time of
     its whole re-plan call) and no failed QP (each case's first 0.3 s)."""
@@ -174,7 +210,7 @@ def test_acados_joins_the_suite_on_the_same_plant(tmp_path, monkeypatch):
     argv = ["benchmark", "--suite", "flexible", "--peer", "acados", "--quiet", "--json", str(out)]
     assert main(argv) == 0
     rows = {(r["case"], r["method"]): r for r in json.loads(out.read_text())["rows"]}
-    assert len(rows) == 6
+    assert len(rows) == 8
     for case in suites.flexible_suite():
         peer, ours = rows[case, "acados-rti"], rows[case, "vpc-multisegment"]
         assert peer["status"] == "ok", peer.get("message")

@@ -19,7 +19,8 @@ of 0.4, 0.8 and 1.2 s (:func:`limited_suite`).
 two motors, six stiff, damped springs) on a 10 cm half circle in 2 s + 0.5 s hold, with the
 file's damping (c = 0.5 N m s/rad) and with light damping (c = 0.02), the multi-segment
 controller through the same fast-mode check as ``track`` (more segments, or the dichotomy
-section solver beyond them, with a note) and the paper's method beside it
+section solver beyond them, with a note), the paper's method beside it, and the
+multi-segment controller at real-time settings (:data:`FLEXIBLE_REAL_TIME_SETTINGS`)
 (:func:`flexible_cases`). Its floors (:data:`FLEXIBLE_RMS_FLOOR_M`, ...) are issue 22's.
 
 Every row carries the suite's checks (:func:`suite_checks`): status, RMS and max error,
@@ -89,6 +90,15 @@ FLEXIBLE_T_OPT_MEAN_FLOOR_S = 5e-3
 """... mean solve time [s] ..."""
 FLEXIBLE_T_OPT_MAX_FLOOR_S = 10e-3
 """... and longest solve time [s] (and status ok)."""
+FLEXIBLE_REAL_TIME_SETTINGS = MultiSegmentSettings(
+    horizon_s=0.05, segments=1, segment_solver="dichotomy"
+)
+"""The multi-segment settings of the flexible suite's real-time rows (beside the rows at
+``track``'s defaults, H 0.4 s / K 16): the dichotomy section solver over the horizon and
+segments picked by ``benchmarks/flexible_settings.py`` (``docs/flexible_settings.json``):
+of a grid of 50 ms segments over H in {0.05, 0.1, 0.2} s and 25 ms segments over 0.1 s,
+the point within the RMS and max-time floors on both cases whose slower case has the
+smallest mean t_opt."""
 
 
 @lru_cache(maxsize=8)
@@ -225,12 +235,17 @@ def flexible_cases(
     methods: tuple[str, ...] = ("vpc-multisegment", "vpc-paper"),
 ) -> list[SuiteCase]:
     """The flexible arm with both dampings, each method at its defaults (the multi-segment
-    controller through ``track``'s fast-mode check)."""
-    return [
-        SuiteCase(name, s.build, m, None, s.duration_s, fast_mode_check=True)
-        for name, s in flexible_suite().items()
-        for m in methods
-    ]
+    controller through ``track``'s fast-mode check), and the multi-segment controller at
+    :data:`FLEXIBLE_REAL_TIME_SETTINGS`."""
+    cases = []
+    st = FLEXIBLE_REAL_TIME_SETTINGS
+    for name, s in flexible_suite().items():
+        cases += [SuiteCase(name, s.build, m, None, s.duration_s, fast_mode_check=True)
+                  for m in methods]  # fmt: skip
+        if "vpc-multisegment" in methods:
+            real_time = f"{name} H={st.horizon_s:g} K={st.segments}"
+            cases.append(SuiteCase(real_time, s.build, "vpc-multisegment", st, s.duration_s))
+    return cases
 
 
 def run_suite_case(case: SuiteCase, progress=None) -> tuple[SimulationResult, np.ndarray]:
