@@ -32,6 +32,7 @@ from ..model.dynamics import PartitionedDynamics
 from ..solvers.multisegment import SectionSolver
 from ..solvers.multisegment_plan import MultiSegmentPlan
 from ..task.tracking_task import TrackingTask
+from .consistency import consistent_plan
 from .joint_limits import JointActiveSet, plan_samples, row_weights
 from .receding_horizon import RecedingHorizonController, RecedingHorizonSettings
 from .torque_limits import ActiveSet
@@ -71,8 +72,15 @@ class MultiSegmentSettings(RecedingHorizonSettings):
             multiplied by dt): the same cost as the peer. 0 is the paper's free end.
         consistency_tol_rad: When the new plan's mid-segment configurations differ from the
             linearisation points by more than this [rad], the linear models are invalid:
-            the section is linearised again along the new plan (a Gauss-Newton step).
-        max_relinearisations: At most this many such steps per section (0 disables).
+            the section is linearised again along the new plan (a Gauss-Newton step), and
+            if that does not converge, solved at its points within a trust region
+            (:mod:`~predictive_control.control.consistency`).
+        max_relinearisations: At most this many Gauss-Newton steps per section (0
+            disables).
+        trust_steps: At most this many trust-region steps per section (0 disables).
+        trust_weight: Weight w_t [1/rad] of the first trust-region step's rows
+            w_t (y - y_k); each further step's is ten times the last. The default 1 is
+            the posture weight of a redundant arm (DEFAULT_W_POSTURE).
         w_torque_rate: Weight w_d of the torque rate in E [s/(N m)] (0: none). With it the
             torque is a variable of the section problem that starts from the torque applied
             so far (:mod:`predictive_control.problem.torque_rate`): no jump at section
@@ -102,6 +110,8 @@ class MultiSegmentSettings(RecedingHorizonSettings):
     terminal_weight_s: float = 0.01
     consistency_tol_rad: float = 0.05
     max_relinearisations: int = 2
+    trust_steps: int = 3
+    trust_weight: float = 1.0
     w_torque_rate: float = 0.0
     limit_weight: float = 20.0
     max_limit_iterations: int = 3
@@ -111,9 +121,10 @@ class MultiSegmentSettings(RecedingHorizonSettings):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        for name in ("max_relinearisations", "max_limit_iterations"):
+        for name in ("max_relinearisations", "max_limit_iterations", "trust_steps"):
             integer(name, getattr(self, name), minimum=0)
         positive("consistency_tol_rad", self.consistency_tol_rad, "rad")
+        positive("trust_weight", self.trust_weight, "1/rad")
         if not 1 <= integer("segments", self.segments, minimum=1) <= 512:
             raise SettingsError("segments", self.segments, "an integer in [1, 512]")
         one_of("linearisation", self.linearisation, LINEARISATION_POINTS)
@@ -196,7 +207,11 @@ class MultiSegmentController(RecedingHorizonController):
                 self.joint_active = JointActiveSet(joint_limits, settings.segments, weights,
                                                    settings.joint_velocity_rows)  # fmt: skip
         self.relinearisations = 0
-        """How many extra linearisations were needed (see consistency_tol_rad)."""
+        """How many Gauss-Newton steps were solved (see consistency_tol_rad)."""
+        self.trust_steps = 0
+        """How many trust-region steps were solved."""
+        self.inconsistent_plans = 0
+        """How many sections kept a plan whose gap still exceeds consistency_tol_rad."""
         self.limit_replans = 0
         """How many extra plans the torque limits' active set needed."""
         self._last_gap = 0.0
@@ -204,7 +219,7 @@ class MultiSegmentController(RecedingHorizonController):
     def reset(self, t0: float, q: np.ndarray, v: np.ndarray) -> None:
         """Forget the sections of a previous run."""
         super().reset(t0, q, v)
-        self.relinearisations = 0
+        self.relinearisations = self.trust_steps = self.inconsistent_plans = 0
         self.limit_replans = 0
         self._last_gap = 0.0
         if self.active is not None:
@@ -255,35 +270,30 @@ class MultiSegmentController(RecedingHorizonController):
             tau0 = self._planned_torque(t - self._t_start)
         terms = self.section_terms(q)
 
-        def solve(points):
+        def solve(points, trust_weight=0.0):
             active, joints = self.active, self.joint_active
             torque_on = active is not None and not active.empty
             joints_on = joints is not None and not joints.empty
-            if not (torque_on or joints_on):
-                return self.solver.solve(t, q, v, points, tau0, **terms)
+            solver = self.limited_solver if torque_on or joints_on else self.solver
             limits = joints.terms(q) if joints_on else {}
             if torque_on:
                 limits["limit_w"], limits["limit_target"] = active.rows()
-            return self.limited_solver.solve(t, q, v, points, tau0, **limits, **terms)
+            if trust_weight > 0:
+                solver, limits["trust_weight"] = solver.trusted(), trust_weight
+            return solver.solve(t, q, v, points, tau0, **limits, **terms)
 
-        plan = solve(points)
-        gap = plan.consistency_gap
-        for _ in range(st.max_relinearisations):
-            if gap <= st.consistency_tol_rad:
-                break
-            # The plan left its own linear models: linearise again along it (Gauss-Newton),
-            # and keep the new plan only if it agrees better with its linearisation points.
-            self.relinearisations += 1
-            self.plan = plan
-            new_points = self._points_on(plan, 0.0)
-            try:
-                candidate = solve(new_points)
-            except NumericalError:
-                break
-            new_gap = candidate.consistency_gap
-            if not new_gap < gap:
-                break
-            plan, gap, points = candidate, new_gap, new_points
+        # Points from a previous plan that held at its own points are trusted: a new plan
+        # that leaves them gets a trust region, not a re-linearisation along it.
+        trusted = (self.plan is not None and st.linearisation != "measured"
+                   and self._last_gap <= st.consistency_tol_rad)  # fmt: skip
+        kept = consistent_plan(
+            solve, lambda plan: self._points_on(plan, 0.0), solve(points), points,
+            st.consistency_tol_rad, st.max_relinearisations, st.trust_steps, st.trust_weight,
+            trusted,
+        )  # fmt: skip
+        self.relinearisations += kept.gauss_newton_steps
+        self.trust_steps += kept.trust_steps
+        plan, points = kept.plan, kept.points
         if self.active is not None or self.joint_active is not None:
             # Limits: re-plan while an active set changes (modules torque_limits, joint_limits).
             for _ in range(st.max_limit_iterations):
@@ -291,10 +301,11 @@ class MultiSegmentController(RecedingHorizonController):
                     break
                 self.limit_replans += 1
                 try:
-                    plan = solve(points)
+                    plan = solve(points, kept.trust_weight)
                 except NumericalError:
                     break
-            gap = plan.consistency_gap
+        gap = plan.consistency_gap
+        self.inconsistent_plans += bool(gap > st.consistency_tol_rad)
         self.plan = plan
         self._last_gap = gap
 

@@ -26,6 +26,9 @@ term needs no change in either solver. The terms, in the order of their rows:
   position or velocity would leave its range, with the targets the range's edges less a
   margin (:mod:`~predictive_control.control.joint_limits`). On a passive coordinate the
   rows act through the coupling of Eq. (3): the motors move the joint as far as they can.
+* **trust region** (f rows, only in a trust-region step of the multi-segment controller):
+  ``w_t (y - y_k)`` on segment k, with y_k its own linearisation point: it keeps the plan
+  where its linear models hold (:mod:`~predictive_control.control.consistency`).
 
 The constraint g of Eq. (3) is affine in the same way: ``T_u (M q'' + h)`` (Eq. (27)).
 """
@@ -86,6 +89,8 @@ class SectionCost:
         limit_weight: Penalty weight of an active torque limit [1/(N m)] (0: no limit rows).
         joint_limit_rows: Whether the joint-limit rows are present (their weights come
             per section and segment from the active set).
+        trust_rows: Whether the trust-region rows are present (their weight comes per
+            section).
     """
 
     weights: Weights
@@ -94,6 +99,7 @@ class SectionCost:
     posture_reference: np.ndarray | None = None
     limit_weight: float = 0.0
     joint_limit_rows: bool = False
+    trust_rows: bool = False
 
     def __post_init__(self) -> None:
         for array in (self.posture_weights, self.velocity_weights):
@@ -132,7 +138,7 @@ class SectionCost:
 
     def row_layout(self, l: int, m: int, f: int) -> dict[str, slice]:
         """Slices of E of each term, in row order (tracking, effort, posture, velocity,
-        limits, joint_position, joint_velocity); absent terms have no rows."""
+        limits, joint_position, joint_velocity, trust); absent terms have no rows."""
         layout, start = {}, 0
         for name, size, present in (
             ("tracking", l, True),
@@ -142,6 +148,7 @@ class SectionCost:
             ("limits", m, self.has_limits),
             ("joint_position", f, self.joint_limit_rows),
             ("joint_velocity", f, self.joint_limit_rows),
+            ("trust", f, self.trust_rows),
         ):
             if present:
                 layout[name] = slice(start, start + size)
@@ -230,6 +237,22 @@ def add_joint_limit_rows(b_E, c_E, P_E, E_const, i_pos, i_vel, ones, position_w,
             for c in range(n):
                 P_E[k, rp, c] = E_const[k, rp] * ones[c]
                 P_E[k, rv, c] = E_const[k, rv] * ones[c]
+
+
+@jit
+def add_trust_rows(c_E, P_E, E_const, i_row, ones, weight, Y):
+    """The trust-region rows ``w_t (y_i - y_k,i)`` of every segment k, written into a
+    section's coefficients (K, nE, ...), y_k = Y[k] the segment's linearisation point
+    (deviation from the section start), their constants fitted through ``ones``."""
+    K, f = Y.shape
+    n = ones.shape[0]
+    for k in range(K):
+        for i in range(f):
+            r = i_row + i
+            c_E[k, r, i] = weight
+            E_const[k, r] = -weight * Y[k, i]
+            for c in range(n):
+                P_E[k, r, c] = E_const[k, r] * ones[c]
 
 
 __all__ = ["SectionCost", "Weights"]

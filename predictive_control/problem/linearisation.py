@@ -45,6 +45,7 @@ from .costs import (
     SectionCost,
     Weights,
     add_joint_limit_rows,
+    add_trust_rows,
     affine_inverse_dynamics,
     posture_rows,
     project_rows,
@@ -431,6 +432,7 @@ class SectionLinearisation:
         limit_target: np.ndarray | None = None,
         disturbance: np.ndarray | None = None,
         joint_limits: tuple[np.ndarray, ...] | None = None,
+        trust_weight: float = 0.0,
     ) -> tuple[SectionArrays, PointModels]:
         """The coefficients of a section starting at t0 [s] with y measured from q_ref.
 
@@ -446,6 +448,8 @@ class SectionLinearisation:
             disturbance: A generalised force d the model misses [N m], shape (f,):
                 the plant obeys M q'' + h = H tau + d, so the linearised inverse dynamics
                 becomes M q'' + h - d (Eq. (1) with d).
+            trust_weight: Weight w_t [1/rad] of the trust-region rows
+                (:func:`~predictive_control.problem.costs.add_trust_rows`), with them.
         """
         lin = self.point_models(q_ref, points)
         if disturbance is not None:
@@ -459,6 +463,9 @@ class SectionLinearisation:
                                  self.rows["joint_position"].start,
                                  self.rows["joint_velocity"].start, self._ones,
                                  *joint_limits)  # fmt: skip
+        if "trust" in self.rows:  # (likewise after the builder)
+            add_trust_rows(arrays.gamma_E, arrays.P_E, arrays.E_const, self.rows["trust"].start,
+                           self._ones, float(trust_weight), lin.Y)  # fmt: skip
         return arrays, lin
 
     def cost_data(

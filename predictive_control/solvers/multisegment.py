@@ -21,6 +21,7 @@ Both consume the same coefficients, so a cost term is written once (problem stag
 
 from __future__ import annotations
 
+from dataclasses import replace
 from typing import Protocol
 
 import numpy as np
@@ -149,6 +150,19 @@ class SectionSolver:
         self._independent = np.zeros((0, basis.size))  # (segments: their own linearisations)
         self.torque_model = torque_model
         self._torque_map = np.ascontiguousarray(dynamics.torque_map)
+        self._options = {"torque_model": torque_model, "mid_states": mid_states,
+                         "limit_samples": limit_samples}  # fmt: skip
+        self._trusted: SectionSolver | None = None
+
+    def trusted(self) -> SectionSolver:
+        """This solver with the trust-region rows in its cost (same options), for the
+        sections' trust-region steps (``trust_weight`` in :meth:`solve`'s terms); made on
+        first use and kept."""
+        if self._trusted is None:
+            cost = replace(self.cost, trust_rows=True)
+            self._trusted = SectionSolver(self.dynamics, self.task, self.settings, self.solver,
+                                          cost, **self._options)  # fmt: skip
+        return self._trusted
 
     @property
     def rows(self) -> dict[str, slice]:
@@ -167,7 +181,7 @@ class SectionSolver:
             tau_start: With a torque-rate penalty: the torque applied just before the
                 section [N m], which the plan starts from (torque continuity); default 0.
             terms: Per-section data of the cost terms (``posture_offset``, ``limit_w``,
-                ``limit_target``; see
+                ``limit_target``, ``trust_weight``; see
                 :meth:`~predictive_control.problem.linearisation.SectionLinearisation.arrays`).
         """
         section = self.linearisation
