@@ -4,20 +4,23 @@ A multi-segment plan is the optimum of a section linearised at one point per seg
 (:mod:`~predictive_control.control.multisegment`); it holds only where it stays near
 those points. Its consistency gap (max over segments and joints of
 |y_plan(middle of segment k) - y_k| [rad]) measures how far it left them. When the gap
-exceeds the tolerance, two kinds of step follow (``docs/multi-segment-design.md``):
+exceeds the tolerance, the step depends on where the points came from
+(``docs/multi-segment-design.md``):
 
-1. **Gauss-Newton**: linearise again at the plan's own mid-segment states and solve
-   again. Kept only when it at least halves the gap (:data:`GAUSS_NEWTON_CONTRACTION`):
-   a converging iteration does, and a step that does not is not converging. On a
-   redundant arm whose null space the cost holds only weakly (the planar chains with six
-   motors) the full step swings the null-space motion from one side to the other: the
-   plan linearised at plan A is a plan B on the other side, and B's re-linearisation
-   gives back A (a gap of 0.19 rad, then 0.185, then 0.19 on the 12-link chain); kept,
-   such a plan gives the next section linearisation points it does not hold at.
-2. **Trust region** (Levenberg-Marquardt): solve at the same points with the rows
-   ``w_t (y - y_k)`` added to the cost (:func:`~predictive_control.problem.costs.add_trust_rows`),
-   w_t growing by :data:`TRUST_WEIGHT_GROWTH` per step until the plan stays within the
-   tolerance of its points: the best plan the linear models can vouch for.
+* **Untrusted points** (the measured state on every segment, or a previous plan that did
+  not hold at its own points): **Gauss-Newton** steps, linearised again at the new plan's
+  own mid-segment states, each kept if it lowers the gap.
+* **Trusted points** (the shifted previous plan, which held at its own points): the new
+  plan left models that were valid, so the fault is the step, not the points. A
+  re-linearisation along it can swing back and forth: on a redundant arm whose null space
+  the cost holds only weakly (the planar chains with six motors), the plan linearised at
+  plan A's states is a plan B on the other side of the null space, and B's states give
+  back A (gaps of 0.192, 0.185, 0.192 rad on the 12-link chain at 0.15 s: a period-2
+  oscillation). Instead, **trust-region** (Levenberg-Marquardt) steps solve at the same
+  points with the rows ``w_t (y - y_k)`` added to the cost
+  (:func:`~predictive_control.problem.costs.add_trust_rows`), w_t growing by
+  :data:`TRUST_WEIGHT_GROWTH` per step until the plan stays within the tolerance: the best
+  plan the valid models vouch for.
 
 The plan kept is the one with the smallest gap.
 """
@@ -29,10 +32,6 @@ from dataclasses import dataclass
 
 from ..errors import NumericalError
 
-GAUSS_NEWTON_CONTRACTION = 0.5
-"""A Gauss-Newton step is kept only if its plan's gap is below this fraction of the gap
-it started from (a converging iteration contracts; the 12-link chain's oscillating steps
-shrink the gap by 4 % at best)."""
 TRUST_WEIGHT_GROWTH = 10.0
 """Factor of the trust-region weight w_t from one step to the next (Levenberg-Marquardt's
 usual schedule): three steps from w_t = 1 1/rad span 1 to 100 1/rad, enough on every
