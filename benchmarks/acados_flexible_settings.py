@@ -25,6 +25,7 @@ import argparse
 import statistics
 import sys
 
+from grid_pick import fastest_admissible
 from threadpoolctl import threadpool_limits
 
 from predictive_control.experiments import suites
@@ -83,17 +84,13 @@ def summarise(runs: list[dict]) -> dict:
 
 def pick(rows: list[dict]) -> tuple[float, float] | None:
     """(H, node dt) of the rule (module docstring), None when no grid point qualifies."""
-    best, best_time = None, float("inf")
-    for H in HORIZONS_S:
-        for dt in NODE_DTS_S:
-            mine = [r for r in rows if (r["horizon_s"], r["node_dt_s"]) == (H, dt)]
-            if not all(r["status"] == "ok" and r["rms_error_m"] <= suites.FLEXIBLE_RMS_FLOOR_M
-                       for r in mine):  # fmt: skip
-                continue
-            slowest = max(r["call_mean_s"] for r in mine)
-            if slowest < best_time:
-                best, best_time = (H, dt), slowest
-    return best
+    return fastest_admissible(
+        rows,
+        [(H, dt) for H in HORIZONS_S for dt in NODE_DTS_S],
+        lambda r: (r["horizon_s"], r["node_dt_s"]),
+        lambda r: r["status"] == "ok" and r["rms_error_m"] <= suites.FLEXIBLE_RMS_FLOOR_M,
+        "call_mean_s",
+    )
 
 
 def main(argv: list[str] | None = None) -> dict:

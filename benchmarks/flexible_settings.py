@@ -20,6 +20,7 @@ from __future__ import annotations
 import argparse
 import statistics
 
+from grid_pick import fastest_admissible
 from threadpoolctl import threadpool_limits
 
 from predictive_control import MultiSegmentSettings
@@ -65,15 +66,9 @@ def admissible(row: dict) -> bool:
 
 def pick(rows: list[dict]) -> tuple[float, int] | None:
     """(H, K) of the rule (module docstring), None when no grid point qualifies."""
-    best, best_time = None, float("inf")
-    for H, K in GRID:
-        mine = [r for r in rows if (r["horizon_s"], r["segments"]) == (H, K)]
-        if not all(admissible(r) for r in mine):
-            continue
-        slowest = max(r["t_opt_mean_s"] for r in mine)
-        if slowest < best_time:
-            best, best_time = (H, K), slowest
-    return best
+    return fastest_admissible(
+        rows, GRID, lambda r: (r["horizon_s"], r["segments"]), admissible, "t_opt_mean_s"
+    )
 
 
 def main(argv: list[str] | None = None) -> dict:

@@ -57,11 +57,13 @@ def test_no_peer_as_accurate_is_said():
 
 
 def test_front_grid_is_the_issue_grid():
-    """The default front is ours over 5 (H, K) and the peer over 2 x 2 x 2 x 2 per
+    """The default front is ours over 7 (H, K) (25 ms segments over 0.4-1.2 s, and H 0.8 s
+    / K 24 and H 1.2 s / K 60 for the acados grids) and the peer over 2 x 2 x 2 x 2 per
     actuation model, all with our cost (weights, re-planning, terminal weight)."""
     config = FrontConfig()
     peers = config.peer_settings()
-    assert len(config.our_settings()) == 5
+    ours = [(st.horizon_s, st.segments) for st in config.our_settings()]
+    assert ours == [(0.4, 8), (0.4, 16), (0.6, 24), (0.8, 24), (0.8, 32), (1.2, 48), (1.2, 60)]
     assert len(peers) == 16 * len(config.peer_actuations)
     ours = config.multisegment
     for st in peers:

@@ -38,8 +38,11 @@ from .benchmark_arms import load_benchmark
 from .peers.acados_front import ACADOS_NODES
 from .peers.crocoddyl_settings import ACTUATIONS, INTEGRATORS, CrocoddylMPCSettings
 
-OURS_FRONT = ((0.4, 8), (0.4, 16), (0.6, 24), (0.8, 32), (1.2, 48))
-"""Our (horizon H [s], segments K) configurations."""
+OURS_FRONT = ((0.4, 8), (0.4, 16), (0.6, 24), (0.8, 24), (0.8, 32), (1.2, 48), (1.2, 60))
+"""Our (horizon H [s], segments K) configurations: 25 ms segments over 0.4-1.2 s, and the
+segment lengths that reach the acados grids' accuracy in fewer segments or more (on the
+3DoF arm the error follows the segment length: H 0.8 s / K 24 tracks at 0.729 mm, below
+acados 80 x 10 ms; H 1.2 s / K 60 at 0.532 mm, below 120 x 10 ms)."""
 PEER_INTEGRATORS = ("euler", "rk4")
 PEER_NODE_DTS_S = (0.01, 0.005)
 PEER_ITERATIONS = (1, 3)
