@@ -222,3 +222,42 @@ def test_the_mujoco_plant_stops_when_the_readers_disagree_on_the_kinematics():
     shifted.jointPlacements[1].translation += np.array([0.001, 0.0, 0.0])
     with pytest.raises(ModelError, match=r"MuJoCo puts body '\w+' 0.001 m from"):
         MujocoPlant(PartitionedDynamics(dataclasses.replace(robot, model=shifted)), 1e-3)
+
+
+DEGREE_SPRING_ARM = """<mujoco model="degree_spring">
+  <compiler angle="degree" autolimits="true"/>
+  <default>
+    <geom type="capsule" size="0.02" density="1000"/>
+    <default class="spring"><joint stiffness="5" damping="0.05" springref="10"/></default>
+  </default>
+  <worldbody>
+    <body name="upper" pos="0 0 0.1">
+      <joint name="shoulder" type="hinge" axis="0 1 0" range="-170 170" armature="0.01"/>
+      <geom fromto="0 0 0 0.35 0 0"/>
+      <body name="hand" pos="0.35 0 0">
+        <joint name="wrist" class="spring" type="hinge" axis="0 1 0" range="-90 90"/>
+        <geom fromto="0 0 0 0.15 0 0" size="0.03"/>
+        <site name="tcp" pos="0.15 0 0"/>
+      </body>
+    </body>
+  </worldbody>
+  <actuator><motor joint="shoulder" gear="50" ctrlrange="-2 2"/></actuator>
+</mujoco>"""
+
+
+def test_a_spring_rest_in_degrees_means_the_same_to_both_plants(tmp_path):
+    """A hinge's springref of 10 degrees (MuJoCo's default angle unit) is 0.1745 rad to the
+    toolkit and to the MuJoCo plant, which writes its rest positions into the file's
+    spec in the file's unit: from q = 0 (the spring deflected by 10 degrees, gravity on)
+    the two plants' zero-torque motion stays within the engines' floor for 1 s (before,
+    the MuJoCo plant took 0.1745 as degrees and stopped at its force check)."""
+    path = tmp_path / "degree_spring.xml"
+    path.write_text(DEGREE_SPRING_ARM)
+    robot = _load(path)
+    (spring,) = robot.passive_joints
+    assert spring.rest_position == pytest.approx(np.radians(10.0), rel=1e-15)
+    pin_run = _free_motion(robot, "pinocchio")
+    mj_run = _free_motion(robot, "mujoco")
+    assert pin_run.status == mj_run.status == "ok"
+    assert np.ptp(pin_run.q, axis=0).max() > MIN_MOTION_RAD
+    assert np.abs(pin_run.q - mj_run.q).max() < ENGINE_FLOOR_RAD

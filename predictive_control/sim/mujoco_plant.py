@@ -239,6 +239,10 @@ class MujocoPlant(PlantBase):
         k_all, c_all = (-np.diag(d) for d in robot.passive_torque_derivatives())
         q_rest = robot.neutral()
         known = set(robot.joint_names)
+        # The spec keeps the file's angle unit: a hinge's springref is in degrees under
+        # <compiler angle="degree"> (MuJoCo's default) and converted when compiled.
+        per_radian = 180.0 / np.pi if spec.compiler.degree else 1.0
+        hinge = mujoco.mjtJoint.mjJNT_HINGE
         for joint in spec.joints:
             if joint.name not in known:
                 raise ModelError(
@@ -256,7 +260,7 @@ class MujocoPlant(PlantBase):
             joint.damping[:] = 0.0
             joint.stiffness[0] = k_all[iv]
             joint.damping[0] = c_all[iv]
-            joint.springref = float(rest)
+            joint.springref = float(rest) * (per_radian if joint.type == hinge else 1.0)
             joint.armature = float(model.armature[iv])
             joint.frictionloss = 0.0
             joint.springdamper[:] = 0.0
