@@ -16,6 +16,7 @@ from predictive_control import (
     HalfCircle,
     JointLimitOverride,
     MultiSegmentSettings,
+    PassiveJoint,
     RobotSource,
     RunOptions,
     Start,
@@ -23,7 +24,13 @@ from predictive_control import (
     track,
 )
 from predictive_control.control.joint_limits import JointActiveSet, plan_samples
-from predictive_control.errors import InfeasiblePathError, SettingsError, StartError, TaskWarning
+from predictive_control.errors import (
+    InfeasiblePathError,
+    ModelWarning,
+    SettingsError,
+    StartError,
+    TaskWarning,
+)
 from predictive_control.experiments import registry
 from predictive_control.experiments.benchmark_arms import load_benchmark
 from predictive_control.experiments.scenario import TrackingProblem
@@ -34,6 +41,7 @@ from predictive_control.problem.linearisation import SectionLinearisation
 from predictive_control.sim.result import SimulationResult
 from predictive_control.sim.simulator import SimulationSettings
 from predictive_control.solvers.multisegment import SectionSolver
+from predictive_control.task.trajectory import StraightLine
 
 ROBOTS = Path(__file__).resolve().parent.parent / "robots"
 SERIES_ELASTIC = str(ROBOTS / "series_elastic_2link.urdf")
@@ -356,3 +364,21 @@ def test_compiled_quick_test_agrees_with_the_numpy_one():
         assert active.plan_leaves(plan) == numpy_verdict
         verdicts.append(numpy_verdict)
     assert 0 < sum(verdicts) < len(verdicts)  # both verdicts were tested
+
+
+@pytest.mark.slow
+def test_a_velocity_limit_the_tracking_pulls_past_is_kept():
+    """UR10 of example-robot-data on a 2 s line with a sprung wrist_3 (gravity on): the
+    unconstrained plan drives wrist_1 to 4.69 rad/s against its 3.2. With the velocity
+    rows' targets moved inward while the penalised plan still leaves the edge (as the
+    position rows' are), the measured motion stays inside every range and speed limit
+    and the run is ok (with fixed targets it ended 'limit', 0.34 rad/s over)."""
+    source = RobotSource("ur10", passive=(PassiveJoint("wrist_3_joint", 5.0, 0.2),))
+    robot = quiet_load("ur10", passive=source.passive, load_visuals=False)
+    tcp = PartitionedDynamics(robot).tcp_position(robot.neutral())
+    path = StraightLine(start=tuple(tcp), end=(0.6, 0.3, 0.5), duration_s=2.0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ModelWarning)
+        result = track(source, path, run=RunOptions(duration_s=2.5))
+    assert robot.joint_limits.violations(result.t, result.q, result.v) == []
+    assert result.status == "ok", result.message

@@ -189,8 +189,8 @@ class JointActiveSet:
                            self.position_margin, self._position_rows, self.window)  # fmt: skip
         vhigh, vlow = np.max(velocities, axis=1), np.min(velocities, axis=1)
         changed |= _update(self.sign_v, self.target_v, vhigh, vlow, self._vmax, -self._vmax,
-                           self.velocity_margin, self._velocity_rows, self.velocity_window,
-                           shift=False)  # fmt: skip
+                           self.velocity_margin, self._velocity_rows,
+                           self.velocity_window)  # fmt: skip
         for kind, sign in (("position", self.sign_p), ("velocity", self.sign_v)):
             for j in np.flatnonzero(np.any(sign != 0, axis=0)):
                 self.bound.add((self.limits.names[j], kind))
