@@ -21,11 +21,10 @@ Needs the ``[acados]`` extra (and a C compiler and make).
 
 from __future__ import annotations
 
-import argparse
 import statistics
 import sys
 
-from grid_pick import fastest_admissible
+from grid_pick import fastest_admissible, grid_arguments
 from threadpoolctl import threadpool_limits
 
 from predictive_control.experiments import suites
@@ -94,12 +93,7 @@ def pick(rows: list[dict]) -> tuple[float, float] | None:
 
 
 def main(argv: list[str] | None = None) -> dict:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--json", help="write the grid's rows and the pick here")
-    parser.add_argument("--repeats", type=int, default=3)
-    parser.add_argument("--duration", type=float, default=None,
-                        help="simulated time per run [s] (default: the case's 2.5 s)")  # fmt: skip
-    args = parser.parse_args(argv)
+    args = grid_arguments(__doc__.splitlines()[0], argv)
     cases = []
     for name, scenario in suites.flexible_suite().items():
         problem = scenario.build()

@@ -1,9 +1,21 @@
-"""The rule the settings grids share (``flexible_settings.py``, ``acados_flexible_settings.py``):
-of the grid points whose every case is admissible, the one whose slowest case is fastest."""
+"""The rule and command line the settings grids share (``flexible_settings.py`` and
+``acados_flexible_settings.py``): of the grid points whose every case is admissible, the
+one whose slowest case is fastest."""
 
 from __future__ import annotations
 
+import argparse
 from collections.abc import Callable, Hashable, Iterable
+
+
+def grid_arguments(description: str, argv: list[str] | None) -> argparse.Namespace:
+    """The flexible-suite grids' command line: --json, --repeats, --duration."""
+    parser = argparse.ArgumentParser(description=description)
+    parser.add_argument("--json", help="write the grid's rows and the pick here")
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--duration", type=float, default=None,
+                        help="simulated time per run [s] (default: the case's 2.5 s)")  # fmt: skip
+    return parser.parse_args(argv)
 
 
 def fastest_admissible(
