@@ -21,10 +21,10 @@ Needs the ``[acados]`` extra (and a C compiler and make).
 
 from __future__ import annotations
 
-import argparse
 import statistics
 import sys
 
+from grid_pick import fastest_admissible, grid_arguments
 from threadpoolctl import threadpool_limits
 
 from predictive_control.experiments import suites
@@ -83,26 +83,17 @@ def summarise(runs: list[dict]) -> dict:
 
 def pick(rows: list[dict]) -> tuple[float, float] | None:
     """(H, node dt) of the rule (module docstring), None when no grid point qualifies."""
-    best, best_time = None, float("inf")
-    for H in HORIZONS_S:
-        for dt in NODE_DTS_S:
-            mine = [r for r in rows if (r["horizon_s"], r["node_dt_s"]) == (H, dt)]
-            if not all(r["status"] == "ok" and r["rms_error_m"] <= suites.FLEXIBLE_RMS_FLOOR_M
-                       for r in mine):  # fmt: skip
-                continue
-            slowest = max(r["call_mean_s"] for r in mine)
-            if slowest < best_time:
-                best, best_time = (H, dt), slowest
-    return best
+    return fastest_admissible(
+        rows,
+        [(H, dt) for H in HORIZONS_S for dt in NODE_DTS_S],
+        lambda r: (r["horizon_s"], r["node_dt_s"]),
+        lambda r: r["status"] == "ok" and r["rms_error_m"] <= suites.FLEXIBLE_RMS_FLOOR_M,
+        "call_mean_s",
+    )
 
 
 def main(argv: list[str] | None = None) -> dict:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--json", help="write the grid's rows and the pick here")
-    parser.add_argument("--repeats", type=int, default=3)
-    parser.add_argument("--duration", type=float, default=None,
-                        help="simulated time per run [s] (default: the case's 2.5 s)")  # fmt: skip
-    args = parser.parse_args(argv)
+    args = grid_arguments(__doc__.splitlines()[0], argv)
     cases = []
     for name, scenario in suites.flexible_suite().items():
         problem = scenario.build()

@@ -17,9 +17,9 @@ mean t_opt.
 
 from __future__ import annotations
 
-import argparse
 import statistics
 
+from grid_pick import fastest_admissible, grid_arguments
 from threadpoolctl import threadpool_limits
 
 from predictive_control import MultiSegmentSettings
@@ -65,24 +65,13 @@ def admissible(row: dict) -> bool:
 
 def pick(rows: list[dict]) -> tuple[float, int] | None:
     """(H, K) of the rule (module docstring), None when no grid point qualifies."""
-    best, best_time = None, float("inf")
-    for H, K in GRID:
-        mine = [r for r in rows if (r["horizon_s"], r["segments"]) == (H, K)]
-        if not all(admissible(r) for r in mine):
-            continue
-        slowest = max(r["t_opt_mean_s"] for r in mine)
-        if slowest < best_time:
-            best, best_time = (H, K), slowest
-    return best
+    return fastest_admissible(
+        rows, GRID, lambda r: (r["horizon_s"], r["segments"]), admissible, "t_opt_mean_s"
+    )
 
 
 def main(argv: list[str] | None = None) -> dict:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--json", help="write the grid's rows and the pick here")
-    parser.add_argument("--repeats", type=int, default=3)
-    parser.add_argument("--duration", type=float, default=None,
-                        help="simulated time per run [s] (default: the case's 2.5 s)")  # fmt: skip
-    args = parser.parse_args(argv)
+    args = grid_arguments(__doc__.splitlines()[0], argv)
     load_kernels()
     cases = [(name, s.build(), H, K, []) for name, s in suites.flexible_suite().items()
              for H, K in GRID]  # fmt: skip
