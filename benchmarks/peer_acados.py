@@ -20,7 +20,10 @@ the ratios within a repeat (this shared machine's speed drifts). Each acados sol
 built once before the repeats; its first compile time is recorded (point
 ``PREDICTIVE_CONTROL_CACHE`` at an empty directory to measure every compile).
 
-    python benchmarks/peer_acados.py --json docs/peer_acados.json --limited --scaling
+    python benchmarks/peer_acados.py --json docs/peer_acados.json --limited --scaling \
+        --plot docs/figures/scaling_acados.png
+    python benchmarks/peer_acados.py --plot-from docs/peer_acados.json \
+        --plot docs/figures/scaling_acados.png   # redraw the figure only
     python benchmarks/peer_acados.py --quick          # a short smoke run
 
 Needs the ``[acados]`` extra (and a C compiler and make).
@@ -249,6 +252,44 @@ def scaling_rows(scaling: list[Case]) -> list[dict]:
     return rows
 
 
+def plot_scaling(rows: list[dict], path: Path) -> None:
+    """The scaling figure: per chain length f, the mean time per re-plan (ours t_opt,
+    acados' whole call and its time_tot) and the RMS error of both, the 3DoF arm's
+    figures as dashed lines; diverged runs left out (and said so in the legend)."""
+    from matplotlib.figure import Figure
+
+    chains = [r for r in rows if r["robot"].startswith("chain")]
+    base = {r["kind"]: r for r in rows if r["robot"] == "3dof"}
+    fig = Figure(figsize=(10, 4), dpi=110)
+    time_ax, rms_ax = fig.subplots(1, 2)
+    series = (
+        ("ours", "t_opt_mean_s", "ours, whole plan call (H 0.4 s, K 16)", "o-"),
+        ("acados", "t_opt_mean_s", "acados, whole re-plan call (40 x 10 ms)", "s-"),
+        ("acados", "acados_time_tot_mean_s", "acados, its time_tot", "s:"),
+    )
+    for kind, key, label, style in series:
+        mine = [r for r in chains if r["kind"] == kind and r["status"] == "ok"]
+        failed = [r["f"] for r in chains if r["kind"] == kind and r["status"] != "ok"]
+        note = f" (diverged: f = {', '.join(map(str, failed))})" if failed else ""
+        line = time_ax.semilogy([r["f"] for r in mine], [1e3 * r[key] for r in mine], style,
+                                label=label + note)  # fmt: skip
+        if kind in base and base[kind].get(key):
+            time_ax.axhline(1e3 * base[kind][key], color=line[0].get_color(), ls="--", lw=0.7)
+        if key == "t_opt_mean_s":
+            rms_ax.semilogy([r["f"] for r in mine], [1e3 * r["rms_error_m"] for r in mine],
+                            style, label=label.split(",")[0] + note)  # fmt: skip
+    time_ax.set_xlabel("chain DoF f [-]")
+    time_ax.set_ylabel("mean time per re-plan [ms]")
+    time_ax.set_title("solve time (dashed: the 3DoF arm)")
+    time_ax.legend(fontsize=7)
+    rms_ax.set_xlabel("chain DoF f [-]")
+    rms_ax.set_ylabel("RMS tracking error [mm]")
+    rms_ax.set_title("accuracy, 2 cm half circle in 2 s")
+    rms_ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path)
+
+
 def format_rows(rows: list[dict]) -> str:
     lines = [f"{'case':44} {'RMS':>7} {'max':>7} {'time_tot':>9} {'wall':>7} {'t_opt':>7}"]
     for r in rows:
@@ -280,7 +321,16 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--scaling", action="store_true", help="planar chains f = 2..12")
     parser.add_argument("--max-links", type=int, default=12)
     parser.add_argument("--quick", action="store_true", help="short runs (smoke test)")
+    parser.add_argument("--plot", type=Path, help="with --scaling: the scaling figure (PNG)")
+    parser.add_argument("--plot-from", type=Path,
+                        help="only draw --plot from the scaling rows of this JSON")  # fmt: skip
     args = parser.parse_args(argv)
+    if args.plot_from is not None:
+        import json
+
+        plot_scaling(json.loads(args.plot_from.read_text())["scaling"], args.plot)
+        print(f"wrote {args.plot}")
+        return 0
     if args.quick:
         args.repeats, args.duration, args.max_links = 1, 0.3, 3
     load_kernels()
@@ -333,6 +383,9 @@ def main(argv: list[str] | None = None) -> int:
         )
     if scaling:
         print(format_rows(doc["scaling"]))
+        if args.plot is not None:
+            plot_scaling(doc["scaling"], args.plot)
+            print(f"wrote {args.plot}")
     print(f"wrote {args.json}")
     return 0
 
