@@ -34,7 +34,6 @@ from collections.abc import Callable
 
 import numpy as np
 
-from ...control.contract import ControllerBase
 from ...control.receding_horizon import RecedingHorizonSettings, resolve_cost
 from ...control.torque_limits import TorqueLimits
 from ...errors import NumericalError, SettingsError
@@ -44,6 +43,7 @@ from ...task.tracking_task import TrackingTask
 from ...task.trajectory import Trajectory
 from .acados_availability import require_acados
 from .acados_settings import AcadosMPCSettings
+from .node_plan import NodePlanController
 from .warm_start import ShiftedGuess
 
 STEP_TOL_S = 1e-9
@@ -52,7 +52,7 @@ QP_FAILURE = 4
 """acados' status of a failed QP (``ACADOS_QP_FAILURE``)."""
 
 
-class AcadosMPC(ControllerBase):
+class AcadosMPC(NodePlanController):
     """Receding-horizon SQP-RTI peer implementing the simulator's ``Controller`` protocol
     (:mod:`~predictive_control.control.contract`), with its open-loop fast path.
 
@@ -128,12 +128,8 @@ class AcadosMPC(ControllerBase):
             reference = self.cost.posture_reference
             self._yref[:, layout.posture] = q if reference is None else reference
         self._yref_e = np.zeros(layout.tracking.stop)
-        self._xs: np.ndarray | None = None
-        self._us: np.ndarray | None = None
-        self._t_plan = t0
+        self._forget_plan(t0)
         self._next_plan = t0
-        self._section_times: list[float] = []
-        self._solve_times: list[float] = []
         self.acados_times: list[float] = []
         self.statuses: list[int] = []
 
@@ -167,8 +163,7 @@ class AcadosMPC(ControllerBase):
             )
         self._xs, self._us, self._t_plan = xs, us, t
         self._next_plan = t + s.replan_interval_s
-        self._section_times.append(t)
-        self._solve_times.append(end - start)
+        self._record_replan(t, end - start)
         self.acados_times.append(acados_s)
         self.statuses.append(status)
 
@@ -190,23 +185,7 @@ class AcadosMPC(ControllerBase):
         k = int(math.floor((t - self._t_plan) / dt + STEP_TOL_S))
         return self.limits.clip(self._us[min(max(k, 0), self.settings.n_nodes - 1)].copy())
 
-    @property
-    def section_times(self) -> list[float]:
-        """Start times of the re-plans so far [s]."""
-        return self._section_times
-
-    @property
-    def solve_times(self) -> list[float]:
-        """Wall time of each re-plan call [s] (references, warm start, acados, plan read)."""
-        return self._solve_times
-
     # -- helpers ------------------------------------------------------------------------
-    def plan(self) -> tuple[float, np.ndarray, np.ndarray]:
-        """(start time [s], states (N+1, 2f), controls (N, m)) of the current plan."""
-        if self._xs is None:
-            raise RuntimeError("no plan yet: call update() first")
-        return self._t_plan, self._xs.copy(), self._us.copy()
-
     def figures(self) -> dict[str, float | int | None]:
         """acados' own solve times (``time_tot``) and the QP failures of the run so far."""
         times = self.acados_times

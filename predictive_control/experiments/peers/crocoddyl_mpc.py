@@ -40,7 +40,6 @@ from collections.abc import Callable
 import numpy as np
 import pinocchio as pin
 
-from ...control.contract import ControllerBase
 from ...errors import NumericalError, SettingsError
 from ...model.dynamics import PartitionedDynamics
 from ...model.integration import rk4_predict
@@ -48,6 +47,7 @@ from ...model.robot import Robot
 from ...task.trajectory import Trajectory
 from .availability import require_crocoddyl
 from .crocoddyl_settings import CrocoddylMPCSettings
+from .node_plan import NodePlanController
 from .warm_start import shift_guess
 
 __all__ = ["CrocoddylMPC", "CrocoddylMPCSettings", "shift_guess"]
@@ -56,7 +56,7 @@ STEP_TOL_S = 1e-9
 """Slack when comparing simulation times with re-planning instants [s]."""
 
 
-class CrocoddylMPC(ControllerBase):
+class CrocoddylMPC(NodePlanController):
     """Receding-horizon FDDP peer implementing the simulator's ``Controller`` protocol.
 
     Args:
@@ -110,15 +110,11 @@ class CrocoddylMPC(ControllerBase):
         The state regularisation (if any) pulls towards (q, 0), the start posture at rest.
         """
         self.ocp.set_state_reference(np.concatenate([q, np.zeros(self.robot.nv)]))
-        self._xs: np.ndarray | None = None
-        self._us: np.ndarray | None = None
+        self._forget_plan(t0)
         self._K: np.ndarray | None = None
-        self._t_plan = t0
         self._next_plan = t0
         self._hermite: dict[int, tuple[np.ndarray, ...]] = {}
         self._pending: deque[tuple[float, np.ndarray, np.ndarray, np.ndarray]] = deque()
-        self._section_times: list[float] = []
-        self._solve_times: list[float] = []
         self.fddp_times: list[float] = []
         self.plan_costs: list[float] = []
 
@@ -160,8 +156,7 @@ class CrocoddylMPC(ControllerBase):
         if s.delay_s == 0 or self._xs is None:  # (the first plan also holds until t_new)
             self._activate(t_new if self._xs is None else t)
         self._next_plan = t + s.replan_interval_s
-        self._section_times.append(t)
-        self._solve_times.append(end - start)
+        self._record_replan(t, end - start)
         self.fddp_times.append(end - solve_start)
         self.plan_costs.append(self.ocp.cost)
 
@@ -229,23 +224,7 @@ class CrocoddylMPC(ControllerBase):
             u = np.clip(u, -self._limits, self._limits)
         return u
 
-    @property
-    def section_times(self) -> list[float]:
-        """Start times of the re-plans so far [s]."""
-        return self._section_times
-
-    @property
-    def solve_times(self) -> list[float]:
-        """Wall time of each re-plan [s] (references + warm start + FDDP)."""
-        return self._solve_times
-
     # -- helpers ------------------------------------------------------------------------
-    def plan(self) -> tuple[float, np.ndarray, np.ndarray]:
-        """(start time [s], states (N+1, 2f), controls (N, m)) of the current plan."""
-        if self._xs is None:
-            raise RuntimeError("no plan yet: call update() first")
-        return self._t_plan, self._xs.copy(), self._us.copy()
-
     def _plan_state(self, k: int, tau: float) -> np.ndarray:
         """The plan's state at ``tau`` [s] into node k by cubic Hermite interpolation.
 
