@@ -12,6 +12,8 @@ from predictive_control.errors import SettingsError
 from predictive_control.experiments.front import (
     FrontConfig,
     front_ratios,
+    our_label,
+    peer_front_ratios,
     quick_config,
 )
 from predictive_control.experiments.peers import crocoddyl_available
@@ -56,14 +58,40 @@ def test_no_peer_as_accurate_is_said():
     assert front_ratios(rows) == [{"ours": "ours", "peer": None}]
 
 
+def test_each_peer_row_gets_the_fastest_of_ours_as_accurate():
+    """The floors' view: for each peer row the fastest of our rows with RMS <= the peer's
+    (a faster but less accurate row of ours is skipped), and a peer row that none of ours
+    reaches names none."""
+    rows = [
+        _row("ours fast", "vpc-multisegment", 3.5, [1.0, 1.0, 1.0]),
+        _row("ours slow", "vpc-multisegment", 2.0, [3.0, 2.0, 4.0]),
+        _row("peer coarse", "acados-rti", 3.6, [2.0, 2.0, 2.0]),
+        _row("peer fine", "acados-rti", 2.5, [4.0, 4.0, 4.0]),
+        _row("peer finest", "acados-rti", 1.0, [9.0, 9.0, 9.0]),
+    ]
+    coarse, fine, finest = peer_front_ratios(rows)
+    assert (coarse["ours"], coarse["peer"]) == ("ours fast", "peer coarse")
+    assert coarse["ratio_t_mean"] == pytest.approx(0.5)
+    assert (fine["ours"], fine["peer"]) == ("ours slow", "peer fine")
+    assert fine["ratio_t_mean"] == pytest.approx(0.75)  # median of 3/4, 2/4, 4/4
+    assert fine["ratio_rms"] == pytest.approx(0.8)
+    assert finest == {"ours": None, "peer": "peer finest"}
+
+
 def test_front_grid_is_the_issue_grid():
-    """The default front is ours over 7 (H, K) (25 ms segments over 0.4-1.2 s, and H 0.8 s
-    / K 24 and H 1.2 s / K 60 for the acados grids) and the peer over 2 x 2 x 2 x 2 per
-    actuation model, all with our cost (weights, re-planning, terminal weight)."""
+    """The default front is ours over 11 configurations (25 ms segments over 0.4-1.2 s,
+    H 0.8 s / K 24 and H 1.2 s / K 58-60 for the acados grids, four with the order-1
+    reference fit) and the peer over 2 x 2 x 2 x 2 per actuation model, all with our cost
+    (weights, re-planning, terminal weight)."""
     config = FrontConfig()
     peers = config.peer_settings()
-    ours = [(st.horizon_s, st.segments) for st in config.our_settings()]
-    assert ours == [(0.4, 8), (0.4, 16), (0.6, 24), (0.8, 24), (0.8, 32), (1.2, 48), (1.2, 60)]
+    ours = [(st.horizon_s, st.segments, st.basis.order) for st in config.our_settings()]
+    assert ours == [(0.4, 8, 2), (0.4, 8, 1), (0.4, 16, 2), (0.6, 24, 2), (0.8, 24, 2),
+                    (0.8, 24, 1), (0.8, 32, 2), (1.2, 48, 2), (1.2, 58, 1), (1.2, 60, 2),
+                    (1.2, 60, 1)]  # fmt: skip
+    labels = [our_label(st) for st in config.our_settings()]
+    assert labels[:2] == ["vpc-multisegment H 0.4 s, K 8", "vpc-multisegment H 0.4 s, K 8, poly1"]
+    assert len(set(labels)) == len(labels)
     assert len(peers) == 16 * len(config.peer_actuations)
     ours = config.multisegment
     for st in peers:
@@ -77,6 +105,10 @@ def test_bad_front_config_is_refused():
         FrontConfig(repeats=0)
     with pytest.raises(SettingsError, match="peer_integrators"):
         FrontConfig(peer_integrators=("rk2",))
+    with pytest.raises(SettingsError, match="ours"):
+        FrontConfig(ours=((0.4,),))
+    with pytest.raises(SettingsError, match="basis order"):
+        FrontConfig(ours=((0.4, 8, 13),)).our_settings()
 
 
 @pytest.mark.slow

@@ -31,6 +31,7 @@ import numpy as np
 from ..control.multisegment import MultiSegmentSettings
 from ..errors import PredictiveControlError, SettingsError
 from ..model.dynamics import PartitionedDynamics
+from ..problem.basis import TimeBasis
 from ..sim.result import SimulationResult
 from ..sim.simulator import SimulationSettings, simulate
 from .benchmark import BenchmarkConfig, run_case
@@ -38,11 +39,19 @@ from .benchmark_arms import load_benchmark
 from .peers.acados_front import ACADOS_NODES
 from .peers.crocoddyl_settings import ACTUATIONS, INTEGRATORS, CrocoddylMPCSettings
 
-OURS_FRONT = ((0.4, 8), (0.4, 16), (0.6, 24), (0.8, 24), (0.8, 32), (1.2, 48), (1.2, 60))
-"""Our (horizon H [s], segments K) configurations: 25 ms segments over 0.4-1.2 s, and the
-segment lengths that reach the acados grids' accuracy in fewer segments or more (on the
-3DoF arm the error follows the segment length: H 0.8 s / K 24 tracks at 0.729 mm, below
-acados 80 x 10 ms; H 1.2 s / K 60 at 0.532 mm, below 120 x 10 ms)."""
+OURS_FRONT = (
+    (0.4, 8), (0.4, 8, 1), (0.4, 16), (0.6, 24), (0.8, 24), (0.8, 24, 1), (0.8, 32),
+    (1.2, 48), (1.2, 58, 1), (1.2, 60), (1.2, 60, 1),
+)  # fmt: skip
+"""Our configurations (horizon H [s], segments K[, polynomial order of the reference
+fit]): 25 ms segments over 0.4-1.2 s, and the segment lengths that reach the acados
+grids' accuracy in fewer segments or more (on the 3DoF arm the error follows the segment
+length: H 0.8 s / K 24 tracks at 0.729 mm, below acados 80 x 10 ms; H 1.2 s / K 58-60
+at 0.532-0.534 mm, below 120 x 10 ms). Without an order: the settings' basis (poly2 by
+default). With order 1 the segments' reference fit r_d(t) ~ a + b t has one basis
+function fewer (N = nz + 2 states in the flows instead of nz + 3): on segments of 20-25
+ms the fit's error is far below the tracking error (3DoF arm, H 1.2 s / K 48: 0.5472 mm
+with poly1 and with poly2), at about 0.9x the time."""
 PEER_INTEGRATORS = ("euler", "rk4")
 PEER_NODE_DTS_S = (0.01, 0.005)
 PEER_ITERATIONS = (1, 3)
@@ -59,7 +68,7 @@ class FrontConfig:
 
     Attributes:
         arm: Benchmark arm ("3dof" or "4dof").
-        ours: Our (H [s], K) pairs.
+        ours: Our (H [s], K) pairs, or (H [s], K, polynomial order of the basis).
         peer_integrators, peer_node_dts_s, peer_iterations, peer_horizons_s: The peer's
             grid (all combinations).
         peer_actuations: Spring-damper actuation models of the peer ("native" is the
@@ -73,7 +82,7 @@ class FrontConfig:
     """
 
     arm: str = "3dof"
-    ours: tuple[tuple[float, int], ...] = OURS_FRONT
+    ours: tuple[tuple[float, int] | tuple[float, int, int], ...] = OURS_FRONT
     peer_integrators: tuple[str, ...] = PEER_INTEGRATORS
     peer_node_dts_s: tuple[float, ...] = PEER_NODE_DTS_S
     peer_iterations: tuple[int, ...] = PEER_ITERATIONS
@@ -86,6 +95,11 @@ class FrontConfig:
     multisegment: MultiSegmentSettings = field(default_factory=MultiSegmentSettings)
 
     def __post_init__(self) -> None:
+        for entry in self.ours:
+            if len(entry) not in (2, 3) or not entry[0] > 0 or int(entry[1]) < 1:
+                raise SettingsError(
+                    "ours", entry, "write (H [s] > 0, K >= 1) or (H, K, basis order)"
+                )
         if not (isinstance(self.repeats, int) and self.repeats >= 1):
             raise SettingsError("repeats", self.repeats, "must be an integer >= 1")
         if not self.duration_s > 0:
@@ -125,7 +139,13 @@ class FrontConfig:
 
     def our_settings(self) -> list[MultiSegmentSettings]:
         """Every configuration of ours."""
-        return [replace(self.multisegment, horizon_s=h, segments=k) for h, k in self.ours]
+        out = []
+        for horizon_s, segments, *order in self.ours:
+            st = replace(self.multisegment, horizon_s=horizon_s, segments=segments)
+            if order:
+                st = replace(st, basis=TimeBasis(kind="polynomial", order=int(order[0])))
+            out.append(st)
+        return out
 
 
 def quick_config() -> FrontConfig:
@@ -143,8 +163,9 @@ def quick_config() -> FrontConfig:
 
 
 def our_label(st: MultiSegmentSettings) -> str:
-    """e.g. "vpc-multisegment H 0.4 s, K 16"."""
-    return f"{OURS} H {st.horizon_s:g} s, K {st.segments}"
+    """e.g. "vpc-multisegment H 0.4 s, K 16" (the default basis), "... K 58, poly1"."""
+    basis = "" if st.basis == TimeBasis() else f", {st.basis.describe()}"
+    return f"{OURS} H {st.horizon_s:g} s, K {st.segments}{basis}"
 
 
 def peer_label(st: CrocoddylMPCSettings) -> str:
@@ -178,7 +199,8 @@ def _cases(
     config: FrontConfig, notify: Callable[[str], None] | None = None
 ) -> Iterator[tuple[str, dict[str, Any], Callable]]:
     for st in config.our_settings():
-        settings = {"horizon_s": st.horizon_s, "segments": st.segments}
+        settings = {"horizon_s": st.horizon_s, "segments": st.segments,
+                    "basis": st.basis.describe()}  # fmt: skip
         yield (
             our_label(st),
             {"controller": OURS, **settings},
@@ -295,7 +317,36 @@ def front_ratios(
         configuration is as accurate), ``ratio_rms``, ``ratio_max``, ``ratio_J``,
         ``ratio_t_mean`` (median, with ``ratio_t_mean_range``), ``ratio_t_max``.
     """
-    peers = [
+    peers = _peer_rows(rows, actuation, peer)
+    out = []
+    for mine in (r for r in rows if r["controller"] == OURS and _ok(r)):
+        good = [p for p in peers if p["rms_error_m"] <= mine["rms_error_m"]]
+        best = min(good, key=lambda p: p["t_opt_mean_s"]) if good else None
+        out.append(_pair(mine, best))
+    return out
+
+
+def peer_front_ratios(
+    rows: list[dict[str, Any]], actuation: str | None = None, peer: str | None = None
+) -> list[dict[str, Any]]:
+    """The other way round (the view of issue 22's floors): for each peer row, the fastest
+    of our rows with RMS <= the peer's, and ours / peer (ratios as :func:`front_ratios`;
+    ``ours`` None when none of ours is as accurate).
+
+    Returns:
+        One dict per peer row, with the keys of :func:`front_ratios`.
+    """
+    ours = [r for r in rows if r["controller"] == OURS and _ok(r)]
+    out = []
+    for theirs in _peer_rows(rows, actuation, peer):
+        good = [m for m in ours if m["rms_error_m"] <= theirs["rms_error_m"]]
+        best = min(good, key=lambda m: m["t_opt_mean_s"]) if good else None
+        out.append(_pair(best, theirs))
+    return out
+
+
+def _peer_rows(rows, actuation, peer) -> list[dict[str, Any]]:
+    return [
         r
         for r in rows
         if r["controller"] != OURS
@@ -303,29 +354,32 @@ def front_ratios(
         and _ok(r)
         and actuation in (None, r.get("actuation"))
     ]
-    out = []
-    for mine in (r for r in rows if r["controller"] == OURS and _ok(r)):
-        good = [p for p in peers if p["rms_error_m"] <= mine["rms_error_m"]]
-        entry: dict[str, Any] = {"ours": mine["label"], "peer": None}
-        if good:
-            best = min(good, key=lambda p: p["t_opt_mean_s"])
-            per_repeat = [
-                a["t_opt_mean_s"] / b["t_opt_mean_s"] for a, b in zip(mine["runs"], best["runs"])
-            ]
-            per_repeat_max = [
-                a["t_opt_max_s"] / b["t_opt_max_s"] for a, b in zip(mine["runs"], best["runs"])
-            ]
-            entry.update(
-                peer=best["label"],
-                ratio_rms=mine["rms_error_m"] / best["rms_error_m"],
-                ratio_max=mine["max_error_m"] / best["max_error_m"],
-                ratio_J=mine["achieved_cost"] / best["achieved_cost"],
-                ratio_t_mean=statistics.median(per_repeat),
-                ratio_t_mean_range=[min(per_repeat), max(per_repeat)],
-                ratio_t_max=statistics.median(per_repeat_max),
-            )
-        out.append(entry)
-    return out
+
+
+def _pair(mine: dict[str, Any] | None, theirs: dict[str, Any] | None) -> dict[str, Any]:
+    """ours / peer of two rows (times: medians over the repeats of the ratio within each
+    repeat); only the labels when one of them is None."""
+    entry: dict[str, Any] = {
+        "ours": None if mine is None else mine["label"],
+        "peer": None if theirs is None else theirs["label"],
+    }
+    if mine is None or theirs is None:
+        return entry
+    per_repeat = [
+        a["t_opt_mean_s"] / b["t_opt_mean_s"] for a, b in zip(mine["runs"], theirs["runs"])
+    ]
+    per_repeat_max = [
+        a["t_opt_max_s"] / b["t_opt_max_s"] for a, b in zip(mine["runs"], theirs["runs"])
+    ]
+    entry.update(
+        ratio_rms=mine["rms_error_m"] / theirs["rms_error_m"],
+        ratio_max=mine["max_error_m"] / theirs["max_error_m"],
+        ratio_J=mine["achieved_cost"] / theirs["achieved_cost"],
+        ratio_t_mean=statistics.median(per_repeat),
+        ratio_t_mean_range=[min(per_repeat), max(per_repeat)],
+        ratio_t_max=statistics.median(per_repeat_max),
+    )
+    return entry
 
 
 def callback_share(

@@ -8,7 +8,7 @@ from typing import Any
 
 from ..sim.result import write_json
 from .benchmark import machine_description
-from .front import FrontConfig, callback_share, front_ratios, run_front
+from .front import FrontConfig, callback_share, front_ratios, peer_front_ratios, run_front
 
 
 def format_front(rows: list[dict[str, Any]]) -> str:
@@ -39,11 +39,15 @@ def format_front(rows: list[dict[str, Any]]) -> str:
 
 
 def format_ratios(ratios: list[dict[str, Any]]) -> str:
-    """Ours / the fastest peer configuration at equal or better RMS."""
+    """Ours / the fastest peer configuration at equal or better RMS (or, from
+    :func:`~.front.peer_front_ratios`, the fastest of ours as accurate as a peer's)."""
     lines = []
     for e in ratios:
         if e["peer"] is None:
             lines.append(f"{e['ours']}: no peer configuration is as accurate")
+            continue
+        if e["ours"] is None:
+            lines.append(f"{e['peer']}: none of our configurations is as accurate")
             continue
         lo, hi = e["ratio_t_mean_range"]
         lines.append(
@@ -117,6 +121,7 @@ def run_and_write(
     doc["rows"] = rows
     doc["complete"] = True
     doc["ratios"] = front_ratios(rows)
+    doc["peer_ratios"] = peer_front_ratios(rows)
     crocoddyl = "crocoddyl" in config.peers
     doc["ratios_python_actuation"] = (
         front_ratios(rows, actuation="python")
@@ -131,6 +136,8 @@ def run_and_write(
     print(format_front(rows))
     print("ours / fastest peer configuration with equal or better RMS:")
     print(format_ratios(doc["ratios"]))
+    print("for each peer configuration, the fastest of ours with equal or better RMS:")
+    print(format_ratios(doc["peer_ratios"]))
     for name, ratios in doc.get("ratios_by_peer", {}).items():
         print(f"the same against {name} only:")
         print(format_ratios(ratios))
