@@ -91,10 +91,11 @@ class MultiSegmentPlan:
         """w_k(sigma) of every segment at some local times sigma [s] (from the series of
         the flows), shape (K, nz + n) each."""
         self.consistency_gap = consistency_gap
-        self.torque_model = torque_model
-        """The linear model of the torque on each segment (:class:`TorqueModel`), or None."""
         """max_k |y_plan(middle of segment k) - y_k| [rad]: how far the plan strays from
         the points its linear models were built at (tangent space)."""
+        self.torque_model = torque_model
+        """The linear model of the torque on each segment (:class:`TorqueModel`), or None."""
+        self._ends: np.ndarray | None = None
 
     @cached_property
     def reference(self) -> ReferenceSolve:
@@ -138,11 +139,12 @@ class MultiSegmentPlan:
         return k, s - k * self.segment_s
 
     def ends(self) -> np.ndarray:
-        """Augmented states at the segment ends w_k(h), shape (K, nz + n)."""
-        nz = self.nz
-        return (
-            np.einsum("kij,kj->ki", self.flow[:, :, :nz], self.starts[:, :nz]) + self.flow[:, :, nz]
-        )
+        """Augmented states at the segment ends w_k(h), shape (K, nz + n) (computed once
+        and shared: not to be written to; writable, as the compiled limit test takes the
+        samples as one array type)."""
+        if self._ends is None:
+            self._ends = _segment_ends(self.flow, self.starts, self.nz)
+        return self._ends
 
     def states_in_segments(self, sigma: float) -> np.ndarray:
         """z_k(sigma) of every segment for one local time sigma in [0, h], shape (K, nz)."""
@@ -316,6 +318,22 @@ class MultiSegmentPlan:
 
 
 @jit_exact
+def _segment_ends(flow, starts, nz):
+    """w_k(h) = Phi_k w_k(0)[:nz] + gamma_k of every segment (``flow`` (K, N, nz + 1):
+    [Phi_k | gamma_k]), shape (K, N): a loop, a fifth of the time of numpy's batched
+    product on a 3DoF arm's section."""
+    K, N = flow.shape[0], flow.shape[1]
+    out = np.empty((K, N))
+    for k in range(K):
+        for i in range(N):
+            acc = flow[k, i, nz]
+            for j in range(nz):
+                acc += flow[k, i, j] * starts[k, j]
+            out[k, i] = acc
+    return out
+
+
+@jit_exact
 def _split_states(W, first, count, q_start, y0, y1, y2):
     """(q_start + y, y', y'') of the states W[first : first + count] (y, y', y'' at
     the offsets y0, y1, y2 of z), shape (3, count, f): one array, each (count, f) block
@@ -346,6 +364,7 @@ def warm_up() -> None:
     A, w = np.zeros((2, 2)), np.ones(2)
     W = kernels.propagate_chain(A, w, 0.5, w, 2)
     _split_states(W, 0, 2, np.zeros(1), 0, 0, 1)
+    _segment_ends(np.zeros((2, 3, 3)), np.zeros((2, 3)), 2)
     _chain_points(A, w, 0.5, w, 2, 0, 2, np.zeros(1), 0, 0, 1)
 
 
