@@ -23,7 +23,7 @@ SAME_PLAN_TOL = 1e-7
 """Compiled and numpy solvers of one linear problem agree to rounding (relative; the
 bound of tests/test_cost_terms.py)."""
 CHAIN_RADIUS_M = 0.02
-"""The scaling study's chain task (benchmarks/peer_acados.py chain_problem): a 2 cm half
+"""The scaling study's chain task (benchmarks/scaling_study.py chain_problem): a 2 cm half
 circle in 2 s from the TCP, the chain bent 0.3 rad at every motor, at rest."""
 CHAIN_PATH_S = 2.0
 CHAIN_BEND_RAD = 0.3

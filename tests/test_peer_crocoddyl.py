@@ -341,10 +341,13 @@ def test_example_main_runs(capsys):
         ("torque_limits", (33.0, -26.0)),
         ("torque_limits", [33.0, 26.0]),
         ("state_weight", -1.0),
+        ("threads", 0),
+        ("threads", 1.5),
     ],
 )
 def test_bad_peer_settings_are_refused(field, value):
-    """Unknown integrators, actuations, effort terms and bad limits fail when built."""
+    """Unknown integrators, actuations, effort terms, bad limits and thread counts fail when
+    built."""
     with pytest.raises(SettingsError, match=field):
         CrocoddylMPCSettings(**{field: value})
 

@@ -167,6 +167,8 @@ class CrocoddylProblem:
         self.problem = crocoddyl.ShootingProblem(
             self._x_reference.copy(), self.running_models, self.terminal_model
         )
+        if settings.threads is not None:
+            self.problem.nthreads = settings.threads
         if settings.torque_limits is None:
             self.solver = crocoddyl.SolverFDDP(self.problem)
         else:

@@ -60,6 +60,10 @@ class CrocoddylMPCSettings:
         delay_s: Computation delay [s]: each plan applies from the measurement time plus
             this, solved from the state the peer's own model predicts over it under the
             controls applied meanwhile (as our controllers' ``delay_s``).
+        threads: Threads of Crocoddyl's node evaluations (``ShootingProblem.nthreads``:
+            OpenMP over the nodes' calc / calcDiff); None (default) keeps Crocoddyl's own
+            default, the machine's cores. Our controllers run on one thread (the
+            simulator limits the thread pools to one).
     """
 
     w_r: float = 2000.0
@@ -77,6 +81,7 @@ class CrocoddylMPCSettings:
     state_weight: float = 0.0
     effort_residual: str = "control"
     delay_s: float = 0.0
+    threads: int | None = None
 
     def __post_init__(self) -> None:
         if not (isinstance(self.delay_s, (int, float)) and 0 <= self.delay_s < math.inf):
@@ -96,6 +101,8 @@ class CrocoddylMPCSettings:
             raise SettingsError(
                 "replan_interval_s", self.replan_interval_s, "must not exceed the horizon"
             )
+        if self.threads is not None and not (isinstance(self.threads, int) and self.threads >= 1):
+            raise SettingsError("threads", self.threads, "an integer >= 1, or None")
         for name in ("iterations", "initial_iterations"):
             value = getattr(self, name)
             if not (isinstance(value, int) and value >= 1):
