@@ -463,6 +463,29 @@ def test_regularisation_residuals():
     assert np.linalg.norm(g) > 1.0  # gravity acts in this plane: the check is not trivial
 
 
+THREADS_PLAN_TOL = 1e-9
+"""Node evaluations split over threads sum the same terms per node; 100 cold-start FDDP
+iterations of O(1e2) N m torques may differ at ~1e-12 by reduction order; 1e-9 leaves
+margin and still catches any change of the problem (torques differ by >= 1e-3)."""
+
+
+@needs_crocoddyl
+def test_thread_setting_reaches_the_shooting_problem_and_keeps_the_plan():
+    """``threads`` sets Crocoddyl's node threads (None keeps its default); one thread and
+    the default plan the same first step to rounding (the nodes are independent)."""
+    from predictive_control.experiments.peers import CrocoddylMPC
+
+    bench = load_benchmark("3dof")
+    plans = []
+    for threads in (None, 1):
+        mpc = CrocoddylMPC(bench.robot, bench.trajectory, CrocoddylMPCSettings(threads=threads))
+        assert threads is None or mpc.ocp.problem.nthreads == threads
+        mpc.reset(0.0, bench.q0, np.zeros(3))
+        mpc.update(0.0, bench.q0, np.zeros(3), lambda: np.zeros(3))
+        plans.append(mpc.plan()[2])
+    np.testing.assert_allclose(plans[0], plans[1], rtol=THREADS_PLAN_TOL, atol=THREADS_PLAN_TOL)
+
+
 @needs_crocoddyl
 def test_peer_runs_on_a_tracking_problem():
     """run_crocoddyl simulates any TrackingProblem: 0.2 s of the 3DoF arm's half circle
