@@ -341,10 +341,13 @@ def test_example_main_runs(capsys):
         ("torque_limits", (33.0, -26.0)),
         ("torque_limits", [33.0, 26.0]),
         ("state_weight", -1.0),
+        ("threads", 0),
+        ("threads", 1.5),
     ],
 )
 def test_bad_peer_settings_are_refused(field, value):
-    """Unknown integrators, actuations, effort terms and bad limits fail when built."""
+    """Unknown integrators, actuations, effort terms, bad limits and thread counts fail when
+    built."""
     with pytest.raises(SettingsError, match=field):
         CrocoddylMPCSettings(**{field: value})
 
@@ -458,6 +461,29 @@ def test_regularisation_residuals():
     tau = robot.H @ u + robot.passive_torque(x[:3], x[3:])
     np.testing.assert_allclose(effort_r, tau - g, atol=1e-10)
     assert np.linalg.norm(g) > 1.0  # gravity acts in this plane: the check is not trivial
+
+
+THREADS_PLAN_TOL = 1e-9
+"""Node evaluations split over threads sum the same terms per node; 100 cold-start FDDP
+iterations of O(1e2) N m torques may differ at ~1e-12 by reduction order; 1e-9 leaves
+margin and still catches any change of the problem (torques differ by >= 1e-3)."""
+
+
+@needs_crocoddyl
+def test_thread_setting_reaches_the_shooting_problem_and_keeps_the_plan():
+    """``threads`` sets Crocoddyl's node threads (None keeps its default); one thread and
+    the default plan the same first step to rounding (the nodes are independent)."""
+    from predictive_control.experiments.peers import CrocoddylMPC
+
+    bench = load_benchmark("3dof")
+    plans = []
+    for threads in (None, 1):
+        mpc = CrocoddylMPC(bench.robot, bench.trajectory, CrocoddylMPCSettings(threads=threads))
+        assert threads is None or mpc.ocp.problem.nthreads == threads
+        mpc.reset(0.0, bench.q0, np.zeros(3))
+        mpc.update(0.0, bench.q0, np.zeros(3), lambda: np.zeros(3))
+        plans.append(mpc.plan()[2])
+    np.testing.assert_allclose(plans[0], plans[1], rtol=THREADS_PLAN_TOL, atol=THREADS_PLAN_TOL)
 
 
 @needs_crocoddyl
