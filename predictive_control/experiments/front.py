@@ -51,7 +51,7 @@ at 0.532-0.534 mm, below 120 x 10 ms). Without an order: the settings' basis (po
 default). With order 1 the segments' reference fit r_d(t) ~ a + b t has one basis
 function fewer (N = nz + 2 states in the flows instead of nz + 3): on segments of 20-25
 ms the fit's error is far below the tracking error (3DoF arm, H 1.2 s / K 48: 0.5472 mm
-with poly1 and with poly2), at about 0.9x the time."""
+with poly1 and with poly2), in 0.97-0.98x the time (``docs/front_acados.json``)."""
 PEER_INTEGRATORS = ("euler", "rk4")
 PEER_NODE_DTS_S = (0.01, 0.005)
 PEER_ITERATIONS = (1, 3)

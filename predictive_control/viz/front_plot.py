@@ -64,7 +64,7 @@ def plot_front(
             _short(row),
             (row["t_opt_mean_s"] * 1e3, row["rms_error_m"] * 1e3),
             textcoords="offset points",
-            xytext=(4, 3),
+            xytext=(4, -9) if _is_variant(row) else (4, 3),  # (variants below: no overlap)
             fontsize=6,
         )
     ax.set_xlabel("mean solve time per re-plan t_opt [ms]")
@@ -81,7 +81,13 @@ def plot_front(
     return out
 
 
+def _is_variant(row: dict[str, Any]) -> bool:
+    """A configuration of ours with a basis other than the default (e.g. poly1)."""
+    return row["controller"] == "vpc-multisegment" and row.get("basis", "poly2") != "poly2"
+
+
 def _short(row: dict[str, Any]) -> str:
     if row["controller"] == "vpc-multisegment":
-        return f"{row['horizon_s']:g}/{row['segments']}"
+        basis = f" {row['basis']}" if _is_variant(row) else ""
+        return f"{row['horizon_s']:g}/{row['segments']}{basis}"
     return f"{row['horizon_s']:g} s {row['node_dt_s'] * 1e3:g} ms {row['iterations']}it"
