@@ -79,18 +79,21 @@ def test_each_peer_row_gets_the_fastest_of_ours_as_accurate():
 
 
 def test_front_grid_is_the_issue_grid():
-    """The default front is ours over 11 configurations (25 ms segments over 0.4-1.2 s,
-    H 0.8 s / K 24 and H 1.2 s / K 58-60 for the acados grids, four with the order-1
-    reference fit) and the peer over 2 x 2 x 2 x 2 per actuation model, all with our cost
-    (weights, re-planning, terminal weight)."""
+    """The default front is ours over 13 configurations (25 ms segments over 0.4-1.2 s,
+    H 0.8 s / K 24 and H 1.15-1.2 s / K 44-60 for the acados grids, some with the order-1
+    reference fit and the end-average linearisation) and the peer over 2 x 2 x 2 x 2 per
+    actuation model, all with our cost (weights, re-planning, terminal weight)."""
     config = FrontConfig()
     peers = config.peer_settings()
-    ours = [(st.horizon_s, st.segments, st.basis.order) for st in config.our_settings()]
-    assert ours == [(0.4, 8, 2), (0.4, 8, 1), (0.4, 16, 2), (0.6, 24, 2), (0.8, 24, 2),
-                    (0.8, 24, 1), (0.8, 32, 2), (1.2, 48, 2), (1.2, 58, 1), (1.2, 60, 2),
-                    (1.2, 60, 1)]  # fmt: skip
+    ours = [(st.horizon_s, st.segments, st.basis.order, st.linearisation[0])
+            for st in config.our_settings()]  # fmt: skip
+    assert ours == [(0.4, 8, 2, "p"), (0.4, 8, 1, "p"), (0.4, 16, 2, "p"), (0.6, 24, 2, "p"),
+                    (0.8, 24, 2, "p"), (0.8, 24, 1, "p"), (0.8, 32, 2, "p"), (1.2, 48, 2, "p"),
+                    (1.15, 44, 1, "e"), (1.2, 46, 1, "e"), (1.2, 48, 1, "e"), (1.2, 60, 2, "p"),
+                    (1.2, 60, 1, "p")]  # fmt: skip
     labels = [our_label(st) for st in config.our_settings()]
     assert labels[:2] == ["vpc-multisegment H 0.4 s, K 8", "vpc-multisegment H 0.4 s, K 8, poly1"]
+    assert labels[9] == "vpc-multisegment H 1.2 s, K 46, poly1, end_average"
     assert len(set(labels)) == len(labels)
     assert len(peers) == 16 * len(config.peer_actuations)
     ours = config.multisegment
@@ -107,6 +110,8 @@ def test_bad_front_config_is_refused():
         FrontConfig(peer_integrators=("rk2",))
     with pytest.raises(SettingsError, match="ours"):
         FrontConfig(ours=((0.4,),))
+    with pytest.raises(SettingsError, match="linearisation"):
+        FrontConfig(ours=((0.4, 8, 2, "midway"),)).our_settings()
     with pytest.raises(SettingsError, match="basis order"):
         FrontConfig(ours=((0.4, 8, 13),)).our_settings()
 

@@ -41,17 +41,26 @@ from .peers.crocoddyl_settings import ACTUATIONS, INTEGRATORS, CrocoddylMPCSetti
 
 OURS_FRONT = (
     (0.4, 8), (0.4, 8, 1), (0.4, 16), (0.6, 24), (0.8, 24), (0.8, 24, 1), (0.8, 32),
-    (1.2, 48), (1.2, 58, 1), (1.2, 60), (1.2, 60, 1),
+    (1.2, 48), (1.15, 44, 1, "end_average"), (1.2, 46, 1, "end_average"),
+    (1.2, 48, 1, "end_average"), (1.2, 60), (1.2, 60, 1),
 )  # fmt: skip
 """Our configurations (horizon H [s], segments K[, polynomial order of the reference
-fit]): 25 ms segments over 0.4-1.2 s, and the segment lengths that reach the acados
-grids' accuracy in fewer segments or more (on the 3DoF arm the error follows the segment
-length: H 0.8 s / K 24 tracks at 0.729 mm, below acados 80 x 10 ms; H 1.2 s / K 58-60
-at 0.532-0.534 mm, below 120 x 10 ms). Without an order: the settings' basis (poly2 by
-default). With order 1 the segments' reference fit r_d(t) ~ a + b t has one basis
-function fewer (N = nz + 2 states in the flows instead of nz + 3): on segments of 20-25
-ms the fit's error is far below the tracking error (3DoF arm, H 1.2 s / K 48: 0.5472 mm
-with poly1 and with poly2), in 0.97-0.98x the time (``docs/front_acados.json``)."""
+fit[, linearisation]]): 25 ms segments over 0.4-1.2 s, and the segment lengths that reach
+the acados grids' accuracy in fewer segments or more (on the 3DoF arm the error follows
+the segment length: H 0.8 s / K 24 tracks at 0.729 mm, below acados 80 x 10 ms; H 1.2 s
+/ K 58-60 at 0.532-0.534 mm, below 120 x 10 ms). Without an order: the settings' basis
+(poly2 by default); without a linearisation the settings' ("previous_plan").
+
+With order 1 the segments' reference fit r_d(t) ~ a + b t has one basis function fewer
+(N = nz + 2 states in the flows instead of nz + 3): on segments of 20-33 ms the fit's
+error is far below the tracking error (3DoF arm, H 1.2 s / K 48: 0.5472 mm with poly1 and
+with poly2), in 0.97-0.98x the time (``docs/front_acados.json``). With "end_average"
+(each segment linearised at the mean of the previous plan's states at its ends) H 1.2 s
+tracks at 0.533 mm with K 46 and 0.530 mm with K 48 (0.547 mm at K 48 with
+"previous_plan"), H 1.15 s / K 44 at 0.534 mm; at H 0.4 s / K 8 and 0.8 s / K 24 it is the
+less accurate (3.579 and 0.735 mm against 3.521 and 0.729), so it is only in the front
+near 1.2 s. (Near 1.2 s the error is not monotone in H or K: 0.538 mm at H 1.2 s / K 44,
+0.553 at H 1.25 s / K 46, so these points are measured picks, not a trend.)"""
 PEER_INTEGRATORS = ("euler", "rk4")
 PEER_NODE_DTS_S = (0.01, 0.005)
 PEER_ITERATIONS = (1, 3)
@@ -68,7 +77,8 @@ class FrontConfig:
 
     Attributes:
         arm: Benchmark arm ("3dof" or "4dof").
-        ours: Our (H [s], K) pairs, or (H [s], K, polynomial order of the basis).
+        ours: Our configurations: (H [s], K), optionally with the polynomial order of the
+            basis and then the linearisation (:data:`OURS_FRONT`).
         peer_integrators, peer_node_dts_s, peer_iterations, peer_horizons_s: The peer's
             grid (all combinations).
         peer_actuations: Spring-damper actuation models of the peer ("native" is the
@@ -82,7 +92,7 @@ class FrontConfig:
     """
 
     arm: str = "3dof"
-    ours: tuple[tuple[float, int] | tuple[float, int, int], ...] = OURS_FRONT
+    ours: tuple[tuple, ...] = OURS_FRONT
     peer_integrators: tuple[str, ...] = PEER_INTEGRATORS
     peer_node_dts_s: tuple[float, ...] = PEER_NODE_DTS_S
     peer_iterations: tuple[int, ...] = PEER_ITERATIONS
@@ -96,9 +106,9 @@ class FrontConfig:
 
     def __post_init__(self) -> None:
         for entry in self.ours:
-            if len(entry) not in (2, 3) or not entry[0] > 0 or int(entry[1]) < 1:
+            if not 2 <= len(entry) <= 4 or not entry[0] > 0 or int(entry[1]) < 1:
                 raise SettingsError(
-                    "ours", entry, "write (H [s] > 0, K >= 1) or (H, K, basis order)"
+                    "ours", entry, "write (H [s] > 0, K >= 1[, basis order[, linearisation]])"
                 )
         if not (isinstance(self.repeats, int) and self.repeats >= 1):
             raise SettingsError("repeats", self.repeats, "must be an integer >= 1")
@@ -140,10 +150,12 @@ class FrontConfig:
     def our_settings(self) -> list[MultiSegmentSettings]:
         """Every configuration of ours."""
         out = []
-        for horizon_s, segments, *order in self.ours:
+        for horizon_s, segments, *more in self.ours:
             st = replace(self.multisegment, horizon_s=horizon_s, segments=segments)
-            if order:
-                st = replace(st, basis=TimeBasis(kind="polynomial", order=int(order[0])))
+            if more:
+                st = replace(st, basis=TimeBasis(kind="polynomial", order=int(more[0])))
+            if len(more) > 1:
+                st = replace(st, linearisation=more[1])
             out.append(st)
         return out
 
@@ -163,9 +175,12 @@ def quick_config() -> FrontConfig:
 
 
 def our_label(st: MultiSegmentSettings) -> str:
-    """e.g. "vpc-multisegment H 0.4 s, K 16" (the default basis), "... K 58, poly1"."""
-    basis = "" if st.basis == TimeBasis() else f", {st.basis.describe()}"
-    return f"{OURS} H {st.horizon_s:g} s, K {st.segments}{basis}"
+    """e.g. "vpc-multisegment H 0.4 s, K 16" (the defaults), "... K 46, poly1, end_average"
+    (what differs from them)."""
+    default = MultiSegmentSettings()
+    basis = "" if st.basis == default.basis else f", {st.basis.describe()}"
+    linearisation = "" if st.linearisation == default.linearisation else f", {st.linearisation}"
+    return f"{OURS} H {st.horizon_s:g} s, K {st.segments}{basis}{linearisation}"
 
 
 def peer_label(st: CrocoddylMPCSettings) -> str:
@@ -200,7 +215,7 @@ def _cases(
 ) -> Iterator[tuple[str, dict[str, Any], Callable]]:
     for st in config.our_settings():
         settings = {"horizon_s": st.horizon_s, "segments": st.segments,
-                    "basis": st.basis.describe()}  # fmt: skip
+                    "basis": st.basis.describe(), "linearisation": st.linearisation}  # fmt: skip
         yield (
             our_label(st),
             {"controller": OURS, **settings},
