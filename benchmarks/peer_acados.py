@@ -54,6 +54,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from scaling_study import (
     CHAIN_RUN_S,
     Case,
+    add_study_arguments,
     ours_maker,
     plot_scaling,
     ratios,
@@ -165,14 +166,10 @@ def format_rows(rows: list[dict]) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--json", type=Path, default=Path("peer_acados.json"))
-    parser.add_argument("--repeats", type=int, default=3)
+    add_study_arguments(parser, "peer_acados.json")
     parser.add_argument("--duration", type=float, default=10.0, help="simulated time [s]")
     parser.add_argument("--limited", action="store_true", help="the torque-limited cases")
     parser.add_argument("--scaling", action="store_true", help="planar chains f = 2..12")
-    parser.add_argument("--max-links", type=int, default=12)
-    parser.add_argument("--quick", action="store_true", help="short runs (smoke test)")
-    parser.add_argument("--plot", type=Path, help="with --scaling: the scaling figure (PNG)")
     parser.add_argument("--plot-from", type=Path,
                         help="only draw --plot from the scaling rows of this JSON")  # fmt: skip
     args = parser.parse_args(argv)

@@ -48,7 +48,15 @@ from predictive_control.experiments.warmup import load_kernels
 from predictive_control.sim.result import write_json
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from scaling_study import CHAIN_RUN_S, Case, plot_scaling, run_repeats, scaling_cases, scaling_rows
+from scaling_study import (
+    CHAIN_RUN_S,
+    Case,
+    add_study_arguments,
+    plot_scaling,
+    run_repeats,
+    scaling_cases,
+    scaling_rows,
+)
 from speed import cpu_model, reference_workload_s
 
 CROCODDYL_RATIOS = {"t_opt_to_crocoddyl_wall": "t_opt_mean_s",
@@ -116,14 +124,10 @@ def format_rows(rows: list[dict]) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--json", type=Path, default=Path("peer_crocoddyl_scaling.json"))
-    parser.add_argument("--repeats", type=int, default=3)
-    parser.add_argument("--max-links", type=int, default=12)
+    add_study_arguments(parser, "peer_crocoddyl_scaling.json")
     parser.add_argument("--integrator", choices=INTEGRATORS, default="euler")
     parser.add_argument("--actuation", choices=ACTUATIONS, default="native")
     parser.add_argument("--threads", type=int, help="Crocoddyl's threads (default: its own)")
-    parser.add_argument("--quick", action="store_true", help="short runs (smoke test)")
-    parser.add_argument("--plot", type=Path, help="this run's scaling figure (PNG)")
     args = parser.parse_args(argv)
     duration = CHAIN_RUN_S
     if args.quick:

@@ -70,6 +70,16 @@ PEERS = {
 """Per peer (a row's ``kind``): the time figures drawn, the ratio ours / peer drawn."""
 
 
+def add_study_arguments(parser: argparse.ArgumentParser, json_default: str) -> None:
+    """The options both peers' studies take: --json, --repeats, --max-links, --quick and
+    --plot."""
+    parser.add_argument("--json", type=Path, default=Path(json_default))
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--max-links", type=int, default=12)
+    parser.add_argument("--quick", action="store_true", help="short runs (smoke test)")
+    parser.add_argument("--plot", type=Path, help="this run's scaling figure (PNG)")
+
+
 class Case:
     """One configuration: builds its controller once, runs it on a problem per repeat.
 
