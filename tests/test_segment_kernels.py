@@ -495,6 +495,24 @@ def test_torque_samples_equal_the_linear_model(arm):
         assert np.allclose(got[:, s], want, rtol=1e-10, atol=1e-10 * np.abs(want).max())
 
 
+def test_segment_ends_are_the_flows_applied_to_the_starts(arm):
+    """A plan's ends w_k(h) (a compiled loop, computed once) are Phi_k w_k(0) + gamma_k of
+    its flows (numpy's product here), row by row to the rounding of an nz-term sum."""
+    bench, dyn, task = arm
+    st = MultiSegmentSettings(segments=8, horizon_s=0.4)
+    t, q, v, points = moving_points(bench, 8, 0.4)
+    from predictive_control.solvers.multisegment import SectionSolver
+
+    plan = SectionSolver(dyn, task, st).solve(t, q, v, points)
+    nz = plan.nz
+    terms = plan.flow[:, :, :nz] * plan.starts[:, None, :nz]
+    want = terms.sum(axis=2) + plan.flow[:, :, nz]
+    scale = np.abs(terms).sum(axis=2) + np.abs(plan.flow[:, :, nz])  # no cancellation: 1
+    got = plan.ends()
+    assert got is plan.ends()  # computed once
+    assert np.all(np.abs(got - want) <= sum_bound(nz + 1) * scale)
+
+
 def test_derived_columns_that_cancel_are_summed_instead(tmp_path):
     """On a light 8-link chain in motion the derivation of the columns cancels (by far more
     than DERIVATION_GROWTH_MAX on some segments: a few digits lost); those segments are
