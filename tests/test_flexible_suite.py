@@ -135,6 +135,22 @@ def test_acados_peer_cases_have_our_cost_and_irk_nodes():
         assert not settings.torque_limits
 
 
+def _recorded_pick(doc: dict, keys: tuple[str, str], ok, time_key: str) -> tuple:
+    """The rule of the grid benchmarks, applied to a recorded grid (four points, both
+    cases each): of the points whose rows are all ``ok``, the one whose slower case has
+    the smallest ``time_key``."""
+    points: dict[tuple, list[dict]] = {}
+    for row in doc["rows"]:
+        points.setdefault(tuple(row[k] for k in keys), []).append(row)
+    assert len(points) == 4 and all(len(rows) == 2 for rows in points.values())
+    admissible = {
+        point: max(r[time_key] for r in rows)
+        for point, rows in points.items()
+        if all(ok(r) for r in rows)
+    }
+    return min(admissible, key=admissible.get)
+
+
 def test_acados_nodes_are_the_measured_pick():
     """The peer's flexible node grid is the one ``benchmarks/acados_flexible_settings.py``
     picked and recorded (``docs/acados_flexible_settings.json``), and the recorded rows
@@ -148,18 +164,8 @@ def test_acados_nodes_are_the_measured_pick():
     path = Path(__file__).parents[1] / "docs" / "acados_flexible_settings.json"
     doc = json.loads(path.read_text())
     assert tuple(doc["pick"]) == FLEXIBLE_NODES
-    points: dict[tuple[float, float], list[dict]] = {}
-    for row in doc["rows"]:
-        points.setdefault((row["horizon_s"], row["node_dt_s"]), []).append(row)
-    assert len(points) == 4 and all(len(rows) == 2 for rows in points.values())
-    admissible = {
-        point: max(r["call_mean_s"] for r in rows)
-        for point, rows in points.items()
-        if all(
-            r["status"] == "ok" and r["rms_error_m"] <= suites.FLEXIBLE_RMS_FLOOR_M for r in rows
-        )
-    }
-    assert min(admissible, key=admissible.get) == FLEXIBLE_NODES
+    ok = lambda r: r["status"] == "ok" and r["rms_error_m"] <= suites.FLEXIBLE_RMS_FLOOR_M  # noqa: E731
+    assert _recorded_pick(doc, ("horizon_s", "node_dt_s"), ok, "call_mean_s") == FLEXIBLE_NODES
 
 
 def test_real_time_settings_are_the_measured_pick():
@@ -174,21 +180,12 @@ def test_real_time_settings_are_the_measured_pick():
     st = suites.FLEXIBLE_REAL_TIME_SETTINGS
     assert tuple(doc["pick"]) == (st.horizon_s, st.segments)
     assert st.segment_solver == "dichotomy"
-    points: dict[tuple[float, int], list[dict]] = {}
-    for row in doc["rows"]:
-        points.setdefault((row["horizon_s"], row["segments"]), []).append(row)
-    assert len(points) == 4 and all(len(rows) == 2 for rows in points.values())
-    admissible = {
-        point: max(r["t_opt_mean_s"] for r in rows)
-        for point, rows in points.items()
-        if all(
-            r["status"] == "ok"
-            and r["rms_error_m"] <= suites.FLEXIBLE_RMS_FLOOR_M
-            and r["t_opt_max_s"] < suites.FLEXIBLE_T_OPT_MAX_FLOOR_S
-            for r in rows
-        )
-    }
-    assert min(admissible, key=admissible.get) == tuple(doc["pick"])
+
+    def ok(r):
+        return (r["status"] == "ok" and r["rms_error_m"] <= suites.FLEXIBLE_RMS_FLOOR_M
+                and r["t_opt_max_s"] < suites.FLEXIBLE_T_OPT_MAX_FLOOR_S)  # fmt: skip
+
+    assert _recorded_pick(doc, ("horizon_s", "segments"), ok, "t_opt_mean_s") == tuple(doc["pick"])
 
 
 @pytest.mark.slow
