@@ -25,6 +25,7 @@ from .euler_lagrange import OK, SINGULAR_JUNCTION, euler_lagrange
 from .expm import balance, balanced_stack, states_within_batched
 from .junction import junction_rows
 from .shift_flow import segment_flow_shifted, shared_segment_flow
+from .stiff_flow import flows_direct
 from .torque_rate import torque_rate_system
 
 
@@ -89,7 +90,59 @@ def plan_section(arrays, seg) -> CompiledPlan:
     Returns:
         :class:`CompiledPlan`.
     """
-    return CompiledPlan(*_plan_section(arrays, seg))
+    return CompiledPlan(*_plan_multisegment(arrays, seg))
+
+
+@jit
+def _plan_multisegment(arrays, seg):
+    """:func:`plan_section`'s compiled body: :func:`_plan_section`'s, the flows of
+    independent segments by :func:`~.stiff_flow.flows_direct` (stiff segments scaled and
+    squared directly). :func:`_plan_section` stays the paper's method's entry
+    (:mod:`~predictive_control.solvers.one_linearisation`), its code unchanged, so that
+    its figures stay bit for bit."""
+    p, f = arrays.alpha_g.shape[1], arrays.alpha_g.shape[2]
+    aug, Rr, Cr, status, bad = euler_lagrange(
+        arrays.alpha_E,
+        arrays.beta_E,
+        arrays.gamma_E,
+        arrays.P_E,
+        arrays.alpha_g,
+        arrays.beta_g,
+        arrays.gamma_g,
+        arrays.P_g,
+        seg.D,
+    )
+    K, N, n = aug.shape[0], aug.shape[1], seg.D.shape[0]
+    nz = N - n
+    if status != OK or seg.phi_starts.shape[0] > 0:  # (shared segments: the paper's flows)
+        start_values = np.zeros(2 * f)
+        start_values[f:] = seg.v0
+        return _solve_segments(aug, Rr, Cr, status, bad, f, p, start_values, 4 * f, arrays,
+                               seg)  # fmt: skip
+    d = balance(aug[0])
+    stack = balanced_stack(aug, seg.h, d)
+    flow, _ = flows_direct(aug, seg.h, d, f, p, seg.phi0, stack)
+    start_values = np.zeros(2 * f)  # y = 0, y' = q'_s (Eqs. (14)-(15))
+    start_values[f:] = seg.v0
+    X, Yb, b, rows = junction_rows(flow, Rr, Cr, seg.phi0, seg.phih, start_values, 4 * f,
+                                   f, p, arrays.terminal_c, arrays.terminal_P)  # fmt: skip
+    Z, ok = solve_junctions_blocked(X, Yb, b, rows)
+    starts = np.empty((K, N))
+    n_theta = seg.thetas.shape[0]
+    states = np.empty((n_theta, K, N))
+    if not ok:
+        return SINGULAR_JUNCTION, -1, aug, flow, starts, states, d, np.nan
+    for k in range(K):
+        starts[k, :nz] = Z[k]
+        starts[k, nz:] = seg.phi0
+    if n_theta == 0:
+        return OK, -1, aug, flow, starts, states, d, np.nan
+    states = states_within_batched(aug, starts, seg.h, d, seg.thetas, stack)
+    gap, y0 = 0.0, 3 * f + 2 * p  # the plan against its points (thetas[0] = 1/2)
+    for k in range(K):
+        for i in range(f):
+            gap = max(gap, abs(states[0, k, y0 + i] - seg.Y[k, i]))
+    return OK, -1, aug, flow, starts, states, d, gap
 
 
 @jit
