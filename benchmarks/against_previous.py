@@ -37,7 +37,9 @@ from predictive_control.sim.result import write_json
 
 ROOT = Path(__file__).resolve().parents[1]
 CASES = ("3dof vpc-multisegment", "3dof vpc-paper", "4dof vpc-multisegment", "ur5 suite")
-"""The closed loops compared: the benchmark arms (10 s) and the real-arm suite's UR5."""
+"""The closed loops compared by default: the benchmark arms (10 s) and the real-arm
+suite's UR5. Also: ``"chain <f>"`` (the scaling study's planar chain, 2.5 s, ours H 0.4 s
+/ K 16) and ``"flexible <H> <K>"`` (the flexible suite's c = 0.5 case, dichotomy)."""
 
 
 def previous_package(ref: str, cache: Path):
@@ -64,8 +66,48 @@ def run(package, case: str):
         suites = importlib.import_module(f"{package.__name__}.experiments.suites")
         (ur5,) = [c for c in suites.arm_cases() if c.case == "ur5"]
         return suites.run_suite_case(ur5)[0]
+    if case.startswith("chain"):  # "chain <f>": the scaling study's chain, ours H 0.4 / K 16
+        return run_chain(package, int(case.split()[1]))
+    if case.startswith("flexible"):  # "flexible <H> <K>": the flexible suite's c = 0.5 case
+        _, horizon_s, segments = case.split()
+        return run_flexible(package, float(horizon_s), int(segments))
     arm, method = case.split()
     return benchmark.run_case(arm, method)
+
+
+def run_chain(package, n_links: int):
+    """The scaling study's chain case (``scaling_study.chain_problem``'s problem, 2.5 s)
+    with ``package``'s own modules."""
+    name = package.__name__
+    chain = importlib.import_module(f"{name}.model.planar_chain")
+    dynamics = importlib.import_module(f"{name}.model.dynamics")
+    scenario = importlib.import_module(f"{name}.experiments.scenario")
+    registry = importlib.import_module(f"{name}.experiments.registry")
+    simulator = importlib.import_module(f"{name}.sim.simulator")
+    path = Path(tempfile.mkdtemp()) / f"chain{n_links}.urdf"
+    path.write_text(chain.planar_chain_urdf(chain.alternating_chain(n_links)))
+    robot = package.load_robot(path)
+    q0 = robot.neutral().copy()
+    q0[robot.actuated_v] += 0.3
+    tcp = dynamics.PartitionedDynamics(robot).tcp_position(q0)
+    circle = package.HalfCircle(center=(tcp[0] - 0.02, tcp[1]), radius=0.02, duration_s=2.0)
+    problem = scenario.TrackingProblem(robot, dynamics.PartitionedDynamics(robot))
+    problem = problem.with_trajectory(circle, q0=q0)
+    settings = package.MultiSegmentSettings(horizon_s=0.4, segments=16)
+    controller = registry.make_controller("vpc-multisegment", problem, settings)
+    return problem.simulate(controller, simulator.SimulationSettings(duration_s=2.5))
+
+
+def run_flexible(package, horizon_s: float, segments: int):
+    """The flexible suite's first case with the dichotomy solver at (H, K)."""
+    name = package.__name__
+    suites = importlib.import_module(f"{name}.experiments.suites")
+    registry = importlib.import_module(f"{name}.experiments.registry")
+    problem = next(iter(suites.flexible_suite().values())).build()
+    settings = package.MultiSegmentSettings(
+        horizon_s=horizon_s, segments=segments, segment_solver="dichotomy"
+    )
+    return problem.simulate(registry.make_controller("vpc-multisegment", problem, settings))
 
 
 def worker(version: str, case: str, ref: str, cache: Path, out: Path) -> None:
