@@ -115,6 +115,13 @@ def add_controller_options(parser: argparse.ArgumentParser) -> None:
         help="multi-segment penalty weight of an active torque limit [1/Nm] (20)",
     )
     g.add_argument(
+        "--torque-bounds",
+        choices=("penalty", "hard"),
+        default=None,
+        help="how a multi-segment plan holds an active torque limit: penalty rows (default) "
+        "or hard, the torque on the limit as a constraint of the segment",
+    )
+    g.add_argument(
         "--delay",
         type=float,
         default=None,
@@ -142,7 +149,8 @@ OPTION_FIELDS = {
     "segment_solver": "segment_solver",
     "terminal_weight": "terminal_weight_s", "torque_rate_weight": "w_torque_rate",
     "posture_weight": "w_posture", "velocity_weight": "w_velocity",
-    "limit_weight": "limit_weight", "delay": "delay_s", "observer_gain": "observer_gain",
+    "limit_weight": "limit_weight", "torque_bounds": "torque_bounds", "delay": "delay_s",
+    "observer_gain": "observer_gain",
 }  # fmt: skip
 """Command-line option (argparse dest) -> settings field of the methods that have it."""
 

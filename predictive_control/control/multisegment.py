@@ -29,6 +29,7 @@ import pinocchio as pin
 from ..checks import boolean, integer, non_negative, one_of, positive
 from ..errors import NumericalError, SettingsError
 from ..model.dynamics import PartitionedDynamics
+from ..solvers.hard_torque import HardTorqueSolver, is_hard, torque_multipliers
 from ..solvers.multisegment import SectionSolver
 from ..solvers.multisegment_plan import MultiSegmentPlan
 from ..task.tracking_task import TrackingTask
@@ -52,6 +53,8 @@ the Panda at 2.6, the 3DoF benchmark arm at 0.3 (K = 16, H = 0.4 s)."""
 
 
 SEGMENT_SOLVERS = ("compiled", "dichotomy")
+TORQUE_BOUNDS = ("penalty", "hard")
+"""How an active torque limit enters the plan (``MultiSegmentSettings.torque_bounds``)."""
 """The multi-segment section's solvers (MultiSegmentSettings.segment_solver)."""
 
 
@@ -103,6 +106,10 @@ class MultiSegmentSettings(RecedingHorizonSettings):
             e^MAX_SEGMENT_GROWTH); "dichotomy": from each segment's stable/unstable
             dichotomy (:mod:`~predictive_control.solvers.dichotomy`, numpy), whatever
             its fast modes, for stiff passive chains.
+        torque_bounds: How the plan holds an active torque limit: "penalty" (rows
+            ``limit_weight (tau - tau_max)``, the default) or "hard" (the torque on the
+            edge as a constraint row of the segment, :mod:`~predictive_control.solvers.
+            hard_torque`; its active set drops a bound by its multiplier's sign).
     """
 
     segments: int = 16
@@ -118,6 +125,7 @@ class MultiSegmentSettings(RecedingHorizonSettings):
     joint_velocity_rows: bool = True
     disturbance_observer: bool = True
     segment_solver: str = "compiled"
+    torque_bounds: str = "penalty"
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -133,6 +141,7 @@ class MultiSegmentSettings(RecedingHorizonSettings):
         boolean("joint_velocity_rows", self.joint_velocity_rows)
         positive("limit_weight", self.limit_weight)
         one_of("segment_solver", self.segment_solver, SEGMENT_SOLVERS)
+        one_of("torque_bounds", self.torque_bounds, TORQUE_BOUNDS)
 
     @property
     def segment_s(self) -> float:
@@ -191,7 +200,8 @@ class MultiSegmentController(RecedingHorizonController):
                     self.dynamics, task, settings, settings.segment_solver, cost=self.cost,
                     limit_samples=True,
                 )  # fmt: skip
-            self.limited_solver = SectionSolver(
+            hard = torque and settings.torque_bounds == "hard"
+            self.limited_solver = (HardTorqueSolver if hard else SectionSolver)(
                 self.dynamics,
                 task,
                 settings,
@@ -313,7 +323,9 @@ class MultiSegmentController(RecedingHorizonController):
         """Update the active sets from a plan; True when either changed."""
         changed = False
         if self.active is not None:
-            changed = self.active.update(plan.torque_samples())
+            p = self.dynamics.n_constraints
+            multipliers = torque_multipliers(plan, p) if is_hard(plan, p) else None
+            changed = self.active.update(plan.torque_samples(), multipliers)
         joints = self.joint_active
         if joints is not None and (not joints.empty or joints.plan_leaves(plan)):
             changed |= joints.update(*plan_samples(plan, joints.limits))

@@ -149,12 +149,17 @@ class ActiveSet:
         active = self.sign != 0
         return self.weight * active, self.sign * self._upper[None, :]
 
-    def update(self, samples: np.ndarray) -> bool:
+    def update(self, samples: np.ndarray, multipliers: np.ndarray | None = None) -> bool:
         """Add the pairs whose planned torque leaves the box, drop the active ones whose
-        penalised torque is back inside; True when the set changed.
+        penalised torque is back inside (with ``multipliers``: whose hard bound pushes
+        the torque outward); True when the set changed.
 
         Args:
             samples: The plan's torque at a few times of each segment, shape (K, S, m).
+            multipliers: With hard bounds (:mod:`~predictive_control.solvers.hard_torque`):
+                each active bound's multiplier mu in the middle of its segment, (K, m).
+                A hard bound holds the torque on the edge, so the mean cannot tell; the
+                bound is dropped where sign x mu < 0.
         """
         if not self.sign.any() and np.all(
             np.abs(samples).max(axis=(0, 1)) <= self.limits.upper * (1 + ENTER_TOL)
@@ -170,9 +175,12 @@ class ActiveSet:
         enter_lo = finite & (new == 0) & (low < -upper * (1 + ENTER_TOL))
         new[enter_hi] = 1.0
         new[enter_lo & ~enter_hi] = -1.0
-        leave = ((self.sign > 0) & (mean < upper * (1 - LEAVE_TOL))) | (
-            (self.sign < 0) & (mean > -upper * (1 - LEAVE_TOL))
-        )
+        if multipliers is None:
+            leave = ((self.sign > 0) & (mean < upper * (1 - LEAVE_TOL))) | (
+                (self.sign < 0) & (mean > -upper * (1 - LEAVE_TOL))
+            )
+        else:
+            leave = self.sign * multipliers < 0
         new[leave] = 0.0
         changed = bool(np.any(new != self.sign))
         self.sign = new

@@ -147,6 +147,12 @@ class EulerLagrangeSystem:
         A_ho[..., :f, :f] = 2 * aa
         A_ho[..., :f, f:] = _t(ag)
         A_ho[..., f:, :f] = ag
+        # A constraint slot whose rows are all zero holds no constraint there: its mu obeys
+        # mu'' = 0 and vanishes at the interval's end (mu = mu' = 0 in place of g = g' =
+        # 0), so mu = 0 (the hard torque bounds' inactive slots, solvers/hard_torque.py).
+        self.null_slots = null = null_slots(ag, bg, cg, Pg)
+        slots = np.arange(p)
+        A_ho[..., f + slots, f + slots] = null.astype(float)
         A_z = np.zeros((*batch, f + p, nz))
         A_z[..., :f, lay.y3] = 2 * (ab - ba)
         A_z[..., :f, lay.mu1] = -_t(bg)
@@ -222,6 +228,9 @@ class EulerLagrangeSystem:
         g_z, dg_z = rows(p), rows(p)
         g_z[..., lay.y2], g_z[..., lay.y1], g_z[..., lay.y0] = ag, bg, cg
         dg_z[..., lay.y3], dg_z[..., lay.y2], dg_z[..., lay.y1] = ag, bg, cg
+        select = self.null_slots[..., :, None] * np.eye(p)  # null slots: mu, mu' instead
+        g_z[..., lay.mu] += select
+        dg_z[..., lay.mu1] += select
         y_z, dy_z = rows(f), rows(f)
         y_z[..., lay.y0] = np.eye(f)
         dy_z[..., lay.y1] = np.eye(f)
@@ -270,6 +279,13 @@ class EulerLagrangeSystem:
             + np.atleast_2d(phi) @ P.T
         )
         return out[0] if np.ndim(z) == 1 else out
+
+
+def null_slots(ag, bg, cg, Pg) -> np.ndarray:
+    """Which constraint slots have all-zero rows (no constraint on that interval),
+    shape (..., p) bool."""
+    return ~(np.any(ag != 0, axis=-1) | np.any(bg != 0, axis=-1) | np.any(cg != 0, axis=-1)
+             | np.any(Pg != 0, axis=-1))  # fmt: skip
 
 
 def _t(X: np.ndarray) -> np.ndarray:

@@ -160,8 +160,8 @@ class SectionSolver:
         first use and kept."""
         if self._trusted is None:
             cost = replace(self.cost, trust_rows=True)
-            self._trusted = SectionSolver(self.dynamics, self.task, self.settings, self.solver,
-                                          cost, **self._options)  # fmt: skip
+            self._trusted = type(self)(self.dynamics, self.task, self.settings, self.solver,
+                                       cost, **self._options)  # fmt: skip
         return self._trusted
 
     @property
@@ -185,7 +185,7 @@ class SectionSolver:
                 :meth:`~predictive_control.problem.linearisation.SectionLinearisation.arrays`).
         """
         section = self.linearisation
-        arrays, lin = section.arrays(t, q, points, **terms)
+        arrays, lin = self.section_arrays(t, q, points, terms)
         v = np.asarray(v, dtype=float)
         if self.solver == "dichotomy":
             problem = as_problem(arrays, lin, section, t)
@@ -240,6 +240,11 @@ class SectionSolver:
             consistency_gap=out.gap,
             layout=self.layout,
         )
+
+    def section_arrays(self, t, q, points, terms: dict) -> tuple:
+        """The section's coefficients and point models (``SectionLinearisation.arrays``;
+        a variant may rewrite them: :mod:`.hard_torque`)."""
+        return self.linearisation.arrays(t, q, points, **terms)
 
     def first_order_matrices(self, t, q, points, **terms) -> np.ndarray:
         """A_k of every segment (Eq. (36), or the torque-rate variant's), shape (K, nz, nz),
