@@ -13,8 +13,9 @@ joints' rows, with its own multiplier mu. Every segment has m such slots after i
 passive rows (z then has 4f + 2(p + m) entries); a slot whose motor is not active on
 that segment has all-zero rows, which the Euler-Lagrange systems read as no constraint
 (mu'' = 0 and mu = mu' = 0 at the segment's end, so mu = 0:
-:class:`~predictive_control.problem.euler_lagrange.EulerLagrangeSystem` and its compiled
-twin). The rows come from the section's limit rows (:mod:`~predictive_control.problem.
+:class:`~predictive_control.problem.euler_lagrange.EulerLagrangeSystem` finds them; its
+compiled twin is told them, :meth:`HardTorqueSolver.null_slots`, so that the plain
+compiled build stays the code it was). The rows come from the section's limit rows (:mod:`~predictive_control.problem.
 costs`) at unit weight, moved from E to g; no penalty rows remain.
 
 The multiplier of an active slot says whether the bound still holds the motor back: an
@@ -26,7 +27,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..problem.euler_lagrange import StateLayout
+from ..problem.euler_lagrange import StateLayout, null_slots
 from .multisegment import COMPILED_MAX_SIZE, SectionSolver
 
 
@@ -76,6 +77,12 @@ class HardTorqueSolver(SectionSolver):
             E[:, rows] = 0.0
             out[name] = E
         return arrays._replace(**out), lin
+
+    def null_slots(self, arrays) -> np.ndarray:
+        """The slots whose rows are all zero: the passive rows never, a motor's slot where
+        its bound is not active (:func:`~predictive_control.problem.euler_lagrange.
+        null_slots`)."""
+        return null_slots(arrays.alpha_g, arrays.beta_g, arrays.gamma_g, arrays.P_g)
 
 
 def torque_multipliers(plan, passive_rows: int) -> np.ndarray:

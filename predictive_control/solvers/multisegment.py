@@ -196,7 +196,7 @@ class SectionSolver:
         D, h, phi0, phih = self._segment
         seg = kernels.SegmentData(D, h, phi0, phih, v, self._thetas, lin.Y, self._independent)
         if self._rate is None:
-            out = kernels.plan_section(arrays, seg)
+            out = kernels.plan_section(arrays, seg, self.null_slots(arrays))
         else:
             H, rows, w_tau, w_rate, ones = self._rate
             tau0 = self._zero_torque if tau_start is None else np.asarray(tau_start, dtype=float)
@@ -245,6 +245,12 @@ class SectionSolver:
         """The section's coefficients and point models (``SectionLinearisation.arrays``;
         a variant may rewrite them: :mod:`.hard_torque`)."""
         return self.linearisation.arrays(t, q, points, **terms)
+
+    def null_slots(self, arrays) -> np.ndarray | None:
+        """The constraint slots without a constraint on each segment, (K, p) bool, for the
+        compiled build; None: every slot holds its rows (a variant may have empty slots:
+        :mod:`.hard_torque`)."""
+        return None
 
     def first_order_matrices(self, t, q, points, **terms) -> np.ndarray:
         """A_k of every segment (Eq. (36), or the torque-rate variant's), shape (K, nz, nz),

@@ -19,20 +19,17 @@ OK, SINGULAR_KKT, SINGULAR_JUNCTION = 0, 1, 2
 
 
 @jit
-def _zero_row(x):
-    """Whether every entry of the 1-D array x is 0 (NaN is not)."""
-    for v in x:
-        if v != 0.0:
-            return False
-    return True
-
-
-@jit
-def euler_lagrange(aE, bE, cE, PE, ag, bg, cg, Pg, D):
+def euler_lagrange(aE, bE, cE, PE, ag, bg, cg, Pg, D, null=None):
     """Augmented matrices [[A_k, P_k], [0, D]] and boundary rows of K segments.
 
     z = [y'''; mu'; y''; mu; y'; y] (Eq. (35)). The boundary rows are stacked in the
     order y, y', p1, p0, g, g' (f, f, f, f, p, p rows): value = R z + C phi.
+
+    ``null`` (K, p) bool, optional, marks the constraint slots that hold no constraint on
+    a segment (their rows all zero: the hard torque bounds' inactive motors,
+    :mod:`~predictive_control.solvers.hard_torque`): their mu obeys mu'' = 0 with mu =
+    mu' = 0 at the segment's end, so mu = 0. Without it (None) numba prunes those
+    branches when it compiles, so the plain build is the code it was before the slots.
 
     Returns:
         (aug (K, nz + n, nz + n), R (K, nz, nz), C (K, nz, n), status, segment): status is
@@ -60,15 +57,7 @@ def euler_lagrange(aE, bE, cE, PE, ag, bg, cg, Pg, D):
     aP, bP, cP = gram[:f, 3 * f :], gram[f : 2 * f, 3 * f :], gram[2 * f : 3 * f, 3 * f :]
     Aho = np.empty((q, q))
     rhs = np.empty((q, nz + n))
-    null = np.zeros(p, dtype=np.bool_)
     for k in range(K):
-        for i in range(p):  # a constraint slot with all-zero rows: mu_i = 0 (none there)
-            null[i] = (
-                _zero_row(ag[k, i])
-                and _zero_row(bg[k, i])
-                and _zero_row(cg[k, i])
-                and _zero_row(Pg[k, i])
-            )
         for e in range(nE):
             for j in range(f):
                 stacked[e, j] = aE[k, e, j]
@@ -93,8 +82,9 @@ def euler_lagrange(aE, bE, cE, PE, ag, bg, cg, Pg, D):
                 rhs[i, mu1 + j] = bg[k, j, i]
                 rhs[i, mu + j] = -cg[k, j, i]
         for i in range(p):
-            if null[i]:  # mu_i'' = 0 in place of g_i'' = 0
-                Aho[f + i, f + i] = 1.0
+            if null is not None:
+                if null[k, i]:  # mu_i'' = 0 in place of g_i'' = 0
+                    Aho[f + i, f + i] = 1.0
             for j in range(f):
                 rhs[f + i, y3 + j] = -bg[k, i, j]
                 rhs[f + i, y2 + j] = -cg[k, i, j]
@@ -156,9 +146,10 @@ def euler_lagrange(aE, bE, cE, PE, ag, bg, cg, Pg, D):
                 C[3 * f + i, c] = 2.0 * acc
         for i in range(p):
             g, dg = 4 * f + i, 4 * f + p + i
-            if null[i]:  # mu_i = mu_i' = 0 at the segment's end in place of g_i = g_i' = 0
-                R[g, mu + i], R[dg, mu1 + i] = 1.0, 1.0
-                continue
+            if null is not None:
+                if null[k, i]:  # mu_i = mu_i' = 0 at the segment's end, for g_i = g_i' = 0
+                    R[g, mu + i], R[dg, mu1 + i] = 1.0, 1.0
+                    continue
             for j in range(f):
                 R[g, y2 + j], R[g, y1 + j], R[g, y0 + j] = ag[k, i, j], bg[k, i, j], cg[k, i, j]
                 R[dg, y3 + j], R[dg, y2 + j] = ag[k, i, j], bg[k, i, j]

@@ -79,21 +79,25 @@ class CompiledPlan(NamedTuple):
     gap: float
 
 
-def plan_section(arrays, seg) -> CompiledPlan:
+def plan_section(arrays, seg, null=None) -> CompiledPlan:
     """The multi-segment section from its coefficients, in one compiled call.
 
     Args:
         arrays: :class:`~predictive_control.problem.linearisation.SectionArrays`.
         seg: :class:`SegmentData`.
+        null: (K, p) bool or None: the constraint slots that hold no constraint on a
+            segment (:func:`~.euler_lagrange.euler_lagrange`; the hard torque bounds').
 
     Returns:
         :class:`CompiledPlan`.
     """
-    return CompiledPlan(*_plan_section(arrays, seg))
+    if null is None:
+        return CompiledPlan(*_plan_section(arrays, seg))
+    return CompiledPlan(*_plan_section(arrays, seg, null))
 
 
 @jit
-def _plan_section(arrays, seg):
+def _plan_section(arrays, seg, null=None):
     """:func:`plan_section`'s compiled body. It returns a plain tuple: boxing a named
     tuple calls its Python constructor, and a Ctrl-C arriving just then crashed numba's
     boxing code (segmentation fault, numba 0.68)."""
@@ -108,6 +112,7 @@ def _plan_section(arrays, seg):
         arrays.gamma_g,
         arrays.P_g,
         seg.D,
+        null,
     )
     start_values = np.zeros(2 * f)  # y = 0, y' = q'_s (Eqs. (14)-(15))
     start_values[f:] = seg.v0
