@@ -15,8 +15,9 @@ that segment has all-zero rows, which the Euler-Lagrange systems read as no cons
 (mu'' = 0 and mu = mu' = 0 at the segment's end, so mu = 0:
 :class:`~predictive_control.problem.euler_lagrange.EulerLagrangeSystem` finds them; its
 compiled twin is told them, :meth:`HardTorqueSolver.null_slots`, so that the plain
-compiled build stays the code it was). The rows come from the section's limit rows (:mod:`~predictive_control.problem.
-costs`) at unit weight, moved from E to g; no penalty rows remain.
+compiled build stays the code it was). The rows come from the section's limit rows
+(:mod:`~predictive_control.problem.costs`) at unit weight, moved from E to g; no penalty
+rows remain.
 
 The multiplier of an active slot says whether the bound still holds the motor back: an
 upper bound with mu_j < 0 (a lower one with mu_j > 0) pushes the torque outward, so the
