@@ -70,6 +70,9 @@ PAIRS = ((0.4, 16, 0.01), (0.8, 32, 0.01))
 """(H [s], our K, acados node duration [s]) of the table's rows."""
 LIMITS = ((33.0, 26.0), (30.0, 24.0))
 """The torque-limited cases [N m] (unlimited peaks 36.4 / 28.4 N m)."""
+LIMITED_OURS = {0.4: ((16, "penalty"), (24, "penalty"), (16, "hard")),
+                0.8: ((32, "penalty"), (48, "penalty"), (32, "hard"), (48, "hard"))}  # fmt: skip
+"""Per horizon [s], our (K, torque_bounds) beside acados in the torque-limited rows."""
 ISSUE = {
     "acados 40 x 10 ms": {"rms_mm": 3.645, "solve_ms": 0.101},
     "acados 80 x 10 ms": {"rms_mm": 0.739, "solve_ms": 0.197},
@@ -118,11 +121,26 @@ def table_cases(duration_s: float, limits_too: bool) -> list[Case]:
             info = {"horizon_s": H, "n_nodes": st.n_nodes, "node_dt_s": dt, "limits": limits}
             label = f"acados {st.n_nodes} x {dt * 1e3:g} ms{tag}"
             cases.append(AcadosCase(label, "acados", bench, make, duration_s, info))
-            make, _ = ours_maker(H, K, limits)
-            info = {"horizon_s": H, "segments": K, "limits": limits}
-            cases.append(Case(f"ours H {H:g} / K {K}{tag}", "ours", bench, make, duration_s,
-                              info))  # fmt: skip
+            for K_ours, bounds in ((K, "penalty"),) if limits is None else LIMITED_OURS[H]:
+                make, _ = ours_maker(H, K_ours, limits, torque_bounds=bounds)
+                info = {"horizon_s": H, "segments": K_ours, "limits": limits}
+                name = f"ours H {H:g} / K {K_ours}{tag}"
+                if limits is not None:
+                    info["torque_bounds"] = bounds
+                    name += f", {bounds}"
+                cases.append(Case(name, "ours", bench, make, duration_s, info))
     return cases
+
+
+def against_acados(table: list[Case]) -> list[tuple[Case, Case]]:
+    """(acados, ours) pairs of the table: each of ours against the acados case before it."""
+    pairs, peer = [], None
+    for case in table:
+        if isinstance(case, AcadosCase):
+            peer = case
+        else:
+            pairs.append((peer, case))
+    return pairs
 
 
 ACADOS_RATIOS = {"t_opt_to_acados_time_tot": "acados_time_tot_mean_s",
@@ -143,18 +161,21 @@ def acados_chain_case(name: str, problem: TrackingProblem, duration_s: float) ->
 
 
 def format_rows(rows: list[dict]) -> str:
-    lines = [f"{'case':44} {'RMS':>7} {'max':>7} {'time_tot':>9} {'wall':>7} {'t_opt':>7}"]
+    lines = [f"{'case':56} {'RMS':>7} {'max':>7} {'time_tot':>9} {'wall':>7} {'t_opt':>7}"]
     for r in rows:
         if r["status"] != "ok":
-            lines.append(f"{r['label']:44} {r['status']}: {r.get('message')}")
+            lines.append(f"{r['label']:56} {r['status']}: {r.get('message')}")
             continue
         tot = r.get("acados_time_tot_mean_s")
         wall = r["t_opt_mean_s"] if r["kind"] == "acados" else None
         ours = r["t_opt_mean_s"] if r["kind"] == "ours" else None
         cells = [f"{1e3 * x:7.3f}" if x is not None else "      -" for x in (tot, wall, ours)]
+        peaks = ""
+        if r.get("limits") is not None:
+            peaks = "  peak |tau| " + "/".join(f"{x:.2f}" for x in r["max_abs_torque_Nm"][:2])
         lines.append(
-            f"{r['label']:44} {1e3 * r['rms_error_m']:7.3f} {1e3 * r['max_error_m']:7.2f} "
-            f"  {cells[0]} {cells[1]} {cells[2]}"
+            f"{r['label']:56} {1e3 * r['rms_error_m']:7.3f} {1e3 * r['max_error_m']:7.2f} "
+            f"  {cells[0]} {cells[1]} {cells[2]}{peaks}"
         )
     lines.append(
         "RMS / max |E_r| [mm]; time_tot: acados' own solve time, wall: acados' whole "
@@ -214,7 +235,7 @@ def main(argv: list[str] | None = None) -> int:
     doc["table"] = [c.summary() for c in table]
     doc["table_ratios"] = {
         ours.label: {"against": acados.label, **ratios(ours, acados, "acados", ACADOS_RATIOS)}
-        for acados, ours in zip(table[::2], table[1::2])
+        for acados, ours in against_acados(table)
     }
     write_json(args.json, doc)
     if scaling:

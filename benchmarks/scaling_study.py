@@ -129,13 +129,15 @@ class Case:
         return out
 
 
-def ours_maker(horizon_s: float, segments: int, limits=None):
+def ours_maker(horizon_s: float, segments: int, limits=None, torque_bounds="penalty"):
     """(problem -> our multi-segment controller, its settings); limits: |tau| bounds of
-    the 3DoF arm's A1, A2 [N m] or None."""
+    the 3DoF arm's A1, A2 [N m] or None, held by penalty rows or hard bounds
+    (``MultiSegmentSettings.torque_bounds``)."""
     settings = MultiSegmentSettings(
         horizon_s=horizon_s,
         segments=segments,
         torque_limits=None if limits is None else {"A1": limits[0], "A2": limits[1]},
+        torque_bounds=torque_bounds,
     )
     return lambda problem: registry.make_controller(OURS, problem, settings), settings
 
