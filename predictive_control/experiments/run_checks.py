@@ -21,10 +21,13 @@ from __future__ import annotations
 import warnings
 
 import numpy as np
+import pinocchio as pin
+from scipy.optimize import linprog
 
 from ..errors import InfeasiblePathError, StartError, TaskWarning
 from ..model.dynamics import PartitionedDynamics
 from ..task.tracking_task import TrackingTask
+from ..task.trajectory import Trajectory
 
 AXIS_NAMES = "xyz"
 RANK_TOL = 1e-6
@@ -141,4 +144,112 @@ def check_task_outputs(dynamics: PartitionedDynamics, task: TrackingTask, q0: np
         )
 
 
-__all__ = ["check_holding_torque", "check_start_limits", "check_task_outputs"]
+SPEED_SAMPLES = 400
+"""Steps of the kinematic pass over the path (:func:`check_path_speeds`)."""
+SPEED_MARGIN = 1.05
+"""The path needs more than this times a joint's speed limit before it is a warning: the
+controller's motion is not the kinematic one (the springs deflect, the TCP lags a little)."""
+DAMPING_M = 1e-4
+"""Damping of the kinematic pass's least squares [m]: the TCP Jacobian's singular values
+below it (a stretched arm at the start) do not blow the joint speeds up."""
+
+
+def required_speed_scale(J: np.ndarray, rate: np.ndarray, vmax: np.ndarray) -> tuple:
+    """The smallest s with some q' such that J q' = rate and |q'_i| <= s vmax_i.
+
+    Solved as a linear program (HiGHS) in (q', s). Joints without a limit (inf) are free.
+
+    Args:
+        J: Output Jacobian [m/rad], shape (l, f).
+        rate: The outputs' rates r_d' [m/s], shape (l,).
+        vmax: Speed limits [rad/s], inf where none, shape (f,).
+
+    Returns:
+        (s, q'): s = inf where no q' gives the rate; the q' of the optimum [rad/s].
+    """
+    f = J.shape[1]
+    limited = np.isfinite(vmax)
+    cost = np.zeros(f + 1)
+    cost[-1] = 1.0
+    rows = np.zeros((2 * int(limited.sum()), f + 1))
+    for r, i in enumerate(np.flatnonzero(limited)):
+        rows[2 * r, i], rows[2 * r, -1] = 1.0, -vmax[i]
+        rows[2 * r + 1, i], rows[2 * r + 1, -1] = -1.0, -vmax[i]
+    equal = np.hstack([J, np.zeros((J.shape[0], 1))])
+    bounds = [(None, None)] * f + [(0.0, None)]
+    out = linprog(cost, A_ub=rows, b_ub=np.zeros(len(rows)), A_eq=equal, b_eq=rate,
+                  bounds=bounds, method="highs")  # fmt: skip
+    if out.status != 0:
+        return np.inf, np.full(f, np.nan)
+    return float(out.x[-1]), out.x[:f]
+
+
+def check_path_speeds(
+    dynamics: PartitionedDynamics,
+    trajectory: Trajectory,
+    q0: np.ndarray,
+    samples: int = SPEED_SAMPLES,
+) -> float:
+    """Warn when the path needs joint speeds beyond the robot's limits (module docstring).
+
+    The pass integrates q' = J^T (J J^T + lambda^2 I)^-1 (r_d' + (r_d - r(q)) / dt) over
+    ``samples`` steps of [0, T] from q0 (every joint free, the passive ones too). At each
+    step whose least-squares speeds exceed a limit, :func:`required_speed_scale` gives the
+    least factor s over every spread of the speeds at that configuration.
+
+    Returns:
+        The largest s over the path (0 without speed limits). Issues a
+        :class:`~predictive_control.errors.TaskWarning` when it exceeds SPEED_MARGIN.
+    """
+    limits = dynamics.robot.joint_limits
+    duration = float(trajectory.duration_s)
+    if limits is None or not np.any(np.isfinite(limits.velocity)) or not duration > 0:
+        return 0.0
+    model = dynamics.model
+    axes = list(trajectory.axes)
+    vmax = np.asarray(limits.velocity, dtype=float)
+    times = np.linspace(0.0, duration, samples + 1)
+    points, rates, _ = trajectory.evaluate(times)
+    dt = duration / samples
+    q = np.array(q0, dtype=float)
+    worst, worst_t, worst_v = 0.0, 0.0, np.zeros(model.nv)
+    for k in range(samples):
+        J = dynamics.tcp_jacobian(q)[axes]
+        miss = points[k] - dynamics.tcp_position(q)[axes]
+        target = rates[k] + miss / dt
+        v = J.T @ np.linalg.solve(J @ J.T + DAMPING_M**2 * np.eye(len(axes)), target)
+        if np.any(np.abs(v) > vmax):
+            s, spread = required_speed_scale(J, rates[k], vmax)
+            if s > worst:
+                worst, worst_t, worst_v = s, float(times[k]), spread
+        q = pin.integrate(model, q, v * dt)
+    if worst > SPEED_MARGIN:
+        bind = np.flatnonzero(np.abs(worst_v) >= (1.0 - 1e-6) * worst * vmax)
+        joints = ", ".join(
+            f"{limits.names[i]} {abs(worst_v[i]):.3g} rad/s (limit {vmax[i]:.3g})" for i in bind
+        )
+        need = "no joint speeds give it" if not np.isfinite(worst) else f"{worst:.2f}x the limits"
+        slower = (
+            f" a slower path (a duration of at least {worst * SPEED_MARGIN * duration:.3g} s,"
+            f" now {duration:.3g} s: --path-duration),"
+            if np.isfinite(worst)
+            else ""
+        )
+        warnings.warn(
+            f"following the path from the start needs joint speeds beyond the limits: at "
+            f"t = {worst_t:.3f} s, spread over the joints as well as it can be, the path needs "
+            f"{need} ({joints}); the TCP will lag or the run diverge: try{slower} another "
+            "start (--q0), or --ignore-joint-limits",
+            TaskWarning,
+            stacklevel=3,
+        )
+    return worst
+
+
+__all__ = [
+    "check_holding_torque",
+    "check_path_speeds",
+    "check_start_limits",
+    "check_task_outputs",
+    "required_speed_scale",
+]

@@ -36,7 +36,12 @@ from ..task.feasibility import check_path_feasible, error_tolerance
 from ..task.trajectory import Trajectory
 from . import registry
 from .options import Groups, RobotSource, RunOptions, Start, groups_from_keywords
-from .run_checks import check_holding_torque, check_start_limits, check_task_outputs
+from .run_checks import (
+    check_holding_torque,
+    check_path_speeds,
+    check_start_limits,
+    check_task_outputs,
+)
 from .scenario import TrackingProblem
 from .warmup import load_kernels
 
@@ -159,6 +164,7 @@ def _prepare(
     )
     check_start_limits(problem.dynamics, problem.q0, problem.v0, start.q0 is not None)
     check_task_outputs(problem.dynamics, problem.task, problem.q0)
+    check_path_speeds(problem.dynamics, trajectory, problem.q0)
     if start.tolerance_m is not None:
         check_path_feasible(problem.dynamics, trajectory, problem.q0, start.tolerance_m,
                             q0_given=start.q0 is not None)  # fmt: skip
