@@ -159,8 +159,8 @@ class SectionSolver:
         first use and kept."""
         if self._trusted is None:
             cost = replace(self.cost, trust_rows=True)
-            self._trusted = SectionSolver(self.dynamics, self.task, self.settings, self.solver,
-                                          cost, **self._options)  # fmt: skip
+            self._trusted = type(self)(self.dynamics, self.task, self.settings, self.solver,
+                                       cost, **self._options)  # fmt: skip
         return self._trusted
 
     @property
@@ -184,7 +184,7 @@ class SectionSolver:
                 :meth:`~predictive_control.problem.linearisation.SectionLinearisation.arrays`).
         """
         section = self.linearisation
-        arrays, lin = section.arrays(t, q, points, **terms)
+        arrays, lin = self.section_arrays(t, q, points, terms)
         v = np.asarray(v, dtype=float)
         if self.solver == "dichotomy":
             problem = as_problem(arrays, lin, section, t)
@@ -195,7 +195,7 @@ class SectionSolver:
         D, h, phi0, phih = self._segment
         seg = kernels.SegmentData(D, h, phi0, phih, v, self._thetas, lin.Y, self._independent)
         if self._rate is None:
-            out = kernels.plan_section(arrays, seg)
+            out = kernels.plan_section(arrays, seg, self.null_slots(arrays))
         else:
             H, rows, w_tau, w_rate, ones = self._rate
             tau0 = self._zero_torque if tau_start is None else np.asarray(tau_start, dtype=float)
@@ -239,6 +239,17 @@ class SectionSolver:
             consistency_gap=out.gap,
             layout=self.layout,
         )
+
+    def section_arrays(self, t, q, points, terms: dict) -> tuple:
+        """The section's coefficients and point models (``SectionLinearisation.arrays``;
+        a variant may rewrite them: :mod:`.hard_torque`)."""
+        return self.linearisation.arrays(t, q, points, **terms)
+
+    def null_slots(self, arrays) -> np.ndarray | None:
+        """The constraint slots without a constraint on each segment, (K, p) bool, for the
+        compiled build; None: every slot holds its rows (a variant may have empty slots:
+        :mod:`.hard_torque`)."""
+        return None
 
     def first_order_matrices(self, t, q, points, **terms) -> np.ndarray:
         """A_k of every segment (Eq. (36), or the torque-rate variant's), shape (K, nz, nz),

@@ -19,11 +19,17 @@ OK, SINGULAR_KKT, SINGULAR_JUNCTION = 0, 1, 2
 
 
 @jit
-def euler_lagrange(aE, bE, cE, PE, ag, bg, cg, Pg, D):
+def euler_lagrange(aE, bE, cE, PE, ag, bg, cg, Pg, D, null=None):
     """Augmented matrices [[A_k, P_k], [0, D]] and boundary rows of K segments.
 
     z = [y'''; mu'; y''; mu; y'; y] (Eq. (35)). The boundary rows are stacked in the
     order y, y', p1, p0, g, g' (f, f, f, f, p, p rows): value = R z + C phi.
+
+    ``null`` (K, p) bool, optional, marks the constraint slots that hold no constraint on
+    a segment (their rows all zero: the hard torque bounds' inactive motors,
+    :mod:`~predictive_control.solvers.hard_torque`): their mu obeys mu'' = 0 with mu =
+    mu' = 0 at the segment's end, so mu = 0. Without it (None) numba prunes those
+    branches when it compiles, so the plain build is the code it was before the slots.
 
     Returns:
         (aug (K, nz + n, nz + n), R (K, nz, nz), C (K, nz, n), status, segment): status is
@@ -76,6 +82,9 @@ def euler_lagrange(aE, bE, cE, PE, ag, bg, cg, Pg, D):
                 rhs[i, mu1 + j] = bg[k, j, i]
                 rhs[i, mu + j] = -cg[k, j, i]
         for i in range(p):
+            if null is not None:
+                if null[k, i]:  # mu_i'' = 0 in place of g_i'' = 0
+                    Aho[f + i, f + i] = 1.0
             for j in range(f):
                 rhs[f + i, y3 + j] = -bg[k, i, j]
                 rhs[f + i, y2 + j] = -cg[k, i, j]
@@ -137,6 +146,10 @@ def euler_lagrange(aE, bE, cE, PE, ag, bg, cg, Pg, D):
                 C[3 * f + i, c] = 2.0 * acc
         for i in range(p):
             g, dg = 4 * f + i, 4 * f + p + i
+            if null is not None:
+                if null[k, i]:  # mu_i = mu_i' = 0 at the segment's end, for g_i = g_i' = 0
+                    R[g, mu + i], R[dg, mu1 + i] = 1.0, 1.0
+                    continue
             for j in range(f):
                 R[g, y2 + j], R[g, y1 + j], R[g, y0 + j] = ag[k, i, j], bg[k, i, j], cg[k, i, j]
                 R[dg, y3 + j], R[dg, y2 + j] = ag[k, i, j], bg[k, i, j]

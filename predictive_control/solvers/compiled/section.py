@@ -80,21 +80,25 @@ class CompiledPlan(NamedTuple):
     gap: float
 
 
-def plan_section(arrays, seg) -> CompiledPlan:
+def plan_section(arrays, seg, null=None) -> CompiledPlan:
     """The multi-segment section from its coefficients, in one compiled call.
 
     Args:
         arrays: :class:`~predictive_control.problem.linearisation.SectionArrays`.
         seg: :class:`SegmentData`.
+        null: (K, p) bool or None: the constraint slots that hold no constraint on a
+            segment (:func:`~.euler_lagrange.euler_lagrange`; the hard torque bounds').
 
     Returns:
         :class:`CompiledPlan`.
     """
-    return CompiledPlan(*_plan_multisegment(arrays, seg))
+    if null is None:
+        return CompiledPlan(*_plan_multisegment(arrays, seg))
+    return CompiledPlan(*_plan_multisegment(arrays, seg, null))
 
 
 @jit
-def _plan_multisegment(arrays, seg):
+def _plan_multisegment(arrays, seg, null=None):
     """:func:`plan_section`'s compiled body: :func:`_plan_section`'s, the flows of
     independent segments by :func:`~.stiff_flow.flows_direct` (stiff segments scaled and
     squared directly). :func:`_plan_section` stays the paper's method's entry
@@ -111,6 +115,7 @@ def _plan_multisegment(arrays, seg):
         arrays.gamma_g,
         arrays.P_g,
         seg.D,
+        null,
     )
     K, N, n = aug.shape[0], aug.shape[1], seg.D.shape[0]
     nz = N - n
@@ -146,7 +151,7 @@ def _plan_multisegment(arrays, seg):
 
 
 @jit
-def _plan_section(arrays, seg):
+def _plan_section(arrays, seg, null=None):
     """:func:`plan_section`'s compiled body. It returns a plain tuple: boxing a named
     tuple calls its Python constructor, and a Ctrl-C arriving just then crashed numba's
     boxing code (segmentation fault, numba 0.68)."""
@@ -161,6 +166,7 @@ def _plan_section(arrays, seg):
         arrays.gamma_g,
         arrays.P_g,
         seg.D,
+        null,
     )
     start_values = np.zeros(2 * f)  # y = 0, y' = q'_s (Eqs. (14)-(15))
     start_values[f:] = seg.v0
