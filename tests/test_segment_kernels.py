@@ -314,7 +314,7 @@ def test_load_kernels_compiles_what_a_run_calls():
 
     load_kernels()
     entries = [
-        kernels.section._plan_section, kernels.section._plan_torque_rate_section,
+        kernels.section._plan_multisegment, kernels.section._plan_torque_rate_section,
         kernels.states_in_segments, kernels.propagate,
         kernels.balance, stacked_model.copy_blocks, trajectory._circle_positions,
         linearisation._linear_models, dynamics._generalised_force, dynamics._motor_torques,

@@ -136,18 +136,3 @@ def test_stiff_chain_plans_equal_the_dense_reference(tmp_path):
     for part in (fast.layout.y0, fast.layout.y1, fast.layout.y2):
         zf, zr = fast.starts[:, part], ref.starts[:, part]
         assert np.max(np.abs(zf - zr)) <= tol * np.max(np.abs(zr)), part
-
-
-def test_reference_plan_states_past_the_middle_are_the_exponential(tmp_path):
-    """The numpy path's states dt_a past the segments' middles (the next section's
-    linearisation points, from a compiled series on the states) equal
-    e^{dt_a [[A, P], [0, D]]} applied to the middles' states (scipy), relative to the
-    states' balanced norm, within the series' rounding."""
-    dyn, task, st, q, v, points = chain_section(tmp_path, 5)
-    plan = solve_multisegment(dyn, task, st, 0.0, q, v, points, solver="banded")
-    h, dt, d = st.segment_s, st.dt_apply_s, plan.balance
-    mid, late = plan.states_at[0.5 * h], plan.states_at[0.5 * h + dt]
-    for k in range(plan.augmented.shape[0]):
-        want = sla.expm(dt * plan.augmented[k]) @ mid[k]
-        err = np.linalg.norm((late[k] - want) / d) / np.linalg.norm(want / d)
-        assert err < sum_bound(MAX_TAYLOR_TERMS * plan.augmented.shape[1]), (k, err)

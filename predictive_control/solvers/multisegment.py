@@ -25,6 +25,7 @@ from dataclasses import replace
 from typing import Protocol
 
 import numpy as np
+import scipy.linalg as sla
 
 from ..errors import SettingsError, SingularSystemError
 from ..model.dynamics import PartitionedDynamics
@@ -278,12 +279,8 @@ class SectionSolver:
         mid = np.einsum("kij,kj->ki", ref.half_step, starts)
         states_at = {0.5 * h: mid}
         if settings.dt_apply_s <= 0.5 * h:  # the next section's points: dt_a past the middle
-            # (a compiled series on the K states, not K more exponentials: a third of the
-            # section on the 12-link chain)
-            late = np.full(K, float(settings.dt_apply_s))
-            states_at[0.5 * h + settings.dt_apply_s] = kernels.states_in_segments(
-                np.ascontiguousarray(ref.augmented), np.ascontiguousarray(mid), late, ref.balance
-            )
+            late = sla.expm(settings.dt_apply_s * ref.augmented)
+            states_at[0.5 * h + settings.dt_apply_s] = np.einsum("kij,kj->ki", late, mid)
         gap = float(np.max(np.abs(mid[:, ref.system.layout.y0] - problem.points_y)))
         return self._plan(
             lin, problem.id_const, augmented=ref.augmented, flow=flow, starts=starts, q_start=q,
