@@ -124,15 +124,33 @@ def test_direct_flows_equal_the_paper_kernels_flows(tmp_path, arm):
         assert np.all(steps_new <= steps_old)
 
 
-def test_stiff_chain_plans_equal_the_dense_reference(tmp_path):
+@pytest.mark.parametrize("links", [5, 8])
+def test_stiff_chain_plans_equal_the_previous_and_the_dense_ones(tmp_path, links):
     """The compiled plan of a light chain's section (stiff segments by flows_direct)
-    equals the numpy reference's (scipy's expm, dense LU): the start states of every
-    segment, relative to their largest entry, within the junction system's conditioning
-    (cond ~1e8 measured on these sections) x its size x eps, on the 5-link chain."""
-    dyn, task, st, q, v, points = chain_section(tmp_path, 5)
-    fast = solve_multisegment(dyn, task, st, 0.0, q, v, points)
-    ref = solve_multisegment(dyn, task, st, 0.0, q, v, points, solver="dense")
-    tol = solve_bound(1e8, st.segments * fast.nz)
-    for part in (fast.layout.y0, fast.layout.y1, fast.layout.y2):
-        zf, zr = fast.starts[:, part], ref.starts[:, part]
-        assert np.max(np.abs(zf - zr)) <= tol * np.max(np.abs(zr)), part
+    equals the plan of the previous flows (the paper's entry _plan_section on the same
+    coefficients, whose independent segments take segment_flow_shifted) and the numpy
+    reference's (scipy's expm, dense LU): every segment's start state, relative to the
+    largest, within the junction system's condition number (equilibrated, computed here:
+    1e9-1e13 on these sections) x its size x eps."""
+    from predictive_control.problem.linearisation import as_problem
+    from predictive_control.solvers.compiled.section import _plan_section
+    from predictive_control.solvers.multisegment import SectionSolver
+    from predictive_control.solvers.reference import ReferenceSolve
+
+    dyn, task, st, q, v, points = chain_section(tmp_path, links)
+    solver = SectionSolver(dyn, task, st)
+    arrays, lin = solver.linearisation.arrays(0.0, q, points)
+    D, h, phi0, phih = solver._segment
+    seg = kernels.SegmentData(D, h, phi0, phih, v, solver._thetas, lin.Y, solver._independent)
+    new = kernels.plan_section(arrays, seg).starts
+    previous = _plan_section(arrays, seg)[4]
+    dense = solve_multisegment(dyn, task, st, 0.0, q, v, points, solver="dense").starts
+    junction = ReferenceSolve(as_problem(arrays, lin, solver.linearisation, 0.0), dyn, st, v)
+    A = junction.junction.A
+    A = A / np.abs(A).max(axis=1)[:, None]
+    A = A / np.abs(A).max(axis=0)[None, :]
+    nz = solver.layout.size
+    tol = solve_bound(np.linalg.cond(A), A.shape[0])
+    for other in (previous, dense):
+        err = np.abs(new[:, :nz] - other[:, :nz]).max() / np.abs(other[:, :nz]).max()
+        assert err <= tol, (err, tol)
