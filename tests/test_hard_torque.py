@@ -87,6 +87,16 @@ def test_inactive_slots_leave_the_plan_unchanged(section):
     assert np.all(torque_multipliers(plan, section[0].n_constraints) == 0.0)
 
 
+def test_without_torque_terms_every_slot_is_inactive(section):
+    """Planned without torque-limit terms (the joint limits' rows alone active, as the
+    controller asks then), the hard solver gives the plan with every slot inactive."""
+    dyn, task, st, (t, q, v, points), _, on, _, cost = section
+    hard = HardTorqueSolver(dyn, task, st, cost=cost, torque_model=True)
+    bare = hard.solve(t, q, v, points)
+    inactive = _hard_plan(section, active=np.zeros_like(on))
+    assert np.array_equal(bare.starts, inactive.starts)
+
+
 def test_the_multiplier_says_whether_a_bound_holds_the_motor_back(section):
     """sign x mu > 0 where the bound holds the torque back (the active set keeps it) and
     < 0 where it pushes the torque outward (the active set drops it)."""

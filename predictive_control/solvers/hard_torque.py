@@ -50,8 +50,10 @@ class HardTorqueSolver(SectionSolver):
         """The base class's arrays with the limit rows of the active pairs moved into the
         constraint slots and every limit row removed from E."""
         terms = dict(terms)
-        active = np.asarray(terms.pop("limit_w") > 0, dtype=float)
-        target = terms.pop("limit_target")
+        shape = (self.settings.segments, self.dynamics.n_inputs)
+        # (no torque limit active: the solver plans for the joint limits' rows alone)
+        active = np.asarray(terms.pop("limit_w", np.zeros(shape)) > 0, dtype=float)
+        target = terms.pop("limit_target", np.zeros(shape))
         arrays, lin = self.linearisation.arrays(
             t, q, points, limit_w=np.ones_like(active), limit_target=target, **terms
         )
