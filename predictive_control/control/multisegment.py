@@ -27,7 +27,7 @@ import numpy as np
 import pinocchio as pin
 
 from ..checks import boolean, integer, non_negative, one_of, positive
-from ..errors import NumericalError, SettingsError
+from ..errors import SettingsError
 from ..model.dynamics import PartitionedDynamics
 from ..solvers.hard_torque import HardTorqueSolver, is_hard, torque_multipliers
 from ..solvers.multisegment import SectionSolver
@@ -36,7 +36,7 @@ from ..task.tracking_task import TrackingTask
 from .consistency import consistent_plan
 from .joint_limits import JointActiveSet, plan_samples, row_weights
 from .receding_horizon import RecedingHorizonController, RecedingHorizonSettings
-from .torque_limits import ActiveSet
+from .torque_limits import ActiveSet, settle
 
 LINEARISATION_POINTS = ("previous_plan", "end_average", "measured")
 UNUSABLE_PLAN_GAP_RAD = 5.0
@@ -306,14 +306,11 @@ class MultiSegmentController(RecedingHorizonController):
         plan, points = kept.plan, kept.points
         if self.active is not None or self.joint_active is not None:
             # Limits: re-plan while an active set changes (modules torque_limits, joint_limits).
-            for _ in range(st.max_limit_iterations):
-                if not self._limits_changed(plan):
-                    break
-                self.limit_replans += 1
-                try:
-                    plan = solve(points, kept.trust_weight)
-                except NumericalError:
-                    break
+            box = self.active if st.torque_bounds == "hard" else None
+            plan, replans = settle(plan, self._limits_changed,
+                                   lambda: solve(points, kept.trust_weight),
+                                   st.max_limit_iterations, box)  # fmt: skip
+            self.limit_replans += replans
         gap = plan.consistency_gap
         self.inconsistent_plans += bool(gap > st.consistency_tol_rad)
         self.plan = plan

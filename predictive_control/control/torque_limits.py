@@ -19,13 +19,13 @@ just beyond the edge: the sign of tau - target is that of the bound's multiplier
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
 
-from ..errors import SettingsError
+from ..errors import NumericalError, SettingsError
 from ..model.robot import Robot
 
 ENTER_TOL = 1e-3
@@ -149,6 +149,19 @@ class ActiveSet:
         active = self.sign != 0
         return self.weight * active, self.sign * self._upper[None, :]
 
+    def holds(self, samples: np.ndarray, sign: np.ndarray | None = None) -> bool:
+        """Whether a plan's torque stays in the box on every free pair (a pair the set
+        does not hold: sign 0), to ``ENTER_TOL``; the held pairs are not looked at.
+
+        Args:
+            samples: The plan's torque at a few times of each segment, shape (K, S, m).
+            sign: The set the plan was made with, (K, m); default the current one.
+        """
+        sign = self.sign if sign is None else sign
+        free = (sign == 0)[:, None, :]
+        beyond = np.abs(samples) > self.limits.upper * (1 + ENTER_TOL)
+        return not np.any(free & beyond)
+
     def update(self, samples: np.ndarray, multipliers: np.ndarray | None = None) -> bool:
         """Add the pairs whose planned torque leaves the box, drop the active ones whose
         penalised torque is back inside (with ``multipliers``: whose hard bound pushes
@@ -185,3 +198,50 @@ class ActiveSet:
         changed = bool(np.any(new != self.sign))
         self.sign = new
         return changed
+
+
+def settle(
+    plan,
+    changed: Callable[[object], bool],
+    resolve: Callable[[], object],
+    iterations: int,
+    box: ActiveSet | None = None,
+) -> tuple[object, int]:
+    """Re-plan a section while its active sets change, at most ``iterations`` times.
+
+    Args:
+        plan: The section's first plan (made with the sets as they are).
+        changed: Updates the sets from a plan; True when one changed.
+        resolve: Plans the section again with the updated sets (may raise
+            :class:`~predictive_control.errors.NumericalError`: the last plan is kept).
+        iterations: The cap on re-plans.
+        box: With hard torque bounds: the torque limits' active set. A section whose
+            sets have not settled by the cap (the hard set can alternate between a bound
+            held over whole segments, whose multipliers push outward, and no bound, whose
+            torque leaves the box) keeps the last of its plans whose free torque stayed in
+            the box (:meth:`ActiveSet.holds`) and the set it was made with, when its last
+            plan leaves the box. None: the last plan is kept.
+
+    Returns:
+        (the plan kept, how many re-plans were made).
+    """
+    sign = None if box is None else box.sign.copy()
+    inside = None
+    replans = 0
+    for _ in range(iterations):
+        if box is not None and box.holds(plan.torque_samples(), sign):
+            inside = (plan, sign)
+        if not changed(plan):
+            return plan, replans
+        replans += 1
+        try:
+            plan = resolve()
+        except NumericalError:
+            break
+        sign = None if box is None else box.sign.copy()
+    if box is None:
+        return plan, replans
+    if inside is not None and not box.holds(plan.torque_samples(), sign):
+        plan, sign = inside
+    box.sign = sign.copy()
+    return plan, replans
