@@ -89,6 +89,7 @@ def warm_up() -> None:
     D = np.diag(np.arange(1.0, n), -1)
     seg = SegmentData(D, 0.1, r(n), r(n), r(f), np.array([0.5, 0.55]), r(K, f), r(0, n))
     plan = plan_section(arrays, seg)
+    plan_section(arrays, seg, np.zeros((K, p), dtype=np.bool_))  # the hard torque bounds'
     m = 1  # the torque-rate variant on the same section (f = 2 DoF, one motor)
     M = np.tile(np.eye(f), (K, 1, 1))
     rate = TorqueRateData(M, r(K, f, f), r(K, f, f), r(f, m), np.arange(2, dtype=np.int64),
