@@ -12,7 +12,10 @@ and nothing is looked up by name at run time:
   empty for a controller that does not plan);
 * ``step_torques(t, dt_s)``: the fast path of an open-loop controller, the torques of a
   plant step's three RK4 stage times when they do not depend on the state (else None,
-  the default: the plant then asks ``torque`` at every stage).
+  the default: the plant then asks ``torque`` at every stage);
+* ``set_stage_step(step_s)``: the spacing of the times the plant asks the torque at
+  (half its step, or half a sub-step), for a controller that tabulates its torque there
+  (the default ignores it).
 
 The contract test (``tests/test_contracts.py``) runs every registered method, the peers
 that import and :class:`~predictive_control.sim.simulator.ZeroTorque` through the same
@@ -52,6 +55,10 @@ class Controller(Protocol):
         """The torques at t, t + dt_s / 2 and t + dt_s when they do not depend on the
         state (an open-loop plan between re-plans), else None."""
 
+    def set_stage_step(self, step_s: float) -> None:
+        """The plant asks the torque at multiples of ``step_s`` [s] from now on (given at
+        a run's start and whenever the plant's sub-steps change)."""
+
     @property
     def section_times(self) -> list[float]:
         """Start times of the sections planned so far [s]."""
@@ -72,6 +79,9 @@ class ControllerBase:
     def step_torques(self, t: float, dt_s: float) -> tuple[np.ndarray, ...] | None:
         """No fast path: the plant asks :meth:`torque` at every stage."""
         return None
+
+    def set_stage_step(self, step_s: float) -> None:
+        """Nothing tabulated: the stage times do not matter."""
 
     @property
     def section_times(self) -> list[float]:

@@ -332,7 +332,7 @@ class MultiSegmentController(RecedingHorizonController):
         """tau of a plan (default the latest) at section time s (torque-rate variant: a
         state of the plan)."""
         plan = self.plan if plan is None else plan
-        z = plan.state_near_start(s, 0.5 * self.plant_step_s)
+        z = plan.state_near_start(s, self._stage_step_s)
         return z[plan.layout.tau]
 
     def _torque(self, applied, t: float, q: np.ndarray) -> np.ndarray:
@@ -343,11 +343,11 @@ class MultiSegmentController(RecedingHorizonController):
         return super()._torque(applied, t, q)
 
     def _stage_torques(self, applied, first: int, count: int) -> np.ndarray:
-        """:meth:`_torque` at the plant's stage times j h / 2, j = first .. first + count
-        - 1 [N m], shape (count, m)."""
+        """:meth:`_torque` at the plant's stage times j h / 2 (j times the stage step),
+        j = first .. first + count - 1 [N m], shape (count, m)."""
         if self.settings.w_torque_rate > 0:
             plan = applied.plan
-            Z = plan.stage_states(first + count, 0.5 * self.plant_step_s)[first:]
+            Z = plan.stage_states(first + count, self._stage_step_s)[first:]
             return Z[:, plan.layout.tau].copy()
         return super()._stage_torques(applied, first, count)
 

@@ -4,8 +4,9 @@ Every Delta t_a a controller plans a section from the measured state (the recedi
 of the paper's Sec. 2.6); until the next section the torque is Eq. (5) evaluated on the
 section's optimal motion at every RK4 stage of the plant (paper Sec. 3), clipped to the
 actuators' limits. The plan is open loop until the next one, so its torque at the stage
-times (multiples of half a plant step) is tabulated once per application interval and
-looked up at the stages; other times are evaluated directly.
+times (multiples of half a plant step; of half a sub-step where the plant sub-steps,
+:meth:`RecedingHorizonController.set_stage_step`) is tabulated once per application
+interval and looked up at the stages; other times are evaluated directly.
 
 The section cost (:mod:`~predictive_control.problem.costs`) is resolved here from the
 settings and the robot: the paper's two terms always; posture and joint-velocity
@@ -62,7 +63,8 @@ solve time 7.9x the 3DoF benchmark's instead of 10.3x); the UR5's and Panda's we
 unchanged."""
 STAGE_TOL = 1e-6
 """A time counts as the plant's stage time j h / 2 when it is this close to it, in
-half-steps (the tolerance of the plans' cached propagation)."""
+half-steps (the tolerance of the plans' cached propagation); in half sub-steps where the
+plant sub-steps."""
 
 
 @dataclass(frozen=True)
@@ -224,7 +226,9 @@ class RecedingHorizonController(ControllerBase):
         task: The tracking task.
         settings: The controller's settings.
         plant_step_s: RK4 step of the plant [s]; the torque at the RK4 stages (multiples
-            of half a step) is evaluated by cached propagation.
+            of half a step, or of the stage step the plant gives :meth:`set_stage_step`)
+            is evaluated by cached propagation. The observer and the delay's prediction
+            step by it.
         terminal_weight_s: Terminal cost weight of the section cost [s].
     """
 
@@ -271,6 +275,7 @@ class RecedingHorizonController(ControllerBase):
             else None
         )
         """The disturbance observer (None when off)."""
+        self._stage_step_s = 0.5 * plant_step_s
         self._stages_per_s = 2.0 / plant_step_s
         self._stages_per_plan = int(round(2.0 * self.dt_apply_s / plant_step_s)) + 1
         """Stage times s_j = j h / 2 in one application interval, its ends included."""
@@ -291,6 +296,29 @@ class RecedingHorizonController(ControllerBase):
     def observing(self) -> bool:
         """Whether the disturbance observer runs."""
         return self._observing
+
+    @property
+    def stage_step_s(self) -> float:
+        """Spacing of the stage times the torque table holds [s] (h / 2 unless the plant
+        said otherwise, :meth:`set_stage_step`)."""
+        return self._stage_step_s
+
+    def set_stage_step(self, step_s: float) -> None:
+        """Tabulate the torque at multiples of ``step_s`` [s] from now on: the spacing of
+        the times the plant asks the torque at (h / (2 n) for a plant that takes n RK4
+        sub-steps per step h; the simulator passes it on at the start of a run and
+        whenever the plant's sub-steps change). The tables of the applied and pending
+        plans are dropped when the spacing changes (they are rebuilt on the new grid);
+        ``plant_step_s`` stays (the observer and the delay's prediction step by it)."""
+        step_s = positive("step_s", step_s, "s")
+        if step_s == self._stage_step_s:
+            return
+        self._stage_step_s = step_s
+        self._stages_per_s = 1.0 / step_s
+        self._stages_per_plan = int(round(self.dt_apply_s / step_s)) + 1
+        for applied in (self._applied, *self._pending):
+            if applied is not None:
+                applied.torques.clear()
 
     @property
     def applied(self) -> AppliedPlan | None:
@@ -413,7 +441,7 @@ class RecedingHorizonController(ControllerBase):
         return self._motion(self._plan_at(t, activate=False), t)
 
     def _motion(self, applied: AppliedPlan, t: float):
-        y, dy, ddy = applied.plan.motion(t - applied.t_start, step=0.5 * self.plant_step_s)
+        y, dy, ddy = applied.plan.motion(t - applied.t_start, step=self._stage_step_s)
         return pin.integrate(self.dynamics.model, applied.q_start, y), dy, ddy
 
     def torque(self, t: float, q: np.ndarray, v: np.ndarray) -> np.ndarray:
@@ -423,8 +451,9 @@ class RecedingHorizonController(ControllerBase):
 
         With ``torque_evaluation="linear"``: the linearised torque rows of E (Eq. (26)).
 
-        At the plant's stage times (section times s = j h / 2) the torque is looked up in
-        the applied plan's table (:meth:`stage_torques`); elsewhere it is evaluated here.
+        At the plant's stage times (section times s = j h / 2, or multiples of the stage
+        step :meth:`set_stage_step` gave) the torque is looked up in the applied plan's
+        table (:meth:`stage_torques`); elsewhere it is evaluated here.
         """
         applied = self._plan_at(t, activate=True) if self._pending else self._applied
         if applied is not None:
@@ -439,9 +468,10 @@ class RecedingHorizonController(ControllerBase):
         """The torques :meth:`torque` gives at a plant step's stages t, t + dt_s / 2 and
         t + dt_s, when they do not depend on the state: the applied plan's table at its
         stage times, no other plan due within the step (else None; the plan is open
-        loop between re-plans, so the plant may take them before the stages' states)."""
+        loop between re-plans, so the plant may take them before the stages' states);
+        None too where the table's stage step is not dt_s / 2 (a sub-stepping plant's)."""
         applied = self._applied
-        if applied is None or self._pending or dt_s != self.plant_step_s:
+        if applied is None or self._pending or dt_s != 2.0 * self._stage_step_s:
             return None
         j = (t - applied.t_start) * self._stages_per_s
         jr = round(j)
@@ -461,7 +491,7 @@ class RecedingHorizonController(ControllerBase):
         if self.settings.torque_evaluation == "linear":
             s = t - applied.t_start
             plan = applied.plan
-            z = plan.state_near_start(s, 0.5 * self.plant_step_s)
+            z = plan.state_near_start(s, self._stage_step_s)
             return plan.error_vector(s, z)[plan.torque_rows] / self.settings.w_tau
         q_i, dq_i, ddq_i = self._motion(applied, t)
         if not applied.disturbance.any():
@@ -470,9 +500,10 @@ class RecedingHorizonController(ControllerBase):
         return self.dynamics.torque_map @ generalised
 
     def stage_torques(self, applied: AppliedPlan, count: int) -> list[np.ndarray]:
-        """The applied plan's clipped torque at the plant's stage times s_j = j h / 2,
-        j = 0 .. count - 1 (and on to the end of an application interval), tabulated on
-        the plan [N m], read-only (m,) arrays.
+        """The applied plan's clipped torque at the plant's stage times s_j = j h / 2
+        (j times the stage step, :meth:`set_stage_step`), j = 0 .. count - 1 (and on to
+        the end of an application interval), tabulated on the plan [N m], read-only (m,)
+        arrays.
 
         A plan's torque is a function of time only (open loop between re-plans), so it is
         evaluated once per stage time, an application interval at a time, from the plan's
@@ -490,8 +521,9 @@ class RecedingHorizonController(ControllerBase):
 
     def _stage_torques(self, applied: AppliedPlan, first: int, count: int) -> np.ndarray:
         """:meth:`_torque` at the stage times s_j = j h / 2, j = first .. first + count - 1,
-        from the plan's states there (one pass) [N m], shape (count, m)."""
-        plan, step = applied.plan, 0.5 * self.plant_step_s
+        from the plan's states there (one pass) [N m], shape (count, m) (h / 2: the stage
+        step, :meth:`set_stage_step`)."""
+        plan, step = applied.plan, self._stage_step_s
         if self.settings.torque_evaluation == "linear":
             Z = plan.stage_states(first + count, step)[first:]
             s, rows = np.arange(first, first + count) * step, plan.torque_rows

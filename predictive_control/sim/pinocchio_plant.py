@@ -13,6 +13,7 @@ stages (:mod:`~predictive_control.sim.substeps`). The arithmetic of a step is co
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import numpy as np
 import pinocchio as pin
@@ -67,6 +68,7 @@ class PinocchioPlant(PlantBase):
         self._model = dynamics.model
         self._euclidean = self._model.nq == self._model.nv
         self._step: tuple | None = None
+        self._on_stage_step: Callable[[float], None] | None = None
         self._known: tuple | None = None
         n = self._model.nv
         self._scratch = np.empty((7, n))
@@ -93,13 +95,23 @@ class PinocchioPlant(PlantBase):
         return SubSteps("rk4", self._count, self.dt_s, watch.rate_per_s,
                         watch.position_rate_per_s, fixed=self._fixed)  # fmt: skip
 
+    def watch_stage_step(self, callback: Callable[[float], None]) -> None:
+        """Call ``callback(h / (2 n))`` now and whenever the sub-steps n change (the
+        spacing of the stage times: the sub-steps' starts, middles and ends)."""
+        self._on_stage_step = callback
+        callback(0.5 * self.dt_s / self._count)
+
     def _check_mode(self, t: float, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> None:
-        """The fastest mode at a step start when a check is due; more sub-steps if needed."""
+        """The fastest mode at a step start when a check is due; more sub-steps if needed
+        (told to the stage-step watcher before the step's later stages)."""
         if self._watch.due(t):
             self._watch.check(t, q, v, tau, self.dt_s / self._count)
             if not self._fixed:
                 needed = substeps_for(self._watch.rate_per_s, self.dt_s)
-                self._count = max(self._count, needed)
+                if needed > self._count:
+                    self._count = needed
+                    if self._on_stage_step is not None:
+                        self._on_stage_step(0.5 * self.dt_s / needed)
 
     def start(
         self, t: float, q: np.ndarray, v: np.ndarray, torque: StageTorque

@@ -66,6 +66,11 @@ class Plant(Protocol):
         """What the plant did with its steps: integrator, sub-steps, the fastest mode
         (:mod:`~predictive_control.sim.substeps`); None where the plant does not say."""
 
+    def watch_stage_step(self, callback: Callable[[float], None]) -> None:
+        """Call ``callback(step_s)`` with the spacing [s] of the times the plant asks the
+        stage torque at, now and whenever it changes (a sub-stepping RK4 plant's h / (2 n)),
+        for a controller that tabulates its torque at those times."""
+
 
 class PlantBase:
     """Defaults of a plant without the open-loop fast path: a step's known stage torques
@@ -88,6 +93,10 @@ class PlantBase:
     def integration(self) -> SubSteps | None:
         """Nothing said about the integration."""
         return None
+
+    def watch_stage_step(self, callback: Callable[[float], None]) -> None:
+        """Nothing said about the stage times (the controller keeps its grid of half the
+        plant step)."""
 
 
 __all__ = ["Plant", "PlantBase", "StageTorque"]

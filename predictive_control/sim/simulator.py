@@ -44,7 +44,8 @@ from .plants import Plant, PlantSpec, build_plant
 from .result import SimulationResult
 
 CONTROLLER_MEMBERS = ("name", "settings", "limits", "reset", "update", "torque",
-                      "step_torques", "section_times", "solve_times")  # fmt: skip
+                      "step_torques", "set_stage_step", "section_times",
+                      "solve_times")  # fmt: skip
 """What :func:`simulate` uses of a controller (checked once, before the run)."""
 
 
@@ -291,6 +292,9 @@ class _ClosedLoop:
                 sensor.next_reading()
             q_seen, v_seen = (q, v) if sensor is None else sensor.measure(q, v)
             controller.reset(0.0, q_seen, v_seen)
+            # The controller tabulates its torque where the plant will ask it (half a
+            # step; half a sub-step on a sub-stepping plant, also when n grows mid-run).
+            self.plant.watch_stage_step(controller.set_stage_step)
             times = T.tolist()  # Python floats: cheaper arithmetic in the stages
             wall0 = time.perf_counter()  # t_sim: the loop, not loading the controller
             for k, t in enumerate(times):
