@@ -292,8 +292,10 @@ class _ClosedLoop:
                 sensor.next_reading()
             q_seen, v_seen = (q, v) if sensor is None else sensor.measure(q, v)
             controller.reset(0.0, q_seen, v_seen)
-            # The controller tabulates its torque where the plant will ask it (half a
-            # step; half a sub-step on a sub-stepping plant, also when n grows mid-run).
+            # The controller tabulates its torque where the plant will ask it: half a step
+            # (also after a run on another plant), half a sub-step on a sub-stepping plant
+            # (which says so now and whenever n grows mid-run).
+            controller.set_stage_step(0.5 * self.h)
             self.plant.watch_stage_step(controller.set_stage_step)
             times = T.tolist()  # Python floats: cheaper arithmetic in the stages
             wall0 = time.perf_counter()  # t_sim: the loop, not loading the controller
