@@ -9,10 +9,14 @@ import numpy as np
 import pytest
 
 from predictive_control.experiments import registry, suites
+from predictive_control.experiments.benchmark_arms import load_benchmark
 from predictive_control.sim.plants import PinocchioPlant
+from predictive_control.sim.simulator import SimulationSettings
 
 STEP_S = 1e-3
 """The plant step [s]."""
+RUN_S = 0.05
+"""Simulated time of the closed-loop check [s] (ten sections)."""
 SUBSTEPS = 35
 """The rule's sub-steps on the flexible arm at c = 0.5 (``test_stiff_plants``)."""
 EPS = float(np.finfo(float).eps)
@@ -99,3 +103,27 @@ def test_sub_stepping_plant_tells_its_stage_step(flexible):
     plant.start(0.0, q, v, lambda t, q_, v_: np.zeros(dynamics.n_inputs))
     n = plant.integration().count
     assert n > 2 and told == [0.5 * STEP_S / 2, 0.5 * STEP_S / n]
+
+
+@pytest.mark.parametrize("engine", ["pinocchio", "mujoco"])
+def test_simulator_passes_the_plant_stage_step_and_resets_it(engine):
+    """A run on a plant of n = 3 sub-steps leaves the controller's grid at h / 6 (the
+    plant said so); the next run on a plant without sub-steps (Pinocchio's, which says
+    h / 2, or MuJoCo's, which says nothing) puts it back to h / 2, and that run is the
+    same, bit for bit, as the one of a fresh controller."""
+    pytest.importorskip(engine)
+    problem = load_benchmark("3dof")
+    settings = SimulationSettings(duration_s=RUN_S, dt_s=STEP_S)
+    controller = registry.make_controller("vpc-multisegment", problem, None, STEP_S)
+    sub = PinocchioPlant(problem.dynamics.create_data(), STEP_S, substeps=3)
+    problem.simulate(controller, settings, plant=sub)
+    assert controller.stage_step_s == 0.5 * STEP_S / 3
+    again = problem.simulate(controller, settings, plant=engine)
+    assert controller.stage_step_s == 0.5 * STEP_S
+    fresh = problem.simulate(
+        registry.make_controller("vpc-multisegment", problem, None, STEP_S),
+        settings,
+        plant=engine,
+    )
+    np.testing.assert_array_equal(again.q, fresh.q)
+    np.testing.assert_array_equal(again.tau, fresh.tau)
