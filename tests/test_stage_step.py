@@ -20,15 +20,19 @@ RUN_S = 0.05
 SUBSTEPS = 35
 """The rule's sub-steps on the flexible arm at c = 0.5 (``test_stiff_plants``)."""
 EPS = float(np.finfo(float).eps)
-TABLE_MARGIN = 10.0
-"""The table's states come from products of one-step exponentials chained over up to a
-whole application interval (351 stages), the direct ones from an exponential at each time;
-both carry rounding of about eps x the parametrisation's growth (``DichotomyPlan.growth``:
-the largest entry of Z(sigma) over its columns' scale, ~3e3 here), plus one eps per product
-along the chain. The bound on the torque difference is growth x stages x eps x this margin,
-relative to the largest torque of the interval (measured: 1.2e3 eps, the bound ~1e7 eps,
-loose by design: it catches a wrong grid or a stale table, which differ by the torque's
-change over a stage, ~1e-3 of it)."""
+
+
+def table_tol(plan, stages: int, torque_scale_nm: float) -> float:
+    """The bound on |table - direct| [N m]: growth x stages x eps x the torque's scale.
+
+    Both sides carry rounding of about eps x the plan's growth (``DichotomyPlan.growth``,
+    the largest entry of Z(sigma) over its columns' scale: ~3e3 here, how much the
+    parametrisation amplifies rounding); the table's states are products of one-stage
+    exponentials chained over up to ``stages`` stages (351 over an application interval),
+    each product adding that much again, counted here as adding up without cancellation.
+    Measured: 1.2e3 eps of the largest torque, ~1e3x below the bound; a wrong grid or a
+    stale table differs by the torque's change over a stage, ~1e-3 of it."""
+    return plan.growth * stages * EPS * torque_scale_nm
 
 
 @pytest.fixture(scope="module")
@@ -52,7 +56,7 @@ def planned(flexible):
 def test_table_on_the_substep_grid_matches_the_direct_torque(flexible):
     """At the stage times of 35 sub-steps over an application interval the table's torque
     equals the directly evaluated one (the plan's states by an exponential at each time)
-    to growth x stages x eps."""
+    to growth x stages x eps (:func:`table_tol`)."""
     controller, applied, q0, v0 = planned(flexible)
     stage_s = 0.5 * STEP_S / SUBSTEPS
     times = np.arange(int(round(controller.dt_apply_s / stage_s)) + 1) * stage_s
@@ -62,7 +66,7 @@ def test_table_on_the_substep_grid_matches_the_direct_torque(flexible):
     assert controller.stage_step_s == stage_s
     table = np.array([controller.torque(t, q0, v0) for t in times])
     assert len(applied.torques) == len(times)  # every time came from the table
-    bound = applied.plan.growth * len(times) * EPS * TABLE_MARGIN * np.abs(direct).max()
+    bound = table_tol(applied.plan, len(times), np.abs(direct).max())
     assert np.abs(table - direct).max() <= bound
     assert np.abs(direct).max() > 0
 
@@ -81,8 +85,8 @@ def test_changing_the_grid_rebuilds_the_applied_table(flexible):
     table = np.array([controller.torque(t, q0, v0) for t in times])
     direct = np.array([controller.limits.clip(controller._torque(applied, t, q0)) for t in times])
     assert len(applied.torques) == controller._stages_per_plan
-    bound = applied.plan.growth * len(applied.torques) * EPS * TABLE_MARGIN
-    assert np.abs(table - direct).max() <= bound * np.abs(direct).max()
+    bound = table_tol(applied.plan, len(applied.torques), np.abs(direct).max())
+    assert np.abs(table - direct).max() <= bound
 
 
 def test_sub_stepping_plant_tells_its_stage_step(flexible):
