@@ -16,6 +16,11 @@ is a process of its own, the two versions alternating: two copies of the package
 process do not compare, as numba's compiled code for the second one loaded runs several
 times slower (measured 10x on the section builder ``_linear_models``, whichever copy is
 second).
+
+Both versions' kernels are compiled, in a process of their own, before the runs: a process
+that compiles its kernels rounds otherwise than one that loads them from numba's cache
+(the same source: on the 3DoF arm's paper run, q by up to 9e-13 rad and tau by 1e-9 N m,
+from the first step), so only runs that load both from the cache compare bit for bit.
 """
 
 from __future__ import annotations
@@ -139,11 +144,19 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--worker", choices=("previous", "current"), help=argparse.SUPPRESS)
     parser.add_argument("--case", help=argparse.SUPPRESS)
     parser.add_argument("--out", type=Path, help=argparse.SUPPRESS)
+    parser.add_argument("--warm", choices=("previous", "current"), help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
+    if args.warm:
+        package = current if args.warm == "current" else previous_package(args.ref, args.cache)
+        importlib.import_module(f"{package.__name__}.experiments.warmup").load_kernels()
+        return
     if args.worker:
         worker(args.worker, args.case, args.ref, args.cache, args.out)
         return
     previous_package(args.ref, args.cache)  # extracted once, before the runs
+    for version in ("previous", "current"):  # both compiled and cached before any run
+        subprocess.run([sys.executable, __file__, "--warm", version, "--ref", args.ref,
+                        "--cache", str(args.cache)], check=True, capture_output=True)  # fmt: skip
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         for case in args.cases:

@@ -105,18 +105,32 @@ def _plan_multisegment(arrays, seg, null=None):
     (:mod:`~predictive_control.solvers.one_linearisation`), its code unchanged, so that
     its figures stay bit for bit."""
     p, f = arrays.alpha_g.shape[1], arrays.alpha_g.shape[2]
-    aug, Rr, Cr, status, bad = euler_lagrange(
-        arrays.alpha_E,
-        arrays.beta_E,
-        arrays.gamma_E,
-        arrays.P_E,
-        arrays.alpha_g,
-        arrays.beta_g,
-        arrays.gamma_g,
-        arrays.P_g,
-        seg.D,
-        null,
-    )
+    # Without slots the builder is called as before the slots existed, without the mask.
+    if null is None:
+        aug, Rr, Cr, status, bad = euler_lagrange(
+            arrays.alpha_E,
+            arrays.beta_E,
+            arrays.gamma_E,
+            arrays.P_E,
+            arrays.alpha_g,
+            arrays.beta_g,
+            arrays.gamma_g,
+            arrays.P_g,
+            seg.D,
+        )
+    else:
+        aug, Rr, Cr, status, bad = euler_lagrange(
+            arrays.alpha_E,
+            arrays.beta_E,
+            arrays.gamma_E,
+            arrays.P_E,
+            arrays.alpha_g,
+            arrays.beta_g,
+            arrays.gamma_g,
+            arrays.P_g,
+            seg.D,
+            null,
+        )
     K, N, n = aug.shape[0], aug.shape[1], seg.D.shape[0]
     nz = N - n
     if status != OK or seg.phi_starts.shape[0] > 0:  # (shared segments: the paper's flows)
@@ -151,7 +165,7 @@ def _plan_multisegment(arrays, seg, null=None):
 
 
 @jit
-def _plan_section(arrays, seg, null=None):
+def _plan_section(arrays, seg):
     """:func:`plan_section`'s compiled body. It returns a plain tuple: boxing a named
     tuple calls its Python constructor, and a Ctrl-C arriving just then crashed numba's
     boxing code (segmentation fault, numba 0.68)."""
@@ -166,7 +180,6 @@ def _plan_section(arrays, seg, null=None):
         arrays.gamma_g,
         arrays.P_g,
         seg.D,
-        null,
     )
     start_values = np.zeros(2 * f)  # y = 0, y' = q'_s (Eqs. (14)-(15))
     start_values[f:] = seg.v0
