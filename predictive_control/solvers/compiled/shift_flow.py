@@ -195,6 +195,34 @@ def flows_shifted(A, t, d, f, p, phis, stack):
         each segment's measured cancellation of the derived columns (those above
         :data:`DERIVATION_GROWTH_MAX` were summed column by column instead).
     """
+    F, redo, _, growth = _summed(A, t, d, f, p, phis, stack)
+    K, nz, n_phi = A.shape[0], 4 * f + 2 * p, phis.shape[0]
+    steps = np.zeros(K, dtype=np.int64)
+    idx = np.flatnonzero(redo)
+    if idx.size > 0 and n_phi == 1:  # column by column (and scaled and squared if need be)
+        sub = np.ascontiguousarray(A[idx])
+        Fr, sr = segment_flow_batched(sub, t, d, nz, phis[0], balanced_stack(sub, t, d))
+        for r in range(idx.size):
+            F[idx[r]] = Fr[r]
+            steps[idx[r]] = sr[r]
+    elif idx.size > 0:  # the whole exponential, scaled and squared
+        for k in idx:
+            E, steps[k] = expm_balanced(A[k], t, d)
+            F[k, :, :nz] = E[:, :nz]
+            F[k, :, nz:] = np.ascontiguousarray(E[:, nz:]) @ np.ascontiguousarray(phis.T)
+    return F, steps, growth
+
+
+@jit
+def _summed(A, t, d, f, p, phis, stack):
+    """The series and derived columns of :func:`flows_shifted`, without its redo.
+
+    Returns:
+        (F (K, N, nz + n_phi), redo (K,), terms, growth (K,)): the flows (not valid where
+        redo); the segments whose series needs scaling or whose derived columns cancel
+        beyond :data:`DERIVATION_GROWTH_MAX`; the number of terms summed; each segment's
+        measured cancellation of the derived columns.
+    """
     K, N = A.shape[0], A.shape[1]
     nz, q, n_phi = 4 * f + 2 * p, f + p, phis.shape[0]
     W = q + n_phi  # the summed columns: e_r for r < q, then the [0; phi]
@@ -214,7 +242,9 @@ def flows_shifted(A, t, d, f, p, phis, stack):
     previous = np.full(K, np.inf)
     before = np.full(K, np.inf)  # |term|^2 of the two terms before
     total = X[2]
+    n_terms = 0
     for term in range(1, MAX_SHIFTED_TERMS + 1):
+        n_terms = term
         inv = 1.0 / term
         old, new = X[(term - 1) & 1], X[term & 1]
         _times(B, start, cols, nz, old, new)
@@ -329,21 +359,8 @@ def flows_shifted(A, t, d, f, p, phis, stack):
         for r in range(n_phi):
             for k in range(K):
                 F[k, i, nz + r] = total[i, q + r, k] * d[i]
-    steps = np.zeros(K, dtype=np.int64)
     redo = np.zeros(K, dtype=np.bool_)
     for k in range(K):
         scaled = not (converged[k] and biggest[k] <= TAYLOR_GROWTH_MAX**2 * norms[1, k])
         redo[k] = scaled or not (growth[k] <= DERIVATION_GROWTH_MAX)
-    idx = np.flatnonzero(redo)
-    if idx.size > 0 and n_phi == 1:  # column by column (and scaled and squared if need be)
-        sub = np.ascontiguousarray(A[idx])
-        Fr, sr = segment_flow_batched(sub, t, d, nz, phis[0], balanced_stack(sub, t, d))
-        for r in range(idx.size):
-            F[idx[r]] = Fr[r]
-            steps[idx[r]] = sr[r]
-    elif idx.size > 0:  # the whole exponential, scaled and squared
-        for k in idx:
-            E, steps[k] = expm_balanced(A[k], t, d)
-            F[k, :, :nz] = E[:, :nz]
-            F[k, :, nz:] = np.ascontiguousarray(E[:, nz:]) @ np.ascontiguousarray(phis.T)
-    return F, steps, growth
+    return F, redo, n_terms, growth
