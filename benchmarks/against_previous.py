@@ -48,8 +48,11 @@ suite's UR5. Also: ``"chain <f>"`` (the scaling study's planar chain, 2.5 s, our
 
 
 def previous_package(ref: str, cache: Path):
-    """The package at commit ``ref``, imported as ``predictive_control_previous``."""
-    target = cache / ref
+    """The package at commit ``ref``, imported as ``predictive_control_previous`` (cached
+    by the commit's hash: a branch name such as ``main`` moves)."""
+    commit = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--verify", f"{ref}^{{commit}}"],
+                            check=True, capture_output=True, text=True).stdout.strip()  # fmt: skip
+    target = cache / commit
     package = target / "predictive_control_previous"
     if not package.is_dir():
         target.mkdir(parents=True, exist_ok=True)
