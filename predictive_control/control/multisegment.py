@@ -53,9 +53,9 @@ the Panda at 2.6, the 3DoF benchmark arm at 0.3 (K = 16, H = 0.4 s)."""
 
 
 SEGMENT_SOLVERS = ("compiled", "dichotomy")
+"""The multi-segment section's solvers (MultiSegmentSettings.segment_solver)."""
 TORQUE_BOUNDS = ("penalty", "hard")
 """How an active torque limit enters the plan (``MultiSegmentSettings.torque_bounds``)."""
-"""The multi-segment section's solvers (MultiSegmentSettings.segment_solver)."""
 
 
 @dataclass(frozen=True)

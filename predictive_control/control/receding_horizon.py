@@ -275,10 +275,7 @@ class RecedingHorizonController(ControllerBase):
             else None
         )
         """The disturbance observer (None when off)."""
-        self._stage_step_s = 0.5 * plant_step_s
-        self._stages_per_s = 2.0 / plant_step_s
-        self._stages_per_plan = int(round(2.0 * self.dt_apply_s / plant_step_s)) + 1
-        """Stage times s_j = j h / 2 in one application interval, its ends included."""
+        self._use_stage_step(0.5 * plant_step_s)
         self._limited = self.limits.any
         self._steps_per_s = 1.0 / plant_step_s
 
@@ -313,12 +310,17 @@ class RecedingHorizonController(ControllerBase):
         step_s = positive("step_s", step_s, "s")
         if step_s == self._stage_step_s:
             return
-        self._stage_step_s = step_s
-        self._stages_per_s = 1.0 / step_s
-        self._stages_per_plan = int(round(self.dt_apply_s / step_s)) + 1
+        self._use_stage_step(step_s)
         for applied in (self._applied, *self._pending):
             if applied is not None:
                 applied.torques.clear()
+
+    def _use_stage_step(self, step_s: float) -> None:
+        """The table's grid: stage times s_j = j step_s, and how many fall in one
+        application interval, its ends included."""
+        self._stage_step_s = step_s
+        self._stages_per_s = 1.0 / step_s
+        self._stages_per_plan = int(round(self.dt_apply_s / step_s)) + 1
 
     @property
     def applied(self) -> AppliedPlan | None:
