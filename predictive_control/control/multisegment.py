@@ -110,6 +110,11 @@ class MultiSegmentSettings(RecedingHorizonSettings):
             ``limit_weight (tau - tau_max)``, the default) or "hard" (the torque on the
             edge as a constraint row of the segment, :mod:`~predictive_control.solvers.
             hard_torque`; its active set drops a bound by its multiplier's sign).
+        limit_relinearisation: Linearise each re-plan of the limits' active sets at the
+            mid-segment states of the plan before it (a Gauss-Newton step per active-set
+            change) instead of at the section's points (experimental, off by default;
+            docs/guide/limits.md: with hard bounds and ``max_limit_iterations`` 8 it
+            brings the 3DoF's 30 / 24 N m row at H 0.8 s from 25.1 to 18.9 mm).
     """
 
     segments: int = 16
@@ -126,6 +131,7 @@ class MultiSegmentSettings(RecedingHorizonSettings):
     disturbance_observer: bool = True
     segment_solver: str = "compiled"
     torque_bounds: str = "penalty"
+    limit_relinearisation: bool = False
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -139,6 +145,7 @@ class MultiSegmentSettings(RecedingHorizonSettings):
         non_negative("terminal_weight_s", self.terminal_weight_s, "s")
         non_negative("w_torque_rate", self.w_torque_rate, "s/(N m)")
         boolean("joint_velocity_rows", self.joint_velocity_rows)
+        boolean("limit_relinearisation", self.limit_relinearisation)
         positive("limit_weight", self.limit_weight)
         one_of("segment_solver", self.segment_solver, SEGMENT_SOLVERS)
         one_of("torque_bounds", self.torque_bounds, TORQUE_BOUNDS)
@@ -307,9 +314,18 @@ class MultiSegmentController(RecedingHorizonController):
         if self.active is not None or self.joint_active is not None:
             # Limits: re-plan while an active set changes (modules torque_limits, joint_limits).
             box = self.active if st.torque_bounds == "hard" else None
-            plan, replans = settle(plan, self._limits_changed,
-                                   lambda: solve(points, kept.trust_weight),
-                                   st.max_limit_iterations, box)  # fmt: skip
+            latest = [plan]  # the plan the sets were last updated from
+
+            def changed(candidate: MultiSegmentPlan) -> bool:
+                latest[0] = candidate
+                return self._limits_changed(candidate)
+
+            def resolve() -> MultiSegmentPlan:
+                if st.limit_relinearisation:  # at the states of the plan before it
+                    return solve(self._points_on(latest[0], 0.0))
+                return solve(points, kept.trust_weight)
+
+            plan, replans = settle(plan, changed, resolve, st.max_limit_iterations, box)
             self.limit_replans += replans
         gap = plan.consistency_gap
         self.inconsistent_plans += bool(gap > st.consistency_tol_rad)
