@@ -7,6 +7,10 @@ with ``torque_bounds`` "penalty" and "hard": RMS and max error, the peak applied
 file's joint limits. acados' figures at the same horizon are in docs/results/peers.md.
 
     python benchmarks/hard_torque_bounds.py --json hard_torque_bounds.json
+    python benchmarks/hard_torque_bounds.py --relinearise --json hard_torque_relinearised.json
+
+``--relinearise``: the same rows (and K 48 at 30 / 24 N m, H 0.8 s) with
+``limit_relinearisation`` and ``max_limit_iterations`` 8.
 """
 
 from __future__ import annotations
@@ -34,16 +38,27 @@ ROWS = (
     (1.2, 48, (30.0, 24.0)),
 )
 """(H [s], K, (L_1, L_2) [N m]) of the guide's table."""
+RELINEARISED_ROWS = ((0.8, 48, (30.0, 24.0)),)
+"""Further rows of ``--relinearise`` (the benchmark's K of acados' floor comparison)."""
+RELINEARISED_ITERATIONS = 8
+"""``max_limit_iterations`` of ``--relinearise`` (with 3 the 30 / 24 N m row at H 0.8 s,
+K 32 ends at 29.0 mm; docs/guide/limits.md)."""
 
 
-def run(horizon_s: float, segments: int, limits, bounds: str, duration_s: float) -> dict:
+def run(
+    horizon_s: float, segments: int, limits, bounds: str, duration_s: float, relinearise=False
+) -> dict:
     """One closed-loop run; its summary row plus the settings."""
     bench = load_benchmark("3dof")
+    extra = {}
+    if relinearise:
+        extra = {"limit_relinearisation": True, "max_limit_iterations": RELINEARISED_ITERATIONS}
     settings = MultiSegmentSettings(
         horizon_s=horizon_s,
         segments=segments,
         torque_bounds=bounds,
         torque_limits={"A1": limits[0], "A2": limits[1]},
+        **extra,
     )
     controller = registry.make_controller("vpc-multisegment", bench, settings)
     result = simulate(bench.dynamics, controller, bench.trajectory, bench.q0, np.zeros(3),
@@ -51,7 +66,8 @@ def run(horizon_s: float, segments: int, limits, bounds: str, duration_s: float)
     result.apply_joint_limits(bench.robot.joint_limits)
     row = result.summary()
     row.update(horizon_s=horizon_s, segments=segments, torque_limits_Nm=list(limits),
-               torque_bounds=bounds, limit_replans=controller.limit_replans)  # fmt: skip
+               torque_bounds=bounds, limit_replans=controller.limit_replans,
+               limit_relinearisation=relinearise)  # fmt: skip
     return row
 
 
@@ -70,11 +86,13 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--json", type=Path, default=None)
     parser.add_argument("--duration", type=float, default=10.0, help="simulated time [s]")
+    parser.add_argument("--relinearise", action="store_true",
+                        help="limit_relinearisation, 8 active-set iterations")  # fmt: skip
     args = parser.parse_args(argv)
     rows = []
-    for horizon_s, segments, limits in ROWS:
+    for horizon_s, segments, limits in ROWS + (RELINEARISED_ROWS if args.relinearise else ()):
         for bounds in ("penalty", "hard"):
-            rows.append(run(horizon_s, segments, limits, bounds, args.duration))
+            rows.append(run(horizon_s, segments, limits, bounds, args.duration, args.relinearise))
             print(line(rows[-1]), flush=True)
     if args.json is not None:
         write_json(args.json, {"machine": machine_description(), "rows": rows})
