@@ -34,7 +34,7 @@ REFERENCE_DIRECTIVE = re.compile(
     r"^\.\. auto(?:class|function|exception|data)::\s+(\S+)", re.MULTILINE
 )
 SETTINGS_TYPES = (
-    "predictive_control.control.receding_horizon.RecedingHorizonSettings",
+    "predictive_control.control.settings.RecedingHorizonSettings",
     "predictive_control.experiments.scenario.Scenario",
     "predictive_control.experiments.sweeps.SweepBase",
     "predictive_control.experiments.sweeps.Execution",

@@ -25,7 +25,7 @@ import pytest
 from predictive_control import HalfCircle, MultiSegmentSettings
 from predictive_control.cli import main
 from predictive_control.control.multisegment import MAX_SEGMENT_GROWTH
-from predictive_control.control.receding_horizon import MAX_VELOCITY_MODE_RATE
+from predictive_control.control.section_cost import MAX_VELOCITY_MODE_RATE
 from predictive_control.errors import FastModeError, ModelWarning, SettingsError, SettingsNote
 from predictive_control.experiments import registry
 from predictive_control.experiments.benchmark_arms import load_benchmark

@@ -35,7 +35,8 @@ from ..solvers.multisegment_plan import MultiSegmentPlan
 from ..task.tracking_task import TrackingTask
 from .consistency import consistent_plan
 from .joint_limits import JointActiveSet, plan_samples, row_weights
-from .receding_horizon import RecedingHorizonController, RecedingHorizonSettings
+from .receding_horizon import RecedingHorizonController
+from .settings import RecedingHorizonSettings
 from .torque_limits import ActiveSet, settle
 
 LINEARISATION_POINTS = ("previous_plan", "end_average", "measured")
@@ -62,7 +63,7 @@ TORQUE_BOUNDS = ("penalty", "hard")
 class MultiSegmentSettings(RecedingHorizonSettings):
     """Settings of the multi-segment controller; the shared ones (weights, horizon H,
     application interval, basis on each segment, regularisation, torque limits) are those
-    of :class:`~predictive_control.control.receding_horizon.RecedingHorizonSettings`.
+    of :class:`~predictive_control.control.settings.RecedingHorizonSettings`.
 
     Attributes:
         segments: Number of segments K.

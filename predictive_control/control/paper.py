@@ -33,7 +33,8 @@ from ..solvers.multisegment import COMPILED_MAX_SIZE
 from ..solvers.multisegment_plan import MultiSegmentPlan
 from ..solvers.one_linearisation import DEFAULT_SUBINTERVALS, OneLinearisationSolver
 from ..task.tracking_task import TrackingTask
-from .receding_horizon import RecedingHorizonController, RecedingHorizonSettings
+from .receding_horizon import RecedingHorizonController
+from .settings import RecedingHorizonSettings
 
 SECTION_SOLVERS = ("auto", "compiled", "closed-form")
 

@@ -1,4 +1,4 @@
-"""What the predictive controllers share: settings, the section cost, re-planning, torques.
+"""What the predictive controllers share: re-planning and the torque they apply.
 
 Every Delta t_a a controller plans a section from the measured state (the receding horizon
 of the paper's Sec. 2.6); until the next section the torque is Eq. (5) evaluated on the
@@ -8,15 +8,12 @@ times (multiples of half a plant step; of half a sub-step where the plant sub-st
 :meth:`RecedingHorizonController.set_stage_step`) is tabulated once per application
 interval and looked up at the stages; other times are evaluated directly.
 
-The section cost (:mod:`~predictive_control.problem.costs`) is resolved here from the
-settings and the robot: the paper's two terms always; posture and joint-velocity
-regularisation where the task leaves joints undetermined (more motors than task outputs:
-a redundant arm), the static-equilibrium effort reference where gravity or springs load
-the motors.
+The settings are :mod:`~predictive_control.control.settings`'; the section cost they
+resolve to on a robot, :mod:`~predictive_control.control.section_cost`'s.
 
-This module is long because re-planning, the applied plan and its torque at the plant's
-stages (the table, the direct evaluation, the delay's pending plans) are one state
-machine that both predictive controllers share.
+This module is longer than most because re-planning, the applied plan and its torque at
+the plant's stages (the table, the direct evaluation, the delay's pending plans) are one
+state machine that both predictive controllers share.
 """
 
 from __future__ import annotations
@@ -24,192 +21,27 @@ from __future__ import annotations
 import math
 import time
 from collections import deque
-from collections.abc import Mapping
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 import numpy as np
 import pinocchio as pin
 
-from ..checks import boolean, non_negative, one_of, positive, real
+from ..checks import positive
 from ..compiled import load_kernels
-from ..errors import SettingsError, SettingsTypeError
 from ..model.dynamics import PartitionedDynamics
 from ..model.integration import rk4_predict
-from ..problem.basis import TimeBasis
-from ..problem.costs import SectionCost, Weights
 from ..solvers.plan import Plan
 from ..task.tracking_task import TrackingTask
 from .contract import ControllerBase
 from .observer import DisturbanceObserver
+from .section_cost import resolve_cost
+from .settings import RecedingHorizonSettings
 from .torque_limits import TorqueLimits
 
-TORQUE_EVALUATIONS = ("planned", "linear")
-
-DEFAULT_W_POSTURE = 1.0
-"""Posture weight w_q [1/rad] of a redundant arm when the settings leave it open."""
-DEFAULT_W_VELOCITY = 0.3
-"""Joint-velocity weight w_v [s/rad] of a redundant arm when the settings leave it open
-(capped per joint by :data:`MAX_VELOCITY_MODE_RATE`)."""
-MAX_VELOCITY_MODE_RATE = 200.0
-"""Largest rate [1/s] of the optimal mode that the default velocity weight adds on a
-joint. Against the effort term, w_v^2 q'^2 + w_tau^2 (H_ii q'')^2 has the mode
-q ~ e^(lambda t) with lambda = w_v / (w_tau H_ii): on a light wrist (the xArm7's last
-link, H_ii = 1.4e-4 kg m^2) 2100 1/s, which needs segments of 10 ms or less
-(:data:`~predictive_control.control.multisegment.MAX_SEGMENT_GROWTH`). The default w_v,i
-is therefore min(w_v, rate w_tau H_ii) with H_ii at the neutral configuration: the
-xArm7 then runs at the default 16 segments (1.2 ms per section, 0.006 mm RMS on a 5 cm
-half circle), the UR10's wrist_3 gets 0.105 instead of 0.3 (the same 0.030 mm RMS; its
-solve time 7.9x the 3DoF benchmark's instead of 10.3x); the UR5's and Panda's weights are
-unchanged."""
 STAGE_TOL = 1e-6
 """A time counts as the plant's stage time j h / 2 when it is this close to it, in
 half-steps (the tolerance of the plans' cached propagation); in half sub-steps where the
 plant sub-steps."""
-
-
-@dataclass(frozen=True)
-class RecedingHorizonSettings:
-    """Settings both predictive controllers share.
-
-    Attributes:
-        w_r: Weight of the tracking error [1/m].
-        w_tau: Weight of the actuator torques [1/(N m)].
-        dt_apply_s: Application (re-planning) interval Delta t_a [s].
-        horizon_s: Horizon Delta t_e (H) [s].
-        basis: Function system phi.
-        torque_evaluation: "planned": Eq. (5) on the planned (q_i, q_i', q_i'');
-            "linear": the linearised torque rows of E (Eq. (26)) divided by w_tau.
-        w_posture: Posture weight w_q [1/rad] on every joint, towards
-            ``posture_reference``; None: :data:`DEFAULT_W_POSTURE` on a redundant arm
-            (more motors than task outputs), else 0.
-        w_velocity: Joint-velocity weight w_v [s/rad] on every joint; None:
-            :data:`DEFAULT_W_VELOCITY` on a redundant arm (capped on light joints,
-            :data:`MAX_VELOCITY_MODE_RATE`), else 0.
-        posture_reference: q_ref [rad] of the posture term (nq values); None: the
-            configuration the run starts from.
-        static_effort: Penalise the torque above static equilibrium, tau - tau_s(q),
-            instead of tau; None: on when gravity or springs load the motors.
-        torque_limits: Joint-torque limits [N m at the joint] by joint name, overriding
-            the robot file's (``Robot.motor_limits``: URDF ``<limit effort>``, MJCF motor
-            ranges; absent: unlimited).
-        delay_s: Computation delay [s]: each plan applies from the measurement time plus
-            this, computed from the state predicted over it (0: none).
-        disturbance_observer: Estimate the generalised force the model misses from the
-            measured motion and include it in the plans (offset-free tracking under
-            model error).
-        observer_gain: Gain of that estimate's integral action per section (0, 1].
-        observer_window_s: Time window the estimate is fitted over [s] (longer: less
-            sensitive to measurement noise, slower to follow a changing force).
-    """
-
-    w_r: float = 2000.0
-    w_tau: float = 1.0
-    dt_apply_s: float = 0.005
-    horizon_s: float = 0.4
-    basis: TimeBasis = field(default_factory=TimeBasis)
-    torque_evaluation: str = "planned"
-    w_posture: float | None = None
-    w_velocity: float | None = None
-    posture_reference: tuple[float, ...] | None = None
-    static_effort: bool | None = None
-    torque_limits: Mapping[str, float] | None = None
-    delay_s: float = 0.0
-    disturbance_observer: bool = False
-    observer_gain: float = 0.5
-    observer_window_s: float = 0.02
-
-    def __post_init__(self) -> None:
-        for name, unit in (("w_r", "1/m"), ("w_tau", "1/(N m)"), ("dt_apply_s", "s"),
-                           ("horizon_s", "s")):  # fmt: skip
-            positive(name, getattr(self, name), unit)
-        if self.horizon_s < self.dt_apply_s:
-            raise SettingsError(
-                "horizon_s",
-                self.horizon_s,
-                f"the horizon must not be shorter than the application interval "
-                f"dt_apply_s={self.dt_apply_s}",
-            )
-        if not isinstance(self.basis, TimeBasis):
-            raise SettingsTypeError("basis", self.basis, "a TimeBasis")
-        one_of("torque_evaluation", self.torque_evaluation, TORQUE_EVALUATIONS)
-        for name, unit in (("w_posture", "1/rad"), ("w_velocity", "s/rad")):
-            if getattr(self, name) is not None:  # None: chosen per robot
-                non_negative(name, getattr(self, name), unit)
-        non_negative("delay_s", self.delay_s, "s")
-        positive("observer_window_s", self.observer_window_s, "s")
-        if not 0 < real("observer_gain", self.observer_gain) <= 1:
-            raise SettingsError("observer_gain", self.observer_gain, "a gain in (0, 1]")
-        boolean("disturbance_observer", self.disturbance_observer)
-        if self.static_effort is not None:  # None: on when gravity or springs load the motors
-            boolean("static_effort", self.static_effort)
-        if self.posture_reference is not None:
-            ref = np.asarray(self.posture_reference, dtype=float)
-            if ref.ndim != 1 or not np.all(np.isfinite(ref)):
-                raise SettingsError(
-                    "posture_reference", self.posture_reference, "finite joint values [rad]"
-                )
-            object.__setattr__(self, "posture_reference", tuple(float(x) for x in ref))
-        if self.torque_limits is not None:
-            limits = dict(self.torque_limits)
-            for joint, value in limits.items():
-                positive(f"torque_limits[{joint!r}]", value, "N m (inf: none)", allow_inf=True)
-            object.__setattr__(self, "torque_limits", limits)
-
-    @property
-    def weights(self) -> Weights:
-        """The paper's W of Eq. (9) (the regularising terms are resolved per robot)."""
-        return Weights(self.w_r, self.w_tau)
-
-
-def is_redundant(dynamics: PartitionedDynamics, task: TrackingTask) -> bool:
-    """More independent motors than task outputs: the task leaves joints undetermined."""
-    return dynamics.n_inputs > task.dim
-
-
-def resolve_cost(
-    settings: RecedingHorizonSettings,
-    dynamics: PartitionedDynamics,
-    task: TrackingTask,
-    terminal_weight_s: float = 0.0,
-) -> SectionCost:
-    """The section cost of these settings on this robot and task (module docstring)."""
-    redundant = is_redundant(dynamics, task)
-    w_q = settings.w_posture
-    if w_q is None:
-        w_q = DEFAULT_W_POSTURE if redundant else 0.0
-    w_v = settings.w_velocity
-    velocity_weights = None
-    if w_v is None:
-        w_v = DEFAULT_W_VELOCITY if redundant else 0.0
-        if w_v > 0:
-            inertia = np.diag(dynamics.mass_matrix(dynamics.robot.neutral()))
-            velocity_weights = np.minimum(w_v, MAX_VELOCITY_MODE_RATE * settings.w_tau * inertia)
-    static = settings.static_effort
-    if static is None:
-        static = dynamics.static_force_varies
-    if static and settings.torque_evaluation == "linear":
-        raise SettingsError(
-            "torque_evaluation",
-            "linear",
-            "the linear torque evaluation reads tau from the effort rows, which hold "
-            "tau - tau_s(q) with static_effort; use 'planned' or static_effort=False",
-        )
-    reference = None
-    if settings.posture_reference is not None:
-        reference = np.asarray(settings.posture_reference, dtype=float)
-        if reference.shape != (dynamics.model.nq,):
-            raise SettingsError(
-                "posture_reference",
-                settings.posture_reference,
-                f"needs {dynamics.model.nq} values (one per coordinate)",
-            )
-    weights = Weights(
-        settings.w_r, settings.w_tau, w_q, w_v, bool(static), float(terminal_weight_s)
-    )
-    cost = SectionCost.uniform(weights, dynamics.nv, reference)
-    if velocity_weights is not None:
-        cost = replace(cost, velocity_weights=velocity_weights)
-    return cost
 
 
 class RecedingHorizonController(ControllerBase):

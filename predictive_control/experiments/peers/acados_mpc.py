@@ -34,7 +34,8 @@ from collections.abc import Callable
 
 import numpy as np
 
-from ...control.receding_horizon import RecedingHorizonSettings, resolve_cost
+from ...control.section_cost import resolve_cost
+from ...control.settings import RecedingHorizonSettings
 from ...control.torque_limits import TorqueLimits
 from ...errors import NumericalError, SettingsError
 from ...model.dynamics import PartitionedDynamics
