@@ -135,10 +135,9 @@ def _located(message: str, file: str | None, row: int | None, column: str | None
     return f"{where}: {message}" if where else message
 
 
-class PathError(PredictiveControlError, ValueError):
-    """A reference path (CSV file or shape parameters) is invalid (a ``ValueError``)."""
-
-    exit_code = 4
+class _LocatedError(PredictiveControlError):
+    """An error in one place of a data file: its message is prefixed with the file, the
+    row and the column that are given (``file, row 3, column 'x': ...``)."""
 
     def __init__(
         self,
@@ -151,6 +150,12 @@ class PathError(PredictiveControlError, ValueError):
     ):
         self.file, self.row, self.column = file, row, column
         super().__init__(_located(message, file, row, column), hint)
+
+
+class PathError(_LocatedError, ValueError):
+    """A reference path (CSV file or shape parameters) is invalid (a ``ValueError``)."""
+
+    exit_code = 4
 
 
 class InfeasiblePathError(PathError):
@@ -270,7 +275,7 @@ class OutputExistsError(OutputError):
         )
 
 
-class RecordError(PredictiveControlError):
+class RecordError(_LocatedError):
     """A motion record (a ``track`` result or a CSV log) cannot be identified from: a
     missing column, a time that does not increase or is not uniform, a value that is not
     finite, a record too short for the differentiator.
@@ -282,18 +287,6 @@ class RecordError(PredictiveControlError):
     """
 
     exit_code = 12
-
-    def __init__(
-        self,
-        message: str,
-        *,
-        file: str | None = None,
-        row: int | None = None,
-        column: str | None = None,
-        hint: str | None = None,
-    ):
-        self.file, self.row, self.column = file, row, column
-        super().__init__(_located(message, file, row, column), hint)
 
 
 class UnexcitedParameterError(RecordError):
