@@ -307,7 +307,7 @@ def test_load_kernels_compiles_what_a_run_calls():
     from predictive_control.control.paper import VariationalPredictiveController
     from predictive_control.experiments.warmup import load_kernels
     from predictive_control.model import dynamics, stacked_model
-    from predictive_control.problem import linearisation
+    from predictive_control.problem import costs, linearisation
     from predictive_control.sim import step_kernels
     from predictive_control.solvers import multisegment_plan, one_linearisation
     from predictive_control.task import trajectory
@@ -325,6 +325,7 @@ def test_load_kernels_compiles_what_a_run_calls():
         dynamics._point_blocks,
         kernels.torque_samples, observer._window_fit, observer._record,
         multisegment_plan._chain_points, multisegment_plan._split_states,
+        costs.add_joint_limit_rows, costs.add_trust_rows,
     ]  # fmt: skip
     assert all(len(f.signatures) >= 1 for f in entries), [f.__name__ for f in entries]
     before = [len(f.signatures) for f in entries]

@@ -581,9 +581,17 @@ def synthetic_section(K: int) -> tuple[PointModels, CostData]:
 
 
 def warm_up() -> None:
-    """Load (the first time on a machine: compile) the compiled builder, on synthetic
-    arrays of the types a section passes (C-contiguous, writable)."""
-    linear_models(*synthetic_section(2))
+    """Load (the first time on a machine: compile) the compiled builder and the two terms
+    written after it (joint-limit and trust-region rows), on synthetic arrays of the types
+    a section passes (C-contiguous, writable; without them the first section whose joint
+    limit binds compiled its kernel mid-run: 0.5 s on the Panda)."""
+    lin, cost = synthetic_section(2)
+    arrays = linear_models(lin, cost)
+    zeros, ones = np.zeros_like(lin.Y), np.ones(arrays.P_E.shape[2])
+    f = lin.Y.shape[1]  # (rows 0 .. 2 f - 1 of the synthetic section's 8, weight 0)
+    add_joint_limit_rows(arrays.beta_E, arrays.gamma_E, arrays.P_E, arrays.E_const, 0, f,
+                         ones, zeros, zeros, zeros, zeros)  # fmt: skip
+    add_trust_rows(arrays.gamma_E, arrays.P_E, arrays.E_const, 0, ones, 0.0, lin.Y)
 
 
 register_warm_up(__name__, warm_up)
