@@ -114,8 +114,8 @@ class MultiSegmentSettings(RecedingHorizonSettings):
         limit_relinearisation: Linearise each re-plan of the limits' active sets at the
             mid-segment states of the plan before it (a Gauss-Newton step per active-set
             change) instead of at the section's points (experimental, off by default;
-            docs/guide/limits.md: with hard bounds and ``max_limit_iterations`` 8 it
-            brings the 3DoF's 30 / 24 N m row at H 0.8 s from 25.1 to 18.9 mm).
+            with hard bounds it needs more ``max_limit_iterations`` than the default:
+            docs/guide/limits.md).
     """
 
     segments: int = 16
