@@ -107,3 +107,21 @@ def test_relinearised_replans_lie_nearer_their_linear_models(monkeypatch):
         assert len(gaps) > 100, f"only {len(gaps)} sections re-planned"
         medians[relinearise] = float(np.median(gaps))
     assert medians[True] <= GAP_RATIO * medians[False], medians
+
+
+def test_command_line_options_reach_the_settings():
+    """``--limit-relinearisation on --limit-iterations 8`` set the multi-segment settings'
+    fields (and leave the defaults without them)."""
+    from predictive_control.cli import build_parser
+    from predictive_control.cli.options import controller_settings
+
+    parser = build_parser()
+    given = parser.parse_args(
+        ["track", "planar_3dof", "--limit-relinearisation", "on", "--limit-iterations", "8"]
+    )
+    settings = controller_settings(given)["vpc-multisegment"]
+    assert settings.limit_relinearisation is True
+    assert settings.max_limit_iterations == 8
+    default = controller_settings(parser.parse_args(["track", "planar_3dof"]))
+    assert default["vpc-multisegment"].limit_relinearisation is False
+    assert default["vpc-multisegment"].max_limit_iterations == 3

@@ -122,6 +122,20 @@ def add_controller_options(parser: argparse.ArgumentParser) -> None:
         "or hard, the torque on the limit as a constraint of the segment",
     )
     g.add_argument(
+        "--limit-relinearisation",
+        choices=("on", "off"),
+        default=None,
+        help="re-linearise each re-plan of the limits' active sets at the plan before it "
+        "(off; with --torque-bounds hard and --limit-iterations 8 it tracks torque limits "
+        "that bind hard more closely, at 1.5-1.8x the plan call)",
+    )
+    g.add_argument(
+        "--limit-iterations",
+        type=int,
+        default=None,
+        help="most re-plans per section for the active sets of the torque and joint limits (3)",
+    )
+    g.add_argument(
         "--delay",
         type=float,
         default=None,
@@ -150,7 +164,7 @@ OPTION_FIELDS = {
     "terminal_weight": "terminal_weight_s", "torque_rate_weight": "w_torque_rate",
     "posture_weight": "w_posture", "velocity_weight": "w_velocity",
     "limit_weight": "limit_weight", "torque_bounds": "torque_bounds", "delay": "delay_s",
-    "observer_gain": "observer_gain",
+    "observer_gain": "observer_gain", "limit_iterations": "max_limit_iterations",
 }  # fmt: skip
 """Command-line option (argparse dest) -> settings field of the methods that have it."""
 
@@ -171,6 +185,9 @@ def controller_settings(args: argparse.Namespace) -> dict[str, object]:
     observer = getattr(args, "observer", None)
     if observer is not None:
         given["disturbance_observer"] = observer == "on"
+    relinearise = getattr(args, "limit_relinearisation", None)
+    if relinearise is not None:
+        given["limit_relinearisation"] = relinearise == "on"
     effort = getattr(args, "static_effort", None)
     if effort is not None:
         given["static_effort"] = {"auto": None, "on": True, "off": False}[effort]
