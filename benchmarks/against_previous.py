@@ -44,7 +44,10 @@ ROOT = Path(__file__).resolve().parents[1]
 CASES = ("3dof vpc-multisegment", "3dof vpc-paper", "4dof vpc-multisegment", "ur5 suite")
 """The closed loops compared by default: the benchmark arms (10 s) and the real-arm
 suite's UR5. Also: ``"chain <f>"`` (the scaling study's planar chain, 2.5 s, ours H 0.4 s
-/ K 16) and ``"flexible <H> <K>"`` (the flexible suite's c = 0.5 case, dichotomy)."""
+/ K 16), ``"flexible <H> <K>"`` (the flexible suite's c = 0.5 case, dichotomy) and
+``"front <arm> <H> <K> [<basis order> [<linearisation>]]"`` (one configuration of ours on
+the accuracy/speed front, an entry of ``FrontConfig.ours``: ``"front 3dof 1.15 44 1
+end_average"``)."""
 
 
 def previous_package(ref: str, cache: Path):
@@ -79,8 +82,24 @@ def run(package, case: str):
     if case.startswith("flexible"):  # "flexible <H> <K>": the flexible suite's c = 0.5 case
         _, horizon_s, segments = case.split()
         return run_flexible(package, float(horizon_s), int(segments))
+    if case.startswith("front"):
+        return run_front(package, case)
     arm, method = case.split()
     return benchmark.run_case(arm, method)
+
+
+def run_front(package, case: str):
+    """``"front <arm> <H> <K> [<basis order> [<linearisation>]]"``: that configuration of
+    the multi-segment controller as the front runs it (``FrontConfig.our_settings``, 10 s)."""
+    name = package.__name__
+    benchmark = importlib.import_module(f"{name}.experiments.benchmark")
+    front = importlib.import_module(f"{name}.experiments.front")
+    _, arm, horizon_s, segments, *more = case.split()
+    entry = (float(horizon_s), int(segments), *(int(x) for x in more[:1]), *more[1:])
+    (settings,) = front.FrontConfig(arm=arm, ours=(entry,)).our_settings()
+    method = "vpc-multisegment"
+    config = benchmark.BenchmarkConfig(arms=(arm,), methods=(method,), multisegment=settings)
+    return benchmark.run_case(arm, method, config)
 
 
 def run_chain(package, n_links: int):

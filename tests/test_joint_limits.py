@@ -338,15 +338,19 @@ class _SampledPlan:
     def states_in_segments(self, sigma):
         return self._middles[round(sigma / self.segment_s, 2)][:, : self.nz]
 
+    def rows_in_segments(self, sigma):  # (whole rows, as a compiled plan holds them)
+        return self._middles[round(sigma / self.segment_s, 2)]
+
     def ends(self):
         return self._ends
 
 
 def test_compiled_quick_test_agrees_with_the_numpy_one():
-    """The compiled test of a plan against the edges (JointActiveSet.plan_leaves) gives the
-    numpy test's verdict (beyond on plan_samples) on 400 random plans whose samples lie
-    around the edges, with position and velocity rows, a joint of no position (q_index
-    -1) and the windows of a 5-segment horizon: an exact comparison, no tolerance."""
+    """The compiled test of a plan against the edges (JointActiveSet.plan_leaves, on the
+    plan's whole state rows) gives the numpy test's verdict (beyond on plan_samples, the
+    rows cut to z) on 400 random plans whose samples lie around the edges, with position
+    and velocity rows, a joint of no position (q_index -1) and the windows of a 5-segment
+    horizon: an exact comparison, no tolerance."""
     robot = quiet_load(SERIES_ELASTIC, load_visuals=False)
     limits = robot.joint_limits
     f = limits.lower.size
@@ -364,6 +368,31 @@ def test_compiled_quick_test_agrees_with_the_numpy_one():
         assert active.plan_leaves(plan) == numpy_verdict
         verdicts.append(numpy_verdict)
     assert 0 < sum(verdicts) < len(verdicts)  # both verdicts were tested
+
+
+def test_kept_emptiness_is_that_of_the_signs():
+    """JointActiveSet.empty, kept where the signs change (update, clear), equals whether
+    every sign is zero, along 300 random updates (rows entering, moving and leaving) and
+    clears."""
+    robot = quiet_load(SERIES_ELASTIC, load_visuals=False)
+    limits = robot.joint_limits
+    f = limits.lower.size
+    lim = replace(limits, velocity=np.where(np.isfinite(limits.velocity), limits.velocity, 1.5),
+                  lower=np.full(f, -1.2), upper=np.full(f, 1.3))  # fmt: skip
+    active = JointActiveSet(lim, 5, (np.ones(f), np.ones(f)))
+    rng = np.random.default_rng(3)
+    seen = set()
+    for i in range(300):
+        if i % 37 == 36:
+            active.clear()
+        else:
+            scale = rng.uniform(0.3, 1.6)
+            active.update(rng.normal(scale=scale, size=(5, 5, f)),
+                          rng.normal(scale=scale, size=(5, 5, f)))  # fmt: skip
+        recomputed = not (active.sign_p.any() or active.sign_v.any())
+        assert active.empty == recomputed, f"step {i}"
+        seen.add(recomputed)
+    assert seen == {True, False}  # both states were reached
 
 
 @pytest.mark.slow

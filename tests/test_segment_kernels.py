@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 import scipy.linalg as sla
@@ -209,6 +211,26 @@ def test_states_from_the_series_equal_propagation(arm):
     # the series' partial sums against the full propagation: the growth of half a
     # segment (e^{h rho / 2} < e^10) x nz x eps, relative
     assert np.max(np.abs(cached - direct)) < 1e-10 * np.max(np.abs(direct))
+
+
+def test_plans_without_the_shifted_states_are_the_same_plans(arm):
+    """A controller that does not take its next points dt_a past the segments' middles
+    (linearisation "end_average") gets no states there, and its plan is the
+    "previous_plan" one bit for bit (flows, starts, the states it keeps, the gap): the
+    fractions of a segment are summed apart in one series."""
+    bench, dyn, task = arm
+    st = MultiSegmentSettings(segments=16, horizon_s=0.4)
+    t, q, v, points = moving_points(bench, 16, 0.4)
+    shifted = solve_multisegment(dyn, task, st, t, q, v, points)
+    plain = solve_multisegment(dyn, task, replace(st, linearisation="end_average"), t, q, v,
+                               points)  # fmt: skip
+    middle, late = 0.5 * st.segment_s, 0.5 * st.segment_s + st.dt_apply_s
+    assert set(shifted.states_at) == {middle, late}
+    assert set(plain.states_at) == {middle}
+    for name in ("flow", "starts", "augmented"):
+        assert np.array_equal(getattr(plain, name), getattr(shifted, name)), name
+    assert np.array_equal(plain.states_at[middle], shifted.states_at[middle])
+    assert plain.consistency_gap == shifted.consistency_gap
 
 
 def test_singular_junction_system_is_reported():

@@ -137,6 +137,7 @@ class JointActiveSet:
         self.target_p = np.zeros((segments, f))
         self.sign_v = np.zeros((segments, f))
         self.target_v = np.zeros((segments, f))
+        self._empty = True  # (whether sign_p and sign_v are all zero: set where they change)
 
         self.position_weight, self.velocity_weight = weights
         self.bound: set[tuple[str, str]] = set()
@@ -150,12 +151,14 @@ class JointActiveSet:
 
     @property
     def empty(self) -> bool:
-        return not (self.sign_p.any() or self.sign_v.any())
+        """Whether no row is active (asked twice per plan: kept, not recomputed)."""
+        return self._empty
 
     def clear(self) -> None:
         for array in (self.sign_p, self.target_p, self.sign_v, self.target_v):
             array[:] = 0.0
         self.bound.clear()
+        self._empty = True
 
     def terms(self, q_start: np.ndarray) -> dict[str, np.ndarray]:
         """The joint-limit rows' data of a section starting at q_start (nq,)
@@ -194,6 +197,7 @@ class JointActiveSet:
         for kind, sign in (("position", self.sign_p), ("velocity", self.sign_v)):
             for j in np.flatnonzero(np.any(sign != 0, axis=0)):
                 self.bound.add((self.limits.names[j], kind))
+        self._empty = not (self.sign_p.any() or self.sign_v.any())
         return changed
 
     def beyond(self, positions: np.ndarray, velocities: np.ndarray) -> bool:
@@ -214,9 +218,9 @@ class JointActiveSet:
         """:meth:`beyond` on a plan's :func:`sample_states`, in one compiled call (the
         quick test after every plan while no row is active)."""
         lay = plan.layout
-        samples = tuple(np.ascontiguousarray(W, dtype=float) for W in sample_states(plan))
+        samples = tuple(np.ascontiguousarray(W, dtype=float) for W in sample_states(plan, True))
         return samples_leave_edges(
-            samples, np.array(plan.q_start, dtype=float), self._q_index, lay.y0.start,
+            samples, np.asarray(plan.q_start, dtype=float), self._q_index, lay.y0.start,
             lay.y1.start, self._hi, self._lo, self._vmax, self._position_rows,
             self._velocity_rows, self.window, self.velocity_window,
         )  # fmt: skip
@@ -252,12 +256,14 @@ def _update(sign, target, high, low, hi, lo, margin, rows, window, shift=True) -
     return changed
 
 
-def sample_states(plan) -> tuple[np.ndarray, ...]:
+def sample_states(plan, rows: bool = False) -> tuple[np.ndarray, ...]:
     """A multi-segment plan's states at the start, quarter points and end of every
-    segment: five arrays (K, >= nz)."""
+    segment: five arrays (K, >= nz); ``rows``: the quarter points' as the plan holds them
+    (:meth:`~predictive_control.solvers.multisegment_plan.MultiSegmentPlan.rows_in_segments`:
+    whole rows w_k, C-contiguous where the section solve gave them, not sliced to z)."""
     h = plan.segment_s
-    middles = (plan.states_in_segments(x * h) for x in (0.25, 0.5, 0.75))
-    return (plan.starts, *middles, plan.ends())
+    at = plan.rows_in_segments if rows else plan.states_in_segments
+    return (plan.starts, at(0.25 * h), at(0.5 * h), at(0.75 * h), plan.ends())
 
 
 def plan_samples(plan, limits: JointLimits) -> tuple[np.ndarray, np.ndarray]:

@@ -225,6 +225,9 @@ class MultiSegmentController(RecedingHorizonController):
         self.limit_replans = 0
         """How many extra plans the torque limits' active set needed."""
         self._last_gap = 0.0
+        model = dynamics.model
+        self._euclidean = model.nq == model.nv
+        """Whether q and its tangent coincide (q = q_start + y), asked once."""
 
     def reset(self, t0: float, q: np.ndarray, v: np.ndarray) -> None:
         """Forget the sections of a previous run."""
@@ -364,9 +367,10 @@ class MultiSegmentController(RecedingHorizonController):
 
     def _as_points(self, plan: MultiSegmentPlan, Z: np.ndarray):
         """States z of ``plan`` as linearisation points (Q, V, A), one row per segment."""
-        lay, model = plan.layout, self.dynamics.model
-        if model.nq == model.nv:
+        lay = plan.layout
+        if self._euclidean:
             Q = plan.q_start[None, :] + Z[:, lay.y0]
         else:
+            model = self.dynamics.model
             Q = np.array([pin.integrate(model, plan.q_start, z[lay.y0]) for z in Z])
         return Q, Z[:, lay.y1], Z[:, lay.y2]

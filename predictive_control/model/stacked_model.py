@@ -68,9 +68,10 @@ class StackedModel:
         d_dq, d_dv, M = pin.computeRNEADerivatives(
             model, data, Q.reshape(-1), V.reshape(-1), A.reshape(-1)
         )
-        r = out[4][start : start + self.copies]
-        for k, frame_id in enumerate(self.frame_ids):
-            r[k] = pin.updateFramePlacement(model, data, frame_id).translation
+        place = pin.updateFramePlacement
+        out[4][start : start + self.copies] = [
+            place(model, data, frame_id).translation for frame_id in self.frame_ids
+        ]
         copy_blocks(d_dq, d_dv, M, data.tau, data.J, support, *out, start)
 
 

@@ -412,6 +412,7 @@ class SectionLinearisation:
         self._Tm = np.ascontiguousarray(dynamics.torque_map)
         self._Tu = np.ascontiguousarray(dynamics.T_u)
         self._terminal_scale = float(np.sqrt(cost.weights.terminal_weight_s))
+        self._w_r, self._w_tau = float(cost.weights.w_r), float(cost.weights.w_tau)
 
     def point_models(self, q_ref: np.ndarray, points) -> PointModels:
         """The Pinocchio pass at the points (Q, V, A)."""
@@ -452,8 +453,8 @@ class SectionLinearisation:
                 (:func:`~predictive_control.problem.costs.add_trust_rows`), with them.
         """
         lin = self.point_models(q_ref, points)
-        if disturbance is not None:
-            lin = lin._replace(ID=lin.ID - disturbance[None, :])
+        if disturbance is not None:  # (in place: the pass's arrays are this section's own)
+            np.subtract(lin.ID, disturbance[None, :], out=lin.ID)
         cost = self.cost_data(t0, posture_offset, limit_w, limit_target)
         arrays = linear_models(lin, cost)
         if "joint_position" in self.rows and joint_limits is not None:
@@ -481,7 +482,7 @@ class SectionLinearisation:
         r_d = np.asarray(self.task.trajectory.position(t0 + self._fit_offsets))
         return CostData(
             self._axes, self._Tm, self._Tu,
-            float(self.cost.weights.w_r), float(self.cost.weights.w_tau),
+            self._w_r, self._w_tau,
             np.ascontiguousarray(r_d.reshape(K, n_fit, -1)), self._fit, self._ones,
             self._posture_w, self._zero_f if posture_offset is None else posture_offset,
             self._velocity_w, self._zero_km if limit_w is None else limit_w,

@@ -130,7 +130,13 @@ class SectionSolver:
                 f"only, not {', '.join(unsupported)} (set w_torque_rate = 0 or drop those "
                 "terms)",
             )
-        sigmas = (0.5 * h, 0.5 * h + settings.dt_apply_s) if mid_states else ()
+        # The states dt_a past the middles are the next section's points only where the
+        # controller takes them there (linearisation "previous_plan", also the default of
+        # settings without the field); elsewhere nobody reads them, so they are not made.
+        shifted = getattr(settings, "linearisation", "previous_plan") == "previous_plan"
+        sigmas = ()
+        if mid_states:
+            sigmas = (0.5 * h, 0.5 * h + settings.dt_apply_s) if shifted else (0.5 * h,)
         if mid_states and limit_samples:  # (in the same vector series as the middle's)
             sigmas += (0.25 * h, 0.75 * h)
         self._sigmas = [s for s in sigmas if s <= h]
@@ -316,7 +322,7 @@ class SectionSolver:
         if self.torque_model:  # (the points' M is symmetric: PointModels)
             model = TorqueModel(self._torque_map, lin.M, lin.Dv, lin.Dq, id_const)
         return kind(
-            segment_s=self.settings.segment_s, basis=self.basis,
+            segment_s=self._segment[1], basis=self.basis,
             torque_rows=self.rows["effort"], torque_model=model, **parts,
         )  # fmt: skip
 

@@ -155,6 +155,15 @@ class MultiSegmentPlan:
         w = kernels.states_in_segments(self.augmented, self.starts, np.full(K, sigma), self.balance)
         return w[:, : self.nz]
 
+    def rows_in_segments(self, sigma: float) -> np.ndarray:
+        """:meth:`states_in_segments` as held: the whole rows w_k(sigma) of
+        :attr:`states_at` where it has sigma (no slice, no copy; not to be written to),
+        else :meth:`states_in_segments`; shape (K, >= nz)."""
+        for s, W in self.states_at.items():
+            if abs(s - sigma) <= 1e-12 * self.segment_s:
+                return W
+        return self.states_in_segments(sigma)
+
     def torque_samples(self) -> np.ndarray:
         """The linearised torque at the start, middle and end of every segment [N m],
         shape (K, 3, m) (needs :attr:`torque_model`)."""
