@@ -24,7 +24,7 @@ from predictive_control.experiments.tracking import prepare_track
 from predictive_control.model.planar_chain import planar_chain_urdf
 from predictive_control.sim.simulator import SimulationSettings
 from predictive_control.solvers.dichotomy import DichotomyPlan
-from predictive_control.solvers.multisegment import solve_multisegment
+from predictive_control.solvers.multisegment import SectionSolver, solve_multisegment
 
 ODE_TOL = 1e-6
 """Central differences with eps = 1e-4 h of the plan against z' = A z + P phi (relative):
@@ -142,9 +142,10 @@ def test_the_flexible_chain_tracks_with_the_dichotomy(flexible):
 
 
 def test_the_stage_chain_equals_the_direct_evaluation(flexible):
-    """SegmentBasis.chain (products that only contract) gives Z(j step) of a segment whose
-    growing modes reach e^150, equal to the direct exponentials (relative, per column
-    scale) to rounding; a forward product from e^{-h S2} would not (3000x per step)."""
+    """SegmentBasis.chain (the numpy path's products that only contract) gives Z(j step)
+    of a segment whose growing modes reach e^150, equal to the direct exponentials
+    (relative, per column scale) to rounding; a forward product from e^{-h S2} would not
+    (3000x per step)."""
     from predictive_control.solvers.dichotomy import SegmentBasis
 
     path, circle = flexible
@@ -152,6 +153,8 @@ def test_the_stage_chain_equals_the_direct_evaluation(flexible):
     controller = registry.make_controller(
         "vpc-multisegment", problem, MultiSegmentSettings(segment_solver="dichotomy")
     )
+    controller.solver = SectionSolver(controller.dynamics, controller.task, controller.settings,
+                                      "dichotomy-numpy", cost=controller.cost)  # fmt: skip
     controller.reset(0.0, problem.q0, problem.v0)
     controller.update(0.0, problem.q0, problem.v0, lambda: np.zeros(problem.robot.nv))
     basis: SegmentBasis = controller.plan.bases[0]

@@ -35,6 +35,7 @@ from ..problem.linearisation import SectionLinearisation, as_problem
 from ..problem.torque_rate import RateLayout, state_rows
 from ..task.tracking_task import TrackingTask
 from . import compiled as kernels
+from .compiled_dichotomy import plan_compiled_dichotomy
 from .dichotomy import DichotomyPlan, solve_dichotomy
 from .multisegment_plan import MultiSegmentPlan, TorqueModel
 from .reference import ReferenceSolve, first_order_system
@@ -54,7 +55,9 @@ class SegmentSolveSettings(Protocol):
     basis: object
 
 
-SOLVERS = ("compiled", "banded", "dense", "dichotomy")
+SOLVERS = ("compiled", "banded", "dense", "dichotomy", "dichotomy-numpy")
+"""The section solvers: "dichotomy" is compiled where its kernel covers the section
+(:mod:`.compiled_dichotomy`), "dichotomy-numpy" its numpy reference (:mod:`.dichotomy`)."""
 
 COMPILED_MAX_SIZE = 48
 """Largest augmented state size nz + n solved by the compiled kernels; above it the numpy
@@ -187,7 +190,11 @@ class SectionSolver:
         section = self.linearisation
         arrays, lin = self.section_arrays(t, q, points, terms)
         v = np.asarray(v, dtype=float)
-        if self.solver == "dichotomy":
+        if self.solver == "dichotomy" and self._rate is None and self.null_slots(arrays) is None:
+            plan = plan_compiled_dichotomy(self, arrays, lin, q, v, t)
+            if plan is not None:  # (None: a Schur form LAPACK could not reorder)
+                return plan
+        if self.solver in ("dichotomy", "dichotomy-numpy"):
             problem = as_problem(arrays, lin, section, t)
             return self._dichotomy_plan(problem, lin, q, v, tau_start)
         if self.solver != "compiled":

@@ -2,11 +2,19 @@
 algebra (:mod:`.dense`), segment exponentials (:mod:`.expm`; from a few columns and the
 shift structure of the augmented matrices, :mod:`.shift_flow`), the Euler-Lagrange system
 (:mod:`.euler_lagrange`; with a torque-rate penalty :mod:`.torque_rate`), the junction
-system (:mod:`.junction`) and the whole section (:mod:`.section`). :func:`warm_up` loads
-(or, the first time on a machine, compiles) them.
+system (:mod:`.junction`) and the whole section (:mod:`.section`); the section by each
+segment's dichotomy (:mod:`.dichotomy`, on LAPACK's Schur routines: :mod:`.lapack`).
+:func:`warm_up` loads (or, the first time on a machine, compiles) them.
 """
 
 from ...compiled import register_warm_up
+from .dichotomy import (
+    SCHUR_FAILED,
+    DichotomySection,
+    dichotomy_chain,
+    dichotomy_matrix,
+    dichotomy_section,
+)
 from .elimination import solve_junctions, solve_junctions_blocked
 from .euler_lagrange import OK, SINGULAR_JUNCTION, SINGULAR_KKT, euler_lagrange
 from .expm import (
@@ -36,14 +44,19 @@ from .torque_rate import TorqueRateData, torque_rate_system
 
 __all__ = [
     "OK",
+    "SCHUR_FAILED",
     "SINGULAR_JUNCTION",
     "SINGULAR_KKT",
     "CompiledPlan",
+    "DichotomySection",
     "SegmentData",
     "TorqueRateData",
     "balance",
     "balanced_stack",
     "compiled_here",
+    "dichotomy_chain",
+    "dichotomy_matrix",
+    "dichotomy_section",
     "euler_lagrange",
     "expm_balanced",
     "junction_blocks",
@@ -100,9 +113,13 @@ def warm_up() -> None:
     torque_samples(r(1, f), r(K, f, f), r(K, f, f), r(K, f, f), r(K, f), plan.starts,
                    plan.starts, plan.flow, 2, 1, 0)  # fmt: skip
     balance(np.eye(3))
+    from .dichotomy import warm_up as dichotomy_warm_up
+    from .lapack import warm_up as lapack_warm_up
     from .limit_samples import warm_up as limit_samples_warm_up
 
     limit_samples_warm_up()
+    lapack_warm_up()
+    dichotomy_warm_up()
 
 
 register_warm_up(__name__, warm_up, cached=compiled_here)
