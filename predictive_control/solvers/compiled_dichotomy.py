@@ -70,9 +70,18 @@ class CompiledSegmentBasis:
 
 
 class CompiledDichotomyPlan(DichotomyPlan):
-    """A :class:`DichotomyPlan` of compiled segment bases: the stage states by vector
-    recursions (:func:`~predictive_control.solvers.compiled.dichotomy.dichotomy_chain`)
-    instead of a chain of matrices."""
+    """A :class:`DichotomyPlan` of compiled segment bases: the states the kernel gave
+    (``states_at``) looked up, the stage states by vector recursions
+    (:func:`~predictive_control.solvers.compiled.dichotomy.dichotomy_chain`) instead of a
+    chain of matrices."""
+
+    def states_in_segments(self, sigma: float) -> np.ndarray:
+        """z_k(sigma) of every segment, shape (K, nz): the kernel's where it gave them (the
+        middle, and dt_a past it: the next section's points), else from Z(sigma)."""
+        for s, W in self.states_at.items():
+            if abs(s - sigma) <= 1e-12 * self.segment_s:
+                return W
+        return super().states_in_segments(sigma)
 
     def _stepped(self, step: float, count: int) -> np.ndarray:
         """w(j step) for j = 0 .. count - 1 (segment 0, then beyond), cached per step."""
