@@ -104,7 +104,8 @@ class MultiSegmentSettings(RecedingHorizonSettings):
         segment_solver: "compiled": the segments' solutions from their start states (the
             compiled kernels; a segment's fastest mode must grow by at most
             e^MAX_SEGMENT_GROWTH); "dichotomy": from each segment's stable/unstable
-            dichotomy (:mod:`~predictive_control.solvers.dichotomy`, numpy), whatever
+            dichotomy (:mod:`~predictive_control.solvers.compiled_dichotomy`, compiled;
+            its numpy reference :mod:`~predictive_control.solvers.dichotomy`), whatever
             its fast modes, for stiff passive chains.
         torque_bounds: How the plan holds an active torque limit: "penalty" (rows
             ``limit_weight (tau - tau_max)``, the default) or "hard" (the torque on the

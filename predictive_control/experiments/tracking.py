@@ -283,7 +283,7 @@ def segments_for_fast_modes(
         warnings.warn(
             f"{why}; it would need {needed} segments, more than the {MAX_ADAPTED_SEGMENTS} "
             f"track raises them to by itself: running with the dichotomy section solver "
-            f"instead (--segment-solver dichotomy: no growth limit, ~10x the solve time of "
+            f"instead (--segment-solver dichotomy: no growth limit, ~8x the solve time of "
             f"the compiled one; or: {fixes})",
             SettingsNote,
             stacklevel=3,

@@ -20,8 +20,10 @@ well-conditioned banded system. The basis part of w is fixed by n more rows per 
 [0 I] w_k(0) = phi(0). It solves the same variational section problem as the compiled
 solve: where both run their plans agree to rounding (``tests/test_dichotomy.py``).
 
-It is the numpy path (LAPACK's Schur form and banded LU): slower than the compiled solve on
-the benchmark arms, the one that runs where fast modes would need hundreds of segments.
+This module is the numpy path (scipy's Schur form, exponentials and banded LU): the
+reference of the compiled dichotomy (:mod:`.compiled_dichotomy`, the same construction in
+one compiled call per section), which the ``"dichotomy"`` solver runs where it covers the
+section; ``"dichotomy-numpy"`` runs this one.
 """
 
 from __future__ import annotations
