@@ -35,7 +35,8 @@ from ..solvers.multisegment_plan import MultiSegmentPlan
 from ..task.tracking_task import TrackingTask
 from .consistency import consistent_plan
 from .joint_limits import JointActiveSet, plan_samples, row_weights
-from .receding_horizon import RecedingHorizonController, RecedingHorizonSettings
+from .receding_horizon import RecedingHorizonController
+from .settings import RecedingHorizonSettings
 from .torque_limits import ActiveSet, settle
 
 LINEARISATION_POINTS = ("previous_plan", "end_average", "measured")
@@ -62,7 +63,7 @@ TORQUE_BOUNDS = ("penalty", "hard")
 class MultiSegmentSettings(RecedingHorizonSettings):
     """Settings of the multi-segment controller; the shared ones (weights, horizon H,
     application interval, basis on each segment, regularisation, torque limits) are those
-    of :class:`~predictive_control.control.receding_horizon.RecedingHorizonSettings`.
+    of :class:`~predictive_control.control.settings.RecedingHorizonSettings`.
 
     Attributes:
         segments: Number of segments K.
@@ -111,6 +112,11 @@ class MultiSegmentSettings(RecedingHorizonSettings):
             ``limit_weight (tau - tau_max)``, the default) or "hard" (the torque on the
             edge as a constraint row of the segment, :mod:`~predictive_control.solvers.
             hard_torque`; its active set drops a bound by its multiplier's sign).
+        limit_relinearisation: Linearise each re-plan of the limits' active sets at the
+            mid-segment states of the plan before it (a Gauss-Newton step per active-set
+            change) instead of at the section's points (experimental, off by default;
+            with hard bounds it needs more ``max_limit_iterations`` than the default:
+            docs/guide/limits.md).
     """
 
     segments: int = 16
@@ -127,6 +133,7 @@ class MultiSegmentSettings(RecedingHorizonSettings):
     disturbance_observer: bool = True
     segment_solver: str = "compiled"
     torque_bounds: str = "penalty"
+    limit_relinearisation: bool = False
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -140,6 +147,7 @@ class MultiSegmentSettings(RecedingHorizonSettings):
         non_negative("terminal_weight_s", self.terminal_weight_s, "s")
         non_negative("w_torque_rate", self.w_torque_rate, "s/(N m)")
         boolean("joint_velocity_rows", self.joint_velocity_rows)
+        boolean("limit_relinearisation", self.limit_relinearisation)
         positive("limit_weight", self.limit_weight)
         one_of("segment_solver", self.segment_solver, SEGMENT_SOLVERS)
         one_of("torque_bounds", self.torque_bounds, TORQUE_BOUNDS)
@@ -308,9 +316,18 @@ class MultiSegmentController(RecedingHorizonController):
         if self.active is not None or self.joint_active is not None:
             # Limits: re-plan while an active set changes (modules torque_limits, joint_limits).
             box = self.active if st.torque_bounds == "hard" else None
-            plan, replans = settle(plan, self._limits_changed,
-                                   lambda: solve(points, kept.trust_weight),
-                                   st.max_limit_iterations, box)  # fmt: skip
+            latest = [plan]  # the plan the sets were last updated from
+
+            def changed(candidate: MultiSegmentPlan) -> bool:
+                latest[0] = candidate
+                return self._limits_changed(candidate)
+
+            def resolve() -> MultiSegmentPlan:
+                if st.limit_relinearisation:  # at the states of the plan before it
+                    return solve(self._points_on(latest[0], 0.0))
+                return solve(points, kept.trust_weight)
+
+            plan, replans = settle(plan, changed, resolve, st.max_limit_iterations, box)
             self.limit_replans += replans
         gap = plan.consistency_gap
         self.inconsistent_plans += bool(gap > st.consistency_tol_rad)
