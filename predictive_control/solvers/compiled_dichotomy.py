@@ -16,10 +16,10 @@ from dataclasses import replace
 
 import numpy as np
 
-from ..errors import SingularSystemError
 from ..problem.linearisation import as_problem
 from . import compiled as kernels
-from .compiled.dichotomy import QUARTERS, DichotomySection, dichotomy_section
+from .compiled.dichotomy import DichotomySection, dichotomy_section
+from .compiled.dichotomy_basis import QUARTERS
 from .dichotomy import DichotomyPlan, solve_dichotomy
 
 
@@ -118,18 +118,7 @@ def plan_compiled_dichotomy(solver, arrays, lin, q, v, t) -> CompiledDichotomyPl
     out = DichotomySection(*dichotomy_section(arrays, D, h, phi0, phih, v, np.array(sigmas)))
     if out.status == kernels.SCHUR_FAILED:
         return None
-    if out.status == kernels.SINGULAR_KKT:
-        raise SingularSystemError(
-            f"A_z,ho (Eq. (36)) of segment {out.segment} is singular",
-            time_s=t,
-            hint="check that M_u has full row rank and that w_tau > 0",
-        )
-    if out.status != kernels.OK:
-        raise SingularSystemError(
-            "the dichotomy junction system is singular or gave a non-finite solution",
-            time_s=t,
-            hint="use fewer segments or a longer application interval",
-        )
+    kernels.raise_for_status(out.status, out.segment, t, "dichotomy")
     K = out.c.shape[0]
     bases = [CompiledSegmentBasis(out, k, h) for k in range(K)]
     section, dynamics, tau_start = solver.linearisation, solver.dynamics, None

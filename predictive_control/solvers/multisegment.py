@@ -215,24 +215,13 @@ class SectionSolver:
             tau0 = self._zero_torque if tau_start is None else np.asarray(tau_start, dtype=float)
             rate = kernels.TorqueRateData(lin.M, lin.Dv, lin.Dq, H, rows, w_tau, w_rate, tau0, ones)
             out = kernels.plan_torque_rate_section(arrays, rate, seg)
-        if out.status == kernels.SINGULAR_KKT:
-            if self._rate is not None:
-                raise SingularSystemError(
-                    f"the mass matrix M of segment {out.segment} is singular",
-                    time_s=t,
-                    hint="check the robot's inertias",
-                )
+        if out.status == kernels.SINGULAR_KKT and self._rate is not None:
             raise SingularSystemError(
-                f"A_z,ho (Eq. (36)) of segment {out.segment} is singular",
+                f"the mass matrix M of segment {out.segment} is singular",
                 time_s=t,
-                hint="check that M_u has full row rank and that w_tau > 0",
+                hint="check the robot's inertias",
             )
-        if out.status != kernels.OK:
-            raise SingularSystemError(
-                "the multi-segment junction system is singular or gave a non-finite solution",
-                time_s=t,
-                hint="use fewer segments or a longer application interval",
-            )
+        kernels.raise_for_status(out.status, out.segment, t, "multi-segment")
         dynamics, settings = self.dynamics, self.settings
 
         def reference() -> ReferenceSolve:

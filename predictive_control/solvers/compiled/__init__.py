@@ -8,6 +8,7 @@ segment's dichotomy (:mod:`.dichotomy`, on LAPACK's Schur routines: :mod:`.lapac
 """
 
 from ...compiled import register_warm_up
+from ...errors import SingularSystemError
 from .dichotomy import (
     SCHUR_FAILED,
     DichotomySection,
@@ -65,6 +66,7 @@ __all__ = [
     "plan_torque_rate_section",
     "propagate",
     "propagate_chain",
+    "raise_for_status",
     "samples_leave_edges",
     "segment_flow",
     "segment_flow_batched",
@@ -78,6 +80,31 @@ __all__ = [
     "torque_rate_system",
     "torque_samples",
 ]
+
+
+def raise_for_status(status: int, segment: int, t: float, system: str) -> None:
+    """Raise the error a section kernel's status means (nothing for :data:`OK`).
+
+    Args:
+        status: The kernel's status (:data:`SINGULAR_KKT`: segment ``segment``'s
+            Euler-Lagrange system; any other but OK: the junction system).
+        segment: The segment the kernel stopped at.
+        t: The section's start [s].
+        system: Which junction system, for the message ("multi-segment", "dichotomy").
+    """
+    if status == OK:
+        return
+    if status == SINGULAR_KKT:
+        raise SingularSystemError(
+            f"A_z,ho (Eq. (36)) of segment {segment} is singular",
+            time_s=t,
+            hint="check that M_u has full row rank and that w_tau > 0",
+        )
+    raise SingularSystemError(
+        f"the {system} junction system is singular or gave a non-finite solution",
+        time_s=t,
+        hint="use fewer segments or a longer application interval",
+    )
 
 
 def warm_up() -> None:
@@ -119,7 +146,7 @@ def warm_up() -> None:
 
     limit_samples_warm_up()
     lapack_warm_up()
-    dichotomy_warm_up()
+    dichotomy_warm_up(arrays, D)
 
 
 register_warm_up(__name__, warm_up, cached=compiled_here)
