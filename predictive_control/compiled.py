@@ -119,14 +119,14 @@ def register_warm_up(
 
 def load_kernels() -> None:
     """Load every registered kernel not loaded yet in this process, compiling it the first
-    time on a machine (~45 s for all, with one warning saying so); otherwise it returns at
-    once."""
+    time on a machine (~3 min for all on a 2-core machine, with one warning saying so);
+    otherwise it returns at once."""
     global _loading
     pending = [name for name in _warm_ups if name not in _loaded]
     if not pending or _loading:
         return
     if any(_warm_ups[n][1] is not None and not _warm_ups[n][1]() for n in pending):
-        _log.warning("compiling the toolkit's kernels for this machine (once, ~45 s)")
+        _log.warning("compiling the toolkit's kernels for this machine (once, ~3 min)")
     _loading = True
     try:
         for name in pending:

@@ -37,7 +37,7 @@ KERNEL_MODULES = (
 
 def load_kernels() -> None:
     """Load every compiled function of the toolkit, compiling it the first time on a
-    machine (~40 s, with one warning); later calls in the same process do nothing."""
+    machine (~3 min, with one warning); later calls in the same process do nothing."""
     compiled.load_kernels()
 
 

@@ -263,7 +263,8 @@ def _solve_segments(aug, Rr, Cr, status, bad, f, p, start_values, n_continuity, 
 
 def compiled_here() -> bool:
     """Whether numba's cache holds the section kernel already (else its first call
-    compiles it and the kernels it calls, ~40 s)."""
+    compiles it and the kernels it calls: most of the ~2 min that solvers.compiled's
+    warm-up takes on a cold cache)."""
     cache = getattr(_plan_section, "_cache", None)
     path = getattr(cache, "_cache_path", None)
     if path is None or not os.path.isdir(path):
