@@ -33,10 +33,11 @@ GRID = ((0.05, 1), (0.1, 2), (0.2, 4), (0.1, 4))
 """(H [s], K) of the grid: 50 ms segments over three horizons, and 25 ms segments."""
 
 
-def run_once(problem, horizon_s: float, segments: int, duration_s: float | None) -> dict:
-    """One closed-loop run of ours: status, errors and t_opt figures [s]."""
+def run_once(problem, horizon_s: float, segments: int, duration_s: float | None, **options) -> dict:
+    """One closed-loop run of ours: status, errors and t_opt figures [s] (``options``:
+    further fields of the settings, e.g. ``basis``, ``affine_terms``)."""
     settings = MultiSegmentSettings(
-        horizon_s=horizon_s, segments=segments, segment_solver="dichotomy"
+        horizon_s=horizon_s, segments=segments, segment_solver="dichotomy", **options
     )
     controller = registry.make_controller("vpc-multisegment", problem, settings)
     simulation = None if duration_s is None else SimulationSettings(duration_s=duration_s)

@@ -30,10 +30,27 @@ from predictive_control.experiments.benchmark import machine_description
 from predictive_control.experiments.peers import AcadosMPC
 from predictive_control.experiments.peers.acados_tracking import FLEXIBLE_NODES, flexible_settings
 from predictive_control.experiments.warmup import load_kernels
+from predictive_control.problem.basis import TimeBasis
 from predictive_control.sim.result import write_json
 
-OURS = ((0.05, 1), (0.1, 4))
-"""(H [s], K) of our runs by default."""
+OURS = ("0.05 1", "0.1 4", "0.1 1 poly4 plan", "0.1 1 poly6 plan")
+"""Our runs by default: "H K" [s], then optionally the basis ("polyN": polynomials of
+order N) and "plan" (``affine_terms="plan"``: the linear models' constants along the
+shifted previous plan)."""
+
+
+def parse_point(text: str) -> tuple[float, int, dict]:
+    """(H, K, further settings) of an ``--ours`` point (see :data:`OURS`)."""
+    words = text.split()
+    options = {}
+    for word in words[2:]:
+        if word == "plan":
+            options["affine_terms"] = "plan"
+        elif word.startswith("poly"):
+            options["basis"] = TimeBasis(order=int(word[4:]))
+        else:
+            raise SystemExit(f"--ours {text!r}: unknown word {word!r} (polyN or plan)")
+    return float(words[0]), int(words[1]), options
 
 
 def main(argv: list[str] | None = None) -> dict:
@@ -42,10 +59,10 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--duration", type=float, default=None,
                         help="simulated time per run [s] (default: the case's)")  # fmt: skip
-    parser.add_argument("--ours", nargs="*", default=[f"{H} {K}" for H, K in OURS],
-                        help='our (H, K) points, each "H K"')  # fmt: skip
+    parser.add_argument("--ours", nargs="*", default=list(OURS),
+                        help='our points, each "H K [polyN] [plan]"')  # fmt: skip
     args = parser.parse_args(argv)
-    ours = [(float(p.split()[0]), int(p.split()[1])) for p in args.ours]
+    ours = {text: parse_point(text) for text in args.ours}
     load_kernels()
     cases = []
     for name, scenario in suites.flexible_suite().items():
@@ -58,12 +75,12 @@ def main(argv: list[str] | None = None) -> dict:
         for repeat in range(args.repeats):
             for name, problem, settings, runs in cases:
                 runs["acados"].append(run_acados(problem, settings, args.duration))
-                for H, K in ours:
-                    runs[H, K].append(run_ours(problem, H, K, args.duration))
+                for point, (H, K, options) in ours.items():
+                    runs[point].append(run_ours(problem, H, K, args.duration, **options))
                 peer = runs["acados"][-1]
-                for H, K in ours:
-                    run = runs[H, K][-1]
-                    print(f"[{repeat + 1}/{args.repeats}] {name} H {H:g} / K {K}: "
+                for point in ours:
+                    run = runs[point][-1]
+                    print(f"[{repeat + 1}/{args.repeats}] {name} {point}: "
                           f"{run['status']}, RMS {1e3 * (run['rms_error_m'] or 0):.4f} mm, "
                           f"t_opt {1e3 * (run['t_opt_mean_s'] or 0):.3f} ms; acados RMS "
                           f"{1e3 * (peer['rms_error_m'] or 0):.4f} mm, call "
@@ -71,11 +88,14 @@ def main(argv: list[str] | None = None) -> dict:
     rows = []
     for name, _, settings, runs in cases:
         peer = runs["acados"]
-        for H, K in ours:
-            mine = runs[H, K]
+        for point, (H, K, options) in ours.items():
+            mine = runs[point]
             ok = all(r["status"] == "ok" for r in mine + peer)
+            basis = options.get("basis", TimeBasis())
             rows.append({
-                "case": name, "horizon_s": H, "segments": K, "acados": settings.describe(),
+                "case": name, "horizon_s": H, "segments": K, "basis": basis.describe(),
+                "affine_terms": options.get("affine_terms", "point"),
+                "acados": settings.describe(),
                 "status": "ok" if ok else "failed",
                 "rms_m": statistics.median(r["rms_error_m"] or float("nan") for r in mine),
                 "acados_rms_m": statistics.median(r["rms_error_m"] or float("nan") for r in peer),
@@ -88,10 +108,11 @@ def main(argv: list[str] | None = None) -> dict:
                     for a, b in zip(mine, peer)
                 ),
             })  # fmt: skip
-    print(f"{'case':16} {'ours':12} {'RMS [mm]':>9} {'acados':>9} {'t_opt [ms]':>11} "
+    print(f"{'case':16} {'ours':24} {'RMS [mm]':>9} {'acados':>9} {'t_opt [ms]':>11} "
           f"{'max':>6} {'acados [ms]':>12} {'ours/acados':>12}")  # fmt: skip
     for r in rows:
-        print(f"{r['case']:16} H {r['horizon_s']:g} / K {r['segments']:<3} "
+        ours_text = f"H {r['horizon_s']:g} / K {r['segments']} {r['basis']} {r['affine_terms']}"
+        print(f"{r['case']:16} {ours_text:24} "
               f"{1e3 * r['rms_m']:9.4f} {1e3 * r['acados_rms_m']:9.4f} "
               f"{1e3 * r['t_opt_mean_s']:11.3f} {1e3 * r['t_opt_max_s']:6.2f} "
               f"{1e3 * r['acados_call_mean_s']:12.3f} "

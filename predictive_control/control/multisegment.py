@@ -29,6 +29,7 @@ import pinocchio as pin
 from ..checks import boolean, integer, non_negative, one_of, positive
 from ..errors import SettingsError
 from ..model.dynamics import PartitionedDynamics
+from ..problem.plan_offsets import PlanSamples, SampleGrid
 from ..solvers.hard_torque import HardTorqueSolver, is_hard, torque_multipliers
 from ..solvers.multisegment import SectionSolver
 from ..solvers.multisegment_plan import MultiSegmentPlan
@@ -55,6 +56,8 @@ the Panda at 2.6, the 3DoF benchmark arm at 0.3 (K = 16, H = 0.4 s)."""
 
 SEGMENT_SOLVERS = ("compiled", "dichotomy")
 """The multi-segment section's solvers (MultiSegmentSettings.segment_solver)."""
+AFFINE_TERMS = ("point", "plan")
+"""Where the linear models' constant terms come from (``MultiSegmentSettings.affine_terms``)."""
 TORQUE_BOUNDS = ("penalty", "hard")
 """How an active torque limit enters the plan (``MultiSegmentSettings.torque_bounds``)."""
 
@@ -117,6 +120,17 @@ class MultiSegmentSettings(RecedingHorizonSettings):
             change) instead of at the section's points (experimental, off by default;
             with hard bounds it needs more ``max_limit_iterations`` than the default:
             docs/guide/limits.md).
+        affine_terms: The constant terms of each segment's linear models: "point" (the
+            first-order Taylor constants at the segment's point, the paper's Eqs.
+            (20)-(27)) or "plan" (the Jacobians still the point's, the constants such that
+            the models equal the nonlinear rows along the shifted previous plan, sampled
+            and fitted on the basis: :mod:`~predictive_control.problem.plan_offsets`; a
+            plan's accuracy then follows the basis and the segments rather than the
+            number of linearisations). "plan" needs ``linearisation="previous_plan"``, no
+            torque-rate penalty, and a segment length that a whole fraction of
+            ``dt_apply_s`` divides. Off by default: on the flexible arm it is more
+            accurate at the same K (docs/peer_acados_flexible.json), elsewhere not
+            measured.
     """
 
     segments: int = 16
@@ -134,6 +148,7 @@ class MultiSegmentSettings(RecedingHorizonSettings):
     segment_solver: str = "compiled"
     torque_bounds: str = "penalty"
     limit_relinearisation: bool = False
+    affine_terms: str = "point"
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -151,6 +166,17 @@ class MultiSegmentSettings(RecedingHorizonSettings):
         positive("limit_weight", self.limit_weight)
         one_of("segment_solver", self.segment_solver, SEGMENT_SOLVERS)
         one_of("torque_bounds", self.torque_bounds, TORQUE_BOUNDS)
+        one_of("affine_terms", self.affine_terms, AFFINE_TERMS)
+        if self.affine_terms == "plan" and self.linearisation != "previous_plan":
+            raise SettingsError(
+                "affine_terms", self.affine_terms,
+                'it needs the previous plan\'s motion: use linearisation="previous_plan"',
+            )  # fmt: skip
+        if self.affine_terms == "plan" and self.w_torque_rate > 0:
+            raise SettingsError(
+                "affine_terms", self.affine_terms,
+                '"point" with a torque-rate penalty (w_torque_rate > 0): "plan" does not cover it',
+            )  # fmt: skip
 
     @property
     def segment_s(self) -> float:
@@ -225,6 +251,10 @@ class MultiSegmentController(RecedingHorizonController):
                 weights = row_weights(inertia, settings.w_tau, settings.segment_s)
                 self.joint_active = JointActiveSet(joint_limits, settings.segments, weights,
                                                    settings.joint_velocity_rows)  # fmt: skip
+        self._grid = None
+        """The sample grid of ``affine_terms="plan"`` (None: the points' constants)."""
+        if settings.affine_terms == "plan":
+            self._grid = SampleGrid(self.solver.basis, settings.segments, self.dt_apply_s)
         self.relinearisations = 0
         """How many Gauss-Newton steps were solved (see consistency_tol_rad)."""
         self.trust_steps = 0
@@ -302,6 +332,9 @@ class MultiSegmentController(RecedingHorizonController):
                 limits["limit_w"], limits["limit_target"] = active.rows()
             if trust_weight > 0:
                 solver, limits["trust_weight"] = solver.trusted(), trust_weight
+            samples = getattr(points, "samples", None)  # (affine_terms "plan": PlanPoints)
+            if samples is not None:
+                limits["plan_samples"] = samples
             return solver.solve(t, q, v, points, tau0, **limits, **terms)
 
         # Points from a previous plan that held at its own points are trusted: a new plan
@@ -373,7 +406,9 @@ class MultiSegmentController(RecedingHorizonController):
         return super()._stage_torques(applied, first, count)
 
     def _points_on(self, plan: MultiSegmentPlan, shift_s: float):
-        """Mid-segment states of ``plan`` shifted by ``shift_s`` as linearisation points."""
+        """Mid-segment states of ``plan`` shifted by ``shift_s`` as linearisation points
+        (with ``affine_terms="plan"`` a :class:`PlanPoints` carrying the plan's motion on
+        the sample grid)."""
         K, h = plan.n_segments, plan.segment_s
         sigma = shift_s + 0.5 * h
         Z = (
@@ -381,7 +416,15 @@ class MultiSegmentController(RecedingHorizonController):
             if sigma <= h
             else plan.states(np.minimum(shift_s + (np.arange(K) + 0.5) * h, plan.horizon_s))
         )
-        return self._as_points(plan, Z)
+        points = self._as_points(plan, Z)
+        if self._grid is None:
+            return points
+        grid = self._grid
+        first = grid.first_index(shift_s)
+        W = plan.stage_states(first + grid.count, grid.step_s)[first:]
+        Q, V, A = self._as_points(plan, W)
+        beyond = first  # (the samples past the plan's horizon: the last `first`)
+        return PlanPoints(points, PlanSamples(Q, V, A, grid, beyond))
 
     def _as_points(self, plan: MultiSegmentPlan, Z: np.ndarray):
         """States z of ``plan`` as linearisation points (Q, V, A), one row per segment."""
@@ -392,3 +435,14 @@ class MultiSegmentController(RecedingHorizonController):
             model = self.dynamics.model
             Q = np.array([pin.integrate(model, plan.q_start, z[lay.y0]) for z in Z])
         return Q, Z[:, lay.y1], Z[:, lay.y2]
+
+
+class PlanPoints(tuple):
+    """Linearisation points (Q, V, A) and the motion they were taken from
+    (``samples``, :class:`~predictive_control.problem.plan_offsets.PlanSamples`), for
+    ``affine_terms="plan"``: wherever points go, the motion goes with them."""
+
+    def __new__(cls, points: tuple, samples: PlanSamples):
+        obj = super().__new__(cls, points)
+        obj.samples = samples
+        return obj

@@ -125,6 +125,7 @@ class PartitionedDynamics:
         self._point_data = self.model.createData()
         """Pinocchio data of :meth:`_linearise_point` (as a one-copy stacked pass has)."""
         self._rnea_stacks: dict[int, StackedModel] = {}
+        self._value_stacks: dict[tuple[int, int], StackedModel] = {}
 
     def create_data(self) -> PartitionedDynamics:
         """The same description with a workspace of its own, for another user (the same
@@ -259,6 +260,41 @@ class PartitionedDynamics:
             )
             out[rows] = tau.reshape(n, f)
         return out
+
+    def values_many(
+        self, Q: np.ndarray, V: np.ndarray, A: np.ndarray, frame_id: int
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """M q'' + h (passive torques included, as :meth:`inverse_dynamics`) and a frame's
+        position at K points, without derivatives: one RNEA pass over stacked copies of
+        the robot per :data:`~predictive_control.model.stacked_model.STACKED_MAX_DOF` DoF.
+
+        Args:
+            Q, V, A: The points (q, q', q''), shapes (K, nq), (K, f), (K, f).
+            frame_id: The frame.
+
+        Returns:
+            (ID, R): shapes (K, f) [N m], (K, 3) [m].
+        """
+        K, f = V.shape
+        ID, R = np.empty((K, f)), np.empty((K, 3))
+        chunk = max(1, STACKED_MAX_DOF // f) if self._stackable else 1
+        for start in range(0, K, chunk):
+            n = min(chunk, K - start)
+            stack = self._value_stacks.get((frame_id, n))
+            if stack is None:
+                stack = self._value_stacks[frame_id, n] = StackedModel(self.model, frame_id, n)
+            rows = slice(start, start + n)
+            q = Q[rows].ravel()
+            ID[rows] = pin.rnea(stack.model, stack.data, q, V[rows].ravel(),
+                                A[rows].ravel()).reshape(n, f)  # fmt: skip
+            pin.forwardKinematics(stack.model, stack.data, q)  # (RNEA leaves oMi as it was)
+            for i, fid in enumerate(stack.frame_ids):
+                R[start + i] = pin.updateFramePlacement(stack.model, stack.data, fid).translation
+        if self._euclidean:
+            ID -= self.robot.passive_torque(Q, V)
+        else:
+            ID -= np.array([self.robot.passive_torque(q, v) for q, v in zip(Q, V)])
+        return ID, R
 
     def constraint(self, q: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray:
         """g = M_u q'' + h_u, Eq. (3) [N m], shape (f - m,); zero on realisable motions."""

@@ -52,6 +52,7 @@ from .costs import (
     tracking_rows,
     velocity_rows,
 )
+from .plan_offsets import PlanSamples, add_plan_residuals
 
 
 class PointModels(NamedTuple):
@@ -434,6 +435,7 @@ class SectionLinearisation:
         disturbance: np.ndarray | None = None,
         joint_limits: tuple[np.ndarray, ...] | None = None,
         trust_weight: float = 0.0,
+        plan_samples: PlanSamples | None = None,
     ) -> tuple[SectionArrays, PointModels]:
         """The coefficients of a section starting at t0 [s] with y measured from q_ref.
 
@@ -451,12 +453,18 @@ class SectionLinearisation:
                 becomes M q'' + h - d (Eq. (1) with d).
             trust_weight: Weight w_t [1/rad] of the trust-region rows
                 (:func:`~predictive_control.problem.costs.add_trust_rows`), with them.
+            plan_samples: A predicted motion on the sample grid of the segments: the
+                constant terms then make the models exact along it
+                (:mod:`~predictive_control.problem.plan_offsets`); None: the points'
+                Taylor constants (the paper's).
         """
         lin = self.point_models(q_ref, points)
         if disturbance is not None:  # (in place: the pass's arrays are this section's own)
             np.subtract(lin.ID, disturbance[None, :], out=lin.ID)
         cost = self.cost_data(t0, posture_offset, limit_w, limit_target)
         arrays = linear_models(lin, cost)
+        if plan_samples is not None:
+            self._along(arrays, lin, cost, q_ref, plan_samples, disturbance)
         if "joint_position" in self.rows and joint_limits is not None:
             # (A term of its own after the builder: the compiled builder, and with it every
             # plan without these rows, is unchanged bit for bit.)
@@ -468,6 +476,22 @@ class SectionLinearisation:
             add_trust_rows(arrays.gamma_E, arrays.P_E, arrays.E_const, self.rows["trust"].start,
                            self._ones, float(trust_weight), lin.Y)  # fmt: skip
         return arrays, lin
+
+    def _along(self, arrays, lin, cost, q_ref, samples: PlanSamples, disturbance) -> None:
+        """The constant terms along ``samples`` (:mod:`.plan_offsets`), in place."""
+        dynamics = self.dynamics
+        ID, R = dynamics.values_many(samples.Q, samples.V, samples.A, self.frame_id)
+        if disturbance is not None:
+            ID -= disturbance[None, :]
+        G = dynamics.static_force_many(samples.Q)[0] if self.static_effort else None
+        layout = {
+            "axes": self._axes, "w_r": self._w_r, "w_tau": self._w_tau, "Tm": self._Tm,
+            "Tu": self._Tu, "tracking": self.rows["tracking"], "effort": self.rows["effort"],
+            "limits": self.rows.get("limits"), "limit_w": cost.limit_w,
+            "terminal_scale": self._terminal_scale,
+        }  # fmt: skip
+        Y = deviations(dynamics.model, q_ref, samples.Q)
+        add_plan_residuals(arrays, lin, samples, ID, R, Y, G, layout)
 
     def cost_data(
         self,
