@@ -288,8 +288,8 @@ class PartitionedDynamics:
             ID[rows] = pin.rnea(stack.model, stack.data, q, V[rows].ravel(),
                                 A[rows].ravel()).reshape(n, f)  # fmt: skip
             pin.forwardKinematics(stack.model, stack.data, q)  # (RNEA leaves oMi as it was)
-            for i, fid in enumerate(stack.frame_ids):
-                R[start + i] = pin.updateFramePlacement(stack.model, stack.data, fid).translation
+            place = pin.updateFramePlacement
+            R[rows] = [place(stack.model, stack.data, i).translation for i in stack.frame_ids]
         if self._euclidean:
             ID -= self.robot.passive_torque(Q, V)
         else:

@@ -142,23 +142,23 @@ def add_plan_residuals(arrays, lin, samples: PlanSamples, ID: np.ndarray, R: np.
     """
     grid = samples.grid
     K, per = grid.segments, grid.per_segment
-    axes, Tm = layout["axes"], layout["Tm"]
+    axes, Tm, limits = layout["axes"], layout["Tm"], layout["limits"]
+    l, f = axes.shape[0], Y.shape[1]
     M = np.triu(lin.M) + np.swapaxes(np.triu(lin.M, 1), -1, -2)
-    limits = layout["limits"]
+    jacobian = np.concatenate([lin.Dq, lin.Dv, M], axis=2)  # (K, f, 3 f): on (y, y', y'')
     for k in range(K):
         j = slice(k * per, (k + 1) * per + 1)
-        dy, dv, da = Y[j] - lin.Y[k], samples.V[j] - lin.V[k], samples.A[j] - lin.Acc[k]
-        res_id = ID[j] - (lin.ID[k] + da @ M[k].T + dv @ lin.Dv[k].T + dy @ lin.Dq[k].T)
-        res_r = R[j][:, axes] - (lin.R[k, axes] + dy @ lin.J[k][axes].T)
-        res_eff = res_id
-        if G is not None:
-            res_eff = res_id - (G[j] - (lin.G[k] + dy @ lin.dG[k].T))
-        fit = grid.fit_of(k, samples.beyond)
-        fid = res_id.T @ fit  # (f, n)
-        arrays.P_E[k, layout["tracking"]] -= layout["w_r"] * (res_r.T @ fit)
-        arrays.P_E[k, layout["effort"]] += layout["w_tau"] * (Tm @ (res_eff.T @ fit))
+        dx = np.hstack([Y[j] - lin.Y[k], samples.V[j] - lin.V[k], samples.A[j] - lin.Acc[k]])
+        res = np.empty((dx.shape[0], l + 2 * f))  # [TCP, M q'' + h, effort's force]
+        res[:, :l] = R[j][:, axes] - lin.R[k, axes] - dx[:, :f] @ lin.J[k][axes].T
+        res[:, l : l + f] = ID[j] - lin.ID[k] - dx @ jacobian[k].T
+        res[:, l + f :] = res[:, l : l + f]
+        if G is not None:  # (tau - tau_s(q): the static force's residual removed)
+            res[:, l + f :] -= G[j] - lin.G[k] - dx[:, :f] @ lin.dG[k].T
+        C = res.T @ grid.fit_of(k, samples.beyond)  # (l + 2 f, n): fitted on the basis
+        arrays.P_E[k, layout["tracking"]] -= layout["w_r"] * C[:l]
+        arrays.P_E[k, layout["effort"]] += layout["w_tau"] * (Tm @ C[l + f :])
         if limits is not None:
-            arrays.P_E[k, limits] += layout["limit_w"][k][:, None] * (Tm @ fid)
-        arrays.P_g[k] += layout["Tu"] @ fid
-    l = axes.shape[0]
+            arrays.P_E[k, limits] += layout["limit_w"][k][:, None] * (Tm @ C[l : l + f])
+        arrays.P_g[k] += layout["Tu"] @ C[l : l + f]
     arrays.terminal_P[:] = layout["terminal_scale"] * arrays.P_E[K - 1, :l]
