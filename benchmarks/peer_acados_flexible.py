@@ -3,15 +3,18 @@ flexible floor: at most acados' re-plan time at no worse RMS).
 
 Both flexible-arm cases (c = 0.5 and 0.02 N m s/rad), the suite's plant (1 ms steps, RK4
 sub-steps for the arm's fast mode): ours, the multi-segment controller with the dichotomy
-section solver at each (H, K) of ``--ours`` (default the suite's real-time settings and
-25 ms segments over 0.1 s), against acados at ``acados_tracking.FLEXIBLE_NODES``. Each
+section solver at each point of ``--ours`` ("H K", optionally the basis "polyN" and "plan"
+for ``affine_terms="plan"``; default :data:`OURS`: the suite's real-time settings, 25 ms
+segments over 0.1 s, one 100 ms segment with the plan's constants), against acados at
+``acados_tracking.FLEXIBLE_NODES``. Each
 repeat runs every (case, controller) once, in turn (interleaved: this shared machine's
 speed drifts); a time is the median over the repeats of a run's mean whole re-plan call
 (our t_opt; acados' wall time of its re-plan call), the ratio ours / acados the median of
 the ratios within a repeat. The runs are those of ``flexible_settings.py`` and
 ``acados_flexible_settings.py``.
 
-    python benchmarks/peer_acados_flexible.py --repeats 3 --json docs/peer_acados_flexible.json
+    python benchmarks/peer_acados_flexible.py --repeats 3 --json docs/peer_acados_flexible.json \
+        --ours "0.05 1" "0.1 4" "0.1 8" "0.1 1 poly4 plan" "0.1 1 poly5 plan" "0.075 1 poly5 plan"
 
 Needs the ``[acados]`` extra (and a C compiler and make).
 """
@@ -33,7 +36,7 @@ from predictive_control.experiments.warmup import load_kernels
 from predictive_control.problem.basis import TimeBasis
 from predictive_control.sim.result import write_json
 
-OURS = ("0.05 1", "0.1 4", "0.1 1 poly4 plan", "0.1 1 poly6 plan")
+OURS = ("0.05 1", "0.1 4", "0.1 1 poly5 plan")
 """Our runs by default: "H K" [s], then optionally the basis ("polyN": polynomials of
 order N) and "plan" (``affine_terms="plan"``: the linear models' constants along the
 shifted previous plan)."""

@@ -128,9 +128,11 @@ class MultiSegmentSettings(RecedingHorizonSettings):
             plan's accuracy then follows the basis and the segments rather than the
             number of linearisations). "plan" needs ``linearisation="previous_plan"``, no
             torque-rate penalty, and a segment length that a whole fraction of
-            ``dt_apply_s`` divides. Off by default: on the flexible arm it is more
-            accurate at the same K (docs/peer_acados_flexible.json), elsewhere not
-            measured.
+            ``dt_apply_s`` divides. Off by default (measured on the flexible arm only:
+            H 0.1 s, K 1, poly5 tracks at 0.0004 / 0.0011 mm against 0.0013 / 0.0026 mm
+            with K 8 and the points' constants, docs/results/suites.md; on the 3DoF
+            benchmark's defaults 3.341 against 3.351 mm at 9x the plan time, its samples
+            beyond segment 0 taken state by state).
     """
 
     segments: int = 16
