@@ -1,6 +1,6 @@
 """How the toolkit's compiled loops are compiled (numba), and loaded before they are timed.
 
-``cache=True``: the first call on a machine compiles (~40-50 s for all kernels), later
+``cache=True``: the first call on a machine compiles (~2-3 min for all kernels), later
 ones load the cache. numba invalidates a function's cache when the function's own file
 changes, but not when a kernel it calls, in another file, does: after such an edit a
 caller would run its stale compiled copy of the callee (seen when the Euler-Lagrange build
@@ -21,6 +21,8 @@ import hashlib
 import logging
 import os
 import re
+import subprocess
+import sys
 from collections.abc import Callable
 from pathlib import Path
 
@@ -98,6 +100,32 @@ jit_exact = nb.njit(cache=True, nogil=True)
 operation (no fast-math: no reassociation, no fused multiply-adds), e.g. the plant's
 RK4 arithmetic, which reproduces the numpy integrator bit for bit."""
 
+BACKGROUND_WARM_UPS = (
+    "predictive_control.solvers.compiled.dichotomy",
+    "predictive_control.task.trajectory",
+    "predictive_control.model.dynamics",
+    "predictive_control.model.stacked_model",
+    "predictive_control.problem.linearisation",
+    "predictive_control.sim.step_kernels",
+    "predictive_control.control.observer",
+)
+"""The warm-ups a second process compiles on a cold cache while this one compiles the
+others: the section kernels, the longest, and those that call them (the one-linearisation
+section's, which would compile them a second time there). Every kernel is still loaded in
+this process afterwards: from the cache the worker wrote, or, if it failed, compiled here;
+a plan never depends on which process compiled it."""
+
+SERIAL_COMPILE_ENV = "PREDICTIVE_CONTROL_SERIAL_COMPILE"
+"""Set (to anything) to compile every kernel in the loading process; the worker has it set."""
+
+_WORKER_CODE = (
+    "import importlib, sys\n"
+    "from predictive_control import compiled\n"
+    "for name in sys.argv[1:]:\n"
+    "    importlib.import_module(name)\n"
+    "compiled.run_warm_ups(sys.argv[1:])\n"
+)
+
 _log = logging.getLogger("predictive_control.compiled")
 _warm_ups: dict[str, tuple[Callable[[], None], Callable[[], bool] | None]] = {}
 _loaded: set[str] = set()
@@ -117,23 +145,72 @@ def register_warm_up(
     _warm_ups[module] = (warm_up, cached)
 
 
+def run_warm_ups(names: list[str]) -> None:
+    """Run the registered warm-ups ``names`` in this process (the background worker's
+    job; their modules imported first), without marking them loaded."""
+    for name in names:
+        _warm_ups[name][0]()
+
+
+def _usable_cpus() -> int:
+    """The CPUs this process may run on."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
+
+
+def _start_worker(names: list[str]) -> subprocess.Popen | None:
+    """A Python process that compiles the warm-ups ``names`` into the kernel cache, or None
+    where none can be started (then this process compiles them)."""
+    env = dict(os.environ, **{SERIAL_COMPILE_ENV: "1"})
+    try:
+        return subprocess.Popen(
+            [sys.executable, "-c", _WORKER_CODE, *names],
+            env=env,
+            stdin=subprocess.DEVNULL,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
+    except OSError as exc:
+        _log.debug("no background compile: %s", exc)
+        return None
+
+
 def load_kernels() -> None:
     """Load every registered kernel not loaded yet in this process, compiling it the first
-    time on a machine (~3 min for all on a 2-core machine, with one warning saying so);
-    otherwise it returns at once."""
+    time on a machine (~3 min for all on a 2-core machine in one process, ~2 min with the
+    second process of :data:`BACKGROUND_WARM_UPS`; one warning says so); otherwise it
+    returns at once."""
     global _loading
     pending = [name for name in _warm_ups if name not in _loaded]
     if not pending or _loading:
         return
-    if any(_warm_ups[n][1] is not None and not _warm_ups[n][1]() for n in pending):
-        _log.warning("compiling the toolkit's kernels for this machine (once, ~3 min)")
+    cold = any(_warm_ups[n][1] is not None and not _warm_ups[n][1]() for n in pending)
+    worker, deferred = None, []
+    if cold:
+        _log.warning("compiling the toolkit's kernels for this machine (once, ~2-3 min)")
+        if not os.environ.get(SERIAL_COMPILE_ENV) and _usable_cpus() >= 2:
+            deferred = [n for n in BACKGROUND_WARM_UPS if n in pending]
+            worker = _start_worker(deferred) if deferred else None
+            if worker is None:
+                deferred = []
     _loading = True
     try:
         for name in pending:
+            if name not in deferred:
+                _warm_ups[name][0]()
+                _loaded.add(name)
+        if worker is not None and worker.wait() != 0:
+            _log.debug("the background compile exited with %s", worker.returncode)
+        for name in deferred:  # from the worker's cache, or compiled here if it failed
             _warm_ups[name][0]()
             _loaded.add(name)
     finally:
         _loading = False
+        if worker is not None and worker.poll() is None:  # interrupted: stop the worker
+            worker.kill()
+            worker.wait()
 
 
 def loaded_modules() -> frozenset[str]:
@@ -141,4 +218,12 @@ def loaded_modules() -> frozenset[str]:
     return frozenset(_loaded)
 
 
-__all__ = ["jit", "jit_exact", "load_kernels", "loaded_modules", "register_warm_up"]
+__all__ = [
+    "BACKGROUND_WARM_UPS",
+    "jit",
+    "jit_exact",
+    "load_kernels",
+    "loaded_modules",
+    "register_warm_up",
+    "run_warm_ups",
+]

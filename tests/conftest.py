@@ -32,7 +32,7 @@ def pytest_collection_modifyitems(config, items):
 
 @pytest.fixture(scope="session", autouse=True)
 def compiled_kernels():
-    """Load (on a new machine: compile, ~3 min once) every compiled kernel before the first
+    """Load (on a new machine: compile, ~2-3 min once) every compiled kernel before the first
     test, so that no test's figures or time include it."""
     load_kernels()
 

@@ -12,7 +12,7 @@ loaded :class:`Robot`), a reference (any path, or a
 :class:`~predictive_control.task.moving_target.MovingTarget` updated while it runs) and
 the method's settings; it runs the checks of ``track`` before the first tick (start inside
 the joint limits, the holding torque, the task against the motors) and loads the compiled
-kernels up front (a note when they must be compiled, ~3 min once per machine).
+kernels up front (a note when they must be compiled, ~2-3 min once per machine).
 
 * :meth:`~OwnLoopController.step` ``(t, q, v) -> tau``: with the measured state, re-plans
   every ``dt_apply_s`` and otherwise evaluates the current plan (the plan is open loop

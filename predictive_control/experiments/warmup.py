@@ -19,6 +19,7 @@ from ..problem import linearisation
 from ..sim import step_kernels
 from ..solvers import compiled as solver_kernels
 from ..solvers import multisegment_plan, one_linearisation
+from ..solvers.compiled import dichotomy as dichotomy_kernels
 from ..task import trajectory
 
 KERNEL_MODULES = (
@@ -27,17 +28,19 @@ KERNEL_MODULES = (
     stacked_model,
     linearisation,
     solver_kernels,
+    dichotomy_kernels,
     multisegment_plan,
     one_linearisation,
     step_kernels,
     observer,
 )
-"""Every module with compiled kernels, each with its ``warm_up()`` (registered at import)."""
+"""Every module with compiled kernels, each with its ``warm_up()`` (registered at import;
+the compiled dichotomy's by :mod:`predictive_control.solvers.compiled`)."""
 
 
 def load_kernels() -> None:
     """Load every compiled function of the toolkit, compiling it the first time on a
-    machine (~3 min, with one warning); later calls in the same process do nothing."""
+    machine (~2-3 min, with one warning); later calls in the same process do nothing."""
     compiled.load_kernels()
 
 

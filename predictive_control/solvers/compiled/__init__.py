@@ -113,21 +113,16 @@ def warm_up() -> None:
     C-contiguous float64 arrays, Python floats)."""
     import numpy as np
 
-    from ...problem.linearisation import SectionArrays
+    from .limit_samples import warm_up as limit_samples_warm_up
+    from .synthetic import synthetic_section
 
-    K, f, p, n, nE = 2, 2, 1, 3, 3
-    rng = np.random.default_rng(1)
+    arrays, seg, rng = synthetic_section()
+    K, f, p = arrays.alpha_E.shape[0], arrays.alpha_E.shape[2], arrays.alpha_g.shape[1]
+    n = seg.D.shape[0]
 
     def r(*shape):
         return rng.standard_normal(shape)
 
-    aE = np.zeros((K, nE, f))
-    aE[:, 2:, :] = 1.0
-    arrays = SectionArrays(aE, r(K, nE, f), r(K, nE, f), r(K, nE, n), r(K, p, f),
-                           r(K, p, f), r(K, p, f), r(K, p, n), r(K, nE), r(K, p), r(K, f),
-                           r(2, f), r(2, n))  # fmt: skip
-    D = np.diag(np.arange(1.0, n), -1)
-    seg = SegmentData(D, 0.1, r(n), r(n), r(f), np.array([0.5, 0.55]), r(K, f), r(0, n))
     plan = plan_section(arrays, seg)
     plan_section(arrays, seg, np.zeros((K, p), dtype=np.bool_))  # the hard torque bounds'
     m = 1  # the torque-rate variant on the same section (f = 2 DoF, one motor)
@@ -140,13 +135,21 @@ def warm_up() -> None:
     torque_samples(r(1, f), r(K, f, f), r(K, f, f), r(K, f, f), r(K, f), plan.starts,
                    plan.starts, plan.flow, 2, 1, 0)  # fmt: skip
     balance(np.eye(3))
+    limit_samples_warm_up()
+
+
+def warm_up_dichotomy() -> None:
+    """Load (the first time on a machine: compile, ~40 s) the compiled dichotomy's kernels
+    and their LAPACK wrappers on the same synthetic section; registered on its own, so that
+    a cold compile can build it in a second process (:data:`...compiled.BACKGROUND_WARM_UPS`)."""
     from .dichotomy import warm_up as dichotomy_warm_up
     from .lapack import warm_up as lapack_warm_up
-    from .limit_samples import warm_up as limit_samples_warm_up
+    from .synthetic import synthetic_section
 
-    limit_samples_warm_up()
+    arrays, seg, _ = synthetic_section()
     lapack_warm_up()
-    dichotomy_warm_up(arrays, D)
+    dichotomy_warm_up(arrays, seg.D)
 
 
 register_warm_up(__name__, warm_up, cached=compiled_here)
+register_warm_up(f"{__name__}.dichotomy", warm_up_dichotomy)
