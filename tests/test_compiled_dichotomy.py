@@ -202,3 +202,29 @@ def test_the_stage_states_equal_the_direct_evaluation(flexible_sections):
         scale = (np.abs(direct) + np.abs(basis.matrix(basis.h))) @ np.abs(c)
         err = (np.abs(chain[j] - direct @ c) / scale).max()
         assert err < sum_bound(count * chain.shape[1], basis.growth), (j, err)
+
+
+def test_a_schur_form_lapack_cannot_reorder_falls_back_to_the_numpy_plan(
+    flexible_sections, monkeypatch
+):
+    """Where the compiled kernel reports SCHUR_FAILED (here forced: no input was found that
+    makes LAPACK's reordering fail), the section solver returns the numpy dichotomy's plan
+    of the same section, the very plan "dichotomy-numpy" gives (bit for bit)."""
+    import predictive_control.solvers.compiled_dichotomy as module
+
+    real = module.dichotomy_section
+    status = kernel.DichotomySection._fields.index("status")
+    calls = []
+
+    def failing(*args):
+        calls.append(1)
+        out = list(real(*args))
+        out[status] = kernel.SCHUR_FAILED
+        return tuple(out)
+
+    monkeypatch.setattr(module, "dichotomy_section", failing)
+    fallback, numpy_plan = solve_both(*flexible_sections[0.05, 1])
+    assert calls, "the compiled kernel was not asked"
+    assert type(fallback) is DichotomyPlan and type(numpy_plan) is DichotomyPlan
+    s = np.linspace(0.0, 0.05, 11)
+    assert np.array_equal(fallback.states(s), numpy_plan.states(s))
