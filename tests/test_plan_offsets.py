@@ -161,10 +161,10 @@ def test_settings_refuse_what_plan_does_not_cover(flexible):
 
 CLOSED_LOOP_S = 0.5
 """Simulated time of the closed-loop check [s]."""
-CLOSED_LOOP_GAIN_MIN = 3.0
+CLOSED_LOOP_GAIN_MIN = 5.0
 """RMS of the point's constants over the plan's on the flexible arm (H 0.1 s, K 1, poly4):
-measured 9x over the first 0.5 s (0.0086 against 0.00095 mm over the whole 2.5 s run);
-the bound leaves a factor of 3."""
+measured 21x over the first 0.5 s (0.0058 against 0.00027 mm); the bound leaves a factor
+of 4."""
 
 
 def test_plan_constants_track_the_flexible_arm_better(flexible):
