@@ -181,3 +181,40 @@ def test_plan_constants_track_the_flexible_arm_better(flexible):
         assert summary["status"] == "ok", terms
         rms[terms] = summary["rms_error_m"]
     assert rms["plan"] * CLOSED_LOOP_GAIN_MIN < rms["point"]
+
+
+def test_plan_constants_follow_the_torque_limit_rows(flexible):
+    """With a torque limit active on both motors, the penalty rows w_lim (tau_j - target)
+    (docs: problem/costs.py) with the plan's constants reproduce the nonlinear rows along
+    the motion PLAN_GAIN_MIN times better than the point's Taylor models (poly6 basis)."""
+    dyn = flexible.dynamics
+    names = dyn.robot.joint_names_by_velocity
+    motors = [names[i] for i in dyn.robot.actuated_v]
+    settings = MultiSegmentSettings(
+        horizon_s=H_S, segments=1, segment_solver="dichotomy", basis=TimeBasis(order=6),
+        torque_limits={name: 1.0 for name in motors},
+    )  # fmt: skip
+    controller = registry.make_controller("vpc-multisegment", flexible, settings)
+    section = controller.limited_solver.linearisation
+    rows = section.rows["limits"]
+    grid = SampleGrid(section.basis, 1, SHIFT_S)
+    q_ref = np.asarray(flexible.q0, dtype=float)
+    points, samples = _points_and_samples(flexible, grid)
+    m = len(motors)
+    limit_w, target = np.full((1, m), 2.0), np.array([[0.5, -0.5]])
+    kwargs = {"limit_w": limit_w, "limit_target": target}
+    plain, _ = section.arrays(0.0, q_ref, points, **kwargs)
+    along, _ = section.arrays(0.0, q_ref, points, plan_samples=samples, **kwargs)
+    s = (np.arange(grid.count - 1) + 0.37) * grid.step_s
+    Q, V, A = _motion(flexible, s)
+    Y, phi = Q - q_ref, section.basis.values(s)
+    exact = np.array([limit_w[0] * (dyn.torque_map @ dyn.inverse_dynamics(*x) - target[0])
+                      for x in zip(Q, V, A)])  # fmt: skip
+    error = {}
+    for name, arrays in (("point", plain), ("plan", along)):
+        model = np.array([(arrays.alpha_E[0] @ A[i] + arrays.beta_E[0] @ V[i]
+                           + arrays.gamma_E[0] @ Y[i] + arrays.P_E[0] @ phi[i])[rows]
+                          for i in range(s.size)])  # fmt: skip
+        error[name] = np.abs(model - exact).max() / np.abs(exact).max()
+    assert error["point"] > 1e-3
+    assert error["plan"] * PLAN_GAIN_MIN < error["point"], error

@@ -334,9 +334,8 @@ class MultiSegmentController(RecedingHorizonController):
                 limits["limit_w"], limits["limit_target"] = active.rows()
             if trust_weight > 0:
                 solver, limits["trust_weight"] = solver.trusted(), trust_weight
-            samples = getattr(points, "samples", None)  # (affine_terms "plan": PlanPoints)
-            if samples is not None:
-                limits["plan_samples"] = samples
+            if isinstance(points, PlanPoints):  # (affine_terms "plan": the plan's motion)
+                limits["plan_samples"] = points.samples
             return solver.solve(t, q, v, points, tau0, **limits, **terms)
 
         # Points from a previous plan that held at its own points are trusted: a new plan
