@@ -179,8 +179,8 @@ def _start_worker(names: list[str]) -> subprocess.Popen | None:
 
 def load_kernels() -> None:
     """Load every registered kernel not loaded yet in this process, compiling it the first
-    time on a machine (~3 min for all on a 2-core machine in one process, ~2 min with the
-    second process of :data:`BACKGROUND_WARM_UPS`; one warning says so); otherwise it
+    time on a machine (~4 min for all on a 2-core machine in one process, under 3 min with
+    the second process of :data:`BACKGROUND_WARM_UPS`; one warning says so); otherwise it
     returns at once."""
     global _loading
     pending = [name for name in _warm_ups if name not in _loaded]
@@ -189,7 +189,7 @@ def load_kernels() -> None:
     cold = any(_warm_ups[n][1] is not None and not _warm_ups[n][1]() for n in pending)
     worker, deferred = None, []
     if cold:
-        _log.warning("compiling the toolkit's kernels for this machine (once, ~2-3 min)")
+        _log.warning("compiling the toolkit's kernels for this machine (once, ~3 min)")
         if not os.environ.get(SERIAL_COMPILE_ENV) and _usable_cpus() >= 2:
             deferred = [n for n in BACKGROUND_WARM_UPS if n in pending]
             worker = _start_worker(deferred) if deferred else None

@@ -2,7 +2,7 @@
 
 A light link under a cheap torque gives the Euler-Lagrange system (Eq. (36)) fast modes;
 over a segment of length h the fastest grows by e^(h rho), and beyond
-:data:`~predictive_control.control.multisegment.MAX_SEGMENT_GROWTH` the junction system
+:data:`~predictive_control.control.multisegment_settings.MAX_SEGMENT_GROWTH` the junction system
 cannot resolve it beside the decaying modes. On the fully actuated xArm7 of
 example-robot-data (0.17 kg last link) a velocity weight of 0.3 s/rad on every joint
 gives rho ~ w_v / (w_tau H_77) ~ 2100 1/s at rest: with 16 segments over 0.4 s its first
@@ -24,7 +24,7 @@ import pytest
 
 from predictive_control import HalfCircle, MultiSegmentSettings
 from predictive_control.cli import main
-from predictive_control.control.multisegment import MAX_SEGMENT_GROWTH
+from predictive_control.control.multisegment_settings import MAX_SEGMENT_GROWTH
 from predictive_control.control.section_cost import MAX_VELOCITY_MODE_RATE
 from predictive_control.errors import FastModeError, ModelWarning, SettingsError, SettingsNote
 from predictive_control.experiments import registry

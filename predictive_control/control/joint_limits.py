@@ -68,7 +68,7 @@ VELOCITY_WEIGHT = 2.0e3
 """Largest w_v of an active velocity row [s/rad]."""
 MODE_GROWTH = 10.0
 """Largest h x rate of the optimal modes a row adds on a segment of length h (half of
-:data:`~predictive_control.control.multisegment.MAX_SEGMENT_GROWTH`, which the junction
+:data:`~predictive_control.control.multisegment_settings.MAX_SEGMENT_GROWTH`, which the junction
 system resolves). Against the effort term w_tau m_j q_j'', with m_j = 1 / (M^-1)_jj the inertia
 coordinate j has with every other joint free (a motor on a light rotor behind a spring
 feels its rotor only), a position row adds the rate sqrt(w_p / (w_tau m_j)) and a

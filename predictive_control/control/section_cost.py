@@ -29,7 +29,7 @@ MAX_VELOCITY_MODE_RATE = 200.0
 joint. Against the effort term, w_v^2 q'^2 + w_tau^2 (H_ii q'')^2 has the mode
 q ~ e^(lambda t) with lambda = w_v / (w_tau H_ii): on a light wrist (the xArm7's last
 link, H_ii = 1.4e-4 kg m^2) 2100 1/s, which needs segments of 10 ms or less
-(:data:`~predictive_control.control.multisegment.MAX_SEGMENT_GROWTH`). The default w_v,i
+(:data:`~predictive_control.control.multisegment_settings.MAX_SEGMENT_GROWTH`). The default w_v,i
 is therefore min(w_v, rate w_tau H_ii) with H_ii at the neutral configuration: the
 xArm7 then runs at the default 16 segments (1.2 ms per section, 0.006 mm RMS on a 5 cm
 half circle), the UR10's wrist_3 gets 0.105 instead of 0.3 (the same 0.030 mm RMS; its

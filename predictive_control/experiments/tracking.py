@@ -22,7 +22,8 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from ..control.multisegment import MAX_SEGMENT_GROWTH, MultiSegmentController
+from ..control.multisegment import MultiSegmentController
+from ..control.multisegment_settings import MAX_SEGMENT_GROWTH
 from ..errors import FastModeError, SettingsError, SettingsNote
 from ..model.model_error import load_plant_robot
 from ..model.passive_modes import fastest_passive_mode

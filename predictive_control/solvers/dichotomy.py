@@ -3,7 +3,8 @@
 The compiled solve (:mod:`.multisegment`) writes each segment's solution from its start
 state, ``w_k(sigma) = e^{sigma B_k} w_k(0)`` with ``B_k = [[A_k, P_k], [0, D]]`` (Van
 Loan's augmented matrix). Its fastest mode grows like e^{h rho} over a segment of length h,
-so h rho must stay below ~20 (:data:`~predictive_control.control.multisegment.MAX_SEGMENT_GROWTH`):
+so h rho must stay below ~20
+(:data:`~predictive_control.control.multisegment_settings.MAX_SEGMENT_GROWTH`):
 a stiff, damped passive chain (rho ~ 6000 1/s) needs 125 segments of 3 ms.
 
 Here each segment's solutions are parametrised by the segment's dichotomy instead, as the
