@@ -218,3 +218,18 @@ def test_plan_constants_follow_the_torque_limit_rows(flexible):
         error[name] = np.abs(model - exact).max() / np.abs(exact).max()
     assert error["point"] > 1e-3
     assert error["plan"] * PLAN_GAIN_MIN < error["point"], error
+
+
+def test_the_command_line_option_reaches_the_settings():
+    """``--affine-terms plan`` sets the multi-segment settings' field; without it the
+    default, "point", stays; another value is refused by the parser."""
+    from predictive_control.cli import build_parser
+    from predictive_control.cli.options import controller_settings
+
+    parser = build_parser()
+    given = parser.parse_args(["track", "planar_3dof", "--affine-terms", "plan"])
+    assert controller_settings(given)["vpc-multisegment"].affine_terms == "plan"
+    default = controller_settings(parser.parse_args(["track", "planar_3dof"]))
+    assert default["vpc-multisegment"].affine_terms == "point"
+    with pytest.raises(SystemExit):
+        parser.parse_args(["track", "planar_3dof", "--affine-terms", "points"])

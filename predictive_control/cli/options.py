@@ -42,6 +42,14 @@ def add_controller_options(parser: argparse.ArgumentParser) -> None:
         default=None,
         help="multi-segment section solver: compiled (default) or dichotomy (any fast mode)",
     )
+    g.add_argument(
+        "--affine-terms",
+        choices=("point", "plan"),
+        default=None,
+        help="multi-segment models' constant terms: point (default, the Taylor constants at "
+        "each segment's point) or plan (exact along the previous plan: on the flexible arm "
+        "one 0.1 s segment with --basis poly5 tracks more closely than 8 segments)",
+    )
     g.add_argument("--basis", default=None, help="function system: poly2 (default), poly3, trig1")
     g.add_argument(
         "--linearisation",
@@ -160,7 +168,7 @@ OPTION_FIELDS = {
     "w_r": "w_r", "w_tau": "w_tau", "dt_apply": "dt_apply_s", "horizon": "horizon_s",
     "torque_evaluation": "torque_evaluation", "particular": "particular",
     "homogeneous": "homogeneous", "segments": "segments", "linearisation": "linearisation",
-    "segment_solver": "segment_solver",
+    "segment_solver": "segment_solver", "affine_terms": "affine_terms",
     "terminal_weight": "terminal_weight_s", "torque_rate_weight": "w_torque_rate",
     "posture_weight": "w_posture", "velocity_weight": "w_velocity",
     "limit_weight": "limit_weight", "torque_bounds": "torque_bounds", "delay": "delay_s",
