@@ -43,6 +43,11 @@ def install(pause_at_s: float) -> None:
 
 
 if __name__ == "__main__":
+    # Ctrl-C as at a terminal: a process started in the background by a non-interactive
+    # shell (``cmd &``, ``nohup``, some CI runners) inherits SIGINT ignored, and Python
+    # then installs no KeyboardInterrupt handler; the test's SIGINT would be lost and the
+    # run stay paused until the test's timeout.
+    signal.signal(signal.SIGINT, signal.default_int_handler)
     install(float(sys.argv[1]))
     from predictive_control.cli import main
 
