@@ -22,6 +22,7 @@ from predictive_control.control.multisegment import MultiSegmentController
 from predictive_control.control.torque_limits import TorqueLimits
 from predictive_control.errors import SettingsError
 from predictive_control.experiments.benchmark_arms import load_benchmark
+from predictive_control.experiments.registry import suggest_fix
 from predictive_control.experiments.scenario import TrackingProblem
 from predictive_control.model.initial_state import equilibrium_configuration_at, static_sag
 from predictive_control.model.planar_chain import PlanarChainSpec, planar_chain_urdf
@@ -311,7 +312,14 @@ def test_a_start_the_springs_cannot_hold_is_named(ur5):
     assert abs(sag) > 0.5  # the spring pulls the joint 1.8 rad back
     assert f"wrist_1_joint would sag by about {abs(sag):.3f} rad" in problem.start_note
     assert "wrist_1_joint=" in problem.start_note
+    # the warning is kept for a divergence's suggestion: the start first, then the settings
+    (warning,) = problem.start_warnings
+    assert warning in problem.start_note and "--balance-springs" in warning
+    tip = suggest_fix(MultiSegmentSettings(), problem.start_warnings)
+    assert tip.startswith(f"The start was flagged: {warning}.")
+    assert tip.endswith(suggest_fix(MultiSegmentSettings()))
     balanced = TrackingProblem(robot, dyn).with_trajectory(path, q0=q0, balance_springs=True)
     assert "WARNING" not in balanced.start_note
+    assert balanced.start_warnings == ()
     # rest positions solved from k (q - q_rest) = g(q): rounding of N m torques
     assert np.max(np.abs(balanced.dynamics.static_imbalance(q0))) < 1e-9

@@ -220,7 +220,7 @@ def run(args: argparse.Namespace) -> int:
     if timing:
         print(timing, flush=True)
     if result.status == "diverged":
-        tip = suggest_fix(settings)
+        tip = suggest_fix(settings, problem.start_warnings)
         print(
             f"predictive-control: diverged at t = {result.diverged_at_s:.3f} s: "
             f"{result.message}.\n{tip}",

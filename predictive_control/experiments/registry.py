@@ -193,8 +193,10 @@ def settings_dict(settings) -> dict[str, Any]:
     return out
 
 
-def suggest_fix(settings) -> str:
-    """Which setting to change after a divergence (paper Table 6's stable region)."""
+def suggest_fix(settings, start_warnings: tuple[str, ...] = ()) -> str:
+    """Which setting to change after a divergence (paper Table 6's stable region); first
+    what the start's checks found (``start_warnings``, e.g. springs that cannot hold q0:
+    tuning the controller does not help a start the arm cannot stay at)."""
     tips = []
     if getattr(settings, "w_r", 2000) < 700:
         tips.append("raise w_r (the paper's 3DoF arm is stable for 700 <= w_r <= 3600 1/m)")
@@ -207,4 +209,7 @@ def suggest_fix(settings) -> str:
              else "try the multi-segment method (--method vpc-multisegment), ")
             + "a longer horizon, a smaller application interval, a lower w_r or a slower path"
         )  # fmt: skip
-    return "Suggestion: " + "; ".join(tips) + "."
+    tip = "Suggestion: " + "; ".join(tips) + "."
+    if start_warnings:  # the likely cause, before any setting
+        return "The start was flagged: " + "; ".join(start_warnings) + ".\nElse: " + tip
+    return tip

@@ -50,6 +50,9 @@ class TrackingProblem:
         q0: Initial configuration [rad].
         v0: Initial velocity [rad/s].
         start_note: How q0 was chosen.
+        start_warnings: What the start's checks found wrong with q0 (springs that cannot
+            hold it, a singular TCP Jacobian), each with its fix; the likely cause when a
+            run from there diverges (:func:`~.registry.suggest_fix`).
         duration_s: Simulated time [s]; None: the path's duration + 2 s.
         arm: The benchmark arm ("3dof", "4dof") this problem is, or None.
     """
@@ -60,6 +63,7 @@ class TrackingProblem:
     q0: np.ndarray | None = None
     v0: np.ndarray | None = None
     start_note: str = ""
+    start_warnings: tuple[str, ...] = ()
     duration_s: float | None = None
     arm: str | None = None
 
@@ -103,6 +107,7 @@ class TrackingProblem:
         """
         model = self.robot.model
         problem = self
+        warnings: list[str] = []
         if q0 is not None:
             q0 = self.robot.configuration(q0)
             note = "given initial configuration"
@@ -119,16 +124,20 @@ class TrackingProblem:
                     self.robot.joint_names_by_velocity[self.robot.passive_v[worst]]
                     if rest else f"unactuated coordinate {worst}"
                 )  # fmt: skip
-                note += (
-                    f"; WARNING: the springs cannot hold this configuration at rest: {what} "
+                warning = (
+                    f"the springs cannot hold this configuration at rest: {what} "
                     f"would sag by about {abs(sag[worst]):.3f} rad (first-order estimate)"
                 )
                 if rest:
-                    note += (
+                    warning += (
                         "; rest positions that balance it: "
                         + ", ".join(f"{n}={x:.4f}" for n, x in rest.items())
                         + " (--balance-springs / balance_springs=True applies them)"
                     )
+                else:
+                    warning += "; start from a configuration the springs hold"
+                warnings.append(warning)
+                note += "; WARNING: " + warning
         else:
             target, axes = trajectory.position(0.0), list(trajectory.axes)
             relaxed = relaxed_configuration_at(self.dynamics, target, axes)
@@ -145,13 +154,15 @@ class TrackingProblem:
         J = self.dynamics.tcp_jacobian(q0)[list(trajectory.axes)]
         sigma = np.linalg.svd(J, compute_uv=False)
         if sigma.size and sigma[-1] < SINGULAR_START_M * max(sigma[0], 1e-12):
-            note += (
-                "; WARNING: the TCP Jacobian is (nearly) singular there (e.g. a stretched "
+            warning = (
+                "the TCP Jacobian is (nearly) singular there (e.g. a stretched "
                 "arm) - pass another start configuration (--q0 / q0=)"
             )
+            warnings.append(warning)
+            note += "; WARNING: " + warning
         return replace(
             self, robot=problem.robot, dynamics=problem.dynamics, trajectory=trajectory,
-            q0=q0, v0=v0, start_note=note,
+            q0=q0, v0=v0, start_note=note, start_warnings=tuple(warnings),
         )  # fmt: skip
 
     def describe(self) -> str:
