@@ -120,11 +120,18 @@ SERIAL_COMPILE_ENV = "PREDICTIVE_CONTROL_SERIAL_COMPILE"
 
 _WORKER_CODE = (
     "import importlib, sys\n"
+    "sys.path.insert(0, sys.argv[1])\n"
     "from predictive_control import compiled\n"
-    "for name in sys.argv[1:]:\n"
+    "for name in sys.argv[2:]:\n"
     "    importlib.import_module(name)\n"
-    "compiled.run_warm_ups(sys.argv[1:])\n"
+    "compiled.run_warm_ups(sys.argv[2:])\n"
 )
+"""The worker's program: argv[1] the directory this process imported the package from,
+first on the worker's path. Without it ``python -c`` imports the package from its working
+directory first: run from a source checkout beside an installed package (CI's pytest in
+the repository), the worker compiled the checkout's copy, whose numba cache entries are
+filed under other paths, and this process compiled everything again (258 s against 172 s
+cold)."""
 
 _log = logging.getLogger("predictive_control.compiled")
 _warm_ups: dict[str, tuple[Callable[[], None], Callable[[], bool] | None]] = {}
@@ -166,7 +173,7 @@ def _start_worker(names: list[str]) -> subprocess.Popen | None:
     env = dict(os.environ, **{SERIAL_COMPILE_ENV: "1"})
     try:
         return subprocess.Popen(
-            [sys.executable, "-c", _WORKER_CODE, *names],
+            [sys.executable, "-c", _WORKER_CODE, str(PACKAGE_ROOT.parent), *names],
             env=env,
             stdin=subprocess.DEVNULL,
             stdout=subprocess.DEVNULL,

@@ -135,3 +135,18 @@ def test_the_worker_fills_the_cache_that_a_new_process_loads(tmp_path, monkeypat
         [sys.executable, "-c", check], capture_output=True, text=True, check=True
     ).stdout.split()
     assert int(out[0]) == 0 and int(out[1]) >= 1
+
+
+def test_the_worker_imports_the_package_this_process_runs(tmp_path, monkeypatch):
+    """Started from a directory that holds another copy of the package (CI's pytest runs in
+    the source checkout beside the installed package), the worker imports the copy this
+    process imported, whose cache this process reads: here the other copy raises on import,
+    and the worker still exits 0 and fills the cache."""
+    other = tmp_path / "checkout" / "predictive_control"
+    other.mkdir(parents=True)
+    (other / "__init__.py").write_text("raise ImportError('the copy in the working directory')\n")
+    monkeypatch.chdir(other.parent)
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path / "cache"))
+    worker = compiled._start_worker(["predictive_control.model.stacked_model"])
+    assert worker is not None and worker.wait() == 0
+    assert any((tmp_path / "cache").rglob("*copy_blocks*.nbi"))
