@@ -108,12 +108,15 @@ BACKGROUND_WARM_UPS = (
     "predictive_control.problem.linearisation",
     "predictive_control.sim.step_kernels",
     "predictive_control.control.observer",
+    "predictive_control.solvers.one_linearisation",
 )
-"""The warm-ups a second process compiles on a cold cache while this one compiles the
-others: the section kernels, the longest, and those that call them (the one-linearisation
-section's, which would compile them a second time there). Every kernel is still loaded in
-this process afterwards: from the cache the worker wrote, or, if it failed, compiled here;
-a plan never depends on which process compiled it."""
+"""The warm-ups a second process compiles, in this order, on a cold cache while this one
+compiles the others (the multi-segment section kernels, the longest). The one-linearisation
+section comes last: it calls most of the section kernels, and by the time the worker
+reaches it this process has compiled many of them into the cache, which the worker loads
+(measured cold on 2 cores: 128 and 139 s against 198 and 202 s with it in this process).
+Every kernel is still loaded in this process afterwards: from the cache the worker wrote,
+or, if it failed, compiled here; a plan never depends on which process compiled it."""
 
 SERIAL_COMPILE_ENV = "PREDICTIVE_CONTROL_SERIAL_COMPILE"
 """Set (to anything) to compile every kernel in the loading process; the worker has it set."""
@@ -186,7 +189,7 @@ def _start_worker(names: list[str]) -> subprocess.Popen | None:
 
 def load_kernels() -> None:
     """Load every registered kernel not loaded yet in this process, compiling it the first
-    time on a machine (~4 min for all on a 2-core machine in one process, under 3 min with
+    time on a machine (~4 min for all on a 2-core machine in one process, 2-2.5 min with
     the second process of :data:`BACKGROUND_WARM_UPS`; one warning says so); otherwise it
     returns at once."""
     global _loading
@@ -196,7 +199,7 @@ def load_kernels() -> None:
     cold = any(_warm_ups[n][1] is not None and not _warm_ups[n][1]() for n in pending)
     worker, deferred = None, []
     if cold:
-        _log.warning("compiling the toolkit's kernels for this machine (once, ~3 min)")
+        _log.warning("compiling the toolkit's kernels for this machine (once, 2-4 min)")
         if not os.environ.get(SERIAL_COMPILE_ENV) and _usable_cpus() >= 2:
             deferred = [n for n in BACKGROUND_WARM_UPS if n in pending]
             worker = _start_worker(deferred) if deferred else None
