@@ -119,13 +119,15 @@ def test_the_serial_setting_and_a_warm_cache_start_no_worker(monkeypatch):
 
 def test_the_worker_fills_the_cache_that_a_new_process_loads(tmp_path, monkeypatch):
     """The background worker, run on a cache of its own for one small kernel module
-    (stacked_model), exits 0, and a new process on that cache then loads the module's
-    kernel without compiling it (numba's cache misses: 0, hits: at least one)."""
+    (stacked_model), exits 0, and a new process on that cache, importing the package from
+    where this process did, then loads the module's kernel without compiling it (numba's
+    cache misses: 0, hits: at least one)."""
     monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path))
     worker = compiled._start_worker(["predictive_control.model.stacked_model"])
     assert worker is not None and worker.wait() == 0
     assert any(tmp_path.rglob("*copy_blocks*.nbi"))
     check = (
+        f"import sys; sys.path.insert(0, {str(compiled.PACKAGE_ROOT.parent)!r})\n"
         "from predictive_control.model import stacked_model as s\n"
         "s.warm_up()\n"
         "st = s.copy_blocks.stats\n"
