@@ -46,6 +46,7 @@ REFUSED = [
     ("missing_stiffness.urdf", PassiveJointError, "without stiffness"),
     ("unknown_pc_element.urdf", URDFError, "<pc:spring>"),
     ("unprefixed_passive.urdf", URDFError, "<passive> without the pc namespace"),
+    ("foreign_namespace_passive.urdf", URDFError, "namespace 'urn:example:springs'"),
     ("two_pc_passive.urdf", PassiveJointError, "2 <pc:passive> elements"),
     ("floating_joint.urdf", UnsupportedModelError, "--fixed-base"),
     ("mjcf_free_joint.xml", UnsupportedModelError, "free joint"),
@@ -117,6 +118,18 @@ def test_unmodelled_dynamics_are_named_in_one_warning():
     for fragment in ("friction> on A1", "motor-driven joints A1", "A1_trans: 50"):
         assert fragment in messages[0]
     assert robot.notes and "friction" in robot.notes[0]
+
+
+def test_elements_of_other_namespaces_in_a_joint_are_named():
+    """An element of another tool's namespace in a joint (not read) is named in the one
+    ModelWarning; the toolkit's own <pc:passive> beside it is read as before."""
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        robot = load_robot(FIXTURES / "foreign_joint_element.urdf", load_visuals=False)
+    messages = [str(w.message) for w in caught if issubclass(w.category, ModelWarning)]
+    assert len(messages) == 1
+    assert "<brake> (urn:example:brakes) on A2" in messages[0]
+    assert [joint.name for joint in robot.passive_joints] == ["A3"]
 
 
 @pytest.mark.filterwarnings("ignore::predictive_control.errors.ModelWarning")

@@ -20,8 +20,9 @@ torque of a passive joint is ``-k (q - q_rest) - c v`` (computed in one place:
 :meth:`Robot.passive_torque`).
 
 Nothing in the ``pc`` namespace is skipped: an unknown element or attribute, a
-``<pc:passive>`` without ``stiffness`` and a namespace that looks like ours with another
-URI are errors that say what to write instead.
+``<pc:passive>`` without ``stiffness``, a namespace that looks like ours with another
+URI and a joint's ``<passive>`` in no or another namespace are errors that say what to
+write instead.
 
 The file is parsed with ``defusedxml`` and DTDs forbidden, so entity expansion attacks
 (billion laughs) and external entities are rejected before anything is expanded or read.
@@ -340,7 +341,7 @@ def _local(tag: str) -> str:
 
 def _check_pc_content(root: Element, file: str) -> None:
     """Refuse ``pc`` elements other than ``<pc:passive>`` in a joint, ``pc`` attributes,
-    and a ``<passive>`` without namespace in a joint."""
+    and a ``<passive>`` in a joint without namespace or in another namespace."""
     prefix = f"{{{PC_NAMESPACE}}}"
     parents = {child: parent for parent in root.iter() for child in parent}
     for element in root.iter():
@@ -369,6 +370,15 @@ def _check_pc_content(root: Element, file: str) -> None:
                 file=file,
                 element=where,
                 hint=f'write <pc:passive .../> and declare xmlns:pc="{PC_NAMESPACE}" on <robot>',
+            )
+        elif tag.startswith("{") and _local(tag) == "passive" and in_joint:
+            uri = tag[1:].split("}", 1)[0]
+            raise URDFError(
+                f"<passive> in the namespace {uri!r}, not the toolkit's, would be ignored: "
+                "the joint would be taken as motor-driven",
+                file=file,
+                element=where,
+                hint=f'bind its prefix to the toolkit\'s namespace: xmlns:pc="{PC_NAMESPACE}"',
             )
         for attribute in element.attrib:
             if attribute.startswith(prefix):

@@ -13,7 +13,8 @@ Three kinds, each handled so that nothing is dropped without a word:
   gives a different robot, so it is refused unless asked for (:func:`floating_base`).
 * **Everything else that Pinocchio ignores and a simulator would apply**: ``<dynamics
   friction>``, damping on motor-driven joints, non-standard ``<dynamics>`` attributes,
-  transmission reductions and Gazebo joint tags; :func:`ignored_dynamics` names them.
+  transmission reductions, Gazebo joint tags and a joint's elements of other XML
+  namespaces (other tools' extensions); :func:`ignored_dynamics` names them.
 """
 
 from __future__ import annotations
@@ -28,6 +29,7 @@ from defusedxml import DefusedXmlException
 
 from ..errors import URDFError
 from .gazebo_springs import gazebo_joint_notes
+from .passive_joints import PC_NAMESPACE
 
 FLOATING_ERD_FOLDERS = frozenset(
     {
@@ -274,6 +276,18 @@ def ignored_dynamics(root: Element, passive: set[str], locked: set[str] = frozen
                 reductions.append(f"{transmission.get('name', '?')}: {element.text.strip()}")
     if reductions:
         notes.append(f"transmission reductions ({', '.join(reductions)})")
+    foreign = {}
+    for joint in root.findall("joint"):
+        if joint.get("name", "") in locked:
+            continue
+        for element in joint:
+            tag = element.tag if isinstance(element.tag, str) else ""
+            if tag.startswith("{") and not tag.startswith(f"{{{PC_NAMESPACE}}}"):
+                uri, local = tag[1:].split("}", 1)
+                foreign.setdefault(f"<{local}> ({uri})", []).append(joint.get("name", ""))
+    if foreign:
+        parts = [f"{what} on {_names(names)}" for what, names in sorted(foreign.items())]
+        notes.append(f"elements of other namespaces in <joint>, not read: {'; '.join(parts)}")
     notes.extend(gazebo_joint_notes(root))
     return notes
 
