@@ -6,13 +6,13 @@ configuration at least as accurate as acados 40 x 10 ms, and its time against ac
 compiled section solver) with acados on every chain; from f = 7 on that one is 40-110x
 more accurate than acados and 4-8.5x slower. Here each chain (the same problems, path,
 2.5 s closed loop and plant as ``scaling_study.py``) runs acados 40 x 10 ms and 20 x 10
-ms (:data:`ACADOS_GRID`) beside a small grid of ours (:data:`GRID`: the default, and the
-dichotomy section solver with one to four long segments, which the chains' fast modes do
-not break); every repeat runs every (chain, controller) once, in turn, and a time is the
-median over the repeats of a run's mean re-plan call (our t_opt, acados' whole call).
-The pick per chain and acados configuration: our ok configuration with RMS <= acados'
-and the smallest median t_opt; its ratio ours / acados is the median of the per-repeat
-ratios.
+ms (:data:`ACADOS_GRID`) beside a small grid of ours (:data:`GRID`: the default with the
+segments' reference fitted by a parabola or by a line, and the dichotomy section solver
+with one to four long segments, which the chains' fast modes do not break); every repeat
+runs every (chain, controller) once, in turn, and a time is the median over the repeats
+of a run's mean re-plan call (our t_opt, acados' whole call). The pick per chain and
+acados configuration: our ok configuration with RMS <= acados' and the smallest median
+t_opt; its ratio ours / acados is the median of the per-repeat ratios.
 
     python benchmarks/chain_front_acados.py --repeats 3 --json docs/chain_front_acados.json
 
@@ -40,17 +40,20 @@ from predictive_control.experiments.peers.acados_tracking import (
     node_integrator,
 )
 from predictive_control.experiments.warmup import load_kernels
+from predictive_control.problem.basis import TimeBasis
 from predictive_control.sim.result import write_json
 
 GRID = (
-    ("compiled", 0.4, 16),
-    ("dichotomy", 0.4, 4),
-    ("dichotomy", 0.4, 2),
-    ("dichotomy", 0.2, 2),
-    ("dichotomy", 0.3, 1),
-    ("dichotomy", 0.2, 1),
+    ("compiled", 0.4, 16, 2),
+    ("compiled", 0.4, 16, 1),
+    ("dichotomy", 0.4, 4, 2),
+    ("dichotomy", 0.4, 2, 2),
+    ("dichotomy", 0.2, 2, 2),
+    ("dichotomy", 0.3, 1, 2),
+    ("dichotomy", 0.2, 1, 2),
 )
-"""Our configurations: (section solver, H [s], K); the first is the scaling study's."""
+"""Our configurations: (section solver, H [s], K, the order of the segments' reference
+fit: 2 the default parabola, 1 a straight line); the first is the scaling study's."""
 ACADOS_GRID = ((0.4, 0.01), (0.2, 0.01))
 """acados' configurations: (H [s], node duration [s]); the first is the scaling study's
 (40 x 10 ms), the second its nodes over our picks' shortest horizon (20 x 10 ms)."""
@@ -69,15 +72,21 @@ def acados_case(name: str, problem, horizon_s: float, node_dt_s: float) -> Case:
     return AcadosCase(label, "acados", problem, make, CHAIN_RUN_S, info)
 
 
-def ours_case(name: str, problem, solver: str, horizon_s: float, segments: int, info) -> Case:
+def ours_case(name: str, problem, solver: str, horizon_s: float, segments: int, order: int,
+              info) -> Case:  # fmt: skip
     """One configuration of ours on one chain."""
-    settings = MultiSegmentSettings(horizon_s=horizon_s, segments=segments, segment_solver=solver)
+    settings = MultiSegmentSettings(
+        horizon_s=horizon_s, segments=segments, segment_solver=solver,
+        basis=TimeBasis(order=order),
+    )  # fmt: skip
 
     def make(problem):
         return registry.make_controller(OURS, problem, settings)
 
-    label = f"{name} ours {solver} H {horizon_s:g} / K {segments}"
-    extra = {"segment_solver": solver, "horizon_s": horizon_s, "segments": segments}
+    fit = "" if order == 2 else f", poly{order}"
+    label = f"{name} ours {solver} H {horizon_s:g} / K {segments}{fit}"
+    extra = {"segment_solver": solver, "horizon_s": horizon_s, "segments": segments,
+             "basis_order": order}  # fmt: skip
     return Case(label, "ours", problem, make, CHAIN_RUN_S, {**info, **extra})
 
 
