@@ -92,6 +92,33 @@ BAD_URDF = {
         "A3",
         "friction",
     ),
+    # The tree, which urdfdom (Pinocchio's parser) refuses with only a console line:
+    "revolute joint without limit": (A2_AXIS, '<axis xyz="0 0 1"/>', "A2", "without <limit>"),
+    "limit without velocity": (
+        A2_AXIS,
+        A2_AXIS.replace(' velocity="20"', ""),
+        "A2",
+        "without velocity",
+    ),
+    "unknown joint type": (
+        '<joint name="A2" type="revolute">',
+        '<joint name="A2" type="revolve">',
+        "A2",
+        "not a URDF joint type",
+    ),
+    "undefined child link": ('<child link="link2"/>', '<child link="link9"/>', "A2", "link9"),
+    "two root links": (
+        '<link name="base">',
+        '<link name="stray"/>\n  <link name="base">',
+        "stray",
+        "2 root links",
+    ),
+    "joint name used twice": (
+        '<joint name="A3" type="revolute">',
+        '<joint name="A2" type="revolute">',
+        "A2",
+        "used twice",
+    ),
 }
 """name -> (old, new, the element the message names, a word of the message). The A2 edits
 hit A2's elements (the second axis / limit / origin of the file), the link2 edits link2."""
