@@ -18,7 +18,13 @@ import numpy as np
 import pytest
 
 from predictive_control.cli import main
-from predictive_control.errors import ModelError, ModelWarning, PassiveJointError, SettingsError
+from predictive_control.errors import (
+    ModelError,
+    ModelWarning,
+    PassiveJointError,
+    SettingsError,
+    URDFError,
+)
 from predictive_control.model.robot import load_robot
 from predictive_control.sim.memory import check_result_memory, result_bytes
 
@@ -179,8 +185,12 @@ BAD_MJCF = {
     "named joint's stiffness": ('<joint name="A2"/>', '<joint name="A2" stiffness="-1"/>', "A2",
                                 PassiveJointError),
     "crossed range": ('<joint name="A2"/>', '<joint name="A2" range="1 -1"/>', "A2", ModelError),
+    "unknown joint type": ('<joint name="A3"/>', '<joint name="A3" type="hinje"/>',
+                           "not an MJCF joint type", URDFError),
+    "joint name used twice": ('<joint name="A2"/>', '<joint name="A1"/>', "used twice", URDFError),
+    "actuator on no joint": ('joint="A2"/>', 'joint="A9"/>', "A1, A2, A3", URDFError),
 }  # fmt: skip
-"""name -> (old, new, the element the message names, the error class)."""
+"""name -> (old, new, the element (or the fix) the message names, the error class)."""
 
 
 @pytest.mark.parametrize("name", sorted(BAD_MJCF))

@@ -156,7 +156,13 @@ def _motor(tag, attrs, label, joints, compiler, clamp_ctrl, file, noted) -> MJCF
             f"{label} needs exactly one joint (joint= or jointinparent=)", file=file
         )
     if joint not in joints:
-        raise URDFError(f"{label} names no joint '{joint}'", file=file)
+        names = [name for name, (_body, attrs) in joints.items() if attrs["type"] != "free"]
+        listed = ", ".join(names[:12]) + (", ..." if len(names) > 12 else "")
+        raise URDFError(
+            f"{label} names no joint '{joint}'",
+            file=file,
+            hint=f"name one of the file's joints: {listed}",
+        )
     kind = joints[joint][1]["type"]
     if kind not in MOVING_JOINTS:
         raise UnsupportedModelError(

@@ -105,6 +105,10 @@ def actuator_attributes(element: Element, classes: Classes, file: str) -> dict[s
     return inherited
 
 
+MJCF_JOINT_TYPES = ("hinge", "slide", "ball", "free")
+"""The joint types of MJCF."""
+
+
 def joints(root: Element, classes: Classes, file: str) -> dict[str, tuple[str, dict[str, str]]]:
     """Joint name -> (body name, attributes with the default classes applied)."""
     found: dict[str, tuple[str, dict[str, str]]] = {}
@@ -138,6 +142,20 @@ def joints(root: Element, classes: Classes, file: str) -> dict[str, tuple[str, d
                             file=file,
                             hint="give every joint a name='...'",
                         )
+                if attrs["type"] not in MJCF_JOINT_TYPES:
+                    raise URDFError(
+                        f"type {attrs['type']!r} is not an MJCF joint type",
+                        file=file,
+                        element=f"joint '{name}'",
+                        hint=f"write type= one of {', '.join(MJCF_JOINT_TYPES)}",
+                    )
+                if name in found:
+                    raise URDFError(
+                        f"the joint name is used twice (in bodies '{found[name][0]}' and '{body}')",
+                        file=file,
+                        element=f"joint '{name}'",
+                        hint="rename one of them (MuJoCo requires unique names)",
+                    )
                 found[name] = (body, attrs)
 
     for worldbody in root.findall("worldbody"):
