@@ -10,10 +10,10 @@ computation, naming the file, the element and the fix:
 * a link's mass >= 0, and > 0 unless its inertia is zero too (a massless link);
 * its inertia positive semidefinite and satisfying the triangle inequality of the
   principal moments (I_1 + I_2 >= I_3 for every ordering), within :data:`INERTIA_REL_TOL`;
-* the tree (checked first): links and joints named once each, URDF joint types, parent and
-  child links that exist, one root link, no loop, a ``<limit>`` with ``effort`` and
-  ``velocity`` on every revolute and prismatic joint (what urdfdom, Pinocchio's parser,
-  refuses with only a console line);
+* the tree (checked first, :mod:`.urdf_tree`): links and joints named once each, URDF
+  joint types, parent and child links that exist, one root link, no loop, a ``<limit>``
+  with ``effort`` and ``velocity`` on every revolute and prismatic joint (what urdfdom,
+  Pinocchio's parser, refuses with only a console line);
 * joint axes non-zero;
 * position limits with lower < upper (lower == upper, as exporters write for "no
   limit", is read as no position range, with a note), effort and velocity limits >= 0;
@@ -40,6 +40,7 @@ import numpy as np
 import pinocchio as pin
 
 from ..errors import ModelError, PassiveJointError
+from .urdf_tree import check_urdf_tree
 
 INERTIA_ABS_TOL = 1e-15
 """Absolute slack of the inertia checks [kg m^2]: entries of 1e-35 to 1e-20 (rounding dust
@@ -217,8 +218,8 @@ def validate_urdf(root: Element, file: str) -> FileIssues:
         ModelError: The first invalid value, naming the file, the link or joint, the
             element and the fix.
     """
+    check_urdf_tree(root, file)
     check = _Checker(file)
-    _urdf_tree(check, root)
     for link in root.findall("link"):
         name = link.get("name", "")
         element = f"link '{name}'"
@@ -250,92 +251,6 @@ def validate_urdf(root: Element, file: str) -> FileIssues:
     for joint in root.findall("joint"):
         _urdf_joint(check, joint)
     return check.issues
-
-
-URDF_JOINT_TYPES = ("revolute", "continuous", "prismatic", "fixed", "floating", "planar")
-"""The joint types of the URDF specification."""
-
-
-def _urdf_tree(check: _Checker, root: Element) -> None:
-    """Refuse what urdfdom (Pinocchio's URDF parser) refuses with only a console line:
-    unnamed or repeated links and joints, unknown joint types, a joint whose parent or
-    child link is not defined, a link with two parent joints, more than one root link or a
-    link the root does not reach (a loop), a revolute or prismatic joint without
-    ``<limit>``, and a ``<limit>`` without ``effort`` or ``velocity``."""
-    links: list[str] = []
-    for link in root.findall("link"):
-        name = link.get("name", "")
-        if not name:
-            check.fail("<link>", "a <link> has no name", "give every link a unique name='...'")
-        if name in links:
-            check.fail(f"link '{name}'", "the link name is used twice", "rename one of them")
-        links.append(name)
-    known = set(links)
-    parent_of: dict[str, str] = {}
-    children: dict[str, list[str]] = {}
-    joints: set[str] = set()
-    for joint in root.findall("joint"):
-        name, kind = joint.get("name", ""), joint.get("type", "")
-        element = f"joint '{name}'"
-        if not name:
-            check.fail("<joint>", "a <joint> has no name", "give every joint a unique name='...'")
-        if name in joints:
-            check.fail(element, "the joint name is used twice", "rename one of them")
-        joints.add(name)
-        if kind not in URDF_JOINT_TYPES:
-            check.fail(element, f"type {kind!r} is not a URDF joint type",
-                       f"write type= one of {', '.join(URDF_JOINT_TYPES)}")  # fmt: skip
-        ends = {}
-        for end in ("parent", "child"):
-            tag = joint.find(end)
-            ends[end] = "" if tag is None else tag.get("link", "")
-            if not ends[end]:
-                check.fail(element, f"no <{end} link='...'/>",
-                           f"name the joint's {end} link: <{end} link='LINK'/>")  # fmt: skip
-            if ends[end] not in known:
-                listed = ", ".join(links[:12]) + (", ..." if len(links) > 12 else "")
-                check.fail(element, f"its {end} link {ends[end]!r} is not defined",
-                           f"define <link name='{ends[end]}'/> or name one of the links: "
-                           f"{listed}")  # fmt: skip
-        child = ends["child"]
-        if child in parent_of:
-            check.fail(element, f"link {child!r} is already the child of joint "
-                       f"{parent_of[child]!r}",
-                       "a URDF is a tree: give each link at most one parent joint")  # fmt: skip
-        parent_of[child] = name
-        children.setdefault(ends["parent"], []).append(child)
-        limit = joint.find("limit")
-        if limit is None and kind in ("revolute", "prismatic"):
-            check.fail(element, f"a {kind} joint without <limit>",
-                       "URDF requires <limit lower='..' upper='..' effort='..' velocity='..'/> "
-                       "on revolute and prismatic joints; add one (effort='0': no torque "
-                       "limit), or make an unbounded revolute joint type='continuous'")  # fmt: skip
-        if limit is not None:
-            for attribute in ("effort", "velocity"):
-                if limit.get(attribute) is None:
-                    check.fail(element, f"<limit> without {attribute}",
-                               "URDF requires both effort='..' (the motor's limit [N m or "
-                               "N], 0 for none) and velocity='..' [rad/s or m/s] in "
-                               "<limit>")  # fmt: skip
-    roots = [name for name in links if name not in parent_of]
-    if len(roots) > 1:
-        check.fail(f"links {', '.join(repr(r) for r in roots[:4])}",
-                   f"{len(roots)} root links (links with no parent joint)",
-                   "a URDF is one tree: join every link but one to a parent joint")  # fmt: skip
-    if links and not roots:
-        check.fail("<robot>", "every link has a parent joint: the joints form a loop",
-                   "a URDF is a tree: one link (the base) must be no joint's child")  # fmt: skip
-    if roots:
-        reached, stack = {roots[0]}, [roots[0]]
-        while stack:
-            for child in children.get(stack.pop(), []):
-                if child not in reached:
-                    reached.add(child)
-                    stack.append(child)
-        stray = [name for name in links if name not in reached]
-        if stray:
-            check.fail(f"link {stray[0]!r}", "the joints form a loop that the root does not reach",
-                       "a URDF is a tree: remove the joint that closes the loop")  # fmt: skip
 
 
 def _urdf_origin(check: _Checker, element: str, owner: Element) -> None:
