@@ -125,6 +125,42 @@ BAD_URDF = {
         "A2",
         "used twice",
     ),
+    # Link and joint elements urdfdom drops with only a console line (Pinocchio then builds
+    # the link as a point mass, or without its visuals):
+    "inertial without inertia": (LINK2_INERTIA, "", "link2", "without <inertia>"),
+    "inertia without products": (
+        LINK2_INERTIA,
+        LINK2_INERTIA.replace(' ixy="0" ixz="0"', ""),
+        "link2",
+        "without ixy, ixz",
+    ),
+    "mass without value": ('<mass value="6"/>', "<mass/>", "link2", "without value"),
+    "box of two numbers": (
+        '<box size="0.6 0.04 0.04"/>',
+        '<box size="0.6 0.04"/>',
+        "link2",
+        "not 3 numbers",
+    ),
+    "cylinder without length": (
+        '<cylinder radius="0.035" length="0.06"/>',
+        '<cylinder radius="0.035"/>',
+        "link1",
+        "without length",
+    ),
+    "unknown geometry": ('<sphere radius="0.05"/>', '<cone radius="0.05"/>', "tip", "<cone>"),
+    "visual without geometry": (
+        '<geometry><box size="0.6 0.04 0.04"/></geometry>',
+        "",
+        "link2",
+        "no <geometry>",
+    ),
+    "safety controller without k_velocity": (
+        A2_AXIS,
+        A2_AXIS + '\n    <safety_controller soft_lower_limit="-3" soft_upper_limit="3"/>',
+        "A2",
+        "without k_velocity",
+    ),
+    "mimic without joint": (A2_AXIS, A2_AXIS + '\n    <mimic multiplier="2"/>', "A2", "no joint"),
 }
 """name -> (old, new, the element the message names, a word of the message). The A2 edits
 hit A2's elements (the second axis / limit / origin of the file), the link2 edits link2."""
@@ -147,6 +183,25 @@ def test_invalid_urdf_is_refused_naming_the_file_and_the_element(tmp_path, name)
     text = str(info.value)
     assert str(path) in text and f"'{element}'" in text and word in text, text
     assert info.value.hint, text
+
+
+def test_what_pinocchio_would_build_from_the_refused_link_elements(tmp_path):
+    """Why those link elements are refused rather than passed on: Pinocchio builds the file
+    without <inertia> with link2 a point mass (its rotational inertia zero, the mass kept),
+    and the file with one broken <box> without any of link2's visuals; the intact file has
+    both."""
+    import pinocchio as pin
+
+    def link2(text):
+        model = pin.buildModelFromXML(text)
+        visuals = pin.buildGeomFromUrdfString(model, text, pin.VISUAL)
+        inertia = model.inertias[model.getJointId("A2")]
+        names = [o.name for o in visuals.geometryObjects if o.name.startswith("link2_")]
+        return inertia.mass, np.abs(inertia.inertia).max(), names
+
+    assert link2(URDF) == (6.0, 0.2, ["link2_0", "link2_1"])
+    assert link2(_bad_urdf("inertial without inertia"))[:2] == (6.0, 0.0)
+    assert link2(_bad_urdf("box of two numbers"))[2] == []
 
 
 @pytest.mark.parametrize("name", ["nan inertia", "negative mass", "crossed limits"])

@@ -132,6 +132,27 @@ def test_elements_of_other_namespaces_in_a_joint_are_named():
     assert [joint.name for joint in robot.passive_joints] == ["A3"]
 
 
+def test_safety_controller_soft_limits_are_named_and_the_limit_range_kept(tmp_path):
+    """<safety_controller> soft limits (a ROS controller's margins, here inside <limit>'s
+    range) are named in the load's ModelWarning; the joint limits stay <limit>'s."""
+    text = (FIXTURES / "foreign_joint_element.urdf").read_text()
+    soft = (
+        '<safety_controller k_position="100" k_velocity="40" soft_lower_limit="-1.5" '
+        'soft_upper_limit="1.5"/>'
+    )
+    text = text.replace('<ex:brake holding_torque="5"/>', soft)
+    path = tmp_path / "soft_limits.urdf"
+    path.write_text(text)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        robot = load_robot(path, load_visuals=False)
+    messages = [str(w.message) for w in caught if issubclass(w.category, ModelWarning)]
+    assert len(messages) == 1
+    assert "<safety_controller> soft limits on A2" in messages[0]
+    i = robot.joint_limits.names.index("A2")
+    assert (robot.joint_limits.lower[i], robot.joint_limits.upper[i]) == (-3.1416, 3.1416)
+
+
 @pytest.mark.filterwarnings("ignore::predictive_control.errors.ModelWarning")
 def test_floating_base_robot_is_refused_unless_welded():
     """anymal (a free-flyer in example-robot-data's loaders) is refused; fixed_base welds it."""

@@ -13,8 +13,9 @@ Three kinds, each handled so that nothing is dropped without a word:
   gives a different robot, so it is refused unless asked for (:func:`floating_base`).
 * **Everything else that Pinocchio ignores and a simulator would apply**: ``<dynamics
   friction>``, damping on motor-driven joints, non-standard ``<dynamics>`` attributes,
-  transmission reductions, Gazebo joint tags and a joint's elements of other XML
-  namespaces (other tools' extensions); :func:`ignored_dynamics` names them.
+  transmission reductions, Gazebo joint tags, a joint's elements of other XML
+  namespaces (other tools' extensions) and ``<safety_controller>`` soft limits (ROS
+  controllers' margins inside ``<limit>``); :func:`ignored_dynamics` names them.
 """
 
 from __future__ import annotations
@@ -288,6 +289,16 @@ def ignored_dynamics(root: Element, passive: set[str], locked: set[str] = frozen
     if foreign:
         parts = [f"{what} on {_names(names)}" for what, names in sorted(foreign.items())]
         notes.append(f"elements of other namespaces in <joint>, not read: {'; '.join(parts)}")
+    soft = [
+        joint.get("name", "")
+        for joint in root.findall("joint")
+        if joint.find("safety_controller") is not None and joint.get("name", "") not in locked
+    ]
+    if soft:
+        notes.append(
+            f"<safety_controller> soft limits on {_names(soft)} (a ROS controller's margins, "
+            "not read: the joint limits are <limit>'s)"
+        )
     notes.extend(gazebo_joint_notes(root))
     return notes
 

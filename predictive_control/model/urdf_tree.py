@@ -1,15 +1,21 @@
-"""The tree of a URDF, checked before Pinocchio reads it.
+"""The tree of a URDF and the link elements urdfdom needs, checked before Pinocchio reads it.
 
 urdfdom, Pinocchio's URDF parser, refuses a file whose links and joints do not form one
 named tree (or whose revolute and prismatic joints lack their ``<limit>``) with a line on
 the console and an exception that names neither the element nor the fix ("The XML stream
 does not contain a valid URDF model"). :func:`check_urdf_tree` finds the same faults on
 the parsed XML first and raises a :class:`~predictive_control.errors.ModelError` that
-does. (It is called by :func:`~predictive_control.model.validation.validate_urdf`.)
+does. Where a link's ``<inertial>``, ``<visual>`` or ``<collision>`` is one urdfdom
+cannot read, it prints a console line and Pinocchio builds the model anyway, without that
+link's rotational inertia (an ``<inertial>`` without a complete ``<inertia>``: the link
+becomes a point mass) or without all of its visuals (one broken ``<geometry>``):
+:func:`check_urdf_links` refuses those. (Both are called by
+:func:`~predictive_control.model.validation.validate_urdf`.)
 """
 
 from __future__ import annotations
 
+import math
 from xml.etree.ElementTree import Element
 
 from ..errors import ModelError
@@ -115,3 +121,83 @@ def check_urdf_tree(root: Element, file: str) -> None:
         if stray:
             check.fail(f"link {stray[0]!r}", "the joints form a loop that the root does not reach",
                        "a URDF is a tree: remove the joint that closes the loop")  # fmt: skip
+
+
+URDF_INERTIA_ATTRIBUTES = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
+"""The attributes of ``<inertia>``, all six required by urdfdom."""
+URDF_SHAPES = {
+    "box": (("size", 3),),
+    "cylinder": (("radius", 1), ("length", 1)),
+    "sphere": (("radius", 1),),
+    "mesh": (("filename", 0),),
+}
+"""The geometry shapes of the URDF specification and their required attributes (name,
+count of numbers; 0: text)."""
+
+
+def check_urdf_links(root: Element, file: str) -> None:
+    """Refuse a link whose ``<inertial>`` lacks ``<inertia>`` or one of its six
+    attributes, or whose ``<visual>`` or ``<collision>`` has no readable ``<geometry>``
+    (none, empty, an unknown shape, a shape without its size attributes or with the
+    wrong count of numbers): urdfdom drops such an element, and Pinocchio then reads the
+    link as a point mass or without its visuals (module docstring).
+
+    Raises:
+        ModelError: The first such fault, naming the file, the link, the element and the fix.
+    """
+    check = _Faults(file)
+    for link in root.findall("link"):
+        element = f"link '{link.get('name', '')}'"
+        for inertial in link.findall("inertial"):
+            inertia = inertial.find("inertia")
+            if inertia is None:
+                check.fail(element, "<inertial> without <inertia>",
+                           "add <inertia ixx='..' ixy='..' ixz='..' iyy='..' iyz='..' "
+                           "izz='..'/> [kg m^2] about the centre of mass, all zero for a "
+                           "point mass")  # fmt: skip
+            missing = [a for a in URDF_INERTIA_ATTRIBUTES if inertia.get(a) is None]
+            if missing:
+                check.fail(element, f"<inertia> without {', '.join(missing)}",
+                           "URDF requires all six of ixx, ixy, ixz, iyy, iyz, izz [kg m^2]: "
+                           "write the missing ones, 0 for the products of inertia in a "
+                           "principal axis frame")  # fmt: skip
+        for kind in ("visual", "collision"):
+            for number, item in enumerate(link.findall(kind), start=1):
+                _check_geometry(check, f"{element}, <{kind}> {number}", item)
+
+
+def _check_geometry(check: _Faults, element: str, item: Element) -> None:
+    geometry = item.find("geometry")
+    shapes = [] if geometry is None else [c for c in geometry if isinstance(c.tag, str)]
+    if not shapes:
+        where = "no <geometry>" if geometry is None else "an empty <geometry>"
+        check.fail(element, f"{where}",
+                   "give it one shape: <geometry><box size='x y z'/></geometry>, or "
+                   "<cylinder radius length>, <sphere radius>, <mesh filename>; or remove "
+                   "the element")  # fmt: skip
+    shape = shapes[0]
+    if shape.tag not in URDF_SHAPES:
+        check.fail(element, f"<{shape.tag}> is not a URDF geometry",
+                   f"use one of {', '.join(f'<{s}>' for s in URDF_SHAPES)}")  # fmt: skip
+    for attribute, count in URDF_SHAPES[shape.tag]:
+        raw = shape.get(attribute)
+        if raw is None or not raw.strip():
+            check.fail(element, f"<{shape.tag}> without {attribute}",
+                       f"URDF requires {attribute}='..' in <{shape.tag}>")  # fmt: skip
+        if count and not _is_numbers(raw, count):
+            shape_text = "a number" if count == 1 else f"{count} numbers"
+            check.fail(element, f"<{shape.tag} {attribute}={raw!r}> is not {shape_text}",
+                       f"write {attribute} as {shape_text} [m]")  # fmt: skip
+    scale = shape.get("scale") if shape.tag == "mesh" else None
+    if scale is not None and not _is_numbers(scale, 3):
+        check.fail(element, f"<mesh scale={scale!r}> is not 3 numbers",
+                   "write scale as 3 numbers separated by spaces")  # fmt: skip
+
+
+def _is_numbers(raw: str, count: int) -> bool:
+    parts = raw.split()
+    try:
+        values = [float(p) for p in parts]
+    except ValueError:
+        return False
+    return len(values) == count and all(math.isfinite(v) for v in values)

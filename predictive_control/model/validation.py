@@ -13,7 +13,9 @@ computation, naming the file, the element and the fix:
 * the tree (checked first, :mod:`.urdf_tree`): links and joints named once each, URDF
   joint types, parent and child links that exist, one root link, no loop, a ``<limit>``
   with ``effort`` and ``velocity`` on every revolute and prismatic joint (what urdfdom,
-  Pinocchio's parser, refuses with only a console line);
+  Pinocchio's parser, refuses with only a console line), and the link elements urdfdom
+  drops with only a console line (an ``<inertial>`` without a complete ``<inertia>``, a
+  ``<visual>`` or ``<collision>`` without a readable ``<geometry>``);
 * joint axes non-zero;
 * position limits with lower < upper (lower == upper, as exporters write for "no
   limit", is read as no position range, with a note), effort and velocity limits >= 0;
@@ -40,7 +42,7 @@ import numpy as np
 import pinocchio as pin
 
 from ..errors import ModelError, PassiveJointError
-from .urdf_tree import check_urdf_tree
+from .urdf_tree import URDF_INERTIA_ATTRIBUTES, check_urdf_links, check_urdf_tree
 
 INERTIA_ABS_TOL = 1e-15
 """Absolute slack of the inertia checks [kg m^2]: entries of 1e-35 to 1e-20 (rounding dust
@@ -51,9 +53,6 @@ INERTIA_REL_TOL = 1e-6
 trace: CAD exports round inertias to 6-9 significant digits, so an inertia that is valid
 before rounding may miss the inequalities by ~1e-9 of its trace; 1e-6 leaves a margin and
 still refuses every physically wrong inertia (those miss by a fraction of the trace)."""
-
-URDF_INERTIA_ATTRIBUTES = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
-"""The attributes of a URDF ``<inertia>``."""
 
 INERTIA_HINT = (
     "give the link's inertia about its centre of mass: a symmetric positive semidefinite "
@@ -219,6 +218,7 @@ def validate_urdf(root: Element, file: str) -> FileIssues:
             element and the fix.
     """
     check_urdf_tree(root, file)
+    check_urdf_links(root, file)
     check = _Checker(file)
     for link in root.findall("link"):
         name = link.get("name", "")
@@ -228,18 +228,11 @@ def validate_urdf(root: Element, file: str) -> FileIssues:
             mass_element = inertial.find("mass")
             if mass_element is None:
                 check.fail(element, "<inertial> without <mass>", "add <mass value='M'/> in kg")
-            mass = check.number(element, mass_element, "value", default="", what="the mass")
-            if mass is None:
+            if mass_element.get("value") is None:
                 check.fail(element, "<mass> without value", "write <mass value='M'/> in kg")
+            mass = check.number(element, mass_element, "value", what="the mass")
             inertia = inertial.find("inertia")
-            values = (
-                {a: 0.0 for a in URDF_INERTIA_ATTRIBUTES}
-                if inertia is None
-                else {
-                    a: check.number(element, inertia, a, default="0")
-                    for a in URDF_INERTIA_ATTRIBUTES
-                }
-            )
+            values = {a: check.number(element, inertia, a) for a in URDF_INERTIA_ATTRIBUTES}
             matrix = np.array(
                 [
                     [values["ixx"], values["ixy"], values["ixz"]],
@@ -306,8 +299,23 @@ def _urdf_joint(check: _Checker, joint: Element) -> None:
             )
     mimic = joint.find("mimic")
     if mimic is not None:
+        if not mimic.get("joint"):
+            check.fail(element, "<mimic> names no joint",
+                       "write <mimic joint='LEADER' multiplier='..' offset='..'/>")  # fmt: skip
         check.number(element, mimic, "multiplier")
         check.number(element, mimic, "offset")
+    safety = joint.find("safety_controller")
+    if safety is not None:
+        if safety.get("k_velocity") is None:
+            check.fail(element, "<safety_controller> without k_velocity",
+                       "URDF requires k_velocity='..' in <safety_controller>: add it, or "
+                       "remove the element, which the toolkit does not read")  # fmt: skip
+        for attribute in ("k_velocity", "k_position", "soft_lower_limit", "soft_upper_limit"):
+            check.number(element, safety, attribute)
+    calibration = joint.find("calibration")
+    if calibration is not None:
+        for attribute in ("rising", "falling"):
+            check.number(element, calibration, attribute)
 
 
 MJCF_JOINT_COEFFICIENTS = ("stiffness", "damping", "armature", "frictionloss")
