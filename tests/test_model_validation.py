@@ -160,6 +160,12 @@ BAD_URDF = {
         "A2",
         "without k_velocity",
     ),
+    "calibration not a number": (
+        A2_AXIS,
+        A2_AXIS + '\n    <calibration rising="zero"/>',
+        "A2",
+        "rising='zero' is not a number",
+    ),
     "mimic without joint": (A2_AXIS, A2_AXIS + '\n    <mimic multiplier="2"/>', "A2", "no joint"),
 }
 """name -> (old, new, the element the message names, a word of the message). The A2 edits
