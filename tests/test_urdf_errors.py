@@ -102,6 +102,9 @@ def test_xml_that_is_not_urdf_is_urdf_error(tmp_path):
     text = '<?xml version="1.0"?>\n<sdf version="1.6"><model name="arm"/></sdf>\n'
     err = _load_error(tmp_path, text, URDFError)
     assert "<sdf>" in str(err) and "<robot" in str(err)
+    assert "SDFormat" in str(err) and "URDF or MJCF" in err.hint
+    other = _load_error(tmp_path, '<?xml version="1.0"?>\n<scene/>\n', URDFError)
+    assert "<scene>" in str(other) and "<mujoco>" in other.hint and "SDFormat" not in str(other)
 
 
 def test_robot_without_links_is_urdf_error_before_pinocchio(tmp_path, capfd):

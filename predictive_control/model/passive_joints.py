@@ -127,10 +127,17 @@ def parse_urdf_xml(text: str, file: str = "<string>") -> Element:
     """
     root = parse_xml(text, file)
     if root.tag != "robot":
+        sdf = root.tag == "sdf"
         raise URDFError(
-            f"root element is <{root.tag}>, not <robot>",
+            f"root element is <{root.tag}>, not <robot>"
+            + (": an SDFormat (Gazebo) file, which the toolkit does not read" if sdf else ""),
             file=file,
-            hint="a URDF file starts with <robot name='...'>",
+            hint=(
+                "give the robot as URDF or MJCF, e.g. the URDF the SDF was made from or "
+                "a ROS robot_description"
+                if sdf
+                else "a URDF file starts with <robot name='...'>, an MJCF file with <mujoco>"
+            ),
         )
     if root.find("link") is None:
         macros = "xacro" in text
