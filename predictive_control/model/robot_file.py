@@ -22,6 +22,7 @@ import pinocchio as pin
 from ..errors import PassiveJointError, UnsupportedModelError, URDFError
 from .gazebo_springs import read_gazebo_springs
 from .mjcf import is_mjcf, read_mjcf
+from .mjcf_inertia import compiler_inertia_sources, mujoco_inertias
 from .mjcf_placement import restore_root_placement, restore_site_placements
 from .motor_limits import MotorLimit, urdf_motor_limits
 from .passive_joints import PassiveJoint, parse_urdf_xml, read_passive_joints, urdf_joints_checked
@@ -116,14 +117,20 @@ def read_urdf_file(path: Path, text: str, file: str) -> RobotFile:
 def read_mjcf_file(path: Path, root, file: str) -> RobotFile:
     """An MJCF file's model (Pinocchio, with what its parser leaves out put back: the
     welded root body's placement, site placements, the actuators' rotor inertia, the
-    gravity), springs, motors and notes (:mod:`.mjcf`)."""
+    gravity, the body inertias MuJoCo's compiler computes (:mod:`.mjcf_inertia`)),
+    springs, motors and notes (:mod:`.mjcf`)."""
     issues = validate_mjcf(root, file)
     description = read_mjcf(root, file)
     try:
         model = pin.buildModelFromMJCF(str(path))
     except Exception as exc:  # Pinocchio raises plain RuntimeError/ValueError
         raise URDFError(f"Pinocchio cannot build a model: {exc}", file=file) from None
+    compiled = compiler_inertia_sources(root)
+    if compiled:
+        model = mujoco_inertias(model, path, compiled, file)
     checks = check_inertias(model, issues, file)
+    if compiled:
+        checks.append(f"body inertias computed by MuJoCo's compiler: {'; '.join(compiled)}")
     names = {model.names[j]: model.joints[j].shortname() for j in range(1, model.njoints)}
     missing = [
         n for n, kind in description.joint_types.items() if n not in names and kind != "free"
