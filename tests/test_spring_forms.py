@@ -51,7 +51,7 @@ REFUSED = [
     ("floating_joint.urdf", UnsupportedModelError, "--fixed-base"),
     ("mjcf_free_joint.xml", UnsupportedModelError, "free joint"),
     ("mjcf_spring_on_motor.xml", UnsupportedModelError, "spring (stiffness=5) and an actuator"),
-    ("mjcf_include.xml", UnsupportedModelError, "<include"),
+    ("mjcf_include.xml", URDFError, "<include file='other.xml'> in mjcf_include.xml: no such"),
     ("mjcf_equality.xml", UnsupportedModelError, "equality constraints"),
 ]
 

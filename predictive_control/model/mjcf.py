@@ -24,8 +24,9 @@ angle="degree">`` (MJCF's default) is in force:
   clampctrl="disable">`` switches the control limits off.
 
 Every attribute of ``<joint>`` and of the actuators is read, noted, refused or inert as
-:mod:`.mjcf_attributes` lists it. Beyond them: a free joint (floating base), ``<include>``,
-equality constraints, springs on motor-driven or ball joints are errors; damping on
+:mod:`.mjcf_attributes` lists it. ``<include>`` elements are expanded first
+(:mod:`.mjcf_include`). Beyond them: a free joint (floating base), equality constraints,
+springs on motor-driven or ball joints are errors; damping on
 motor-driven joints, tendons, body ``gravcomp``, sensor noise, fluid forces, MuJoCo's own
 step and integrator and disabled springs, dampers or actuation are named in a note.
 """
@@ -92,9 +93,9 @@ def read_mjcf(root: Element, file: str = "<string>") -> MJCFDescription:
     """Springs, dampers, motors and options of a parsed MJCF file (see the module docstring).
 
     Raises:
-        UnsupportedModelError: ``<include>``, ``<equality>`` constraints, a spring on a
-            motor-driven or ball joint, a refused attribute or actuator
-            (:mod:`.mjcf_attributes`).
+        UnsupportedModelError: ``<include>`` not expanded (:mod:`.mjcf_include`),
+            ``<equality>`` constraints, a spring on a motor-driven or ball joint, a
+            refused attribute or actuator (:mod:`.mjcf_attributes`).
         PassiveJointError: A value that is not a finite number, negative stiffness or
             damping, an unnamed passive joint.
         URDFError: An actuator naming an unknown joint, two actuators on one joint, a bad
@@ -104,9 +105,9 @@ def read_mjcf(root: Element, file: str = "<string>") -> MJCFDescription:
         raise URDFError(f"root element is <{root.tag}>, not <mujoco>", file=file)
     for element in root.iter("include"):
         raise UnsupportedModelError(
-            f"<include file='{element.get('file', '')}'> is not supported",
+            f"<include file='{element.get('file', '')}'> is not expanded",
             file=file,
-            hint="paste the included file's content into the model",
+            hint="load the file by its path (load_robot expands includes relative to it)",
         )
     for equality in root.iter("equality"):
         if len(equality):

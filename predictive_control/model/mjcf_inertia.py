@@ -112,6 +112,8 @@ def mujoco_inertias(model: pin.Model, path: Path, sources: list[str], file: str)
     inertias = [pin.Inertia.Zero() for _ in range(model.njoints)]
     for b in range(1, compiled.nbody):
         name = compiled.body(b).name
+        if compiled.body_weldid[b] == 0:
+            continue  # welded to the world: it does not move (Pinocchio may leave it out)
         if not name or not model.existFrame(name, pin.FrameType.BODY):
             if compiled.body_mass[b] == 0.0:
                 continue

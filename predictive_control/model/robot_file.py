@@ -22,6 +22,7 @@ import pinocchio as pin
 from ..errors import PassiveJointError, UnsupportedModelError, URDFError
 from .gazebo_springs import read_gazebo_springs
 from .mjcf import is_mjcf, read_mjcf
+from .mjcf_include import expand_includes, expanded_file
 from .mjcf_inertia import compiler_inertia_sources, mujoco_inertias
 from .mjcf_placement import restore_root_placement, restore_site_placements
 from .motor_limits import MotorLimit, urdf_motor_limits
@@ -42,7 +43,9 @@ def read_robot_file(path: Path, text: str, root: Element, file: str) -> RobotFil
         URDFError, PassiveJointError, ModelError, UnsupportedModelError: with the file,
             the element and the fix.
     """
-    return read_mjcf_file(path, root, file) if is_mjcf(root) else read_urdf_file(path, text, file)
+    if is_mjcf(root):
+        return read_mjcf_file(path, expand_includes(root, path, file), file)
+    return read_urdf_file(path, text, file)
 
 
 @dataclass
@@ -122,15 +125,10 @@ def read_mjcf_file(path: Path, root, file: str) -> RobotFile:
     issues = validate_mjcf(root, file)
     description = read_mjcf(root, file)
     try:
-        model = pin.buildModelFromMJCF(str(path))
+        with expanded_file(root, path) as readable:
+            model = pin.buildModelFromMJCF(str(readable))
     except Exception as exc:  # Pinocchio raises plain RuntimeError/ValueError
         raise URDFError(f"Pinocchio cannot build a model: {exc}", file=file) from None
-    compiled = compiler_inertia_sources(root)
-    if compiled:
-        model = mujoco_inertias(model, path, compiled, file)
-    checks = check_inertias(model, issues, file)
-    if compiled:
-        checks.append(f"body inertias computed by MuJoCo's compiler: {'; '.join(compiled)}")
     names = {model.names[j]: model.joints[j].shortname() for j in range(1, model.njoints)}
     missing = [
         n for n, kind in description.joint_types.items() if n not in names and kind != "free"
@@ -142,6 +140,12 @@ def read_mjcf_file(path: Path, root, file: str) -> RobotFile:
             file=file,
             hint="put every moving body under one top-level body",
         )
+    compiled = compiler_inertia_sources(root)
+    if compiled:
+        model = mujoco_inertias(model, path, compiled, file)
+    checks = check_inertias(model, issues, file)
+    if compiled:
+        checks.append(f"body inertias computed by MuJoCo's compiler: {'; '.join(compiled)}")
     degree = description.compiler.degree
     model = restore_root_placement(model, root, degree, file)
     model = restore_site_placements(model, root, degree, file)
@@ -152,8 +156,8 @@ def read_mjcf_file(path: Path, root, file: str) -> RobotFile:
     def visuals(m: pin.Model, dirs: list[str]) -> tuple[pin.GeometryModel | None, str]:
         captured = io.StringIO()
         try:
-            with contextlib.redirect_stderr(captured):
-                return pin.buildGeomFromMJCF(m, str(path), pin.GeometryType.VISUAL), ""
+            with contextlib.redirect_stderr(captured), expanded_file(root, path) as readable:
+                return pin.buildGeomFromMJCF(m, str(readable), pin.GeometryType.VISUAL), ""
         except Exception as exc:
             first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
             return None, f"visual geometry could not be loaded ({first}); the viewer draws frames"
