@@ -107,6 +107,23 @@ def test_xml_that_is_not_urdf_is_urdf_error(tmp_path):
     assert "<scene>" in str(other) and "<mujoco>" in other.hint and "SDFormat" not in str(other)
 
 
+def test_an_unexpanded_xacro_file_is_refused_with_the_xacro_command(tmp_path):
+    """A xacro property left in the file, and a ${...} substitution in a joint's origin
+    without any xacro element: each a URDFError naming it, with the command that expands
+    the file."""
+    xacro = BASE.replace("<robot ", '<robot xmlns:xacro="http://www.ros.org/wiki/xacro" ', 1)
+    xacro = xacro.replace(
+        '<link name="base">', '<xacro:property name="l1" value="0.8"/>\n  <link name="base">', 1
+    )
+    err = _load_error(tmp_path, xacro, URDFError)
+    assert "<xacro:property name='l1'>" in str(err) and "xacro FILE > robot.urdf" in err.hint
+    substituted = _edit(
+        BASE, '<origin xyz="0.8 0 0" rpy="0 0 0"/>', '<origin xyz="${l1} 0 0" rpy="0 0 0"/>'
+    )
+    err = _load_error(tmp_path, substituted, URDFError)
+    assert "joint 'A2': <origin>: xyz='${l1} 0 0'" in str(err) and "xacro" in err.hint
+
+
 def test_robot_without_links_is_urdf_error_before_pinocchio(tmp_path, capfd):
     """A <robot> with no <link> (a xacro macro file's unexpanded output) is refused with
     the xacro hint and the robots beside it, and Pinocchio's parser, which would print its

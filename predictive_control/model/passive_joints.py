@@ -118,6 +118,38 @@ def _siblings(file: str) -> str:
     return f"; robots beside it: {', '.join(names)}" if names else ""
 
 
+XACRO_NAMESPACES = ("http://www.ros.org/wiki/xacro", "http://ros.org/wiki/xacro")
+"""The namespace URIs xacro files bind their ``xacro:`` prefix to."""
+XACRO_HINT = (
+    "expand it first with xacro, ROS's macro tool, also on PyPI as 'xacro': xacro FILE > "
+    "robot.urdf, then load robot.urdf; a $(find PACKAGE) in it needs that package's ROS "
+    "workspace"
+)
+
+
+def _refuse_unexpanded_xacro(root: Element, file: str) -> None:
+    """Refuse a xacro file (a ``xacro:`` element left, or a ``${...}`` / ``$(...)``
+    substitution in an attribute), naming the first such element and its link or joint.
+
+    Raises:
+        URDFError: With the xacro command as the fix.
+    """
+    for child in root:
+        owner = f"{child.tag} '{child.get('name', '')}'" if isinstance(child.tag, str) else ""
+        for element in child.iter():
+            tag = element.tag if isinstance(element.tag, str) else ""
+            if any(tag.startswith(f"{{{uri}}}") for uri in XACRO_NAMESPACES):
+                local = tag.split("}", 1)[1]
+                raise URDFError(f"an unexpanded xacro file: <xacro:{local} "
+                                f"name='{element.get('name', '')}'>", file=file,
+                                hint=XACRO_HINT)  # fmt: skip
+            for key, value in element.attrib.items():
+                if "${" in value or "$(" in value:
+                    where = owner if element is child else f"{owner}: <{tag}>"
+                    raise URDFError(f"an unexpanded xacro substitution in {where}: "
+                                    f"{key}='{value}'", file=file, hint=XACRO_HINT)  # fmt: skip
+
+
 def parse_urdf_xml(text: str, file: str = "<string>") -> Element:
     """Parse URDF text safely (no DTD, no entities) and check the root element.
 
@@ -152,6 +184,7 @@ def parse_urdf_xml(text: str, file: str = "<string>") -> Element:
             )
             + _siblings(file),
         )
+    _refuse_unexpanded_xacro(root, file)
     if not root.get("name"):
         raise URDFError(
             "<robot> has no name attribute",
