@@ -160,6 +160,13 @@ BAD_URDF = {
         "A2",
         "without k_velocity",
     ),
+    "two inertials": (
+        LINK2_INERTIA,
+        LINK2_INERTIA + '</inertial><inertial><mass value="1"/>' + LINK2_INERTIA,
+        "link2",
+        "2 <inertial> elements",
+    ),
+    "two limits": (A2_AXIS, A2_AXIS + '\n    <limit effort="5" velocity="1"/>', "A2", "2 <limit>"),
     "calibration not a number": (
         A2_AXIS,
         A2_AXIS + '\n    <calibration rising="zero"/>',

@@ -135,6 +135,38 @@ URDF_SHAPES = {
 count of numbers; 0: text)."""
 
 
+SINGLE_ELEMENTS = {
+    "link": ("inertial",),
+    "inertial": ("origin", "mass", "inertia"),
+    "joint": ("parent", "child", "origin", "axis", "limit", "dynamics", "mimic",
+              "calibration", "safety_controller"),
+}  # fmt: skip
+"""Elements URDF allows once in their parent (urdfdom reads the first and drops the rest)."""
+
+
+def check_single_elements(root: Element, file: str) -> None:
+    """Refuse a link, inertial or joint with two of an element URDF allows once (two
+    ``<inertial>`` in a link, two ``<limit>`` in a joint, ...): urdfdom, and so Pinocchio,
+    would read the first and drop the others without a word.
+
+    Raises:
+        ModelError: Naming the file, the link or joint, the element and the fix.
+    """
+    check = _Faults(file)
+    for kind in ("link", "joint"):
+        for owner in root.findall(kind):
+            element = f"{kind} '{owner.get('name', '')}'"
+            parents = [owner, *(owner.findall("inertial") if kind == "link" else [])]
+            for parent in parents:
+                for tag in SINGLE_ELEMENTS[parent.tag]:
+                    count = len(parent.findall(tag))
+                    if count > 1:
+                        inside = "" if parent is owner else f" in its <{parent.tag}>"
+                        check.fail(element, f"{count} <{tag}> elements{inside}",
+                                   f"keep one: URDF allows one <{tag}> there, and the "
+                                   "parser reads the first and drops the others")  # fmt: skip
+
+
 def check_urdf_links(root: Element, file: str) -> None:
     """Refuse a link whose ``<inertial>`` lacks ``<inertia>`` or one of its six
     attributes, or whose ``<visual>`` or ``<collision>`` has no readable ``<geometry>``

@@ -15,7 +15,8 @@ computation, naming the file, the element and the fix:
   with ``effort`` and ``velocity`` on every revolute and prismatic joint (what urdfdom,
   Pinocchio's parser, refuses with only a console line), and the link elements urdfdom
   drops with only a console line (an ``<inertial>`` without a complete ``<inertia>``, a
-  ``<visual>`` or ``<collision>`` without a readable ``<geometry>``);
+  ``<visual>`` or ``<collision>`` without a readable ``<geometry>``, a second
+  ``<inertial>``, ``<limit>``, ``<axis>``, ... where URDF allows one);
 * joint axes non-zero;
 * position limits with lower < upper (lower == upper, as exporters write for "no
   limit", is read as no position range, with a note), effort and velocity limits >= 0;
@@ -42,7 +43,12 @@ import numpy as np
 import pinocchio as pin
 
 from ..errors import ModelError, PassiveJointError
-from .urdf_tree import URDF_INERTIA_ATTRIBUTES, check_urdf_links, check_urdf_tree
+from .urdf_tree import (
+    URDF_INERTIA_ATTRIBUTES,
+    check_single_elements,
+    check_urdf_links,
+    check_urdf_tree,
+)
 
 INERTIA_ABS_TOL = 1e-15
 """Absolute slack of the inertia checks [kg m^2]: entries of 1e-35 to 1e-20 (rounding dust
@@ -218,6 +224,7 @@ def validate_urdf(root: Element, file: str) -> FileIssues:
             element and the fix.
     """
     check_urdf_tree(root, file)
+    check_single_elements(root, file)
     check_urdf_links(root, file)
     check = _Checker(file)
     for link in root.findall("link"):
