@@ -257,6 +257,11 @@ BAD_MJCF = {
                            "not an MJCF joint type", URDFError),
     "joint name used twice": ('<joint name="A2"/>', '<joint name="A1"/>', "used twice", URDFError),
     "actuator on no joint": ('joint="A2"/>', 'joint="A9"/>', "A1, A2, A3", URDFError),
+    "inertial without mass": ('mass="6" diaginertia="0.002 0.2 0.2"',
+                              'diaginertia="0.002 0.2 0.2"', "without mass", ModelError),
+    "two inertials": ('<inertial pos="0.3 0 0" mass="6" diaginertia="0.002 0.2 0.2"/>',
+                      '<inertial pos="0.3 0 0" mass="6" diaginertia="0.002 0.2 0.2"/>'
+                      '<inertial mass="1" diaginertia="1 1 1"/>', "link2", ModelError),
 }  # fmt: skip
 """name -> (old, new, the element (or the fix) the message names, the error class)."""
 

@@ -343,13 +343,17 @@ def validate_mjcf(root: Element, file: str) -> FileIssues:
         ModelError: The first invalid value, naming the file, the body or joint and the fix.
     """
     check = _Checker(file)
+    for body in root.iter("body"):
+        if len(body.findall("inertial")) > 1:
+            check.fail(f"body '{body.get('name', '')}'", "2 or more <inertial> elements",
+                       "keep one: MuJoCo allows one <inertial> per body")  # fmt: skip
     for body, element in _with_body(root):
         label = f"body '{body}'"
         if element.tag == "inertial":
             check.vector(label, element, "pos", 3, "0 0 0")
-            mass = check.number(label, element, "mass", default="", what="the mass")
-            if mass is None:
+            if element.get("mass") is None:
                 check.fail(label, "<inertial> without mass", "give <inertial mass='M' .../>")
+            mass = check.number(label, element, "mass", what="the mass")
             matrix = _mjcf_inertia(check, label, element)
             check.inertia(body, label, mass, matrix, "<inertial>")
         elif element.tag == "geom":
