@@ -318,6 +318,12 @@ def test_a_start_the_springs_cannot_hold_is_named(ur5):
     tip = suggest_fix(MultiSegmentSettings(), problem.start_warnings)
     assert tip.startswith(f"The start was flagged: {warning}.")
     assert tip.endswith(suggest_fix(MultiSegmentSettings()))
+    # segments far longer than the defaults' 25 ms are named; no longer horizon is
+    # offered where the horizon is long already
+    long = suggest_fix(MultiSegmentSettings(horizon_s=1e9))
+    assert "H / K = 6.25e+07 s" in long and "a longer horizon" not in long
+    assert "a longer horizon" in suggest_fix(MultiSegmentSettings())
+    assert "a longer horizon" not in suggest_fix(MultiSegmentSettings(horizon_s=2.0, segments=80))
     balanced = TrackingProblem(robot, dyn).with_trajectory(path, q0=q0, balance_springs=True)
     assert "WARNING" not in balanced.start_note
     assert balanced.start_warnings == ()

@@ -193,6 +193,14 @@ def settings_dict(settings) -> dict[str, Any]:
     return out
 
 
+LONG_SEGMENT_S = 0.2
+"""A multi-segment plan's segment longer than this [s] (8x the defaults' 25 ms) is named in
+the suggestion after a divergence: each segment is linearised at one point."""
+LONG_HORIZON_S = 1.2
+"""From this horizon [s] on, the suggestion no longer offers a longer one (the longest of
+the benchmarks' configurations)."""
+
+
 def suggest_fix(settings, start_warnings: tuple[str, ...] = ()) -> str:
     """Which setting to change after a divergence (paper Table 6's stable region); first
     what the start's checks found (``start_warnings``, e.g. springs that cannot hold q0:
@@ -200,14 +208,20 @@ def suggest_fix(settings, start_warnings: tuple[str, ...] = ()) -> str:
     tips = []
     if getattr(settings, "w_r", 2000) < 700:
         tips.append("raise w_r (the paper's 3DoF arm is stable for 700 <= w_r <= 3600 1/m)")
-    if getattr(settings, "horizon_s", 0.4) < 0.32:
+    horizon = getattr(settings, "horizon_s", 0.4)
+    multi = hasattr(settings, "segments")
+    if horizon < 0.32:
         tips.append("lengthen the horizon (0.32-0.45 s on the paper's 3DoF arm)")
+    segment = horizon / settings.segments if multi else 0.0
+    if segment > LONG_SEGMENT_S:
+        tips.append(f"shorten the segments: H / K = {segment:.3g} s each, where the defaults "
+                    "have 25 ms (more segments or a shorter horizon)")  # fmt: skip
     if not tips:
-        multi = hasattr(settings, "segments")
+        longer = "a longer horizon, " if horizon < LONG_HORIZON_S else ""
         tips.append(
             ("try more segments, " if multi
              else "try the multi-segment method (--method vpc-multisegment), ")
-            + "a longer horizon, a smaller application interval, a lower w_r or a slower path"
+            + f"{longer}a smaller application interval, a lower w_r or a slower path"
         )  # fmt: skip
     tip = "Suggestion: " + "; ".join(tips) + "."
     if start_warnings:  # the likely cause, before any setting
