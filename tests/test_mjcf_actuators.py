@@ -161,6 +161,26 @@ def test_torque_limit_override_is_a_joint_torque():
     assert limits.describe().startswith("J1 12 N m (|u| <= 1.2 x gear 10) (set by --torque")
 
 
+def test_a_slide_joints_limit_is_a_force_in_newtons(tmp_path):
+    """J2 made a slide joint (MJCF) and A1 a prismatic joint (URDF): their limits are
+    described in N, the hinges' in N m."""
+    path = tmp_path / "slide.xml"
+    path.write_text(
+        ARM.read_text().replace('<joint name="J2"/>', '<joint name="J2" type="slide"/>')
+    )
+    robot = _load(path)
+    assert robot.describe_limits().startswith("J1 30 N m (gear 10")
+    assert ", J2 30 N (gear 10 x ctrlrange 3" in robot.describe_limits()
+    assert (
+        TorqueLimits.of(robot).describe()
+        == "J1 30 N m (|u| <= 3 x gear 10), J2 30 N (|u| <= 3 x gear 10)"
+    )
+    urdf = (Path(__file__).parent.parent / "robots" / "planar_3dof.urdf").read_text()
+    urdf = urdf.replace('<joint name="A1" type="revolute">', '<joint name="A1" type="prismatic">')
+    (tmp_path / "prismatic.urdf").write_text(urdf.replace('effort="0"', 'effort="50"', 1))
+    assert TorqueLimits.of(_load(tmp_path / "prismatic.urdf")).describe() == "A1 50 N"
+
+
 # -- the rules of ctrlrange, forcerange, actuatorfrcrange, gain, autolimits --------------------
 ARM_TEXT = ARM.read_text(encoding="utf-8")
 SHOULDER = '<motor name="shoulder" joint="J1"/>'

@@ -26,6 +26,7 @@ from functools import cached_property
 import numpy as np
 
 from ..errors import NumericalError, SettingsError
+from ..model.motor_limits import effort_unit
 from ..model.robot import Robot
 
 ENTER_TOL = 1e-3
@@ -47,12 +48,14 @@ class TorqueLimits:
         gears: Joint torque per unit input of each motor (its column's one entry; 1 for
             a motor of a general H).
         sources: Where each finite limit comes from (empty for unlimited motors).
+        units: Each limit's unit at its joint ("N m"; "N" on a prismatic joint).
     """
 
     upper: np.ndarray
     joints: tuple[str | None, ...]
     gears: tuple[float, ...] = ()
     sources: tuple[str, ...] = ()
+    units: tuple[str, ...] = ()
 
     @classmethod
     def of(cls, robot: Robot, overrides: Mapping[str, float] | None = None) -> TorqueLimits:
@@ -64,7 +67,7 @@ class TorqueLimits:
         H = robot.H
         names = robot.joint_names_by_velocity
         file_limits = {m.joint: m for m in robot.motor_limits}
-        joints, gears, sources = [], [], []
+        joints, gears, sources, units = [], [], [], []
         upper = np.full(H.shape[1], math.inf)
         for i in range(H.shape[1]):
             rows = np.flatnonzero(H[:, i])
@@ -72,6 +75,9 @@ class TorqueLimits:
             joint = names[rows[0]] if rows.size == 1 else None
             joints.append(joint)
             gears.append(gear)
+            model = robot.model
+            axis = model.joints[model.getJointId(joint)] if joint is not None else None
+            units.append(effort_unit(axis) if axis is not None else "N m")
             limit = file_limits.get(joint) if joint is not None else None
             if limit is not None:
                 upper[i] = limit.joint_torque / gear
@@ -88,7 +94,7 @@ class TorqueLimits:
             upper[i] = float(value) / gears[i]
             sources[i] = OVERRIDE_SOURCE
         upper.setflags(write=False)
-        return cls(upper, tuple(joints), tuple(gears), tuple(sources))
+        return cls(upper, tuple(joints), tuple(gears), tuple(sources), tuple(units))
 
     @property
     def joint_torque(self) -> np.ndarray:
@@ -114,7 +120,8 @@ class TorqueLimits:
             if not math.isfinite(bound):
                 continue
             gear = self.gears[i] if self.gears else 1.0
-            text = f"{joint or f'motor {i}'} {bound:g} N m"
+            unit = self.units[i] if self.units else "N m"
+            text = f"{joint or f'motor {i}'} {bound:g} {unit}"
             if gear != 1.0:
                 text += f" (|u| <= {self.upper[i]:g} x gear {gear:g})"
             if self.sources and self.sources[i] == OVERRIDE_SOURCE:

@@ -211,7 +211,8 @@ def _limit(attrs, joint_attrs, joint, gear, gain, label, compiler, clamp_ctrl, f
     if not bounds:
         return None
     value, what = min(bounds)
-    return MotorLimit(joint, value, f"{what} in {file}")
+    unit = "N" if joint_attrs.get("type") == "slide" else "N m"
+    return MotorLimit(joint, value, f"{what} in {file}", unit)
 
 
 def _symmetric(torque, written, what, owner, file, noted) -> tuple[float, str]:

@@ -30,6 +30,8 @@ class MotorLimit:
     joint: str
     joint_torque: float
     source: str
+    unit: str = "N m"
+    """"N m" for a revolute joint, "N" for a prismatic one."""
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.joint_torque) and self.joint_torque > 0):
@@ -37,7 +39,12 @@ class MotorLimit:
 
     def describe(self) -> str:
         """e.g. ``knee 195.2 N m (gear 16 x ctrlrange 12.2 of <motor name='knee'>)``."""
-        return f"{self.joint} {self.joint_torque:g} N m ({self.source})"
+        return f"{self.joint} {self.joint_torque:g} {self.unit} ({self.source})"
+
+
+def effort_unit(joint: pin.JointModel) -> str:
+    """The unit of a one-axis joint's effort: "N" for a prismatic joint, else "N m"."""
+    return "N" if joint.shortname().startswith(("JointModelP", "JointModelPrismatic")) else "N m"
 
 
 def urdf_motor_limits(model: pin.Model, joints: list[str], file: str) -> tuple[MotorLimit, ...]:
@@ -48,8 +55,9 @@ def urdf_motor_limits(model: pin.Model, joints: list[str], file: str) -> tuple[M
         joint = model.joints[model.getJointId(name)]
         effort = float(model.effortLimit[joint.idx_v])
         if joint.nv == 1 and effort > 0 and math.isfinite(effort):
-            limits.append(MotorLimit(name, effort, f"URDF <limit effort> in {file}"))
+            source = f"URDF <limit effort> in {file}"
+            limits.append(MotorLimit(name, effort, source, effort_unit(joint)))
     return tuple(limits)
 
 
-__all__ = ["MotorLimit", "urdf_motor_limits"]
+__all__ = ["MotorLimit", "effort_unit", "urdf_motor_limits"]
