@@ -415,8 +415,10 @@ def test_unknown_tcp_frame_lists_frames():
     assert isinstance(err, ModelError)
 
 
-def test_missing_mesh_keeps_model_and_says_why(tmp_path):
-    """A mesh that cannot be found leaves the model loaded, visual_model None and a note."""
+def test_missing_mesh_keeps_model_and_the_other_visuals_and_says_why(tmp_path):
+    """A mesh that cannot be found (the tip's) leaves the model loaded and every other
+    visual of the file (7 of 8), and the note names the mesh; a mesh that is there is
+    drawn, its path relative to the file."""
     text = _edit(
         BASE,
         '<geometry><sphere radius="0.05"/></geometry>',
@@ -424,9 +426,17 @@ def test_missing_mesh_keeps_model_and_says_why(tmp_path):
     )
     robot = load_robot(_write(tmp_path, text))
     assert robot.nv == 3
-    assert robot.visual_model is None
-    assert "could not be loaded" in robot.visual_note
-    assert "nowhere/x.stl" in robot.visual_note
+    complete = load_robot(PLANAR_3DOF).visual_model
+    assert robot.visual_model.ngeoms == complete.ngeoms - 1
+    assert "tip_0" not in [g.name for g in robot.visual_model.geometryObjects]
+    assert "package://nowhere/x.stl" in robot.visual_note and "left out" in robot.visual_note
+    (tmp_path / "meshes").mkdir()
+    (tmp_path / "meshes" / "x.stl").write_text(
+        "solid t\nfacet normal 0 0 1\nouter loop\nvertex 0 0 0\nvertex 1 0 0\n"
+        "vertex 0 1 0\nendloop\nendfacet\nendsolid t\n"
+    )
+    relative = load_robot(_write(tmp_path, text.replace("package://nowhere/", "meshes/")))
+    assert relative.visual_note == "" and relative.visual_model.ngeoms == complete.ngeoms
 
 
 def test_every_joint_passive_in_file_is_actuation_error(tmp_path):

@@ -11,9 +11,11 @@ from __future__ import annotations
 
 import contextlib
 import io
+import re
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
+from xml.etree import ElementTree as ET
 from xml.etree.ElementTree import Element
 
 import numpy as np
@@ -206,20 +208,58 @@ def merge_declarations(
     return merged
 
 
+MISSING_MESH = re.compile(r"Mesh (.+?) could not be found")
+"""Pinocchio's message for a mesh file it cannot resolve (its path as the URDF writes it)."""
+MAX_MISSING_MESHES = 50
+"""Most missing meshes left out one by one before the visuals are given up."""
+
+
 def _load_visuals(
     model: pin.Model, text: str, package_dirs: list[str]
 ) -> tuple[pin.GeometryModel | None, str]:
-    """Build the visual geometry; on missing meshes keep the model and say why."""
-    captured = io.StringIO()
-    try:
-        with contextlib.redirect_stderr(captured):
-            geom = pin.buildGeomFromUrdfString(
-                model, text, pin.GeometryType.VISUAL, package_dirs=package_dirs
-            )
-    except Exception as exc:
-        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        return None, f"visual meshes could not be loaded ({first}); the viewer draws frames"
-    return geom, ""
+    """Build the visual geometry. A mesh that cannot be found is left out with the
+    ``<visual>`` elements that use it (Pinocchio would otherwise drop every visual), and
+    the note names them; any other failure keeps the model, without visuals, and says why."""
+    missing: list[str] = []
+    while True:
+        captured = io.StringIO()
+        try:
+            with contextlib.redirect_stderr(captured):
+                geom = pin.buildGeomFromUrdfString(
+                    model, text, pin.GeometryType.VISUAL, package_dirs=package_dirs
+                )
+        except Exception as exc:
+            message = str(exc).strip()
+            found = MISSING_MESH.search(message)
+            if found and len(missing) < MAX_MISSING_MESHES:
+                pruned = _without_mesh(text, found.group(1))
+                if pruned is not None:
+                    missing.append(found.group(1))
+                    text = pruned
+                    continue
+            first = message.splitlines()[0] if message else type(exc).__name__
+            return None, f"visual meshes could not be loaded ({first}); the viewer draws frames"
+        if not missing:
+            return geom, ""
+        return geom, (
+            f"visual meshes not found, their visuals left out: {', '.join(missing)} "
+            "(a package:// path resolves in load_robot's package_dirs or ROS_PACKAGE_PATH, "
+            "a relative one from the file's folder)"
+        )
+
+
+def _without_mesh(text: str, filename: str) -> str | None:
+    """The URDF text without the ``<visual>`` elements whose mesh is ``filename`` (None if
+    it has none: nothing to leave out)."""
+    root = ET.fromstring(text)
+    removed = False
+    for link in root.iter("link"):
+        for visual in link.findall("visual"):
+            mesh = visual.find("geometry/mesh")
+            if mesh is not None and mesh.get("filename") == filename:
+                link.remove(visual)
+                removed = True
+    return ET.tostring(root, encoding="unicode") if removed else None
 
 
 __all__ = ["RobotFile", "merge_declarations", "read_robot_file", "show_passive"]

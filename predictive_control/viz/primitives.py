@@ -38,7 +38,8 @@ MIN_SEGMENT_M = 1e-6
 
 
 def visual_model_for(robot: Robot) -> pin.GeometryModel:
-    """The robot's visual model, or primitive shapes when it has none (logged).
+    """The robot's visual model (its note logged where meshes were left out), or
+    primitive shapes when it has none (logged).
 
     Args:
         robot: The robot to draw.
@@ -47,6 +48,8 @@ def visual_model_for(robot: Robot) -> pin.GeometryModel:
         ``robot.visual_model`` when it holds geometry, else :func:`primitive_visual_model`.
     """
     if robot.visual_model is not None and robot.visual_model.ngeoms > 0:
+        if robot.visual_note:  # some meshes were left out
+            logger.warning("%s: %s", robot.name, robot.visual_note)
         return robot.visual_model
     why = robot.visual_note or "the robot has no visual geometry"
     logger.warning(
