@@ -32,6 +32,7 @@ ROBOTS = Path(__file__).resolve().parent.parent / "robots"
 URDF = (ROBOTS / "planar_3dof.urdf").read_text(encoding="utf-8")
 MJCF = (ROBOTS / "planar_3dof_mjcf.xml").read_text(encoding="utf-8")
 LINK2_INERTIA = '<inertia ixx="0.002" ixy="0" ixz="0" iyy="0.2" iyz="0" izz="0.2"/>'
+LINK2_NO_PRODUCTS = LINK2_INERTIA.replace(' ixy="0" ixz="0"', "")
 A2_AXIS = (
     '<axis xyz="0 0 1"/>\n    <limit lower="-3.1416" upper="3.1416" effort="0" velocity="20"/>'
 )
@@ -128,12 +129,7 @@ BAD_URDF = {
     # Link and joint elements urdfdom drops with only a console line (Pinocchio then builds
     # the link as a point mass, or without its visuals):
     "inertial without inertia": (LINK2_INERTIA, "", "link2", "without <inertia>"),
-    "inertia without products": (
-        LINK2_INERTIA,
-        LINK2_INERTIA.replace(' ixy="0" ixz="0"', ""),
-        "link2",
-        "without ixy, ixz",
-    ),
+    "inertia without products": (LINK2_INERTIA, LINK2_NO_PRODUCTS, "link2", "without ixy, ixz"),
     "mass without value": ('<mass value="6"/>', "<mass/>", "link2", "without value"),
     "box of two numbers": (
         '<box size="0.6 0.04 0.04"/>',
