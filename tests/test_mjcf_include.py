@@ -12,7 +12,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from predictive_control.errors import URDFError
+from predictive_control.errors import UnsupportedModelError, URDFError
 from predictive_control.model.robot import load_robot
 
 ROBOTS = Path(__file__).resolve().parent.parent / "robots"
@@ -103,3 +103,69 @@ def test_two_worldbody_sections_in_one_file_are_merged_as_mujoco_merges_them(tmp
     assert robot.model.names.tolist() == ["universe", "A1", "A2", "A3"]
     names = {o.name for o in robot.visual_model.geometryObjects}
     assert len(names) == len(one.visual_model.geometryObjects) + 1 and "floor" in names
+
+
+TABLE = (
+    '<body name="table" pos="0.5 0.5 -0.2"><geom type="box" size="0.3 0.3 0.02" mass="5"/></body>'
+)
+WELDED_BASE = '<body name="base" pos="0.1 0.2 1" euler="0.3 0.2 0.1">' + (
+    '<inertial pos="0 0 0" mass="3" diaginertia="0.1 0.1 0.1"/><body name="link1" pos="0 0 0">'
+)
+SPINNER = (
+    '<body name="spinner" pos="2 0 0"><joint name="spin"/>'
+    '<inertial pos="0.1 0 0" mass="1" diaginertia="0.01 0.01 0.01"/></body>'
+)
+LAYOUTS = {
+    # a static table before the arm: Pinocchio alone built the table and no joint
+    "table first": lambda t: t.replace("<worldbody>", f"<worldbody>\n    {TABLE}"),
+    # the arm on a welded, rotated and raised base, the table before it
+    "table, then a welded base": lambda t: (
+        t.replace('<body name="link1" pos="0 0 0">', WELDED_BASE)
+        .replace("  </worldbody>", "  </body>\n  </worldbody>")
+        .replace("<worldbody>", f"<worldbody>\n    {TABLE}")
+    ),
+    # two moving trees (as dm_control's finger and its spinner)
+    "arm and a spinner": lambda t: t.replace("  </worldbody>", f"    {SPINNER}\n  </worldbody>"),
+}
+
+
+@pytest.mark.parametrize("layout", sorted(LAYOUTS))
+def test_several_top_level_bodies_load_as_mujoco_builds_them(tmp_path, layout):
+    """Welded props are left out of the dynamics, several moving trees are joined under one
+    body at the origin: at random configurations the mass matrix, the gravity torques (in
+    the arm's plane) and the TCP site equal MuJoCo's to 1e-9."""
+    mujoco = pytest.importorskip("mujoco", reason="the [mujoco] extra is not installed")
+    text = LAYOUTS[layout](ARM.replace('gravity="0 0 -9.81"', 'gravity="0 -9.81 0"'))
+    path = tmp_path / "scene.xml"
+    path.write_text(text, encoding="utf-8")
+    robot = _load(path)
+    compiled = mujoco.MjModel.from_xml_path(str(path))
+    data = mujoco.MjData(compiled)
+    assert [compiled.joint(j).name for j in range(compiled.njnt)] == list(robot.model.names)[1:]
+    rng = np.random.default_rng(7)
+    for _ in range(5):
+        q = rng.uniform(-2, 2, robot.nv)
+        data.qpos[:], data.qvel[:] = q, 0.0
+        mujoco.mj_forward(compiled, data)
+        M_mj = np.zeros((compiled.nv, compiled.nv))
+        mujoco.mj_fullM(compiled, data, M_mj)
+        M, g = _mass_and_gravity(robot, q)
+        np.testing.assert_allclose(M, M_mj, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(g, data.qfrc_bias, rtol=0, atol=1e-9)
+        pin_data = robot.model.createData()
+        pin.framesForwardKinematics(robot.model, pin_data, q)
+        tcp = pin_data.oMf[robot.model.getFrameId("tcp")].translation
+        np.testing.assert_allclose(tcp, data.site("tcp").xpos, rtol=0, atol=1e-12)
+
+
+def test_a_welded_base_beside_another_moving_tree_is_refused(tmp_path):
+    """Pinocchio misplaces a welded body under the joining body: such a file is refused,
+    naming the body, rather than built wrong."""
+    text = LAYOUTS["arm and a spinner"](ARM)
+    text = text.replace('<body name="link1" pos="0 0 0">', WELDED_BASE).replace(
+        f"    {SPINNER}", f"  </body>\n    {SPINNER}"
+    )
+    path = tmp_path / "scene.xml"
+    path.write_text(text, encoding="utf-8")
+    with pytest.raises(UnsupportedModelError, match="top-level body 'base' is welded"):
+        _load(path)

@@ -200,9 +200,10 @@ def test_a_welded_rotated_base_and_nested_sites_are_where_mujoco_puts_them(orien
     np.testing.assert_allclose(gravity, d.qfrc_bias, atol=MODEL_TOL)
 
 
-def test_bodies_pinocchio_leaves_out_are_refused(tmp_path):
-    """Pinocchio builds only the first body under <worldbody>: a second moving tree would
-    be lost, so the file is refused naming its joints."""
+def test_a_second_moving_tree_beside_a_welded_base_is_refused(tmp_path):
+    """Pinocchio builds only the first body under <worldbody>; the toolkit joins several
+    moving trees under one body, but a welded base there would be misplaced: the file is
+    refused naming the base (tests/test_mjcf_include.py has the trees it joins)."""
     text = ROOT.replace("ORIENTATION", "").replace(
         "  </worldbody>",
         '    <body name="other"><joint name="k1"/><inertial pos="0 0 0" mass="1" '
@@ -210,7 +211,7 @@ def test_bodies_pinocchio_leaves_out_are_refused(tmp_path):
     )
     path = tmp_path / "two_trees.xml"
     path.write_text(text, encoding="utf-8")
-    with pytest.raises(UnsupportedModelError, match="builds no joint k1"):
+    with pytest.raises(UnsupportedModelError, match="top-level body 'base' is welded"):
         _load(path)
 
 

@@ -20,7 +20,7 @@ from pathlib import Path
 from xml.etree import ElementTree
 from xml.etree.ElementTree import Element
 
-from ..errors import URDFError
+from ..errors import UnsupportedModelError, URDFError
 from .passive_joints import parse_xml
 
 MAX_INCLUDES = 200
@@ -87,6 +87,28 @@ def expand_includes(root: Element, main: Path, file: str) -> Element:
     return root
 
 
+WORLD_BODY = "predictive_control_world"
+"""The jointless body at the world origin that holds a file's moving top-level bodies
+where it has more than one: Pinocchio's MJCF parser builds the first top-level body's tree
+only."""
+
+
+def _moves(body: Element) -> bool:
+    return any(e.tag in ("joint", "freejoint") for e in body.iter())
+
+
+def moving_top_bodies(root: Element) -> list[Element]:
+    """The top-level bodies (of every ``<worldbody>`` section) with a joint in their tree;
+    the others are welded to the world and do not enter the dynamics."""
+    return [b for w in root.findall("worldbody") for b in w.findall("body") if _moves(b)]
+
+
+def wraps_top_bodies(root: Element) -> bool:
+    """Whether the file has more than one top-level body (over its ``<worldbody>``
+    sections), which :func:`expanded_file` rewrites."""
+    return sum(len(w.findall("body")) for w in root.findall("worldbody")) > 1
+
+
 EXPANDED = "_predictive_control_expanded"
 """Attribute set on a root whose includes :func:`expand_includes` expanded (removed again
 when :func:`expanded_file` writes it)."""
@@ -97,12 +119,21 @@ ASSET_FOLDERS = ("assetdir", "meshdir", "texturedir")
 @contextlib.contextmanager
 def expanded_file(root: Element, main: Path) -> Iterator[Path]:
     """The path Pinocchio should read: ``main`` itself when it included nothing and has one
-    ``<worldbody>``, else a temporary copy of the expanded ``root`` with its
-    ``<worldbody>`` sections merged into the first, as MuJoCo merges them (Pinocchio
-    4.0-4.1 reads the first body tree once per section), and its ``<compiler>`` asset
-    folders absolute (``main``'s folder where none is given); removed on exit."""
+    ``<worldbody>`` with one top-level body, else a temporary copy of the expanded
+    ``root`` with its ``<worldbody>`` sections merged into the first, as MuJoCo merges
+    them (Pinocchio 4.0-4.1 reads the first body tree once per section), the top-level
+    bodies welded to the world left out (they do not move; a scene's table before the
+    robot left the robot out, as Pinocchio builds the first top-level tree only), several
+    moving ones put under one jointless :data:`WORLD_BODY` at the origin, and its
+    ``<compiler>`` asset folders absolute (``main``'s folder where none is given);
+    removed on exit.
+
+    Raises:
+        UnsupportedModelError: A welded top-level body beside other moving ones (Pinocchio
+            misplaces a welded body under :data:`WORLD_BODY`).
+    """
     worldbodies = root.findall("worldbody")
-    if root.get(EXPANDED) is None and len(worldbodies) <= 1:
+    if root.get(EXPANDED) is None and len(worldbodies) <= 1 and not wraps_top_bodies(root):
         yield main
         return
     copy = ElementTree.fromstring(ElementTree.tostring(root, encoding="unicode"))
@@ -111,6 +142,26 @@ def expanded_file(root: Element, main: Path) -> Iterator[Path]:
     for section in others:
         first.extend(list(section))
         copy.remove(section)
+    static = [b for b in first.findall("body") if not _moves(b)]
+    for body in static:  # welded to the world: no dynamics (and Pinocchio builds one tree)
+        first.remove(body)
+    moving = first.findall("body")
+    if len(moving) > 1:
+        for body in moving:
+            if body.find("joint") is None and body.find("freejoint") is None:
+                raise UnsupportedModelError(
+                    f"top-level body '{body.get('name', '')}' is welded to the world, beside "
+                    "other moving bodies: Pinocchio's MJCF parser places such a body wrongly "
+                    "when the toolkit joins the trees",
+                    file=str(main),
+                    hint="put the welded base's children under it as top-level bodies, or "
+                    "keep one moving top-level body",
+                )
+        wrapper = Element("body", {"name": WORLD_BODY})
+        for body in moving:
+            first.remove(body)
+            wrapper.append(body)
+        first.append(wrapper)
     directory = main.resolve().parent
     compilers = list(copy.iter("compiler"))
     if not any(c.get(key) is not None for c in compilers for key in ASSET_FOLDERS):
@@ -125,4 +176,10 @@ def expanded_file(root: Element, main: Path) -> Iterator[Path]:
         yield path
 
 
-__all__ = ["expand_includes", "expanded_file"]
+__all__ = [
+    "WORLD_BODY",
+    "expand_includes",
+    "expanded_file",
+    "moving_top_bodies",
+    "wraps_top_bodies",
+]

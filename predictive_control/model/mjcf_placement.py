@@ -142,11 +142,12 @@ def body_placement(element: Element, degree: bool, sequence: str, file: str) -> 
 
 
 def _root_body(root: Element) -> Element | None:
-    for worldbody in root.findall("worldbody"):
-        body = worldbody.find("body")
-        if body is not None:
-            return body
-    return None
+    """The first top-level body with a joint in its tree (the one Pinocchio builds: the
+    toolkit leaves the welded ones out, :func:`~.mjcf_include.expanded_file`), else the
+    first top-level body."""
+    bodies = [b for w in root.findall("worldbody") for b in w.findall("body")]
+    moving = [b for b in bodies if any(e.tag in ("joint", "freejoint") for e in b.iter())]
+    return (moving or bodies or [None])[0]
 
 
 def _euler_sequence(root: Element) -> str:

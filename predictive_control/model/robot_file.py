@@ -24,7 +24,7 @@ import pinocchio as pin
 from ..errors import PassiveJointError, UnsupportedModelError, URDFError
 from .gazebo_springs import read_gazebo_springs
 from .mjcf import is_mjcf, read_mjcf
-from .mjcf_include import expand_includes, expanded_file
+from .mjcf_include import expand_includes, expanded_file, moving_top_bodies
 from .mjcf_inertia import compiler_inertia_sources, mujoco_inertias
 from .mjcf_placement import restore_root_placement, restore_site_placements
 from .motor_limits import MotorLimit, urdf_motor_limits
@@ -126,11 +126,11 @@ def read_mjcf_file(path: Path, root, file: str) -> RobotFile:
     springs, motors and notes (:mod:`.mjcf`)."""
     issues = validate_mjcf(root, file)
     description = read_mjcf(root, file)
-    try:
-        with expanded_file(root, path) as readable:
+    with expanded_file(root, path) as readable:
+        try:
             model = pin.buildModelFromMJCF(str(readable))
-    except Exception as exc:  # Pinocchio raises plain RuntimeError/ValueError
-        raise URDFError(f"Pinocchio cannot build a model: {exc}", file=file) from None
+        except Exception as exc:  # Pinocchio raises plain RuntimeError/ValueError
+            raise URDFError(f"Pinocchio cannot build a model: {exc}", file=file) from None
     names = {model.names[j]: model.joints[j].shortname() for j in range(1, model.njoints)}
     missing = [
         n for n, kind in description.joint_types.items() if n not in names and kind != "free"
@@ -149,7 +149,8 @@ def read_mjcf_file(path: Path, root, file: str) -> RobotFile:
     if compiled:
         checks.append(f"body inertias computed by MuJoCo's compiler: {'; '.join(compiled)}")
     degree = description.compiler.degree
-    model = restore_root_placement(model, root, degree, file)
+    if len(moving_top_bodies(root)) <= 1:  # else the root is WORLD_BODY, at the origin
+        model = restore_root_placement(model, root, degree, file)
     model = restore_site_placements(model, root, degree, file)
     for joint, motor in description.motors.items():
         model.armature[model.joints[model.getJointId(joint)].idx_v] += motor.armature
