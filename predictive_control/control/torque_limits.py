@@ -67,6 +67,7 @@ class TorqueLimits:
         H = robot.H
         names = robot.joint_names_by_velocity
         file_limits = {m.joint: m for m in robot.motor_limits}
+        model = robot.model
         joints, gears, sources, units = [], [], [], []
         upper = np.full(H.shape[1], math.inf)
         for i in range(H.shape[1]):
@@ -75,7 +76,6 @@ class TorqueLimits:
             joint = names[rows[0]] if rows.size == 1 else None
             joints.append(joint)
             gears.append(gear)
-            model = robot.model
             axis = model.joints[model.getJointId(joint)] if joint is not None else None
             units.append(effort_unit(axis) if axis is not None else "N m")
             limit = file_limits.get(joint) if joint is not None else None

@@ -23,6 +23,7 @@ import numpy as np
 import pinocchio as pin
 
 from ..errors import URDFError
+from .mjcf_include import moving_top_bodies
 
 PROBE = """<mujoco><worldbody><body name="base" pos="0 0 1">
 <inertial pos="0 0 0" mass="1" diaginertia="1 1 1"/><body name="link">
@@ -146,8 +147,7 @@ def _root_body(root: Element) -> Element | None:
     toolkit leaves the welded ones out, :func:`~.mjcf_include.expanded_file`), else the
     first top-level body."""
     bodies = [b for w in root.findall("worldbody") for b in w.findall("body")]
-    moving = [b for b in bodies if any(e.tag in ("joint", "freejoint") for e in b.iter())]
-    return (moving or bodies or [None])[0]
+    return (moving_top_bodies(root) or bodies or [None])[0]
 
 
 def _euler_sequence(root: Element) -> str:

@@ -28,7 +28,13 @@ from .mjcf_include import expand_includes, expanded_file, moving_top_bodies
 from .mjcf_inertia import compiler_inertia_sources, mujoco_inertias
 from .mjcf_placement import restore_root_placement, restore_site_placements
 from .motor_limits import MotorLimit, urdf_motor_limits
-from .passive_joints import PassiveJoint, parse_urdf_xml, read_passive_joints, urdf_joints_checked
+from .passive_joints import (
+    PassiveJoint,
+    parse_urdf_xml,
+    parse_xml,
+    read_passive_joints,
+    urdf_joints_checked,
+)
 from .urdf_content import floating_base, ignored_dynamics, mimic_locks
 from .validation import check_inertias, validate_mjcf, validate_urdf
 
@@ -252,7 +258,7 @@ def _load_visuals(
 def _without_mesh(text: str, filename: str) -> str | None:
     """The URDF text without the ``<visual>`` elements whose mesh is ``filename`` (None if
     it has none: nothing to leave out)."""
-    root = ET.fromstring(text)
+    root = parse_xml(text)  # parsed safely once already: no DTD, no entities
     removed = False
     for link in root.iter("link"):
         for visual in link.findall("visual"):
